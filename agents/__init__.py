@@ -1,0 +1,1 @@
+"""Controllers, RL training and evaluation for tire-env."""

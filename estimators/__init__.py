@@ -1,0 +1,1 @@
+"""Signal processing and estimation on sensor samples (never imports tire_env)."""

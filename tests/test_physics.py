@@ -1,0 +1,201 @@
+"""Brush tire and single-wheel world, held to analytic cases with numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tire_env.params import GRAVITY, get_vehicle
+from tire_env.physics import tire as T
+from tire_env.physics.wheel import (
+    WheelModel,
+    initial_state,
+    simulate,
+    simulate_batch,
+    step,
+    stopping_distance_bound,
+)
+from tire_env.surfaces import Road, Surface
+
+CAR = get_vehicle("passenger_car")
+FLAT = Surface("flat_0.8", 0.8, 0.8, 0.8, 10.0, 1.0)  # μ independent of sliding speed
+
+
+def test_brush_equals_pacejka_for_equal_friction() -> None:
+    # μ_s = μ_k: Pacejka (2012, eq. 3.21): μ = μ(3θσ − 3(θσ)² + (θσ)³) up to σ = 1/θ.
+    fz, cx, mu = 4000.0, 80e3, 0.9
+    theta = cx / (3 * mu * fz)
+    kappa = -np.linspace(0.0, 0.5, 501)
+    sigma = np.abs(kappa / (1 + kappa))
+    ts = np.minimum(theta * sigma, 1.0)
+    expected = -mu * (3 * ts - 3 * ts**2 + ts**3)
+    got = T.brush_mu(kappa, np.full_like(kappa, fz), cx, 0.0, Surface("m", mu, mu, mu, 1.0, 1.0))
+    np.testing.assert_allclose(got, expected, atol=1e-12)
+
+
+def test_slip_stiffness_is_the_initial_slope() -> None:
+    fz, v = CAR.normal_load, 20.0
+    a = T.contact_half_length(fz, v, CAR.tire)
+    cx = T.slip_stiffness(a, CAR.tire, FLAT.stiffness_factor)
+    k = 1e-6
+    slope = T.mu_slip_curve(FLAT, k, normal_load=fz, speed=v, tire=CAR.tire) / k
+    assert slope == pytest.approx(cx / fz, rel=1e-4)
+    assert 2 * a == pytest.approx(0.18, abs=0.02)  # DESIGN: a ~180 mm patch at 56 km/h
+
+
+def test_contact_length_grows_with_load_and_shrinks_with_speed_and_pressure() -> None:
+    loads = np.array([2000.0, 3000.0, 4000.0])
+    a = T.contact_half_length(loads, 10.0, CAR.tire)
+    assert np.all(np.diff(a) > 0)
+    assert T.contact_half_length(3000.0, 30.0, CAR.tire) < T.contact_half_length(
+        3000.0, 5.0, CAR.tire)
+    stiff = CAR.tire.__class__(inflation_pressure=3.0e5)
+    assert T.contact_half_length(3000.0, 10.0, stiff) < T.contact_half_length(
+        3000.0, 10.0, CAR.tire)
+    # Chord of the deflected circle, exactly.
+    d = 3000.0 / T.vertical_stiffness(10.0, CAR.tire)
+    assert a[1] == pytest.approx(np.sqrt(2 * CAR.tire.radius * d - d * d), rel=1e-12)
+
+
+def test_locked_wheel_stops_in_v2_over_2g_mu() -> None:
+    v0 = 27.78
+    r = simulate("passenger_car", FLAT, v0, 5000.0)
+    expected = v0**2 / (2 * GRAVITY * 0.8)
+    assert r["distance"][-1] == pytest.approx(expected, rel=0.02)
+    assert np.all(r["wheel_speed"][r["t"] > 0.3] == 0.0)  # locked after the brake builds
+    assert r["speed"][-1] == 0.0
+
+
+def test_free_rolling_tracks_speed_and_decays_by_rolling_resistance() -> None:
+    v0 = 25.0
+    r = simulate("passenger_car", "dry_asphalt", v0, 0.0, t_max=10.0)
+    re = T.effective_radius(CAR.normal_load, r["speed"], CAR.tire)
+    rel = np.abs(re * r["wheel_speed"] - r["speed"]) / r["speed"]
+    assert rel.max() < 1e-3
+    decel = (v0 - r["speed"][-1]) / r["t"][-1]
+    # f_r·Fz decelerates the body and, through the tire, the spinning wheel: m + J/R_e².
+    re0 = CAR.rolling_radius
+    expected = CAR.tire.rolling_resistance * CAR.normal_load / (
+        CAR.mass + CAR.wheel.inertia / re0**2)
+    assert decel == pytest.approx(expected, rel=0.005)
+
+
+@pytest.mark.parametrize("dt", [2.5e-4, 5e-4, 1e-3, 2e-3, 5e-3, 1e-2])
+def test_braked_wheel_stays_at_rest(dt: float) -> None:
+    r = simulate("passenger_car", "dry_asphalt", 15.0, 3000.0, dt=dt, t_max=6.0,
+                 stop_at_rest=False)
+    for key in ("speed", "wheel_speed", "mu", "distance", "slip"):
+        assert np.all(np.isfinite(r[key])), key
+    assert np.all(r["speed"] >= 0.0) and np.all(r["wheel_speed"] >= 0.0)
+    stopped = np.argmax(r["speed"] == 0.0)
+    assert stopped > 0
+    assert np.all(r["speed"][stopped:] == 0.0)
+    assert np.all(r["wheel_speed"][stopped + 1:] == 0.0)
+    assert np.ptp(r["distance"][stopped:]) == 0.0
+
+
+def test_robot_wheel_stays_at_rest_at_coarse_steps() -> None:
+    for dt in (1e-3, 5e-3, 1e-2):
+        r = simulate("robot", "wet_asphalt", 1.3, 12.0, dt=dt, t_max=3.0, stop_at_rest=False)
+        assert np.all(np.isfinite(r["speed"])) and np.all(r["speed"] >= 0)
+        assert r["speed"][-1] == 0.0 and r["wheel_speed"][-1] == 0.0
+
+
+def _moderate(t: float, s: object) -> float:
+    return min(1250.0, 6000.0 * t)  # ramps, then holds near the peak
+
+
+@pytest.mark.parametrize("brake", [5000.0, _moderate])
+def test_halving_the_step_changes_the_stop_by_less_than_half_a_percent(brake) -> None:
+    d1 = simulate("passenger_car", "dry_asphalt", 27.78, brake, dt=1e-3)["distance"][-1]
+    d2 = simulate("passenger_car", "dry_asphalt", 27.78, brake, dt=5e-4)["distance"][-1]
+    assert abs(d2 / d1 - 1) < 0.005
+
+
+def test_moderate_brake_stays_off_lock_and_beats_the_locked_wheel() -> None:
+    r = simulate("passenger_car", "dry_asphalt", 27.78, _moderate)
+    locked = simulate("passenger_car", "dry_asphalt", 27.78, 5000.0)
+    assert r["slip"][r["speed"] > 5].min() > -0.2
+    assert r["distance"][-1] < 0.85 * locked["distance"][-1]
+    _, mu_pk = T.peak("dry_asphalt", normal_load=CAR.normal_load, speed=20.0)
+    bound = stopping_distance_bound(27.78, mu_pk, CAR.tire.rolling_resistance)
+    assert r["distance"][-1] > bound  # the bound holds
+
+
+def test_stable_from_60_mps_to_standstill() -> None:
+    for brake in (0.0, 1000.0, 5000.0):
+        r = simulate("passenger_car", "dry_asphalt", 60.0, brake, t_max=15.0)
+        assert all(np.all(np.isfinite(v)) for v in r.values())
+        assert np.all(r["speed"] <= 60.0 + 1e-9)
+        assert np.all(np.abs(r["mu"]) <= 1.3)
+
+
+def test_steady_state_of_the_transient_equals_the_curve() -> None:
+    # Hold the wheel at a fixed slip (prescribed ω, a wheel of huge inertia) until u relaxes.
+    model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15)
+    v, kappa = 20.0, -0.08
+    s = initial_state(v, model)
+    re = T.effective_radius(CAR.normal_load, v, CAR.tire)
+    for _ in range(2000):
+        s = s._replace(v=v, omega=(1 + kappa) * v / re, x=0.0)
+        s, out = step(s, 0.0, 0.0, model, FLAT, 1e-3)
+    s = s._replace(v=v, omega=(1 + kappa) * v / re)
+    s, out = step(s, 0.0, 0.0, model, FLAT, 1e-3)
+    expected = T.mu_slip_curve(FLAT, kappa, normal_load=CAR.normal_load, speed=v)
+    assert out.mu == pytest.approx(float(expected), rel=1e-3)
+
+
+def test_batch_equals_runs_one_by_one() -> None:
+    roads = ["dry_asphalt", "snow", Road.mu_jump("dry_asphalt", "ice", 20.0), "wet_asphalt"]
+    speeds = np.array([27.78, 15.0, 25.0, 8.0])
+    brakes = np.array([5000.0, 300.0, 1200.0, 900.0])
+    batch = simulate_batch("passenger_car", roads, speeds, brakes)
+    for i in range(4):
+        single = simulate("passenger_car", roads[i], float(speeds[i]), float(brakes[i]))
+        assert len(single["t"]) == len(batch[i]["t"])
+        for key in single:
+            np.testing.assert_allclose(batch[i][key], single[key], rtol=1e-12, atol=1e-12,
+                                       err_msg=key)
+
+
+def test_load_transfer_raises_the_front_load_while_braking() -> None:
+    r = simulate("passenger_car", FLAT, 20.0, 5000.0, load_transfer=True)
+    decel = -r["acceleration"][len(r["t"]) // 2]
+    gain = CAR.total_mass * CAR.cg_height / (CAR.wheelbase * 2)
+    assert r["normal_load"][len(r["t"]) // 2] == pytest.approx(
+        CAR.normal_load + gain * decel, rel=1e-3)
+
+
+def test_drive_torque_launches_the_wheel_from_rest() -> None:
+    r = simulate("passenger_car", "snow", 0.0, 0.0, drive_torque=200.0, t_max=3.0)
+    assert r["speed"][-1] > 3.0
+    assert np.all(np.isfinite(r["slip"]))
+    # the motor's power limit bounds the torque
+    r = simulate("passenger_car", "dry_asphalt", 30.0, 0.0, drive_torque=1e4, t_max=0.5)
+    power = r["drive_torque"] * r["wheel_speed"]
+    # the limit is taken at the step's starting ω; the wheel speeds up within the step
+    assert power.max() <= CAR.motor.max_power * 1.005
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"initial_speed": -1.0}, "initial_speed"),
+    ({"initial_speed": float("nan")}, "initial_speed"),
+    ({"dt": 0.0}, "dt"),
+    ({"dt": 0.5}, "dt"),
+    ({"t_max": -1.0}, "t_max"),
+    ({"brake_torque": float("inf")}, "brake_torque"),
+    ({"road": "tarmac"}, "surface"),
+    ({"vehicle": "truck"}, "vehicle"),
+])
+def test_simulate_rejects_bad_input(kwargs: dict, name: str) -> None:
+    args = {"vehicle": "passenger_car", "road": "dry_asphalt", "initial_speed": 10.0,
+            "brake_torque": 100.0}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=name):
+        simulate(args.pop("vehicle"), args.pop("road"), args.pop("initial_speed"),
+                 args.pop("brake_torque"), **args)
+
+
+def test_simulate_rejects_a_callable_returning_nan() -> None:
+    with pytest.raises(ValueError, match="brake_torque"):
+        simulate("passenger_car", "dry_asphalt", 10.0, lambda t, s: float("nan"))

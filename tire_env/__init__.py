@@ -1,0 +1,1 @@
+"""tire-env: ABS and traction control environments on an intelligent tire."""

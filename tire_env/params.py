@@ -1,0 +1,284 @@
+"""Physical parameters: one frozen dataclass per component, and the vehicle presets.
+
+Units are SI throughout and given in brackets beside each field. Derived quantities are
+properties. Every field is checked in ``__post_init__``: a bad value raises
+:class:`ValueError` naming the field, its value and the allowed range.
+
+Presets (DESIGN §3), behind :func:`get_vehicle` and :data:`VEHICLES`:
+
+* ``passenger_car`` — one front corner of a ~1500 kg car, R = 0.31 m.
+* ``trailer`` — the paper's quarter-car tire-testing trailer (Table 1: normal load
+  2000/3000/4000 N held by an air spring; nominal 3000 N).
+* ``robot`` — the paper's ground robot: 29.5 kg in total, m_b = 29.5/4 kg per wheel,
+  0.254 m wheel diameter, 24 V brushed DC motors that also brake.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+from tire_env._validation import bounded, check_choice, validate_fields
+
+GRAVITY = 9.81  # [m/s^2]
+
+
+@dataclass(frozen=True)
+class TireParams:
+    """Brush tire: contact geometry, tread and carcass stiffness, rolling resistance.
+
+    The contact half-length ``a`` follows from the vertical deflection
+    ``δ = Fz / k_z(v, p)`` as ``a = shape · √(2Rδ − δ²)``; the same ``a`` sets the
+    brush slip stiffness ``C_κ = 2 c_p a²`` (Pacejka 2012, eq. 3.10) and the contact
+    patch that the in-tire accelerometer sees (DESIGN §3: one source of truth).
+    """
+
+    radius: float = bounded(0.31, 0.0, 5.0, low_open=True, doc="unloaded radius R [m]")
+    width: float = bounded(0.205, 0.0, 2.0, low_open=True, doc="tread width [m]")
+    vertical_stiffness: float = bounded(
+        250e3, 0.0, low_open=True, doc="k_z at the reference pressure, standstill [N/m]")
+    reference_pressure: float = bounded(2.3e5, 0.0, low_open=True, doc="p_ref [Pa]")
+    inflation_pressure: float = bounded(2.3e5, 0.0, 2e6, low_open=True, doc="p [Pa]")
+    pressure_exponent: float = bounded(
+        0.8, 0.0, 3.0, doc="k_z ∝ (p/p_ref)^n, n [-]")
+    speed_stiffening: float = bounded(
+        0.003, 0.0, 0.1, doc="centrifugal stiffening c_v: k_z(v) = k_z(0)(1 + c_v|v|) [s/m]")
+    contact_shape_factor: float = bounded(
+        1.0, 0.0, 2.0, low_open=True, doc="a = factor · chord half-length [-]")
+    tread_stiffness: float = bounded(
+        5.5e6, 0.0, low_open=True, doc="brush stiffness per unit length c_p [N/m^2]")
+    carcass_stiffness: float = bounded(
+        6.0e5, 0.0, low_open=True, doc="longitudinal carcass stiffness k_x [N/m]")
+    rolling_resistance: float = bounded(0.012, 0.0, 0.2, doc="coefficient f_r [-]")
+    liner_thickness: float = bounded(
+        0.012, 0.0, 0.2, doc="tread + belt thickness between road and inner liner [m]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+        if self.liner_thickness >= self.radius:
+            raise ValueError(
+                f"TireParams.liner_thickness={self.liner_thickness!r} must be smaller than "
+                f"radius={self.radius!r}")
+
+    def vertical_stiffness_at(self, speed: float) -> float:
+        """k_z(v, p) [N/m] at a forward speed [m/s] and this tire's inflation pressure."""
+        return self.pressure_stiffness * (1.0 + self.speed_stiffening * abs(speed))
+
+    @property
+    def pressure_stiffness(self) -> float:
+        """k_z at standstill and the inflation pressure [N/m]."""
+        ratio = self.inflation_pressure / self.reference_pressure
+        return self.vertical_stiffness * ratio**self.pressure_exponent
+
+    @property
+    def liner_radius(self) -> float:
+        """Radius of the inner liner, where the accelerometer sits [m]."""
+        return self.radius - self.liner_thickness
+
+
+@dataclass(frozen=True)
+class WheelParams:
+    """Rotating parts of one corner."""
+
+    inertia: float = bounded(
+        1.2, 0.0, low_open=True,
+        doc="spin inertia J of wheel, tire, hub, disc and reflected driveline [kg m^2]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+@dataclass(frozen=True)
+class BrakeParams:
+    """Friction brake actuator: first-order lag with a rate limit, torque in [0, max]."""
+
+    max_torque: float = bounded(2500.0, 0.0, low_open=True, doc="τ_max [N m]")
+    time_constant: float = bounded(0.02, 0.0, 1.0, doc="lag T (0: none) [s]")
+    rate_limit: float = bounded(3.0e4, 0.0, low_open=True, doc="|dτ/dt| limit [N m/s]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Drive motor at the wheel: torque and power limits, first-order lag."""
+
+    max_torque: float = bounded(1200.0, 0.0, low_open=True, doc="τ_max at the wheel [N m]")
+    max_power: float = bounded(40e3, 0.0, low_open=True, doc="P_max at the wheel [W]")
+    time_constant: float = bounded(0.01, 0.0, 1.0, doc="lag T (0: none) [s]")
+    torque_constant: float = bounded(
+        1.0, 0.0, low_open=True,
+        doc="torque per ampere at the wheel, for a current-based torque sensor [N m/A]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    def torque_limit(self, omega: float) -> float:
+        """Largest drive torque at wheel speed ``omega`` [rad/s]: min(τ_max, P/|ω|)."""
+        return min(self.max_torque, self.max_power / max(abs(omega), 1e-9))
+
+
+@dataclass(frozen=True)
+class SuspensionParams:
+    """Corner suspension of the multibody world (spring-damper on a groove joint)."""
+
+    stiffness: float = bounded(30e3, 0.0, low_open=True, doc="spring rate [N/m]")
+    damping: float = bounded(3.0e3, 0.0, doc="damper rate [N s/m]")
+    travel: float = bounded(0.12, 0.0, low_open=True, doc="groove length [m]")
+    unsprung_mass: float = bounded(40.0, 0.0, low_open=True, doc="hub + wheel mass [kg]")
+    tire_damping: float = bounded(100.0, 0.0, doc="tire vertical damping [N s/m]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """One instrumented corner and the vehicle it belongs to.
+
+    The single-wheel world uses ``mass`` (the wheel's share m of the vehicle mass, the
+    paper's m_b) in m·v̇ = Fx − F_rr and the static normal load ``normal_load``. The load
+    transfer option and the multibody world use ``total_mass``, ``wheelbase`` and
+    ``cg_height``.
+    """
+
+    name: str = "custom"
+    total_mass: float = bounded(1500.0, 0.0, low_open=True, doc="vehicle mass M [kg]")
+    wheels: int = 4
+    wheelbase: float = bounded(2.6, 0.0, 20.0, low_open=True, doc="L [m]")
+    cg_height: float = bounded(0.55, 0.0, 5.0, doc="h [m]")
+    cg_to_front: float = bounded(1.3, 0.0, 20.0, doc="distance CG to front axle [m]")
+    static_load: float = bounded(
+        0.0, 0.0, doc="normal load override [N]; 0 means mass·g (e.g. the trailer's air spring)")
+    drag_area: float = bounded(0.0, 0.0, 20.0, doc="C_d·A of the vehicle [m^2] (0: no aero)")
+    air_density: float = bounded(1.2, 0.0, 5.0, doc="ρ [kg/m^3]")
+    tire: TireParams = field(default_factory=TireParams)
+    wheel: WheelParams = field(default_factory=WheelParams)
+    brake: BrakeParams = field(default_factory=BrakeParams)
+    motor: MotorParams = field(default_factory=MotorParams)
+    suspension: SuspensionParams = field(default_factory=SuspensionParams)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"VehicleParams.name must be a non-empty string, got {self.name!r}")
+        if isinstance(self.wheels, bool) or not isinstance(self.wheels, int) or self.wheels not in (
+                2, 4):
+            raise ValueError(f"VehicleParams.wheels={self.wheels!r} is not valid; allowed 2 or 4")
+        validate_fields(self)
+        for fname, cls in (("tire", TireParams), ("wheel", WheelParams), ("brake", BrakeParams),
+                           ("motor", MotorParams), ("suspension", SuspensionParams)):
+            if not isinstance(getattr(self, fname), cls):
+                raise TypeError(f"VehicleParams.{fname} must be a {cls.__name__}, got "
+                                f"{type(getattr(self, fname)).__name__}")
+        if self.cg_to_front > self.wheelbase:
+            raise ValueError(
+                f"VehicleParams.cg_to_front={self.cg_to_front!r} puts the centre of gravity "
+                f"outside the wheelbase; allowed range [0, wheelbase={self.wheelbase!r}]")
+
+    @property
+    def mass(self) -> float:
+        """The wheel's share m of the vehicle mass [kg] (the paper's m_b = M/4)."""
+        return self.total_mass / self.wheels
+
+    @property
+    def normal_load(self) -> float:
+        """Static normal load Fz0 on the instrumented wheel [N]."""
+        return self.static_load if self.static_load > 0.0 else self.mass * GRAVITY
+
+    @property
+    def load_transfer_gain(self) -> float:
+        """ΔFz per unit deceleration on one front wheel, M·h/(L·n_front) [N/(m/s^2)]."""
+        return self.total_mass * self.cg_height / (self.wheelbase * (self.wheels // 2))
+
+    @property
+    def static_deflection(self) -> float:
+        """Tire deflection δ under the static load at standstill [m]."""
+        return self.normal_load / self.tire.pressure_stiffness
+
+    @property
+    def rolling_radius(self) -> float:
+        """Effective rolling radius R_e ≈ R − δ/3 at the static load [m] (Pacejka 2012, §7.2)."""
+        return self.tire.radius - self.static_deflection / 3.0
+
+    def replace(self, **changes: object) -> VehicleParams:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def _passenger_car() -> VehicleParams:
+    return VehicleParams(
+        name="passenger_car",
+        total_mass=1500.0, wheels=4, wheelbase=2.6, cg_height=0.55, cg_to_front=1.2,
+        tire=TireParams(),
+        wheel=WheelParams(inertia=1.2),
+        brake=BrakeParams(max_torque=2500.0, time_constant=0.02, rate_limit=3.0e4),
+        motor=MotorParams(max_torque=1200.0, max_power=40e3, time_constant=0.01),
+        suspension=SuspensionParams(stiffness=30e3, damping=3.0e3, travel=0.12,
+                                    unsprung_mass=40.0),
+    )
+
+
+def _trailer() -> VehicleParams:
+    # The paper's quarter-car trailer (Fig. 1-2): an air spring holds the set load
+    # (Table 1: 2000, 3000, 4000 N); the nominal 3000 N is the static load here.
+    return VehicleParams(
+        name="trailer",
+        total_mass=4 * 3000.0 / GRAVITY, wheels=4, wheelbase=2.0, cg_height=0.5, cg_to_front=1.0,
+        static_load=3000.0,
+        tire=TireParams(radius=0.33, width=0.225, vertical_stiffness=220e3,
+                        reference_pressure=2.4e5, inflation_pressure=2.4e5,
+                        tread_stiffness=4.5e6, carcass_stiffness=5.0e5),
+        wheel=WheelParams(inertia=1.4),
+        brake=BrakeParams(max_torque=3000.0, time_constant=0.02, rate_limit=3.0e4),
+        motor=MotorParams(max_torque=1000.0, max_power=40e3, time_constant=0.01),
+        suspension=SuspensionParams(stiffness=60e3, damping=4.0e3, travel=0.15,
+                                    unsprung_mass=45.0),
+    )
+
+
+def _robot() -> VehicleParams:
+    # The paper's ground robot (Fig. 4): 29.5 kg in all, four 24 V brushed DC motors,
+    # 0.254 m wheels (diameter), chassis 0.361 m wide x 0.438 m long, no suspension.
+    # m_b = 29.5/4 kg. The motors both drive and brake the wheel; the torque sensor is the
+    # motor current times the torque constant.
+    return VehicleParams(
+        name="robot",
+        total_mass=29.5, wheels=4, wheelbase=0.35, cg_height=0.12, cg_to_front=0.175,
+        tire=TireParams(radius=0.127, width=0.06, vertical_stiffness=20e3,
+                        reference_pressure=1.0e5, inflation_pressure=1.0e5,
+                        speed_stiffening=0.003, tread_stiffness=9.9e5,
+                        carcass_stiffness=6.0e4, rolling_resistance=0.015,
+                        liner_thickness=0.006),
+        wheel=WheelParams(inertia=0.006),
+        brake=BrakeParams(max_torque=12.0, time_constant=0.01, rate_limit=200.0),
+        motor=MotorParams(max_torque=8.0, max_power=250.0, time_constant=0.005,
+                          torque_constant=0.6),
+        suspension=SuspensionParams(stiffness=2.0e5, damping=2.0e3, travel=0.01,
+                                    unsprung_mass=0.8),
+    )
+
+
+VEHICLES = MappingProxyType({
+    "passenger_car": _passenger_car(),
+    "trailer": _trailer(),
+    "robot": _robot(),
+})
+"""The vehicle presets by name (read-only)."""
+
+
+def get_vehicle(vehicle: str | VehicleParams) -> VehicleParams:
+    """A preset by name, or a user's :class:`VehicleParams` unchanged.
+
+    Raises:
+        ValueError: unknown preset name (the message lists the valid ones).
+        TypeError: neither a name nor a :class:`VehicleParams`.
+    """
+    if isinstance(vehicle, VehicleParams):
+        return vehicle
+    if isinstance(vehicle, str):
+        return VEHICLES[check_choice("vehicle", vehicle, VEHICLES)]
+    raise TypeError(
+        f"vehicle must be a preset name {sorted(VEHICLES)} or a VehicleParams, got "
+        f"{type(vehicle).__name__}")

@@ -1,0 +1,1 @@
+"""Physics of the simulated world: brush tire, single-wheel dynamics, multibody world."""

@@ -1,0 +1,353 @@
+"""Single-wheel longitudinal dynamics: body, wheel spin, tire transient, actuators.
+
+Equations (DESIGN §3, signs of DESIGN §2), one corner of mass m and spin inertia J:
+
+    m·v̇  = Fx − F_rr − F_aero                (body)
+    J·ω̇  = τ_drive − τ_brake·sgn(ω) − R_e·Fx  (wheel; the brake is Coulomb friction)
+    u̇    = V_s − max(|v|, v_ε)·u/σ_κ          (tire contact deflection, see tire.py)
+
+with Fx = μ(u/σ_κ)·Fz from the brush model. Rolling resistance is the hysteresis drag
+F_rr = f_r·Fz·ρ on the hub while the tire rolls, ρ = clip(R_e ω / max(v, v_ε), 0, 1)
+(a locked, sliding tire has none), so v²/(2g(μ_peak + f_r)) bounds every stop.
+
+Integration (fixed step dt, default 1 ms): semi-implicit Euler — the force from the
+current deflection, then v and ω, then u from the new speeds with its relaxation term
+implicit, which keeps the stiff tire–wheel loop stable from 60 m/s to standstill. The
+brake acts as Coulomb friction resolved within the step: if its impulse τ_b·dt can stop
+the wheel, the wheel stops and is held, so a brake never spins a wheel backwards. The
+body cannot reverse either: a step that would take v below zero ends at v = 0 and its
+distance is the exact v²/(2|a|) of that step. The actuators are first-order lags,
+discretised exactly, with a rate limit on the brake.
+
+Everything is a pure function of (state, input, model, dt) that broadcasts over a
+leading batch axis and also runs on plain floats (see ``_ops``); the single env, the
+vector env and :func:`simulate` call the same functions.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from tire_env._validation import check_real
+from tire_env.params import GRAVITY, VehicleParams, get_vehicle
+from tire_env.physics._ops import ops_for
+from tire_env.physics.tire import (
+    SPEED_EPS,
+    Friction,
+    brush_mu,
+    contact_half_length,
+    effective_radius,
+    relaxation_length,
+    slip_stiffness,
+)
+from tire_env.surfaces import Road, as_road
+
+
+class WheelState(NamedTuple):
+    """State of one corner (floats) or of a batch (arrays of equal shape)."""
+
+    v: Any
+    """forward speed of the body [m/s], ≥ 0"""
+    omega: Any
+    """wheel spin speed [rad/s]"""
+    u: Any
+    """longitudinal contact deflection of the tire [m]"""
+    brake: Any
+    """actual brake torque [N m], ≥ 0"""
+    drive: Any
+    """actual drive torque [N m]"""
+    x: Any
+    """travelled distance [m]"""
+    ax: Any
+    """body acceleration over the last step [m/s^2]"""
+    angle: Any
+    """wheel rotation angle since the start [rad] (what an encoder reads)"""
+
+
+class WheelOutputs(NamedTuple):
+    """Forces and derived quantities of the step that produced a state."""
+
+    fz: Any
+    """normal load [N]"""
+    fx: Any
+    """longitudinal tire force on the body [N] (braking < 0)"""
+    mu: Any
+    """signed utilised friction Fx/Fz [-]"""
+    slip: Any
+    """slip κ = (R_e ω − v)/max(v, v_ε) after the step [-]"""
+    half_length: Any
+    """contact half-length a [m]"""
+    wheel_torque: Any
+    """net torque the drive and brake actually put on the wheel [N m] (torque sensor)"""
+    rolling_radius: Any
+    """effective rolling radius R_e [m]"""
+
+
+class WheelModel(NamedTuple):
+    """The constants the step needs, taken once from a :class:`VehicleParams`."""
+
+    mass: Any
+    inertia: float
+    normal_load: Any
+    load_transfer_gain: float
+    drag_coef: float
+    tire: Any
+    brake_max: float
+    brake_time_constant: float
+    brake_rate: float
+    motor_max: float
+    motor_power: float
+    motor_time_constant: float
+
+    @classmethod
+    def from_vehicle(cls, vehicle: str | VehicleParams, *, load_transfer: bool = False,
+                     normal_load: Any = None) -> WheelModel:
+        """Build from a preset name or params; ``normal_load`` overrides the static load."""
+        p = get_vehicle(vehicle)
+        fz0 = p.normal_load if normal_load is None else normal_load
+        return cls(
+            mass=p.mass, inertia=p.wheel.inertia, normal_load=fz0,
+            load_transfer_gain=p.load_transfer_gain if load_transfer else 0.0,
+            drag_coef=0.5 * p.air_density * p.drag_area / p.wheels, tire=p.tire,
+            brake_max=p.brake.max_torque, brake_time_constant=p.brake.time_constant,
+            brake_rate=p.brake.rate_limit, motor_max=p.motor.max_torque,
+            motor_power=p.motor.max_power, motor_time_constant=p.motor.time_constant,
+        )
+
+
+def initial_state(speed: Any, model: WheelModel, *, omega: Any = None) -> WheelState:
+    """Free rolling at ``speed``: R_e·ω = v, no deflection, actuators at rest."""
+    zero = speed * 0.0
+    if omega is None:
+        omega = speed / effective_radius(model.normal_load + zero, speed, model.tire)
+    return WheelState(v=speed + zero, omega=omega + zero, u=zero, brake=zero, drive=zero,
+                      x=zero, ax=zero, angle=zero)
+
+
+def _lag(actual: Any, command: Any, time_constant: float, dt: float) -> Any:
+    """Exact step of a first-order lag toward a held command."""
+    if time_constant <= 0.0:
+        return command
+    return actual + (command - actual) * (1.0 - math.exp(-dt / time_constant))
+
+
+def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Friction,
+         dt: float, normal_load: Any = None) -> tuple[WheelState, WheelOutputs]:
+    """Advance one physics step.
+
+    Args:
+        s: state before the step.
+        brake_cmd: commanded brake torque [N m] (clipped to [0, τ_max]).
+        drive_cmd: commanded drive torque [N m] (clipped to the motor's torque and power).
+        model: vehicle constants (:meth:`WheelModel.from_vehicle`).
+        f: friction of the surface under the wheel (a Surface or arrays of its fields).
+        dt: physics step [s].
+        normal_load: Fz [N] from another world (multibody); default the quasi-static
+            load, static minus load transfer from the last step's acceleration.
+
+    Returns:
+        (state after the step, forces of the step).
+    """
+    xp = ops_for(s.v)
+    tire = model.tire
+    v, w = s.v, s.omega
+
+    # Normal load (quasi-static: front-wheel load transfer from the last acceleration).
+    if normal_load is None:
+        fz = xp.maximum(model.normal_load - model.load_transfer_gain * s.ax, 0.0)
+    else:
+        fz = normal_load
+
+    # Contact geometry: one half-length sets stiffness, relaxation and the sensor patch.
+    a = contact_half_length(fz, v, tire)
+    r_e = effective_radius(fz, v, tire)
+    cx = slip_stiffness(a, tire, f.stiffness_factor)
+    sigma = relaxation_length(cx, tire)
+
+    # Actuators: first-order lags (exact), brake rate-limited.
+    b_cmd = xp.clip(brake_cmd, 0.0, model.brake_max)
+    b_step = _lag(s.brake, b_cmd, model.brake_time_constant, dt) - s.brake
+    rate = model.brake_rate * dt
+    brake = s.brake + xp.clip(b_step, -rate, rate)
+    d_max = xp.minimum(model.motor_max, model.motor_power / xp.maximum(abs(w), 1e-3))
+    drive = _lag(s.drive, xp.clip(drive_cmd, -d_max, d_max), model.motor_time_constant, dt)
+
+    # Tire force from the transient slip κ' = u/σ_κ.
+    slide = r_e * w - v
+    mu = brush_mu(s.u / sigma, fz, cx, slide, f)
+    fx = mu * fz
+
+    # Body: traction minus rolling-resistance drag (while rolling) and aero.
+    vden = xp.maximum(v, SPEED_EPS)
+    rolling = xp.clip(r_e * w / vden, 0.0, 1.0)
+    ax = (fx - tire.rolling_resistance * fz * rolling - model.drag_coef * v * v) / model.mass
+    v_raw = v + dt * ax
+    stops = v_raw < 0.0
+    v_new = xp.maximum(v_raw, 0.0)
+    dx = xp.where(stops, v * v / (2.0 * xp.maximum(-ax, 1e-12)), 0.5 * dt * (v + v_new))
+    ax = (v_new - v) / dt
+
+    # Wheel: Coulomb brake resolved within the step (stops and holds, never reverses).
+    w_free = w + dt * (drive - r_e * fx) / model.inertia
+    w_cap = dt * brake / model.inertia
+    w_new = xp.where(abs(w_free) <= w_cap, 0.0 * w_free, w_free - xp.copysign(w_cap, w_free))
+    torque = model.inertia * (w_new - w) / dt + r_e * fx
+
+    # Tire deflection with the new speeds, relaxation implicit (stable at any speed).
+    u_new = (s.u + dt * (r_e * w_new - v_new)) / (1.0 + dt * xp.maximum(v_new, SPEED_EPS) / sigma)
+
+    slip = (r_e * w_new - v_new) / xp.maximum(v_new, SPEED_EPS)
+    state = WheelState(v=v_new, omega=w_new, u=u_new, brake=brake, drive=drive, x=s.x + dx,
+                       ax=ax, angle=s.angle + 0.5 * dt * (w + w_new))
+    return state, WheelOutputs(fz=fz, fx=fx, mu=mu, slip=slip, half_length=a,
+                               wheel_torque=torque, rolling_radius=r_e)
+
+
+# --- simulate ------------------------------------------------------------------------------
+
+Torque = float | Callable[[float, WheelState], float]
+
+TRACE_KEYS = ("t", "speed", "wheel_speed", "slip", "normal_load", "friction_force", "mu",
+              "distance", "brake_torque", "drive_torque", "wheel_torque", "contact_length",
+              "acceleration")
+
+
+def _torque_fn(name: str, torque: Any) -> Callable[[float, WheelState], Any]:
+    if callable(torque):
+        return torque
+    if isinstance(torque, np.ndarray) and torque.ndim > 0:
+        arr = torque.astype(float)
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite")
+        return lambda t, s: arr
+    value = check_real(name, torque)
+    return lambda t, s: value
+
+
+def _check_command(name: str, value: Any, t: float) -> None:
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f"{name} returned a non-finite torque {value!r} at t={t:g} s")
+
+
+def simulate(vehicle: str | VehicleParams, road: Any, initial_speed: float,
+             brake_torque: Torque, *, drive_torque: Torque = 0.0, dt: float = 1e-3,
+             t_max: float = 30.0, load_transfer: bool = False, stop_at_rest: bool = True,
+             initial_omega: float | None = None) -> dict[str, np.ndarray]:
+    """Run one corner on a road until it is at rest (or ``t_max``).
+
+    Args:
+        vehicle: preset name or :class:`VehicleParams`.
+        road: surface name, :class:`Surface` (uniform road) or :class:`Road`.
+        initial_speed: v₀ [m/s], free rolling.
+        brake_torque: commanded brake torque [N m], a number or ``f(t, state)``.
+        drive_torque: commanded drive torque [N m], a number or ``f(t, state)``.
+        dt: physics step [s].
+        t_max: time limit [s].
+        load_transfer: quasi-static front-wheel load transfer (off: the paper's model).
+        stop_at_rest: end at the step where v reaches 0 and the wheel is still.
+        initial_omega: wheel speed at t = 0 [rad/s] (default: free rolling).
+
+    Returns:
+        Equal-length arrays keyed by :data:`TRACE_KEYS`; index 0 is the initial state.
+    """
+    model = WheelModel.from_vehicle(vehicle, load_transfer=load_transfer)
+    rd = as_road(road)
+    v0 = check_real("initial_speed", initial_speed, 0.0, 100.0)
+    dt = check_real("dt", dt, 0.0, 0.01, low_open=True)
+    t_max = check_real("t_max", t_max, 0.0, 3600.0, low_open=True)
+    brake_fn = _torque_fn("brake_torque", brake_torque)
+    drive_fn = _torque_fn("drive_torque", drive_torque)
+    w0 = None if initial_omega is None else check_real("initial_omega", initial_omega)
+    s = initial_state(v0, model, omega=w0)
+    return _run(s, model, [rd], brake_fn, drive_fn, dt, t_max, stop_at_rest, batch=False)
+
+
+def simulate_batch(vehicle: str | VehicleParams, roads: list[Any], initial_speeds: Any,
+                   brake_torque: Any, *, drive_torque: Any = 0.0, dt: float = 1e-3,
+                   t_max: float = 30.0, load_transfer: bool = False,
+                   stop_at_rest: bool = True) -> list[dict[str, np.ndarray]]:
+    """N scenarios stepped at once with the same functions as :func:`simulate`.
+
+    ``roads`` holds one road per scenario; ``brake_torque`` and ``drive_torque`` are
+    arrays of N commands, numbers, or ``f(t, state)`` returning N commands. Returns one
+    trace per scenario, each cut where that scenario came to rest, equal to the one
+    :func:`simulate` gives for it alone.
+    """
+    model = WheelModel.from_vehicle(vehicle, load_transfer=load_transfer)
+    rds = [as_road(r) for r in roads]
+    v0 = np.asarray(initial_speeds, dtype=float)
+    if v0.ndim != 1 or len(v0) != len(rds) or len(rds) == 0:
+        raise ValueError(f"initial_speeds must be a 1-D array of len(roads)={len(rds)} speeds")
+    for i, v in enumerate(v0):
+        check_real(f"initial_speeds[{i}]", v, 0.0, 100.0)
+    dt = check_real("dt", dt, 0.0, 0.01, low_open=True)
+    t_max = check_real("t_max", t_max, 0.0, 3600.0, low_open=True)
+    s = initial_state(v0, model)
+    return _run(s, model, rds, _torque_fn("brake_torque", brake_torque),
+                _torque_fn("drive_torque", drive_torque), dt, t_max, stop_at_rest, batch=True)
+
+
+class _FrictionArrays(NamedTuple):
+    mu_static: np.ndarray
+    mu_kinetic: np.ndarray
+    mu_sliding: np.ndarray
+    stribeck_speed: np.ndarray
+    stiffness_factor: np.ndarray
+
+
+def _friction(roads: list[Road], x: Any, batch: bool) -> Friction:
+    if not batch:
+        return roads[0].surface_at(x)
+    surfs = [r.surface_at(xi) for r, xi in zip(roads, x, strict=True)]
+    return _FrictionArrays(*(np.array([getattr(sf, k) for sf in surfs])
+                             for k in _FrictionArrays._fields))
+
+
+def _run(s: WheelState, model: WheelModel, roads: list[Road], brake_fn: Callable,
+         drive_fn: Callable, dt: float, t_max: float, stop_at_rest: bool,
+         batch: bool) -> Any:
+    n_steps = int(math.ceil(t_max / dt - 1e-9))
+    rows: list[tuple] = []
+    fz0 = model.normal_load + 0.0 * s.v
+    a0 = contact_half_length(fz0, s.v, model.tire)
+    r0 = effective_radius(fz0, s.v, model.tire)
+    zero = 0.0 * s.v
+    rows.append((0.0, s.v, s.omega, (r0 * s.omega - s.v) / np.maximum(s.v, SPEED_EPS), fz0,
+                 zero, zero, s.x, s.brake, s.drive, zero, 2.0 * a0, zero))
+    done = np.zeros(np.shape(s.v), dtype=bool)
+    stop_index = np.full(np.shape(s.v), n_steps, dtype=int)
+    for k in range(1, n_steps + 1):
+        t = (k - 1) * dt
+        b = brake_fn(t, s)
+        d = drive_fn(t, s)
+        _check_command("brake_torque", b, t)
+        _check_command("drive_torque", d, t)
+        s, o = step(s, b, d, model, _friction(roads, s.x, batch), dt)
+        rows.append((k * dt, s.v, s.omega, o.slip, o.fz, o.fx, o.mu, s.x, s.brake, s.drive,
+                     o.wheel_torque, 2.0 * o.half_length, s.ax))
+        if stop_at_rest:
+            at_rest = (np.asarray(s.v) <= 0.0) & (np.abs(np.asarray(s.omega)) <= 1e-6)
+            newly = at_rest & ~done
+            stop_index = np.where(newly, k, stop_index)
+            done |= at_rest
+            if np.all(done):
+                break
+    cols = [np.array(c, dtype=float) for c in zip(*rows, strict=True)]
+    if not batch:
+        return dict(zip(TRACE_KEYS, cols, strict=True))
+    out = []
+    for i in range(len(roads)):
+        n = int(stop_index[i]) + 1
+        out.append({key: (col[:n] if col.ndim == 1 else col[:n, i])
+                    for key, col in zip(TRACE_KEYS, cols, strict=True)})
+    return out
+
+
+def stopping_distance_bound(initial_speed: float, mu_peak: float, rolling_resistance: float
+                            ) -> float:
+    """d* = v₀²/(2g(μ_peak + f_r)), the shortest stop of this wheel on a uniform road [m]."""
+    return initial_speed**2 / (2.0 * GRAVITY * (mu_peak + rolling_resistance))
