@@ -135,9 +135,70 @@ def _lag(actual: Any, command: Any, time_constant: float, dt: float) -> Any:
     return actual + (command - actual) * (1.0 - math.exp(-dt / time_constant))
 
 
+def actuators(brake: Any, drive: Any, brake_cmd: Any, drive_cmd: Any, omega: Any,
+              model: WheelModel, dt: float) -> tuple[Any, Any]:
+    """Brake and drive torques after one step: first-order lags (exact), brake rate-limited,
+    commands clipped to [0, τ_max] (brake) and to the motor's torque and power (drive)."""
+    xp = ops_for(brake)
+    b_cmd = xp.clip(brake_cmd, 0.0, model.brake_max)
+    b_step = _lag(brake, b_cmd, model.brake_time_constant, dt) - brake
+    rate = model.brake_rate * dt
+    brake_new = brake + xp.clip(b_step, -rate, rate)
+    d_max = xp.minimum(model.motor_max, model.motor_power / xp.maximum(abs(omega), 1e-3))
+    drive_new = _lag(drive, xp.clip(drive_cmd, -d_max, d_max), model.motor_time_constant, dt)
+    return brake_new, drive_new
+
+
+class TireForces(NamedTuple):
+    """The brush tire's output at one instant (see :func:`tire_forces`)."""
+
+    fx: Any
+    """longitudinal force on the body [N]"""
+    mu: Any
+    """Fx/Fz [-]"""
+    half_length: Any
+    """contact half-length a [m]"""
+    rolling_radius: Any
+    """R_e [m]"""
+    relaxation: Any
+    """relaxation length σ_κ [m]"""
+
+
+def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction) -> TireForces:
+    """Fx from the transient slip κ' = u/σ_κ; one contact half-length sets stiffness,
+    relaxation length and the patch the sensor sees."""
+    a = contact_half_length(fz, v, tire)
+    r_e = effective_radius(fz, v, tire)
+    cx = slip_stiffness(a, tire, f.stiffness_factor)
+    sigma = relaxation_length(cx, tire)
+    mu = brush_mu(u / sigma, fz, cx, r_e * omega - v, f)
+    return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma)
+
+
+def spin_update(omega: Any, drive: Any, brake: Any, fx: Any, r_e: Any, inertia: Any,
+                dt: float) -> tuple[Any, Any]:
+    """Wheel speed after one step and the net torque drive and brake put on the wheel.
+
+    J·ω̇ = τ_drive − τ_brake·sgn(ω) − R_e·Fx, with the brake as Coulomb friction resolved
+    within the step: if its impulse can stop the wheel, the wheel stops and is held.
+    """
+    xp = ops_for(omega)
+    w_free = omega + dt * (drive - r_e * fx) / inertia
+    w_cap = dt * brake / inertia
+    w_new = xp.where(abs(w_free) <= w_cap, 0.0 * w_free, w_free - xp.copysign(w_cap, w_free))
+    return w_new, inertia * (w_new - omega) / dt + r_e * fx
+
+
+def deflection_update(u: Any, v: Any, omega: Any, r_e: Any, sigma: Any, dt: float) -> Any:
+    """Tire deflection after one step, u̇ = V_s − max(|v|, v_ε)·u/σ_κ, with the new speeds
+    and the relaxation term implicit (stable at any speed)."""
+    xp = ops_for(u)
+    return (u + dt * (r_e * omega - v)) / (1.0 + dt * xp.maximum(abs(v), SPEED_EPS) / sigma)
+
+
 def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Friction,
          dt: float, normal_load: Any = None) -> tuple[WheelState, WheelOutputs]:
-    """Advance one physics step.
+    """Advance one physics step of the quasi-static world.
 
     Args:
         s: state before the step.
@@ -146,8 +207,8 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
         model: vehicle constants (:meth:`WheelModel.from_vehicle`).
         f: friction of the surface under the wheel (a Surface or arrays of its fields).
         dt: physics step [s].
-        normal_load: Fz [N] from another world (multibody); default the quasi-static
-            load, static minus load transfer from the last step's acceleration.
+        normal_load: Fz [N] imposed from outside; default the quasi-static load, static
+            minus load transfer from the last step's acceleration.
 
     Returns:
         (state after the step, forces of the step).
@@ -155,56 +216,32 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
     xp = ops_for(s.v)
     tire = model.tire
     v, w = s.v, s.omega
-
-    # Normal load (quasi-static: front-wheel load transfer from the last acceleration).
     if normal_load is None:
         fz = xp.maximum(model.normal_load - model.load_transfer_gain * s.ax, 0.0)
     else:
         fz = normal_load
 
-    # Contact geometry: one half-length sets stiffness, relaxation and the sensor patch.
-    a = contact_half_length(fz, v, tire)
-    r_e = effective_radius(fz, v, tire)
-    cx = slip_stiffness(a, tire, f.stiffness_factor)
-    sigma = relaxation_length(cx, tire)
-
-    # Actuators: first-order lags (exact), brake rate-limited.
-    b_cmd = xp.clip(brake_cmd, 0.0, model.brake_max)
-    b_step = _lag(s.brake, b_cmd, model.brake_time_constant, dt) - s.brake
-    rate = model.brake_rate * dt
-    brake = s.brake + xp.clip(b_step, -rate, rate)
-    d_max = xp.minimum(model.motor_max, model.motor_power / xp.maximum(abs(w), 1e-3))
-    drive = _lag(s.drive, xp.clip(drive_cmd, -d_max, d_max), model.motor_time_constant, dt)
-
-    # Tire force from the transient slip κ' = u/σ_κ.
-    slide = r_e * w - v
-    mu = brush_mu(s.u / sigma, fz, cx, slide, f)
-    fx = mu * fz
+    brake, drive = actuators(s.brake, s.drive, brake_cmd, drive_cmd, w, model, dt)
+    tf = tire_forces(v, w, s.u, fz, tire, f)
+    r_e = tf.rolling_radius
 
     # Body: traction minus rolling-resistance drag (while rolling) and aero.
-    vden = xp.maximum(v, SPEED_EPS)
-    rolling = xp.clip(r_e * w / vden, 0.0, 1.0)
-    ax = (fx - tire.rolling_resistance * fz * rolling - model.drag_coef * v * v) / model.mass
+    rolling = xp.clip(r_e * w / xp.maximum(v, SPEED_EPS), 0.0, 1.0)
+    ax = (tf.fx - tire.rolling_resistance * fz * rolling - model.drag_coef * v * v) / model.mass
     v_raw = v + dt * ax
-    stops = v_raw < 0.0
     v_new = xp.maximum(v_raw, 0.0)
-    dx = xp.where(stops, v * v / (2.0 * xp.maximum(-ax, 1e-12)), 0.5 * dt * (v + v_new))
-    ax = (v_new - v) / dt
+    # A step that would reverse the body ends at rest, its distance the exact v²/(2|a|).
+    dx = xp.where(v_raw < 0.0, v * v / (2.0 * xp.maximum(-ax, 1e-12)), 0.5 * dt * (v + v_new))
 
-    # Wheel: Coulomb brake resolved within the step (stops and holds, never reverses).
-    w_free = w + dt * (drive - r_e * fx) / model.inertia
-    w_cap = dt * brake / model.inertia
-    w_new = xp.where(abs(w_free) <= w_cap, 0.0 * w_free, w_free - xp.copysign(w_cap, w_free))
-    torque = model.inertia * (w_new - w) / dt + r_e * fx
-
-    # Tire deflection with the new speeds, relaxation implicit (stable at any speed).
-    u_new = (s.u + dt * (r_e * w_new - v_new)) / (1.0 + dt * xp.maximum(v_new, SPEED_EPS) / sigma)
+    w_new, torque = spin_update(w, drive, brake, tf.fx, r_e, model.inertia, dt)
+    u_new = deflection_update(s.u, v_new, w_new, r_e, tf.relaxation, dt)
 
     slip = (r_e * w_new - v_new) / xp.maximum(v_new, SPEED_EPS)
     state = WheelState(v=v_new, omega=w_new, u=u_new, brake=brake, drive=drive, x=s.x + dx,
-                       ax=ax, angle=s.angle + 0.5 * dt * (w + w_new))
-    return state, WheelOutputs(fz=fz, fx=fx, mu=mu, slip=slip, half_length=a,
-                               wheel_torque=torque, rolling_radius=r_e)
+                       ax=(v_new - v) / dt, angle=s.angle + 0.5 * dt * (w + w_new))
+    return state, WheelOutputs(fz=fz, fx=tf.fx, mu=tf.mu, slip=slip,
+                               half_length=tf.half_length, wheel_torque=torque,
+                               rolling_radius=r_e)
 
 
 # --- simulate ------------------------------------------------------------------------------
