@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tire_env.metrics import ideal_distance_uniform, ideal_stopping_distance
 from tire_env.params import GRAVITY, get_vehicle
 from tire_env.physics import tire as T
 from tire_env.physics.wheel import (
@@ -13,7 +14,6 @@ from tire_env.physics.wheel import (
     simulate,
     simulate_batch,
     step,
-    stopping_distance_bound,
 )
 from tire_env.surfaces import Road, Surface
 
@@ -118,7 +118,7 @@ def test_moderate_brake_stays_off_lock_and_beats_the_locked_wheel() -> None:
     assert r["slip"][r["speed"] > 5].min() > -0.2
     assert r["distance"][-1] < 0.85 * locked["distance"][-1]
     _, mu_pk = T.peak("dry_asphalt", normal_load=CAR.normal_load, speed=20.0)
-    bound = stopping_distance_bound(27.78, mu_pk, CAR.tire.rolling_resistance)
+    bound = ideal_distance_uniform(27.78, mu_pk, CAR.tire.rolling_resistance)
     assert r["distance"][-1] > bound  # the bound holds
 
 
@@ -199,3 +199,23 @@ def test_simulate_rejects_bad_input(kwargs: dict, name: str) -> None:
 def test_simulate_rejects_a_callable_returning_nan() -> None:
     with pytest.raises(ValueError, match="brake_torque"):
         simulate("passenger_car", "dry_asphalt", 10.0, lambda t, s: float("nan"))
+
+
+def test_ideal_distance_on_a_speed_independent_surface_is_analytic() -> None:
+    d = ideal_stopping_distance(27.78, FLAT, "passenger_car")
+    mu_pk = T.peak(FLAT, normal_load=CAR.normal_load, speed=20.0)[1]
+    assert mu_pk == pytest.approx(0.8, rel=1e-6)
+    assert d == pytest.approx(ideal_distance_uniform(27.78, 0.8, CAR.tire.rolling_resistance),
+                              rel=1e-3)
+
+
+def test_ideal_distance_through_a_mu_jump() -> None:
+    low = FLAT.replace(name="low", mu_static=0.2, mu_kinetic=0.2, mu_sliding=0.2)
+    fr = CAR.tire.rolling_resistance
+    d = ideal_stopping_distance(25.0, Road.mu_jump(FLAT, low, 20.0), "passenger_car")
+    v_jump2 = 25.0**2 - 2 * GRAVITY * (0.8 + fr) * 20.0
+    expected = 20.0 + v_jump2 / (2 * GRAVITY * (0.2 + fr))
+    assert d == pytest.approx(expected, rel=2e-3)
+    # every simulated stop is longer than the bound
+    r = simulate("passenger_car", "wet_asphalt", 25.0, _moderate)
+    assert r["distance"][-1] > ideal_stopping_distance(25.0, "wet_asphalt", "passenger_car")

@@ -33,7 +33,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tire_env._validation import check_real
-from tire_env.params import GRAVITY, VehicleParams, get_vehicle
+from tire_env.params import VehicleParams, get_vehicle
 from tire_env.physics._ops import ops_for
 from tire_env.physics.tire import (
     SPEED_EPS,
@@ -382,9 +382,3 @@ def _run(s: WheelState, model: WheelModel, roads: list[Road], brake_fn: Callable
         out.append({key: (col[:n] if col.ndim == 1 else col[:n, i])
                     for key, col in zip(TRACE_KEYS, cols, strict=True)})
     return out
-
-
-def stopping_distance_bound(initial_speed: float, mu_peak: float, rolling_resistance: float
-                            ) -> float:
-    """d* = v₀²/(2g(μ_peak + f_r)), the shortest stop of this wheel on a uniform road [m]."""
-    return initial_speed**2 / (2.0 * GRAVITY * (mu_peak + rolling_resistance))

@@ -1,0 +1,84 @@
+"""Vehicle sensors: noise statistics, bias, saturation, GNSS rate and latency."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tire_env.sensors.vehicle import (
+    ChassisAccelerometer,
+    ChassisAccelerometerParams,
+    GnssParams,
+    GnssSpeed,
+    TorqueSensor,
+    TorqueSensorParams,
+)
+
+
+def test_accelerometer_noise_and_bias() -> None:
+    acc = ChassisAccelerometer(ChassisAccelerometerParams(noise_std=0.1, bias_std=0.2,
+                                                          resolution=0.0),
+                               rng=np.random.default_rng(1))
+    acc.reset()
+    z = acc.measure(np.full(200_000, -5.0))
+    assert np.std(z) == pytest.approx(0.1, rel=0.02)
+    assert np.mean(z) == pytest.approx(-5.0 + acc.bias, abs=1e-3)
+    assert acc.bias != 0.0
+
+
+def test_accelerometer_saturates_and_quantises() -> None:
+    acc = ChassisAccelerometer(ChassisAccelerometerParams(noise_std=0.0, range=20.0,
+                                                          resolution=0.5),
+                               rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(acc.measure(np.array([-30.0, 1.26, 25.0])), [-20.0, 1.5, 20.0])
+
+
+def test_zero_noise_scale_gives_the_truth() -> None:
+    tau = TorqueSensor(rng=np.random.default_rng(0), scale=0.0)
+    x = np.linspace(-500, 500, 11)
+    np.testing.assert_array_equal(tau.measure(x), x)
+
+
+def test_current_based_torque_sensor() -> None:
+    p = TorqueSensorParams.from_current_sensor(0.05, 0.6, 20.0)
+    assert p.noise_std == pytest.approx(0.03) and p.range == pytest.approx(12.0)
+    z = TorqueSensor(p, rng=np.random.default_rng(2)).measure(np.full(100_000, 3.0))
+    assert np.std(z) == pytest.approx(0.03, rel=0.03)
+
+
+def test_gnss_rate_and_latency() -> None:
+    g = GnssSpeed(GnssParams(rate_hz=10.0, noise_std=0.0, latency=0.1),
+                  rng=np.random.default_rng(0))
+    dt = 1e-3
+    fixes = []
+    for k in range(100):  # 1 s in control steps of 10 ms, v = 30 - 5 t
+        t = (k * 10 + np.arange(1, 11)) * dt
+        z = g.measure(t, 30.0 - 5.0 * t)
+        for tj, zj in zip(t, z, strict=True):
+            if np.isfinite(zj):
+                fixes.append((tj, zj))
+    times = np.array([f[0] for f in fixes])
+    assert len(fixes) == 10  # fixes at 0.0 … 0.9 s, delivered 0.1 s late
+    np.testing.assert_allclose(np.diff(times), 0.1, atol=1.5e-3)
+    for tj, zj in fixes:
+        assert zj == pytest.approx(30.0 - 5.0 * (tj - 0.1), abs=5.0 * 1.5e-3)
+
+
+def test_gnss_outage_gives_no_fix() -> None:
+    g = GnssSpeed(rng=np.random.default_rng(0))
+    g.outage = True
+    t = np.arange(1, 1001) * 1e-3
+    assert np.all(np.isnan(g.measure(t, np.full(1000, 10.0))))
+
+
+@pytest.mark.parametrize("make, field", [
+    (lambda: ChassisAccelerometerParams(noise_std=-1.0), "noise_std"),
+    (lambda: ChassisAccelerometerParams(range=0.0), "range"),
+    (lambda: TorqueSensorParams(noise_std=float("nan")), "noise_std"),
+    (lambda: GnssParams(rate_hz=0.0), "rate_hz"),
+    (lambda: GnssParams(latency=-0.1), "latency"),
+    (lambda: TorqueSensor(rng=np.random.default_rng(0), scale=-1.0), "noise scale"),
+])
+def test_bad_sensor_parameters(make, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        make()

@@ -1,0 +1,76 @@
+"""The quasi-static single-wheel world as an object: state, road lookup, stepping.
+
+A thin holder around the pure functions of :mod:`tire_env.physics.wheel`; the envs and
+the multibody world present the same interface, so an env can swap worlds.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from tire_env._validation import check_real
+from tire_env.params import VehicleParams, get_vehicle
+from tire_env.physics.tire import contact_half_length, effective_radius
+from tire_env.physics.wheel import WheelModel, WheelOutputs, WheelState, initial_state, step
+from tire_env.surfaces import Road, Surface, as_road
+
+
+class QuasiStaticWorld:
+    """One corner on a road: Fz static (optionally with quasi-static load transfer).
+
+    Args:
+        vehicle: preset name or :class:`VehicleParams`.
+        road: surface name, :class:`Surface` or :class:`Road`.
+        dt: physics step [s].
+        load_transfer: front-wheel load transfer from the deceleration (off by default).
+    """
+
+    kind = "quasi_static"
+
+    def __init__(self, vehicle: str | VehicleParams, road: str | Surface | Road, *,
+                 dt: float = 1e-3, load_transfer: bool = False):
+        self.vehicle = get_vehicle(vehicle)
+        self.dt = check_real("dt", dt, 0.0, 0.01, low_open=True)
+        self.load_transfer = bool(load_transfer)
+        self.road = as_road(road)
+        self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=self.load_transfer)
+        self.time = 0.0
+        self.state: WheelState = initial_state(0.0, self.model)
+        self.outputs: WheelOutputs = self._rest_outputs()
+
+    def reset(self, speed: float, *, road: str | Surface | Road | None = None,
+              normal_load: float | None = None, omega: float | None = None) -> WheelState:
+        """Free rolling at ``speed`` [m/s] at t = 0 (optionally a new road and static load)."""
+        if road is not None:
+            self.road = as_road(road)
+        fz0 = self.vehicle.normal_load if normal_load is None else check_real(
+            "normal_load", normal_load, 0.0, low_open=True)
+        self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=self.load_transfer,
+                                             normal_load=fz0)
+        self.time = 0.0
+        self.state = initial_state(float(speed), self.model, omega=omega)
+        self.outputs = self._rest_outputs()
+        return self.state
+
+    def _rest_outputs(self) -> WheelOutputs:
+        s, m = self.state, self.model
+        a = contact_half_length(m.normal_load, s.v, m.tire)
+        r_e = effective_radius(m.normal_load, s.v, m.tire)
+        return WheelOutputs(fz=m.normal_load, fx=0.0, mu=0.0, slip=0.0, half_length=a,
+                            wheel_torque=0.0, rolling_radius=r_e)
+
+    @property
+    def surface(self) -> Surface:
+        """Surface under the wheel now."""
+        return self.road.surface_at(self.state.x)
+
+    def step(self, brake_cmd: float, drive_cmd: float = 0.0) -> tuple[WheelState, WheelOutputs]:
+        """One physics step with the given brake and drive torque commands [N m]."""
+        self.state, self.outputs = step(self.state, brake_cmd, drive_cmd, self.model,
+                                        self.road.surface_at(self.state.x), self.dt)
+        self.time += self.dt
+        return self.state, self.outputs
+
+    def snapshot(self) -> dict[str, Any]:
+        """Plain-data copy of the world's mutable state (for pickling and tests)."""
+        return {"time": self.time, "state": tuple(self.state), "outputs": tuple(self.outputs)}

@@ -1,0 +1,185 @@
+"""Vehicle sensors: chassis accelerometer, wheel-torque sensor, GNSS (VBOX) speed.
+
+Each sensor reads the true signal at its sample instants and adds what a real sensor
+adds: white noise, a bias drawn at reset (accelerometer), range saturation,
+quantisation, and for GNSS a low rate and a latency. All randomness comes from the
+``np.random.Generator`` passed in. The noise ``scale`` multiplies every noise figure
+(0 gives an ideal sensor; the bias draw is scaled too).
+
+Inputs broadcast over a leading batch axis: ``measure(x)`` takes ``(..., k)`` arrays of
+k samples.
+"""
+
+from __future__ import annotations
+
+import bisect
+from dataclasses import dataclass
+
+import numpy as np
+
+from tire_env._validation import bounded, check_real, validate_fields
+
+
+def _quantise(x: np.ndarray, step: float) -> np.ndarray:
+    return np.round(x / step) * step if step > 0.0 else x
+
+
+@dataclass(frozen=True)
+class ChassisAccelerometerParams:
+    """Single-axis longitudinal accelerometer on the chassis (the paper's robot has one)."""
+
+    noise_std: float = bounded(0.05, 0.0, 10.0, doc="white noise σ [m/s^2]")
+    bias_std: float = bounded(0.0, 0.0, 5.0, doc="σ of the bias drawn at reset [m/s^2]")
+    range: float = bounded(16 * 9.81, 0.0, 1e4, low_open=True, doc="± full scale [m/s^2]")
+    resolution: float = bounded(0.001, 0.0, 1.0, doc="quantisation step [m/s^2]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+class ChassisAccelerometer:
+    """Measures the body's longitudinal acceleration a_x."""
+
+    def __init__(self, params: ChassisAccelerometerParams | None = None, *,
+                 rng: np.random.Generator, scale: float = 1.0):
+        self.params = params or ChassisAccelerometerParams()
+        self.scale = check_real("noise scale", scale, 0.0, 100.0)
+        self.rng = rng
+        self.bias = 0.0
+        self.extra_bias = 0.0  # a bias step injected by a fault
+
+    @property
+    def noise_std(self) -> float:
+        """Effective white-noise σ [m/s^2] (what the Kalman filter's R should use)."""
+        return self.params.noise_std * self.scale
+
+    def reset(self) -> None:
+        """Draw a new bias (σ = bias_std·scale)."""
+        self.bias = float(self.rng.normal(0.0, self.params.bias_std * self.scale)) \
+            if self.params.bias_std * self.scale > 0 else 0.0
+        self.extra_bias = 0.0
+
+    def measure(self, ax: np.ndarray) -> np.ndarray:
+        """Samples of the true a_x → measured a_x (noise, bias, saturation, quantisation)."""
+        ax = np.asarray(ax, dtype=float)
+        z = ax + self.bias + self.extra_bias
+        if self.noise_std > 0:
+            z = z + self.rng.normal(0.0, self.noise_std, size=ax.shape)
+        z = np.clip(z, -self.params.range, self.params.range)
+        return _quantise(z, self.params.resolution)
+
+
+@dataclass(frozen=True)
+class TorqueSensorParams:
+    """Wheel-torque measurement.
+
+    For the robot the torque is the motor current times the torque constant (the paper:
+    "in DC motors, the input current is proportional to the output torque"), so the
+    noise is the current sensor's noise times k_t; for a car it stands for the torque
+    computed from the measured brake pressure.
+    """
+
+    noise_std: float = bounded(10.0, 0.0, 1e4, doc="white noise σ [N m]")
+    relative_error: float = bounded(0.0, 0.0, 0.5, doc="gain error (1 + e)·τ [-]")
+    range: float = bounded(1e4, 0.0, 1e6, low_open=True, doc="± full scale [N m]")
+    resolution: float = bounded(0.0, 0.0, 100.0, doc="quantisation step [N m]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+    @classmethod
+    def from_current_sensor(cls, current_noise_std: float, torque_constant: float,
+                            max_current: float) -> TorqueSensorParams:
+        """Current-based torque sensing: σ_τ = k_t·σ_I, range k_t·I_max."""
+        return cls(noise_std=torque_constant * current_noise_std,
+                   range=torque_constant * max_current, resolution=0.0)
+
+
+class TorqueSensor:
+    """Measures the net torque τ = τ_drive − τ_brake that acts on the wheel."""
+
+    def __init__(self, params: TorqueSensorParams | None = None, *,
+                 rng: np.random.Generator, scale: float = 1.0):
+        self.params = params or TorqueSensorParams()
+        self.scale = check_real("noise scale", scale, 0.0, 100.0)
+        self.rng = rng
+
+    @property
+    def noise_std(self) -> float:
+        """Effective white-noise σ [N m]."""
+        return self.params.noise_std * self.scale
+
+    def measure(self, torque: np.ndarray) -> np.ndarray:
+        """Samples of the true wheel torque → measured torque."""
+        tau = np.asarray(torque, dtype=float) * (1.0 + self.params.relative_error)
+        if self.noise_std > 0:
+            tau = tau + self.rng.normal(0.0, self.noise_std, size=tau.shape)
+        tau = np.clip(tau, -self.params.range, self.params.range)
+        return _quantise(tau, self.params.resolution)
+
+
+@dataclass(frozen=True)
+class GnssParams:
+    """GNSS/VBOX speed over ground: low rate, noise, latency."""
+
+    rate_hz: float = bounded(10.0, 0.0, 100.0, low_open=True, doc="output rate [Hz]")
+    noise_std: float = bounded(0.1, 0.0, 10.0, doc="speed noise σ [m/s]")
+    latency: float = bounded(0.1, 0.0, 1.0, doc="delay of each fix [s]")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+
+
+class GnssSpeed:
+    """Speed fixes at ``rate_hz``, each reporting the speed ``latency`` seconds earlier.
+
+    :meth:`measure` takes the sample times and true speeds of an interval (in time
+    order, intervals consecutive) and returns an array of the same shape holding a fix
+    where one arrives and NaN elsewhere.
+    """
+
+    def __init__(self, params: GnssParams | None = None, *, rng: np.random.Generator,
+                 scale: float = 1.0):
+        self.params = params or GnssParams()
+        self.scale = check_real("noise scale", scale, 0.0, 100.0)
+        self.rng = rng
+        self.outage = False  # set by fault injection: no fixes arrive
+        self.reset()
+
+    @property
+    def noise_std(self) -> float:
+        """Effective speed noise σ [m/s]."""
+        return self.params.noise_std * self.scale
+
+    def reset(self) -> None:
+        """Forget the history; the next fix is due at t = 0."""
+        self._hist_t: list[float] = []
+        self._hist_v: list[float] = []
+        self._next_fix = 0.0
+
+    def measure(self, t: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """True speeds at sample times → fixes (NaN where no fix arrives)."""
+        t = np.asarray(t, dtype=float)
+        v = np.asarray(v, dtype=float)
+        out = np.full(v.shape, np.nan)
+        self._hist_t.extend(t.tolist())
+        self._hist_v.extend(v.tolist())
+        period = 1.0 / self.params.rate_hz
+        lat = self.params.latency
+        for j, tj in enumerate(t):
+            if tj + 1e-12 < self._next_fix + lat:
+                continue
+            t_fix = self._next_fix
+            self._next_fix += period
+            if self.outage:
+                continue
+            v_fix = float(np.interp(t_fix, self._hist_t, self._hist_v))
+            if self.noise_std > 0:
+                v_fix += float(self.rng.normal(0.0, self.noise_std))
+            out[j] = max(v_fix, 0.0)
+        # keep only the history the latency needs (a margin of one fix period)
+        cutoff = self._next_fix - period
+        drop = bisect.bisect_left(self._hist_t, cutoff) - 1
+        if drop > 0:
+            del self._hist_t[:drop], self._hist_v[:drop]
+        return out
