@@ -154,7 +154,9 @@ def test_batch_equals_runs_one_by_one() -> None:
         single = simulate("passenger_car", roads[i], float(speeds[i]), float(brakes[i]))
         assert len(single["t"]) == len(batch[i]["t"])
         for key in single:
-            np.testing.assert_allclose(batch[i][key], single[key], rtol=1e-12, atol=1e-12,
+            # acceleration is a difference quotient (Δv/dt): round-off × 1/dt
+            atol = 1e-9 if key == "acceleration" else 1e-12
+            np.testing.assert_allclose(batch[i][key], single[key], rtol=1e-12, atol=atol,
                                        err_msg=key)
 
 

@@ -213,7 +213,8 @@ def _passenger_car() -> VehicleParams:
         total_mass=1500.0, wheels=4, wheelbase=2.6, cg_height=0.55, cg_to_front=1.2,
         tire=TireParams(),
         wheel=WheelParams(inertia=1.2),
-        brake=BrakeParams(max_torque=2500.0, time_constant=0.02, rate_limit=3.0e4),
+        # electro-hydraulic (brake-by-wire) response: 10 ms lag, 0 → 1300 N m in ~20 ms
+        brake=BrakeParams(max_torque=2500.0, time_constant=0.01, rate_limit=6.0e4),
         motor=MotorParams(max_torque=1200.0, max_power=40e3, time_constant=0.01),
         suspension=SuspensionParams(stiffness=30e3, damping=3.0e3, travel=0.12,
                                     unsprung_mass=40.0),
