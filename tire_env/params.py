@@ -16,6 +16,7 @@ Presets (DESIGN §3), behind :func:`get_vehicle` and :data:`VEHICLES`:
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -65,7 +66,7 @@ class TireParams:
         """k_z(v, p) [N/m] at a forward speed [m/s] and this tire's inflation pressure."""
         return self.pressure_stiffness * (1.0 + self.speed_stiffening * abs(speed))
 
-    @property
+    @functools.cached_property
     def pressure_stiffness(self) -> float:
         """k_z at standstill and the inflation pressure [N/m]."""
         ratio = self.inflation_pressure / self.reference_pressure
@@ -253,7 +254,7 @@ def _robot() -> VehicleParams:
                         carcass_stiffness=6.0e4, rolling_resistance=0.015,
                         liner_thickness=0.006),
         wheel=WheelParams(inertia=0.006),
-        brake=BrakeParams(max_torque=12.0, time_constant=0.01, rate_limit=200.0),
+        brake=BrakeParams(max_torque=16.0, time_constant=0.01, rate_limit=400.0),
         motor=MotorParams(max_torque=8.0, max_power=250.0, time_constant=0.005,
                           torque_constant=0.6),
         suspension=SuspensionParams(stiffness=2.0e5, damping=2.0e3, travel=0.01,

@@ -59,4 +59,6 @@ FLOAT = _FloatOps()
 
 def ops_for(x: Any) -> _ArrayOps | _FloatOps:
     """The array namespace for numpy arrays, the float one for Python/numpy scalars."""
+    if type(x) is float:
+        return FLOAT
     return ARRAY if isinstance(x, np.ndarray) and x.ndim > 0 else FLOAT

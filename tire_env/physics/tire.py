@@ -67,16 +67,27 @@ def deflection(normal_load: Any, speed: Any, tire: TireParams) -> Any:
     return ops_for(d).clip(d, 0.0, 0.9 * tire.radius)
 
 
+def contact_geometry(normal_load: Any, speed: Any, tire: TireParams) -> tuple[Any, Any]:
+    """(contact half-length a, effective rolling radius R_e) [m] from one deflection δ.
+
+    a = shape·√(2Rδ − δ²), the chord of the deflected circle; R_e ≈ R − δ/3
+    (Pacejka 2012, §7.2.2 for radial tires).
+    """
+    d = normal_load / (tire.pressure_stiffness * (1.0 + tire.speed_stiffening * abs(speed)))
+    xp = ops_for(d)
+    d = xp.clip(d, 0.0, 0.9 * tire.radius)
+    a = tire.contact_shape_factor * xp.sqrt(xp.maximum(d * (2.0 * tire.radius - d), 0.0))
+    return a, tire.radius - d / 3.0
+
+
 def contact_half_length(normal_load: Any, speed: Any, tire: TireParams) -> Any:
     """Contact half-length a = shape·√(2Rδ − δ²) [m] (chord of the deflected circle)."""
-    d = deflection(normal_load, speed, tire)
-    xp = ops_for(d)
-    return tire.contact_shape_factor * xp.sqrt(xp.maximum(d * (2.0 * tire.radius - d), 0.0))
+    return contact_geometry(normal_load, speed, tire)[0]
 
 
 def effective_radius(normal_load: Any, speed: Any, tire: TireParams) -> Any:
     """Effective rolling radius R_e ≈ R − δ/3 [m] (Pacejka 2012, §7.2.2 for radial tires)."""
-    return tire.radius - deflection(normal_load, speed, tire) / 3.0
+    return contact_geometry(normal_load, speed, tire)[1]
 
 
 def slip_stiffness(half_length: Any, tire: TireParams, stiffness_factor: Any = 1.0) -> Any:

@@ -39,6 +39,7 @@ from tire_env.physics.tire import (
     SPEED_EPS,
     Friction,
     brush_mu,
+    contact_geometry,
     contact_half_length,
     effective_radius,
     relaxation_length,
@@ -167,8 +168,7 @@ class TireForces(NamedTuple):
 def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction) -> TireForces:
     """Fx from the transient slip κ' = u/σ_κ; one contact half-length sets stiffness,
     relaxation length and the patch the sensor sees."""
-    a = contact_half_length(fz, v, tire)
-    r_e = effective_radius(fz, v, tire)
+    a, r_e = contact_geometry(fz, v, tire)
     cx = slip_stiffness(a, tire, f.stiffness_factor)
     sigma = relaxation_length(cx, tire)
     mu = brush_mu(u / sigma, fz, cx, r_e * omega - v, f)
