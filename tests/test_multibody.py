@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 
@@ -48,7 +49,7 @@ def _conservative(vehicle: VehicleParams) -> VehicleParams:
     """No dampers, no rolling resistance: nothing dissipates but the tire's slip."""
     su = vehicle.suspension
     return vehicle.replace(
-        tire=TireParams(**{**vehicle.tire.__dict__, "rolling_resistance": 0.0}),
+        tire=dataclasses.replace(vehicle.tire, rolling_resistance=0.0),
         suspension=SuspensionParams(stiffness=su.stiffness, damping=0.0, travel=su.travel,
                                     unsprung_mass=su.unsprung_mass, tire_damping=0.0))
 
