@@ -1,5 +1,11 @@
 """The ``tire-env`` command: one entry point, one sub-command per job.
 
+    tire-env curves [--plot PATH]            μ–slip table of the surface catalogue
+    tire-env compare [...]                   the controller comparison (``make demo``)
+    tire-env demo                            the default comparison on the shipped defaults
+    tire-env reproduce robot|trailer [...]   the paper's experiments
+    tire-env train / retrain-load / bench    training and benchmarks
+
 A bad flag value prints one error line naming it and exits with code 2 (argparse's
 convention); nothing a user types produces a traceback.
 """
@@ -7,10 +13,13 @@ convention); nothing a user types produces a traceback.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from collections.abc import Callable, Sequence
 
 Handler = Callable[[argparse.Namespace], int]
+
+DEMO_DIR = "demo_output"
 
 
 def _curves(args: argparse.Namespace) -> int:
@@ -24,8 +33,54 @@ def _curves(args: argparse.Namespace) -> int:
     return 0
 
 
-def _demo(args: argparse.Namespace) -> int:
-    return _curves(argparse.Namespace(plot=args.plot))
+def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
+    from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
+
+    p.add_argument("--controllers", nargs="+", metavar="NAME",
+                   default=["full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle",
+                            "ppo"],
+                   help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo")
+    p.add_argument("--surfaces", nargs="+", metavar="NAME", default=list(DEFAULT_SURFACES),
+                   help="surface names or FROM->TO μ-jumps (at 20 m)")
+    p.add_argument("--speeds", nargs="+", type=float, metavar="KMH",
+                   default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h]")
+    p.add_argument("--observations", nargs="+", choices=["estimated", "true", "both"],
+                   default=["estimated"], help="observation modes")
+    p.add_argument("--policy", metavar="PATH", default=None,
+                   help="PPO policy zip (default: the shipped one)")
+    p.add_argument("--episodes", type=int, default=1, help="episodes per scenario")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", metavar="PATH", default=f"{DEMO_DIR}/compare.json" if demo else None)
+    p.add_argument("--csv", metavar="PATH", default=f"{DEMO_DIR}/compare.csv" if demo else None)
+    p.add_argument("--plots", metavar="DIR", default=f"{DEMO_DIR}/plots" if demo else None)
+    p.add_argument("--verbose", action="store_true", help="a line per episode")
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from agents.evaluate import parse_surface, run_compare
+
+    for s in args.surfaces:
+        parse_surface(s)
+    if args.episodes < 1:
+        raise ValueError(f"--episodes={args.episodes} must be >= 1")
+    return run_compare(args)
+
+
+def _robot(args: argparse.Namespace) -> int:
+    from tire_env.robot_experiment import reproduce
+    from tire_env.surfaces import surface_choice
+
+    surface_choice(args.surface)
+    figs = reproduce(args.surface, args.seed, args.json, args.plots)
+    print(f"Robot braking experiment on {args.surface} (paper Figs. 12-14):")
+    for k, v in figs.items():
+        if k != "plots":
+            print(f"  {k:28s} {v:.4g}" if isinstance(v, float) else f"  {k:28s} {v}")
+    if args.json:
+        print(f"wrote {args.json}")
+    for p in figs.get("plots", []):
+        print(f"wrote {p}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,10 +95,42 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="PATH", help="also write a PNG of all curves")
     p.set_defaults(handler=_curves)
 
-    p = sub.add_parser("demo", help="the default demonstration (what `make demo` runs)")
-    p.add_argument("--plot", metavar="PATH", default=None, help="also write a PNG")
-    p.set_defaults(handler=_demo)
+    p = sub.add_parser("compare", help="compare controllers on the scenario suite")
+    _add_compare_flags(p, demo=False)
+    p.set_defaults(handler=_compare)
+
+    p = sub.add_parser("demo", help="the default comparison (what `make demo` runs)")
+    _add_compare_flags(p, demo=True)
+    p.set_defaults(handler=_compare)
+
+    rep = sub.add_parser("reproduce", help="the paper's experiments")
+    rsub = rep.add_subparsers(dest="experiment", metavar="EXPERIMENT")
+    rsub.required = True
+    p = rsub.add_parser("robot", help="the robot braking experiment (Figs. 12-14)")
+    p.add_argument("--surface", default="wet_asphalt")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", metavar="PATH")
+    p.add_argument("--plots", metavar="DIR")
+    p.set_defaults(handler=_robot)
+    for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench"):
+        _register(module, sub, rsub)
     return parser
+
+
+def _register(module: str, sub: argparse._SubParsersAction,
+              rsub: argparse._SubParsersAction) -> None:
+    import importlib
+
+    try:
+        mod = importlib.import_module(module)
+    except ModuleNotFoundError as err:
+        if err.name == module:
+            return
+        raise
+    if hasattr(mod, "register"):
+        mod.register(sub)
+    if hasattr(mod, "add_reproduce_trailer"):
+        mod.add_reproduce_trailer(rsub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -53,7 +140,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Handler = args.handler
     try:
         return handler(args)
-    except (ValueError, TypeError, FileNotFoundError) as err:
+    except (ValueError, TypeError, FileNotFoundError, json.JSONDecodeError) as err:
         parser.error(str(err))  # one line, exit code 2
     return 2  # pragma: no cover
 

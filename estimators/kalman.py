@@ -187,6 +187,9 @@ class KalmanParams:
             resolved on construction (the attribute is then always a float).
         v_model_psd: PSD of the white model-error acceleration on v̇ [m^2/s^3].
         omega_model_psd: PSD of the white model-error acceleration on ω̇ [rad^2/s^3].
+        omega_lag: The wheel-speed sample is ω at t − omega_lag [s] (an encoder's M/T
+            speed over one sample is the mean over it: lag ≈ dt/2). The ω row of H then
+            carries R·lag/J on Fx, and the caller adds lag·τ/J to each ω sample.
     """
 
     mass: float
@@ -201,11 +204,12 @@ class KalmanParams:
     jerk_psd: float | None = None
     v_model_psd: float = 1e-4
     omega_model_psd: float = 1e-2
+    omega_lag: float = 0.0
 
     def __post_init__(self) -> None:
         positive = ("mass", "radius", "inertia", "dt",
                     "accel_noise_std", "omega_noise_std", "gnss_noise_std")
-        non_negative = ("v_model_psd", "omega_model_psd")
+        non_negative = ("v_model_psd", "omega_model_psd", "omega_lag")
         finite = ("resistive_force", "resistive_torque")
         for f in fields(self):
             value = getattr(self, f.name)
@@ -356,11 +360,15 @@ def measurement_model(
     Returns:
         H (m, 4), R (m, m), offset (m,), with m = 3 if ``gnss`` else 2.
     """
+    # A wheel speed read ``omega_lag`` late: ω(t − L) ≈ ω − L·ω̇ = ω + (R L/J)·Fx
+    # − L(τ − T_res)/J; the caller adds L·τ/J to its ω sample, the rest is H and offset.
+    lag_j = params.omega_lag / params.inertia
     H = np.array([[0.0, 0.0, 1.0 / params.mass, 0.0],
-                  [0.0, 1.0, 0.0, 0.0],
+                  [0.0, 1.0, params.radius * lag_j, 0.0],
                   [1.0, 0.0, 0.0, 0.0]])
     stds = np.array([params.accel_noise_std, params.omega_noise_std, params.gnss_noise_std])
-    offset = np.array([-params.resistive_force / params.mass, 0.0, 0.0])
+    offset = np.array([-params.resistive_force / params.mass,
+                       lag_j * params.resistive_torque, 0.0])
     m = 3 if gnss else 2
     return H[:m].copy(), np.diag(stds[:m] ** 2), offset[:m].copy()
 
@@ -883,8 +891,12 @@ class NumpyKF(_FilterBase):
 
     @property
     def x(self) -> FloatArray:
-        """Current state estimate (4,)."""
+        """Current state estimate (4,); assignable (e.g. a known input applied outside)."""
         return self._x.copy()
+
+    @x.setter
+    def x(self, value: ArrayLike) -> None:
+        self._x = _state_input("x", value, (N_STATE,)).copy()
 
     @property
     def P(self) -> FloatArray:

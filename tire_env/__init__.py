@@ -1,1 +1,32 @@
-"""tire-env: ABS and traction control environments on an intelligent tire."""
+"""tire-env: ABS and traction control environments on an intelligent tire.
+
+``import tire_env`` registers ``tire_env/ABS-v0`` and ``tire_env/Traction-v0`` with
+Gymnasium (idempotently), so ``gym.make("tire_env/ABS-v0")`` and
+``gym.register_envs(tire_env)`` work. Nothing heavy is imported here.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+
+MAX_EPISODE_STEPS = 6000
+"""Registered time limit: 60 s at the default control rate of 100 Hz."""
+
+ENV_IDS = ("tire_env/ABS-v0", "tire_env/Traction-v0")
+
+
+def register_envs() -> None:
+    """Register the env ids with Gymnasium; calling it again changes nothing."""
+    specs = {
+        "tire_env/ABS-v0": "tire_env.envs.abs_env:ABSEnv",
+        "tire_env/Traction-v0": "tire_env.envs.traction_env:TractionEnv",
+    }
+    for env_id, entry in specs.items():
+        if env_id in gym.registry:
+            continue
+        gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS)
+
+
+register_envs()

@@ -50,38 +50,86 @@ def peak_at(surface: Surface, vehicle: str | VehicleParams, speed: float,
     return float(np.interp(v, SPEED_GRID, mu_pk)), float(np.interp(v, SPEED_GRID, k_pk))
 
 
+def _cumulative(integrand: np.ndarray) -> np.ndarray:
+    out = np.concatenate([[0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1])
+                                            * np.diff(SPEED_GRID))])
+    out.setflags(write=False)
+    return out
+
+
 @lru_cache(maxsize=256)
 def _stop_table(surface: Surface, tire: TireParams, normal_load: float, mass: float,
-                rolling_resistance: float) -> np.ndarray:
-    """D(v) = ∫₀^v u/a_max(u) du on the speed grid (distance to stop from v)."""
+                rolling_resistance: float) -> tuple[np.ndarray, np.ndarray]:
+    """D(v) = ∫₀^v u/a_max du and T(v) = ∫₀^v 1/a_max du on the speed grid."""
     mu_pk, _ = _peak_table(surface, tire, normal_load, True)
     a_max = (mu_pk + rolling_resistance) * normal_load / mass
-    integrand = SPEED_GRID / a_max
-    d = np.concatenate([[0.0], np.cumsum(0.5 * (integrand[1:] + integrand[:-1])
-                                          * np.diff(SPEED_GRID))])
-    d.setflags(write=False)
-    return d
+    return _cumulative(SPEED_GRID / a_max), _cumulative(1.0 / a_max)
+
+
+def decel_limit(surface: Surface, vehicle: VehicleParams, speed: float,
+                normal_load: float) -> float:
+    """a_max = (μ_peak(v) + f_r)·Fz/m [m/s^2], the largest deceleration the road gives."""
+    mu_pk, _ = peak_at(surface, vehicle, speed, normal_load)
+    return (mu_pk + vehicle.tire.rolling_resistance) * normal_load / vehicle.mass
+
+
+def ideal_stop(initial_speed: float, road: str | Surface | Road, vehicle: str | VehicleParams,
+               normal_load: float | None = None) -> tuple[float, float]:
+    """(d* [m], T* [s]): distance and time of the shortest stop of this wheel on ``road``."""
+    p = get_vehicle(vehicle)
+    rd = as_road(road)
+    fz = p.normal_load if normal_load is None else float(normal_load)
+    v = float(initial_speed)
+    x = t = 0.0
+    starts = list(rd.starts) + [np.inf]
+    for i, surf in enumerate(rd.surfaces):
+        d_tab, t_tab = _stop_table(surf, p.tire, fz, p.mass, p.tire.rolling_resistance)
+        d_here = float(np.interp(v, SPEED_GRID, d_tab))
+        t_here = float(np.interp(v, SPEED_GRID, t_tab))
+        length = starts[i + 1] - max(starts[i], x)
+        if d_here <= length:
+            return x + d_here, t + t_here
+        x = starts[i + 1]
+        v = float(np.interp(d_here - length, d_tab, SPEED_GRID))
+        t += t_here - float(np.interp(v, SPEED_GRID, t_tab))
+    return x, t  # pragma: no cover - the last segment is unbounded
 
 
 def ideal_stopping_distance(initial_speed: float, road: str | Surface | Road,
                             vehicle: str | VehicleParams,
                             normal_load: float | None = None) -> float:
     """d* [m]: the shortest stop of this wheel from ``initial_speed`` on ``road``."""
+    return ideal_stop(initial_speed, road, vehicle, normal_load)[0]
+
+
+def ideal_stop_time_window(v_high: float, v_low: float, surface: Surface,
+                           vehicle: str | VehicleParams, normal_load: float | None = None
+                           ) -> float:
+    """Shortest time [s] to brake from ``v_high`` to ``v_low`` on one surface."""
     p = get_vehicle(vehicle)
-    rd = as_road(road)
     fz = p.normal_load if normal_load is None else float(normal_load)
-    v = float(initial_speed)
-    x = 0.0
-    starts = list(rd.starts) + [np.inf]
-    for i, surf in enumerate(rd.surfaces):
-        d_tab = _stop_table(surf, p.tire, fz, p.mass, p.tire.rolling_resistance)
-        d_here = float(np.interp(v, SPEED_GRID, d_tab))
-        length = starts[i + 1] - max(starts[i], x)
-        if d_here <= length:
-            return x + d_here
-        x = starts[i + 1]
-        v = float(np.interp(d_here - length, d_tab, SPEED_GRID))
-    return x  # pragma: no cover - the last segment is unbounded
+    _, t_tab = _stop_table(surface, p.tire, fz, p.mass, p.tire.rolling_resistance)
+    return float(np.interp(v_high, SPEED_GRID, t_tab) - np.interp(v_low, SPEED_GRID, t_tab))
+
+
+@lru_cache(maxsize=256)
+def _launch_table(surface: Surface, tire: TireParams, normal_load: float, mass: float,
+                  rolling_resistance: float) -> np.ndarray:
+    mu_pk, _ = _peak_table(surface, tire, normal_load, False)
+    a_max = np.maximum((mu_pk - rolling_resistance) * normal_load / mass, 1e-3)
+    return _cumulative(1.0 / a_max)
+
+
+def ideal_launch_time(initial_speed: float, target_speed: float, surface: Surface,
+                      vehicle: str | VehicleParams, normal_load: float | None = None) -> float:
+    """Shortest time [s] to accelerate from ``initial_speed`` to ``target_speed`` on a
+    surface, the body accelerating at (μ_peak,drive(v) − f_r)·Fz/m throughout (the drive
+    motor's own limits aside)."""
+    p = get_vehicle(vehicle)
+    fz = p.normal_load if normal_load is None else float(normal_load)
+    t_tab = _launch_table(surface, p.tire, fz, p.mass, p.tire.rolling_resistance)
+    return float(np.interp(target_speed, SPEED_GRID, t_tab)
+                 - np.interp(initial_speed, SPEED_GRID, t_tab))
 
 
 def ideal_distance_uniform(initial_speed: float, mu_peak: float, rolling_resistance: float

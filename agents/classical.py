@@ -1,0 +1,294 @@
+"""Classical ABS and traction controllers, one interface, registered by name.
+
+Every controller acts on the observation (by field name, so it works with the
+"estimated" and the "both" layouts); only the ``oracle`` reads ``info["true"]``.
+
+    ctrl = make_controller("pid_slip", env)   # env: a tire_env env (wrapped or not)
+    obs, info = env.reset(seed=0); ctrl.reset()
+    action = ctrl.act(obs, info)
+
+Controllers keep their own command level in [0, 1] and emit it as the continuous
+action 2·level − 1, or, for ``action_type="discrete"``, as the valve action (build 2,
+hold 1, dump 0) that moves the env's level toward theirs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE
+from tire_env.params import GRAVITY
+
+GAIN_SPEED = 12.0
+"""Below this speed [m/s] the slip loops' gains fall in proportion to the speed."""
+
+
+class Controller:
+    """Base: field lookup, action encoding, the command level."""
+
+    name = "controller"
+    tasks: tuple[str, ...] = ("abs",)
+    needs_true = False
+
+    def __init__(self, env: Any):
+        base = env.unwrapped
+        self.env = base
+        self.task = base.task
+        if self.task not in self.tasks:
+            raise ValueError(f"controller {self.name!r} does not support the "
+                             f"{self.task!r} task; it supports {list(self.tasks)}")
+        self.fields = {n: i for i, n in enumerate(base.observation_fields)}
+        self.discrete = base.action_type == "discrete"
+        self.dt = base.control_dt
+        self.level = 0.0
+
+    def reset(self) -> None:
+        """Start of an episode."""
+        self.level = 0.0
+
+    def field(self, obs: np.ndarray, name: str) -> float:
+        """One observation component by name (``*_est`` falls back to the true field)."""
+        if name in self.fields:
+            return float(obs[self.fields[name]])
+        raise ValueError(f"controller {self.name!r} needs observation field {name!r}; this "
+                         f"env observes {sorted(self.fields)}")
+
+    def encode(self, level: float) -> Any:
+        """Command level in [0, 1] → the env's action."""
+        level = min(max(level, 0.0), 1.0)
+        if not self.discrete:
+            self.level = level
+            return np.array([2.0 * level - 1.0], dtype=np.float32)
+        env_level = 0.5 * (self.env.last_action + 1.0)
+        tol = 0.5 * self.env.build_rate * self.dt
+        self.level = level
+        if level > env_level + tol:
+            return 2
+        if level < env_level - tol:
+            return 0
+        return 1
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        raise NotImplementedError
+
+
+class FullBrake(Controller):
+    """Full command all the time: locks the wheel (ABS) / full torque (traction)."""
+
+    name = "full_brake"
+    tasks = ("abs", "traction")
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        return self.encode(1.0)
+
+
+class RuleBased(Controller):
+    """Bosch-style ABS cycling on wheel deceleration and slip thresholds.
+
+    Phases of the classic control cycle (Bosch Automotive Handbook, "ABS control
+    cycle"): (1) build until the wheel's circumferential deceleration R·ω̇ passes −a;
+    (2) hold; (3) dump once the slip passes λ₁ while the wheel is not re-accelerating,
+    until it stops decelerating and the slip is back; (4) hold while it re-accelerates
+    past +a; (5) rebuild quickly
+    to a share of the command at which the wheel became unstable, then in small steps
+    until −a is passed again. Like the hydraulic unit remembering the lock pressure, the
+    dump and step rates are fractions of that lock command per second, so one tuning
+    serves ice and dry asphalt alike.
+    """
+
+    name = "rule_based"
+
+    def __init__(self, env: Any, *, decel_threshold: float = 1.4 * GRAVITY,
+                 accel_threshold: float = 0.9 * GRAVITY, slip_threshold: float = 0.14,
+                 build_rate: float = 8.0, rebuild_share: float = 0.93, step_rate: float = 0.6,
+                 dump_rate: float = 3.8):
+        super().__init__(env)
+        self.a_minus = -decel_threshold / WHEEL_ACCEL_SCALE
+        self.a_plus = accel_threshold / WHEEL_ACCEL_SCALE
+        self.slip_thr = slip_threshold
+        self.build_rate = build_rate
+        self.rebuild_share = rebuild_share
+        self.step_rate = step_rate
+        self.dump_rate = dump_rate
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.phase = "build"
+        self.lock_level: float | None = None  # command at which the wheel last became unstable
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        acc = self.field(obs, "wheel_accel" if "wheel_accel" in self.fields
+                         else "wheel_accel_true")
+        slip = self.field(obs, "slip_est" if "slip_est" in self.fields else "slip")
+        ph, level = self.phase, self.level
+        if ph != "dump" and slip < -self.slip_thr and acc < self.a_plus:
+            # past the slip threshold and not recovering: whatever the phase, dump
+            ph = "dump"
+            self.lock_level = max(level, 1e-3)
+        elif ph in ("build", "step") and acc < self.a_minus:
+            ph = "hold1"
+        elif ph == "hold1" and acc > self.a_minus:
+            ph = "step"
+        elif ph == "dump" and acc > self.a_minus and slip > -self.slip_thr:
+            ph = "hold2"
+        elif ph == "hold2" and acc < self.a_plus:
+            ph = "step"
+            level = max(level, self.rebuild_share * (self.lock_level or 1.0))
+        self.phase = ph
+        if ph == "build" or (ph == "step" and self.lock_level is None):
+            level += self.build_rate * self.dt  # no lock seen yet: keep building fast
+        elif ph == "step":
+            level += self.step_rate * self.lock_level * self.dt
+        elif ph == "dump":
+            level -= self.dump_rate * (self.lock_level or 1.0) * self.dt
+        return self.encode(level)
+
+
+class PIDSlip(Controller):
+    """PI(D) on the estimated slip to a fixed target, with anti-windup.
+
+    u = u_ff + Kp·e + Ki·∫e + Kd·ė, e = κ̂ − κ* for braking (more brake makes κ more
+    negative) and e = κ* − κ̂ for traction; the integrator stops while the output is
+    saturated (conditional integration).
+    """
+
+    name = "pid_slip"
+    tasks = ("abs", "traction")
+
+    def __init__(self, env: Any, *, target: float | None = None, kp: float = 4.0,
+                 ki: float = 40.0, kd: float = 0.0):
+        super().__init__(env)
+        self.target = target if target is not None else (-0.10 if self.task == "abs"
+                                                         else 0.08)
+        self.kp, self.ki, self.kd = kp, ki, kd
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.integral = 0.0
+        self.prev_e: float | None = None
+
+    def slip(self, obs: np.ndarray) -> float:
+        return self.field(obs, "slip_est" if "slip_est" in self.fields else "slip")
+
+    def feedforward(self, obs: np.ndarray) -> float:
+        """Command that balances the wheel against the current friction force,
+        R·|μ̂|·F̂z/τ_max: the PI term then only sets the wheel's deceleration."""
+        if "mu_est" in self.fields:
+            mu, load = self.field(obs, "mu_est"), self.field(obs, "load_est")
+        else:
+            mu, load = self.field(obs, "mu"), self.field(obs, "load")
+        v = self.env.vehicle
+        tau_max = v.brake.max_torque if self.task == "abs" else v.motor.max_torque
+        return v.rolling_radius * abs(mu) * load * v.normal_load / tau_max
+
+    def control(self, slip: float, target: float, ff: float = 0.0, speed: float = 1e9
+                ) -> float:
+        """PI(D) output in [0, 1]; gains scheduled with speed, since the slip responds to
+        the torque like 1/v (the same Δω is a larger slip at low speed)."""
+        g = min(1.0, max(speed / GAIN_SPEED, 0.1))
+        e = (slip - target) if self.task == "abs" else (target - slip)
+        de = 0.0 if self.prev_e is None else (e - self.prev_e) / self.dt
+        self.prev_e = e
+        u = ff + g * (self.kp * e + self.kd * de) + self.ki * self.integral
+        if 0.0 < u < 1.0 or (u >= 1.0 and e < 0) or (u <= 0.0 and e > 0):
+            self.integral += g * e * self.dt
+        return min(max(ff + g * (self.kp * e + self.kd * de) + self.ki * self.integral, 0.0),
+                   1.0)
+
+    def speed(self, obs: np.ndarray) -> float:
+        """Estimated (or true) forward speed [m/s]."""
+        return SPEED_SCALE * self.field(obs, "speed_est" if "speed_est" in self.fields
+                                        else "speed")
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        return self.encode(self.control(self.slip(obs), self.target, self.feedforward(obs),
+                                        self.speed(obs)))
+
+
+class AdaptiveSlip(PIDSlip):
+    """Tracks the slip of the estimated μ peak: a PI slip loop whose target is moved by
+    extremum seeking on (κ̂, |μ̂|).
+
+    The target is dithered by ±``dither`` around its centre; the correlation of the
+    measured |μ̂| with the dither estimates d|μ|/dκ and moves the centre up the slope
+    (Ariyur & Krstić 2003, ch. 1), bounded to [κ_min, κ_max].
+    """
+
+    name = "adaptive_slip"
+    tasks = ("abs", "traction")
+
+    def __init__(self, env: Any, *, start: float | None = None, dither: float = 0.02,
+                 period: float = 0.2, gain: float = 0.6, bounds: tuple[float, float] | None = None,
+                 kp: float = 4.0, ki: float = 40.0):
+        super().__init__(env, target=start, kp=kp, ki=ki)
+        self.dither = dither
+        self.period = period
+        self.gain = gain
+        self.bounds = bounds or ((-0.25, -0.03) if self.task == "abs" else (0.02, 0.3))
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.centre = self.target
+        self.t = 0.0
+        self.mu_avg: float | None = None
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        mu = abs(self.field(obs, "mu_est" if "mu_est" in self.fields else "mu"))
+        phase = math.sin(2.0 * math.pi * self.t / self.period)
+        self.t += self.dt
+        # high-pass |μ̂| with a running mean, demodulate with the dither
+        self.mu_avg = mu if self.mu_avg is None else self.mu_avg + 0.1 * (mu - self.mu_avg)
+        grad = (mu - self.mu_avg) * phase  # ∝ d|μ|/d|κ| · dither
+        sign = -1.0 if self.task == "abs" else 1.0  # |κ| grows toward −1 when braking
+        lo, hi = self.bounds
+        self.centre = min(max(self.centre + sign * self.gain * grad * self.dt, lo), hi)
+        target = self.centre + sign * self.dither * phase
+        return self.encode(self.control(self.slip(obs), target, self.feedforward(obs),
+                                        self.speed(obs)))
+
+
+class Oracle(PIDSlip):
+    """Knows the truth: tracks the true curve's peak slip with the true slip, plus a
+    feed-forward of the torque that holds the wheel at the peak force.
+
+    The reference for what a slip controller can reach; reads ``info["true"]``.
+    """
+
+    name = "oracle"
+    tasks = ("abs", "traction")
+    needs_true = True
+
+    def __init__(self, env: Any, *, kp: float = 4.0, ki: float = 40.0, ff_share: float = 0.93):
+        super().__init__(env, kp=kp, ki=ki)
+        self.ff_share = ff_share
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        t = info["true"]
+        v = self.env.vehicle
+        tau_max = v.brake.max_torque if self.task == "abs" else v.motor.max_torque
+        # most of the torque that holds the wheel at the peak force, plus the slip loop's
+        # (non-negative) correction on top
+        ff = self.ff_share * t["rolling_radius"] * t["mu_peak"] * t["normal_load"] / tau_max
+        u = self.control(t["slip"], t["slip_peak"], speed=t["speed"])
+        return self.encode(ff + u)
+
+
+CONTROLLERS: dict[str, Callable[..., Controller]] = {
+    c.name: c for c in (FullBrake, RuleBased, PIDSlip, AdaptiveSlip, Oracle)
+}
+
+
+def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
+    """A registered controller by name, bound to ``env``."""
+    if name not in CONTROLLERS:
+        raise ValueError(f"controller {name!r} is not valid; choose one of {sorted(CONTROLLERS)}")
+    return CONTROLLERS[name](env, **kwargs)
+
+

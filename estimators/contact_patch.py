@@ -1,0 +1,856 @@
+"""Contact-patch length parameter per revolution from the circumferential acceleration.
+
+The method of Khaleghian, Ghasemalizadeh and Taheri (2016): segment the signal into
+revolutions with the wheel encoder, find the two peaks of the circumferential
+acceleration where the sensor enters and leaves the contact patch, and multiply the
+time between them by the vehicle speed,
+
+    contact patch length parameter = (t_second peak − t_first peak)·V_average    (eq. 1)
+
+This module works on arrays of samples only (time, circumferential acceleration,
+encoder angle, speed), so it runs the same on emulated and on logged data; it never
+imports ``tire_env``.
+
+Per revolution (a window of one turn of the encoder centred on the contact patch):
+
+1. checks: enough samples, no gap in the sample times, finite values, a speed above
+   the minimum; otherwise the revolution is returned invalid with the reason.
+2. baseline: gravity (and a slowly varying hub acceleration) turns with the wheel and
+   enters the circumferential axis as c₀ + c₁ sin ψ + c₂ cos ψ; it is fitted by least
+   squares on the part of the turn away from the patch and removed. Where a turn has
+   many samples (low speed, high rate) the residual is smoothed by a short symmetric
+   moving average (``smoothing``), which leaves a lobe's centroid where it is. The
+   residual's RMS away from the patch is the noise level.
+3. peaks: the entry peak is the extreme of the expected sign (``entry_sign``: negative,
+   the point slows down entering the patch) before the patch centre, the exit peak the
+   extreme of the opposite sign after it. Both must stand clear of the noise
+   (``min_snr``), be of comparable size and straddle the centre; no clear pair means an
+   invalid revolution, never a guess.
+
+   Gravity frozen on the patch. While the sensor crosses the flat patch it does not
+   turn, so gravity there stays at its value at the centre instead of following the
+   harmonic: removing the harmonic leaves a ramp of ±g·sin θ with steps at the edges,
+   of the opposite sign to the peaks and as large as them at low speed (the peaks grow
+   with ω², the ramp does not; below ~3 m/s on a car tire, ~1 m/s on the robot's it
+   dominates). So the harmonic is replaced by its centre value over the patch, through a
+   window with smooth edges at the peaks found (``gravity_iterations`` passes; when the
+   ramp dominates, the first window's edges are where the signal leaves the harmonic).
+4. sub-sample time of each peak (``refinement``):
+
+   * ``"centroid"`` (default): the centroid of the peak's lobe above ``threshold`` of its
+     height, weighted by the height above the threshold (so a sample entering the lobe
+     enters with zero weight). A lobe that is only a few samples wide is first
+     reconstructed on an 8× finer grid by Lanczos (windowed-sinc) interpolation of the
+     samples, so the centroid is nearly free of the sampling phase; a wide lobe uses the
+     samples themselves and averages the noise over all of them.
+   * ``"parabolic"``: the vertex of the parabola through the peak sample and its two
+     neighbours.
+   * ``"none"``: the peak sample's own time.
+
+   The unrefined length is always returned as well (``length_unrefined``).
+5. V_average is the mean of the revolution's speed samples: the window is centred on the
+   patch, so under a steady acceleration or deceleration this is the speed at the patch,
+   and it averages the speed sensor's noise over the whole turn.
+
+The contact centre's encoder angle (``patch_angle``) is the sensor's mounting angle; it
+is constant for a given installation. Give it if it is known, otherwise it is located
+from the first revolutions of data (:func:`locate_patch`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, fields
+from typing import Any, NamedTuple
+
+import numpy as np
+
+TWO_PI = 2.0 * math.pi
+
+REFINEMENTS = ("centroid", "parabolic", "none")
+_DEFAULT_THRESHOLD = 0.3
+
+REASONS = (
+    "",
+    "too few samples",
+    "missing samples",
+    "non-finite samples",
+    "speed below minimum",
+    "revolution longer than the buffer (stuck encoder or standstill)",
+    "saturated near a peak",
+    "no clear pair of peaks",
+)
+"""Reasons for an invalid revolution, indexed by :attr:`PatchEstimates.reason_code`."""
+
+(OK, TOO_FEW, MISSING, NON_FINITE, SLOW, TOO_LONG, SATURATED, NO_PEAKS) = range(len(REASONS))
+
+
+@dataclass(frozen=True)
+class PatchConfig:
+    """Settings of the per-revolution processing (module docstring)."""
+
+    entry_sign: int = -1
+    """sign of the entry peak: −1 (the point slows down entering the patch, with the
+    circumferential axis positive in the direction of motion), +1 for a sensor mounted
+    the other way round, 0 for either (the earlier extreme is the entry)"""
+    refinement: str = "centroid"
+    """sub-sample peak timing: "centroid", "parabolic" or "none" """
+    threshold: float = _DEFAULT_THRESHOLD
+    """lobe level, as a fraction of the peak, above which the centroid is taken [-]"""
+    search_angle: float = 0.7
+    """peaks are searched within ±this angle of the patch centre [rad]"""
+    baseline_angle: float = 0.8
+    """the baseline is fitted beyond ±this angle of the patch centre [rad]"""
+    min_snr: float = 8.0
+    """each peak must exceed this many noise RMS [-]"""
+    max_peak_ratio: float = 4.0
+    """largest allowed ratio of the two peak heights [-]"""
+    gravity_iterations: int = 1
+    """passes that remove gravity frozen over the flat patch (0: first harmonic only; one
+    more is made when gravity dominates the peaks)"""
+    edge_half_width: float = 0.0
+    """half-width ε of the edge zones over which the sensor turns from the circle to the
+    flat, in wheel angle [rad]; 0: 0.3 × the patch half-angle"""
+    max_asymmetry: float = 0.25
+    """largest |ψ_entry + ψ_exit| / (ψ_exit − ψ_entry): the peaks straddle the centre [-]"""
+    min_speed: float = 0.2
+    """lowest speed at which a revolution is evaluated [m/s]"""
+    max_gap: float = 1.5
+    """largest sample spacing within a revolution, in sample periods [-]"""
+    min_coverage: float = 0.97
+    """fraction of the turn the samples must span [-]"""
+    smoothing: float = 0.01
+    """moving-average width as a fraction of the samples per turn (applied from 3 samples
+    on: low speeds and high rates, where a lobe spans many samples) [-]"""
+
+    def __post_init__(self) -> None:
+        if self.entry_sign not in (-1, 0, 1) or isinstance(self.entry_sign, bool):
+            raise ValueError(f"PatchConfig.entry_sign={self.entry_sign!r} is not valid; allowed "
+                             f"-1, 0 or 1")
+        if self.refinement not in REFINEMENTS:
+            raise ValueError(f"refinement={self.refinement!r} is not valid; choose one of "
+                             f"{list(REFINEMENTS)}")
+        gi = self.gravity_iterations
+        if isinstance(gi, bool) or not isinstance(gi, int) or not 0 <= gi <= 10:
+            raise ValueError(f"PatchConfig.gravity_iterations={gi!r} is not valid; allowed an "
+                             f"integer in [0, 10]")
+        checks = (("threshold", 0.0, 0.95), ("edge_half_width", 0.0, 1.0), ("search_angle", 0.05, 3.0),
+                  ("baseline_angle", 0.05, 3.0), ("min_snr", 0.0, 1e6),
+                  ("max_peak_ratio", 1.0, 1e6), ("max_asymmetry", 0.0, 1.0), ("min_speed", 0.0, 1e3), ("max_gap", 1.0, 100.0),
+                  ("min_coverage", 0.5, 1.0), ("smoothing", 0.0, 0.05))
+        for name, low, high in checks:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) or not (
+                    math.isfinite(value) and low <= value <= high):
+                raise ValueError(f"PatchConfig.{name}={value!r} is out of range; allowed "
+                                 f"[{low:g}, {high:g}]")
+            object.__setattr__(self, name, float(value))
+        if self.baseline_angle < self.search_angle:
+            raise ValueError(f"PatchConfig.baseline_angle={self.baseline_angle!r} must be >= "
+                             f"search_angle={self.search_angle!r}")
+
+
+class RevolutionEstimate(NamedTuple):
+    """The length parameter of one revolution. When ``valid`` is False the timing and
+    length fields are 0.0 and ``reason`` says why; they are never NaN."""
+
+    revolution: int
+    """index k of the revolution (window centred on patch_angle + 2πk)"""
+    t_start: float
+    """time of the first sample of the revolution [s]"""
+    t_end: float
+    """time of the last sample [s]"""
+    t_entry: float
+    """refined time of the entry peak [s]"""
+    t_exit: float
+    """refined time of the exit peak [s]"""
+    length: float
+    """(t_exit − t_entry)·V_average, eq. (1) [m]"""
+    length_unrefined: float
+    """the same from the peak samples' own times [m]"""
+    speed: float
+    """V_average over the revolution [m/s]"""
+    entry_height: float
+    """signed height of the entry peak above the baseline [m/s^2]"""
+    exit_height: float
+    """signed height of the exit peak [m/s^2]"""
+    noise_rms: float
+    """residual RMS away from the patch (after the smoothing) [m/s^2]"""
+    gravity_step: float
+    """step of the gravity signal at the patch edges, g·sin θ [m/s^2]"""
+    lobe_width: float
+    """RMS width of the peaks' lobes above the threshold, in time [s] (centroid only)"""
+    n_samples: int
+    """samples in the revolution"""
+    valid: bool
+    reason: str
+    """empty when valid, else one of :data:`REASONS`"""
+
+
+def _invalid(rev: int, t0: float, t1: float, n: int, code: int, noise: float = 0.0,
+             speed: float = 0.0) -> RevolutionEstimate:
+    return RevolutionEstimate(rev, t0, t1, 0.0, 0.0, 0.0, 0.0, speed, 0.0, 0.0, noise, 0.0, 0.0,
+                              n, False, REASONS[code])
+
+
+@dataclass(frozen=True)
+class PatchEstimates:
+    """Per-revolution results of :func:`estimate_contact_patch` as equal-length arrays
+    (fields of :class:`RevolutionEstimate`; ``reason_code`` indexes :data:`REASONS`)."""
+
+    revolution: np.ndarray
+    t_start: np.ndarray
+    t_end: np.ndarray
+    t_entry: np.ndarray
+    t_exit: np.ndarray
+    length: np.ndarray
+    length_unrefined: np.ndarray
+    speed: np.ndarray
+    entry_height: np.ndarray
+    exit_height: np.ndarray
+    noise_rms: np.ndarray
+    gravity_step: np.ndarray
+    lobe_width: np.ndarray
+    n_samples: np.ndarray
+    valid: np.ndarray
+    reason_code: np.ndarray
+    patch_angle: float
+    """encoder angle of the contact centre used for the segmentation [rad]"""
+
+    def __len__(self) -> int:
+        return len(self.revolution)
+
+    @property
+    def reasons(self) -> list[str]:
+        """Reason of each revolution ('' when valid)."""
+        return [REASONS[int(c)] for c in self.reason_code]
+
+    @classmethod
+    def from_list(cls, estimates: Sequence[RevolutionEstimate], patch_angle: float
+                  ) -> PatchEstimates:
+        """Collect a list of :class:`RevolutionEstimate` into arrays."""
+        cols: dict[str, Any] = {}
+        for f in fields(cls):
+            if f.name in ("reason_code", "patch_angle"):
+                continue
+            dtype = {"revolution": np.int64, "n_samples": np.int64, "valid": bool}.get(f.name,
+                                                                                      float)
+            cols[f.name] = np.array([getattr(e, f.name) for e in estimates], dtype=dtype)
+        cols["reason_code"] = np.array([REASONS.index(e.reason) for e in estimates],
+                                       dtype=np.int64)
+        return cls(**cols, patch_angle=float(patch_angle))
+
+    def summary(self) -> dict[str, Any]:
+        """Counts of valid and invalid revolutions by reason."""
+        out: dict[str, Any] = {"revolutions": len(self), "valid": int(np.sum(self.valid))}
+        for code in np.unique(self.reason_code):
+            if code:
+                out[REASONS[int(code)]] = int(np.sum(self.reason_code == code))
+        return out
+
+
+# --- sub-sample refinement -----------------------------------------------------------
+
+_UP = 8  # fine-grid points per sample
+_HALF = 3  # fine grid spans ±_HALF samples around the peak
+_TAPS = 6  # Lanczos-6: 6 samples either side
+_WIDE = 5  # a lobe with this many samples above the threshold is refined on its samples
+_RAW_HALF = 64  # raw lobes are looked for within ±this many samples
+
+
+def _lanczos_kernel() -> tuple[np.ndarray, np.ndarray]:
+    fine = np.arange(-_HALF * _UP, _HALF * _UP + 1) / _UP
+    taps = np.arange(-(_HALF + _TAPS), _HALF + _TAPS + 1)
+    d = fine[:, None] - taps[None, :]
+    k = np.sinc(d) * np.sinc(d / _TAPS) * (np.abs(d) < _TAPS)
+    return fine, k
+
+
+_FINE, _KERNEL = _lanczos_kernel()
+_NTAP = _HALF + _TAPS
+_RAMP = np.arange(2 * _RAW_HALF + 1, dtype=float)
+
+
+def _extent(y: np.ndarray, c: int, thr: float) -> tuple[int, int]:
+    """Bounds [lo, hi] of the run of samples of ``y`` above ``thr`` that contains index c."""
+    if len(y) <= 64:
+        v = y.tolist()
+        lo = c
+        while lo > 0 and v[lo - 1] > thr:
+            lo -= 1
+        hi = c
+        last = len(v) - 1
+        while hi < last and v[hi + 1] > thr:
+            hi += 1
+        return lo, hi
+    out = np.flatnonzero(y <= thr)
+    k = int(out.searchsorted(c))
+    lo = int(out[k - 1]) + 1 if k > 0 else 0
+    hi = int(out[k]) - 1 if k < len(out) else len(y) - 1
+    return lo, hi
+
+
+def _centroid(y: np.ndarray, i: int, threshold: float) -> tuple[float, float]:
+    """Sub-sample position of the peak of the positive lobe of ``y`` at index i, and the
+    lobe's RMS width (both in samples)."""
+    n = len(y)
+    peak = float(y[i])
+    if not peak > 0.0:
+        return float(i), 0.0
+    thr = threshold * peak
+    near = y[max(i - 3, 0):i + 4].tolist()
+    if sum(1 for v in near if v > thr) >= _WIDE:
+        lo_w = max(i - _RAW_HALF, 0)
+        lo, hi = _extent(y[lo_w:i + _RAW_HALF + 1], i - lo_w, thr)
+        w = y[lo_w + lo:lo_w + hi + 1] - thr
+        pos = _RAMP[:hi - lo + 1]
+        total = float(w.sum())
+        c = float(w.dot(pos)) / total
+        var = float(w.dot(pos * pos)) / total - c * c
+        return lo_w + lo + c, math.sqrt(max(var, 0.0))
+    if i - _NTAP < 0 or i + _NTAP >= n:
+        seg = np.zeros(2 * _NTAP + 1)
+        a, b = max(i - _NTAP, 0), min(i + _NTAP + 1, n)
+        seg[a - (i - _NTAP):b - (i - _NTAP)] = y[a:b]
+    else:
+        seg = y[i - _NTAP:i + _NTAP + 1]
+    f = _KERNEL.dot(seg)
+    j = int(f.argmax())
+    thr = threshold * float(f[j])
+    a, b = _extent(f, j, thr)
+    w = f[a:b + 1] - thr
+    total = float(w.sum())
+    if not total > 0.0:
+        return float(i), 0.0
+    pos = _FINE[a:b + 1]
+    c = float(w.dot(pos)) / total
+    var = float(w.dot(pos * pos)) / total - c * c
+    return i + c, math.sqrt(max(var, 0.0))
+
+
+def _parabolic(y: np.ndarray, i: int) -> float:
+    if i <= 0 or i >= len(y) - 1:
+        return float(i)
+    y0, y1, y2 = float(y[i - 1]), float(y[i]), float(y[i + 1])
+    d = y0 - 2.0 * y1 + y2
+    if d >= 0.0:
+        return float(i)
+    return i + min(max(0.5 * (y0 - y2) / d, -0.5), 0.5)
+
+
+# --- one revolution --------------------------------------------------------------------
+
+
+def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_angle: np.ndarray,
+                        speed: np.ndarray, *, sample_rate_hz: float, revolution: int = 0,
+                        full_scale: float | None = None,
+                        config: PatchConfig | None = None) -> RevolutionEstimate:
+    """The length parameter of one revolution's samples.
+
+    Args:
+        t: sample times [s], increasing.
+        circumferential: circumferential acceleration [m/s^2].
+        position_angle: encoder angle minus the contact centre's, in about [−π, π) [rad].
+        speed: vehicle speed at the samples [m/s].
+        sample_rate_hz: nominal sample rate [Hz].
+        revolution: index to report.
+        full_scale: the sensor's saturation level [m/s^2], if known.
+        config: processing settings.
+    """
+    cfg = config or _DEFAULT
+    n = len(t)
+    t0 = float(t[0]) if n else 0.0
+    t1 = float(t[-1]) if n else 0.0
+    if n < 16:
+        return _invalid(revolution, t0, t1, n, TOO_FEW)
+    x = circumferential
+    psi = position_angle
+    if not math.isfinite(float(x.sum()) + float(speed.sum()) + float(psi.sum())):
+        return _invalid(revolution, t0, t1, n, NON_FINITE)
+    period = 1.0 / sample_rate_hz
+    # the spacing of the samples is checked at the input (ValueError unless it is the
+    # sample period), so a gap shows as a span longer than n − 1 periods
+    if float(t[-1] - t[0]) > (n - 2.0 + cfg.max_gap) * period or (
+            float(psi[-1] - psi[0]) < cfg.min_coverage * TWO_PI * (n - 1) / n):
+        return _invalid(revolution, t0, t1, n, MISSING)
+    v_bar = float(speed.sum()) / n
+    if v_bar < cfg.min_speed:
+        return _invalid(revolution, t0, t1, n, SLOW, 0.0, max(v_bar, 0.0))
+    # first harmonic c0 + c1 sin ψ + c2 cos ψ (gravity), fitted away from the patch
+    far = np.abs(psi) > cfg.baseline_angle
+    basis = np.empty((3, n))
+    basis[0] = 1.0
+    np.sin(psi, out=basis[1])
+    np.cos(psi, out=basis[2])
+    wb = basis * far
+    gram = wb.dot(basis.T)
+    rhs = wb.dot(x)
+    coef = _solve3(gram, rhs)
+    if coef is None:
+        return _invalid(revolution, t0, t1, n, TOO_FEW)
+    n_far = float(gram[0, 0])
+    rss = float((x * far).dot(x)) - float(coef.dot(rhs))
+    noise = math.sqrt(max(rss, 0.0) / max(n_far - 3.0, 1.0))
+    # work near the patch only (ψ is monotonic: a contiguous slice)
+    js = int(psi.searchsorted(-cfg.search_angle))
+    je = int(psi.searchsorted(cfg.search_angle))
+    jc = int(psi.searchsorted(0.0)) - js
+    if je - js < 8 or not 0 < jc < je - js:
+        return _invalid(revolution, t0, t1, n, TOO_FEW, noise, v_bar)
+    ps = psi[js:je]
+    full = coef.dot(basis[:, js:je])
+    step = full - (coef[0] + coef[2])  # gravity that freezes where the sensor stops turning
+    width = int(cfg.smoothing * n) | 1  # odd, so the moving average does not shift
+    box = _box(width) if width >= 3 else None
+    r0 = x[js:je] - full
+    if box is not None:
+        r0 = np.convolve(r0, box, mode="same")
+        noise /= math.sqrt(width)
+    sgn = cfg.entry_sign
+    i1, i2, h1, h2 = _peaks(r0, jc, sgn)
+    r = r0
+    gstep = abs(float(coef[1])) * math.sin(min(0.5 * abs(float(ps[i2] - ps[i1])), 1.5))
+    cen = cfg.refinement == "centroid"
+    found: tuple[float, float, float, float] | None = None  # centroids of the current r
+    if cfg.gravity_iterations and sgn:
+        # the sensor stops turning on the flat patch, so gravity there is frozen at its
+        # value at the centre: remove it with a window W over the patch, its edges from
+        # the peaks (or, where gravity dominates, from where the signal leaves the
+        # harmonic), and iterate
+        passes = cfg.gravity_iterations
+        if min(h1, h2) < gstep:
+            ia, ib = _step_edges(x[js:je], full, float(coef[0] + coef[2]), jc)
+            edges = (_angle_at(ps, ia), _angle_at(ps, ib))
+            passes += 1
+        else:
+            edges = (float(ps[i1]), float(ps[i2]))
+        for _ in range(passes):
+            corr = _window(ps, edges, cfg.edge_half_width) * step
+            if box is not None:
+                corr = np.convolve(corr, box, mode="same")
+            r = r0 + corr
+            i1, i2, h1, h2 = _peaks(r, jc, sgn)
+            p1, w1 = _centroid(r * sgn, i1, cfg.threshold)
+            p2, w2 = _centroid(r * -sgn, i2, cfg.threshold)
+            found = (p1, w1, p2, w2)
+            edges = (_angle_at(ps, p1), _angle_at(ps, p2))
+    floor = max(cfg.min_snr * noise, 1e-12)
+    smaller, larger = min(h1, h2), max(h1, h2)
+    e1, e2 = float(ps[i1]), float(ps[i2])
+    if (smaller <= floor or larger > cfg.max_peak_ratio * smaller or not e1 < 0.0 < e2
+            or abs(e1 + e2) > cfg.max_asymmetry * (e2 - e1)):
+        return _invalid(revolution, t0, t1, n, NO_PEAKS, noise, v_bar)
+    if full_scale is not None:
+        lim = full_scale * (1.0 - 1e-6)
+        for i in (i1 + js, i2 + js):
+            if float(np.abs(x[max(i - 3, 0):i + 4]).max()) >= lim:
+                return _invalid(revolution, t0, t1, n, SATURATED, noise, v_bar)
+    lobe_w = 0.0
+    if cen:
+        if found is None:
+            y1 = r if r[i1] > 0.0 else -r
+            found = (*_centroid(y1, i1, cfg.threshold), *_centroid(-y1, i2, cfg.threshold))
+        p1, w1, p2, w2 = found
+        # RMS lobe width in time, the moving average's own width removed
+        var = 0.5 * (w1 * w1 + w2 * w2) - ((width * width - 1) / 12.0 if box is not None else 0.0)
+        lobe_w = math.sqrt(max(var, 0.0)) * period
+    elif cfg.refinement == "parabolic":
+        y1 = r if r[i1] > 0.0 else -r
+        p1, p2 = _parabolic(y1, i1), _parabolic(-y1, i2)
+    else:
+        p1, p2 = float(i1), float(i2)
+    ts = t[js:je]
+    te = _time_at(ts, p1)
+    tx = _time_at(ts, p2)
+    length = (tx - te) * v_bar
+    raw = (float(ts[i2]) - float(ts[i1])) * v_bar
+    if not (length > 0.0 and math.isfinite(length)):
+        return _invalid(revolution, t0, t1, n, NO_PEAKS, noise, v_bar)
+    return RevolutionEstimate(revolution, t0, t1, te, tx, length, raw, v_bar, float(r[i1]),
+                              float(r[i2]), noise, gstep, lobe_w, n, True, "")
+
+
+def _peaks(r: np.ndarray, jc: int, sgn: int) -> tuple[int, int, float, float]:
+    """Entry and exit peak indices and their heights (of the expected signs)."""
+    if sgn:
+        ys = r * sgn
+        i1 = int(ys[:jc].argmax())
+        i2 = jc + int(ys[jc:].argmin())
+        return i1, i2, float(ys[i1]), -float(ys[i2])
+    i_hi, i_lo = int(r.argmax()), int(r.argmin())
+    i1, i2 = (i_lo, i_hi) if i_lo < i_hi else (i_hi, i_lo)
+    if float(r[i1]) * float(r[i2]) >= 0.0:
+        return i1, i2, 0.0, 0.0
+    return i1, i2, abs(float(r[i1])), abs(float(r[i2]))
+
+
+def _step_edges(x: np.ndarray, full: np.ndarray, frozen: float, jc: int) -> tuple[float, float]:
+    """Indices where the signal leaves the first harmonic for the frozen value and where
+    it returns (the least-squares change points each side of the centre)."""
+    e_in = (x - frozen) ** 2
+    e_out = (x - full) ** 2
+    ci = np.concatenate(([0.0], np.cumsum(e_in)))
+    co = np.concatenate(([0.0], np.cumsum(e_out)))
+    m = len(x)
+    left = co[:jc + 1] + (ci[jc] - ci[:jc + 1])
+    right = (ci[jc:] - ci[jc]) + (co[m] - co[jc:])
+    return float(int(left.argmin())), float(jc + int(right.argmin()))
+
+
+_SU = np.linspace(0.0, 1.0, 65)
+_SS = _SU ** 3 * (10.0 + _SU * (6.0 * _SU - 15.0))  # quintic smootherstep, tabulated
+
+
+def _window(ps: np.ndarray, edges: tuple[float, float], half_width: float) -> np.ndarray:
+    """1 on the patch, 0 off it, quintic smootherstep edges of the given half-width."""
+    a, b = edges
+    eps = half_width if half_width > 0.0 else max(0.15 * (b - a), 1e-3)
+    k = 0.5 / eps
+    return (np.interp((ps - (a - eps)) * k, _SU, _SS)
+            * np.interp(((b + eps) - ps) * k, _SU, _SS))
+
+
+def _angle_at(ps: np.ndarray, p: float) -> float:
+    k = min(max(int(math.floor(p)), 0), len(ps) - 2)
+    return float(ps[k]) + (p - k) * float(ps[k + 1] - ps[k])
+
+
+def _box(width: int) -> np.ndarray:
+    box = _BOXES.get(width)
+    if box is None:
+        box = np.full(width, 1.0 / width)
+        if len(_BOXES) < 256:
+            _BOXES[width] = box
+    return box
+
+
+_BOXES: dict[int, np.ndarray] = {}
+
+
+def _solve3(g: np.ndarray, b: np.ndarray) -> np.ndarray | None:
+    """Solve the symmetric 3x3 system g·x = b by Cramer's rule (None if singular)."""
+    (a, d, e), (_, f, h), (_, _, k) = g.tolist()
+    b0, b1, b2 = b.tolist()
+    c00 = f * k - h * h
+    c01 = e * h - d * k
+    c02 = d * h - e * f
+    det = a * c00 + d * c01 + e * c02
+    if not abs(det) > 1e-12 * (abs(a) * abs(f) * abs(k) + 1e-300):
+        return None
+    c11 = a * k - e * e
+    c12 = d * e - a * h
+    c22 = a * f - d * d
+    return np.array((c00 * b0 + c01 * b1 + c02 * b2, c01 * b0 + c11 * b1 + c12 * b2,
+                     c02 * b0 + c12 * b1 + c22 * b2)) / det
+
+
+def _time_at(t: np.ndarray, p: float) -> float:
+    k = min(max(int(math.floor(p)), 0), len(t) - 2)
+    return float(t[k]) + (p - k) * float(t[k + 1] - t[k])
+
+
+_DEFAULT = PatchConfig()
+
+
+# --- inputs ----------------------------------------------------------------------------
+
+
+def _check_rate(sample_rate_hz: Any) -> float:
+    if isinstance(sample_rate_hz, bool) or not isinstance(sample_rate_hz, int | float | np.number):
+        raise TypeError(f"sample_rate_hz must be a number, got {type(sample_rate_hz).__name__}")
+    fs = float(sample_rate_hz)
+    if not (math.isfinite(fs) and 1.0 <= fs <= 1e6):
+        raise ValueError(f"sample_rate_hz={sample_rate_hz!r} is out of range; allowed [1, 1e6]")
+    return fs
+
+
+def _as_arrays(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    arrs = []
+    for name, value in (("t", t), ("circumferential", circumferential),
+                        ("encoder_angle", encoder_angle), ("speed", speed)):
+        a = np.asarray(value, dtype=float)
+        if a.ndim != 1:
+            raise ValueError(f"{name} must be a 1-D array, got shape {a.shape}")
+        arrs.append(a)
+    n = len(arrs[0])
+    for name, a in zip(("circumferential", "encoder_angle", "speed"), arrs[1:], strict=True):
+        if len(a) != n:
+            raise ValueError(f"{name} has {len(a)} samples but t has {n}")
+    if not np.all(np.isfinite(arrs[0])):
+        raise ValueError("t must be finite (a missing sample is left out, not NaN-timed)")
+    if n > 1 and not np.all(np.diff(arrs[0]) > 0.0):
+        raise ValueError("t must be strictly increasing")
+    return arrs[0], arrs[1], arrs[2], arrs[3]
+
+
+def _check_spacing(t: np.ndarray, fs: float) -> None:
+    """A sample rate that does not match the sample times is a ValueError."""
+    if len(t) < 2:
+        return
+    d = np.diff(t)
+    dmin = float(np.min(d))
+    if dmin < 0.98 / fs:
+        raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
+                         f"{dmin * 1e3:.4g} ms apart ({1.0 / dmin:.6g} Hz)")
+    if len(t) >= 8:
+        med = float(np.median(d))
+        if abs(med * fs - 1.0) > 0.02:
+            raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: their "
+                             f"median spacing is {med * 1e3:.4g} ms ({1.0 / med:.6g} Hz)")
+
+
+# --- locating the patch ----------------------------------------------------------------
+
+
+def locate_patch(t: Any, circumferential: Any, encoder_angle: Any, *,
+                 revolutions: int = 8) -> float:
+    """Encoder angle of the contact centre, in [0, 2π), from the first revolutions.
+
+    The samples of up to ``revolutions`` turns are averaged in encoder-angle bins (the
+    patch adds up, the noise does not) and the first harmonic (gravity) is removed. What
+    is left is the patch: the entry and exit lobes and the frozen-gravity ramp between
+    them, all odd about the centre, so their energy is even about it. The centre is the
+    energy's centroid over the window of the peak search around the strongest such
+    window.
+
+    Raises:
+        ValueError: less than one full turn of data, or no patch found in it.
+    """
+    tt, x, phi, _ = _as_arrays(t, circumferential, encoder_angle, np.zeros(np.shape(t)))
+    good = np.isfinite(x) & np.isfinite(phi)
+    x, phi = x[good], phi[good]
+    if len(phi) < 32 or phi[-1] - phi[0] < TWO_PI:
+        raise ValueError("encoder_angle spans less than one revolution: cannot locate the "
+                         "contact patch (give patch_angle)")
+    keep = phi < phi[0] + TWO_PI * max(1, revolutions)
+    x, phi = x[keep], phi[keep]
+    nbins = 360
+    ang = np.remainder(phi, TWO_PI)
+    idx = np.minimum((ang / TWO_PI * nbins).astype(int), nbins - 1)
+    total = np.bincount(idx, weights=x, minlength=nbins)
+    count = np.bincount(idx, minlength=nbins)
+    centres = (np.arange(nbins) + 0.5) / nbins * TWO_PI
+    filled = count > 0
+    prof = np.zeros(nbins)
+    prof[filled] = total[filled] / count[filled]
+    a = centres[filled]
+    basis = np.stack((np.ones_like(a), np.sin(a), np.cos(a)), axis=1)
+    coef, *_ = np.linalg.lstsq(basis, prof[filled], rcond=None)
+    energy = np.zeros(nbins)
+    energy[filled] = (prof[filled] - basis @ coef) ** 2
+    # the half-turn window with the most energy holds the whole patch; then the energy
+    # centroid, re-centred twice (mean shift) so that both lobes weigh in fully
+    half = int(round(_DEFAULT.search_angle / TWO_PI * nbins))
+    ring = np.concatenate((energy[-half:], energy, energy[:half]))
+    csum = np.concatenate(([0.0], np.cumsum(ring)))
+    sums = csum[2 * half + 1:] - csum[:-2 * half - 1]
+    if not sums.max() > 0.0:
+        raise ValueError("no contact patch found in the circumferential signal (give "
+                         "patch_angle)")
+    centre = float(centres[int(np.argmax(sums))])
+    offs = np.arange(-half, half + 1)
+    for _ in range(3):
+        k = int(round(centre / TWO_PI * nbins - 0.5)) % nbins
+        e = energy[(offs + k) % nbins]
+        if not e.sum() > 0.0:
+            break
+        centre = float(centres[k] + np.dot(e, offs) / e.sum() * (TWO_PI / nbins))
+    # refine: the midpoint of the refined peaks of each revolution, median over them
+    centre = float(np.remainder(centre, TWO_PI))
+    mids = []
+    loose = PatchConfig(max_asymmetry=1.0)
+    k_all = np.floor((phi - centre + math.pi) / TWO_PI).astype(np.int64)
+    tt_g = tt[good][keep]
+    for k in np.unique(k_all)[1:-1]:
+        sel = np.flatnonzero(k_all == k)
+        if len(sel) < 32:
+            continue
+        psi = phi[sel] - (centre + TWO_PI * k)
+        est = estimate_revolution(tt_g[sel], x[sel], psi, np.ones(len(sel)),
+                                  sample_rate_hz=(len(sel) - 1) / float(tt_g[sel][-1] - tt_g[sel][0]),
+                                  config=loose)
+        if est.valid:
+            pe = np.interp(est.t_entry, tt_g[sel], psi)
+            px = np.interp(est.t_exit, tt_g[sel], psi)
+            mids.append(0.5 * (pe + px))
+    if mids:
+        centre += float(np.median(mids))
+    return float(np.remainder(centre, TWO_PI))
+
+
+# --- whole records ---------------------------------------------------------------------
+
+
+def estimate_contact_patch(t: Any, circumferential: Any, encoder_angle: Any, speed: Any, *,
+                           sample_rate_hz: float, patch_angle: float | None = None,
+                           full_scale: float | None = None, config: PatchConfig | None = None,
+                           max_revolution_time: float = 10.0) -> PatchEstimates:
+    """The length parameter of every complete revolution in a record.
+
+    Args:
+        t: sample times [s], strictly increasing (missing samples simply absent).
+        circumferential: circumferential acceleration [m/s^2] (NaN for a lost sample).
+        encoder_angle: wheel encoder angle, unwrapped (increasing while rolling) [rad].
+        speed: vehicle speed [m/s] at each sample (e.g. GNSS/VBOX, held between fixes).
+        sample_rate_hz: the nominal rate of ``t`` [Hz]; a mismatch is a ValueError.
+        patch_angle: encoder angle of the contact centre [rad] (default: located).
+        full_scale: sensor saturation level [m/s^2], to flag clipped peaks.
+        config: processing settings.
+        max_revolution_time: a revolution lasting longer is invalid (stuck encoder) [s].
+
+    Returns:
+        One entry per revolution window [patch_angle + 2πk − π, patch_angle + 2πk + π)
+        that the record covers completely.
+    """
+    fs = _check_rate(sample_rate_hz)
+    tt, x, phi, v = _as_arrays(t, circumferential, encoder_angle, speed)
+    _check_spacing(tt, fs)
+    cfg = config or _DEFAULT
+    if patch_angle is None:
+        patch_angle = locate_patch(tt, x, phi)
+    centre = _check_angle(patch_angle)
+    out: list[RevolutionEstimate] = []
+    ok = np.isfinite(phi)
+    if not np.any(ok):
+        return PatchEstimates.from_list(out, centre)
+    phi_f = np.where(ok, phi, -np.inf)
+    phi_f = np.maximum.accumulate(phi_f)  # a lost encoder sample holds the last angle
+    phi_f[~np.isfinite(phi_f)] = phi_f[np.isfinite(phi_f)][0]
+    k = np.floor((phi_f - centre + math.pi) / TWO_PI).astype(np.int64)
+    bounds = np.flatnonzero(np.diff(k)) + 1
+    starts = np.concatenate(([0], bounds))
+    ends = np.concatenate((bounds, [len(k)]))
+    # only windows the record covers completely: drop the first and the last one
+    for a, b in zip(starts[1:-1], ends[1:-1], strict=True):
+        rev = int(k[a])
+        if tt[b - 1] - tt[a] > max_revolution_time:
+            out.append(_invalid(rev, float(tt[a]), float(tt[b - 1]), int(b - a), TOO_LONG))
+            continue
+        psi = phi[a:b] - (centre + TWO_PI * rev)
+        out.append(estimate_revolution(tt[a:b], x[a:b], psi, v[a:b], sample_rate_hz=fs,
+                                       revolution=rev, full_scale=full_scale, config=cfg))
+    return PatchEstimates.from_list(out, centre)
+
+
+def _check_angle(patch_angle: Any) -> float:
+    if isinstance(patch_angle, bool) or not isinstance(patch_angle, int | float | np.number):
+        raise TypeError(f"patch_angle must be a number, got {type(patch_angle).__name__}")
+    a = float(patch_angle)
+    if not math.isfinite(a):
+        raise ValueError(f"patch_angle must be finite, got {patch_angle!r}")
+    return float(np.remainder(a, TWO_PI))
+
+
+# --- streaming -------------------------------------------------------------------------
+
+
+class ContactPatchTracker:
+    """Streaming form of :func:`estimate_contact_patch`: push chunks of samples as they
+    arrive, get back the revolutions they complete.
+
+    Args:
+        sample_rate_hz: nominal sample rate [Hz]; chunks whose times do not match it are
+            a ValueError.
+        patch_angle: encoder angle of the contact centre [rad]; default: located once
+            from the first two revolutions of data.
+        full_scale: sensor saturation level [m/s^2], to flag clipped peaks.
+        config: processing settings.
+        max_revolution_time: buffer length [s]; a revolution that does not complete
+            within it is reported invalid and dropped (stuck encoder, standstill).
+    """
+
+    def __init__(self, sample_rate_hz: float, *, patch_angle: float | None = None,
+                 full_scale: float | None = None, config: PatchConfig | None = None,
+                 max_revolution_time: float = 10.0) -> None:
+        self.sample_rate_hz = _check_rate(sample_rate_hz)
+        self.full_scale = None if full_scale is None else float(full_scale)
+        self.config = config or _DEFAULT
+        if not (isinstance(max_revolution_time, int | float) and math.isfinite(max_revolution_time)
+                and max_revolution_time > 0.0):
+            raise ValueError(f"max_revolution_time={max_revolution_time!r} must be a positive "
+                             f"number of seconds")
+        self.max_revolution_time = float(max_revolution_time)
+        self._capacity = int(math.ceil(max_revolution_time * self.sample_rate_hz)) + 1
+        self._given_angle = None if patch_angle is None else _check_angle(patch_angle)
+        self.reset()
+
+    def reset(self) -> None:
+        """Drop buffered samples (the patch angle, if located, is kept)."""
+        located = getattr(self, "patch_angle", None)
+        self.patch_angle: float | None = self._given_angle if located is None else located
+        self._buf = np.empty((4, 0))
+        self._rev: int | None = None  # window being filled
+        self._last_t = -math.inf
+        self._last_phi = -math.inf
+
+    def push(self, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
+             ) -> list[RevolutionEstimate]:
+        """Add samples; return the revolutions completed by them (possibly none)."""
+        tt, x, phi, v = _as_arrays(t, circumferential, encoder_angle, speed)
+        if len(tt) == 0:
+            return []
+        if tt[0] <= self._last_t:
+            raise ValueError(f"t must continue after the last pushed sample (t={self._last_t!r}),"
+                             f" got t[0]={tt[0]!r}")
+        fs = self.sample_rate_hz
+        _check_spacing(np.concatenate(([self._last_t], tt)) if math.isfinite(self._last_t)
+                       else tt, fs)
+        self._last_t = float(tt[-1])
+        self._buf = np.concatenate((self._buf, np.stack((tt, x, phi, v))), axis=1)
+        out: list[RevolutionEstimate] = []
+        if self.patch_angle is None:
+            self._try_locate()
+            if self.patch_angle is None:
+                if self._buf.shape[1] > self._capacity:
+                    self._buf = self._buf[:, -self._capacity // 2:]
+                return out
+        centre = self.patch_angle
+        while True:
+            buf = self._buf
+            phis = buf[2]
+            fin = np.isfinite(phis)
+            if not np.any(fin):
+                break
+            last = float(phis[fin][-1])
+            if self._rev is None:
+                # start at the first window boundary after the first sample
+                first = float(phis[fin][0])
+                self._rev = int(math.floor((first - centre + math.pi) / TWO_PI)) + 1
+            lo = centre + TWO_PI * self._rev - math.pi
+            hi = lo + TWO_PI
+            if last < hi:
+                if buf.shape[1] > self._capacity:
+                    # the window has not completed within the buffer: report and re-sync
+                    out.append(_invalid(self._rev, float(buf[0, 0]), float(buf[0, -1]),
+                                        buf.shape[1], TOO_LONG))
+                    self._buf = buf[:, -1:]
+                    self._rev = None
+                break
+            held = np.maximum.accumulate(np.nan_to_num(phis, nan=-np.inf))
+            a = int(np.searchsorted(held, lo, side="left"))
+            b = int(np.searchsorted(held, hi, side="left"))
+            seg = buf[:, a:b]
+            if seg[0, -1] - seg[0, 0] > self.max_revolution_time:
+                out.append(_invalid(self._rev, float(seg[0, 0]), float(seg[0, -1]),
+                                    seg.shape[1], TOO_LONG))
+            else:
+                out.append(estimate_revolution(
+                    seg[0], seg[1], seg[2] - (centre + TWO_PI * self._rev), seg[3],
+                    sample_rate_hz=fs, revolution=self._rev, full_scale=self.full_scale,
+                    config=self.config))
+            self._buf = buf[:, b:]
+            self._rev += 1
+        return out
+
+    def _try_locate(self) -> None:
+        buf = self._buf
+        phis = buf[2]
+        fin = np.isfinite(phis)
+        if not np.any(fin) or phis[fin][-1] - phis[fin][0] < 3.0 * TWO_PI:
+            return
+        try:
+            self.patch_angle = locate_patch(buf[0], buf[1], phis, revolutions=3)
+        except ValueError:
+            self._buf = buf[:, np.flatnonzero(phis >= phis[fin][-1] - TWO_PI)[0]:]

@@ -1,0 +1,93 @@
+"""Classical controllers on the reduced suite (estimated observations, car), the compare
+command's outputs, and its reproducibility."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from agents import cli
+from agents.evaluate import aggregate, compare, format_table, parse_surface
+
+CONTROLLERS = ["full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle"]
+SURFACES = ["dry_asphalt", "wet_asphalt", "snow"]
+
+
+@pytest.fixture(scope="module")
+def suite() -> dict[tuple, dict]:
+    rows, _ = compare(CONTROLLERS, SURFACES, (50.0, 100.0), ("estimated",))
+    return {(r["controller"], r["surface"], r["initial_speed"]): r for r in rows}
+
+
+def test_oracle_beats_everyone_and_full_brake_is_worst(suite: dict) -> None:
+    for s in SURFACES:
+        for v in (50.0, 100.0):
+            d = {c: suite[(c, s, v)]["stopping_distance_m"] for c in CONTROLLERS}
+            for c in CONTROLLERS:
+                assert d["oracle"] <= d[c] + 1e-9, (s, v, d)
+                assert d[c] <= d["full_brake"] + 1e-9, (s, v, d)
+
+
+def test_efficiency_goals(suite: dict) -> None:
+    for s in SURFACES:
+        assert suite[("oracle", s, 100.0)]["efficiency"] >= 0.97
+        assert suite[("oracle", s, 50.0)]["efficiency"] >= 0.95
+        assert suite[("adaptive_slip", s, 100.0)]["efficiency"] >= 0.93
+        assert suite[("adaptive_slip", s, 50.0)]["efficiency"] >= 0.90
+        for v in (50.0, 100.0):
+            assert suite[("rule_based", s, v)]["adhesion_utilization"] >= 0.80, (s, v)
+
+
+def test_only_full_brake_locks(suite: dict) -> None:
+    for (c, s, v), r in suite.items():
+        if c == "full_brake":
+            assert r["max_lock_duration_s"] > 0.5
+        else:
+            assert r["max_lock_duration_s"] <= 0.1, (c, s, v)
+
+
+def test_same_seed_same_table() -> None:
+    a, _ = compare(["pid_slip", "rule_based"], ["wet_asphalt"], (50.0,), ("estimated",), seed=7)
+    b, _ = compare(["pid_slip", "rule_based"], ["wet_asphalt"], (50.0,), ("estimated",), seed=7)
+    assert format_table(aggregate(a)) == format_table(aggregate(b))
+    assert a == b
+
+
+def test_mu_jump_label_and_bad_names() -> None:
+    road = parse_surface("dry_asphalt->ice")
+    assert road.label == "dry_asphalt->ice" and road.surface_at(25.0).name == "ice"
+    with pytest.raises(ValueError, match="tarmac"):
+        parse_surface("tarmac")
+    with pytest.raises(ValueError, match="bogus"):
+        compare(["bogus"], ["snow"], (50.0,))
+
+
+def test_compare_command_writes_json_csv_and_plots(tmp_path, capsys) -> None:
+    rc = cli.main(["compare", "--controllers", "pid_slip", "oracle", "--surfaces",
+                   "wet_asphalt", "--speeds", "50", "--json", str(tmp_path / "r.json"),
+                   "--csv", str(tmp_path / "r.csv"), "--plots", str(tmp_path / "plots")])
+    assert rc == 0
+    rows = json.loads((tmp_path / "r.json").read_text())
+    for key in ("controller", "surface", "initial_speed", "observation", "stopping_distance_m",
+                "ideal_distance_m", "efficiency", "adhesion_utilization", "lock_time_s",
+                "slip_rmse"):
+        assert key in rows[0]
+    assert (tmp_path / "r.csv").read_text().startswith("controller,")
+    assert list((tmp_path / "plots").glob("*.png"))
+    assert "| pid_slip | wet_asphalt |" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, name", [
+    (["compare", "--controllers", "magic"], "magic"),
+    (["compare", "--surfaces", "lava"], "lava"),
+    (["compare", "--episodes", "0"], "episodes"),
+    (["compare", "--speeds", "-3"], "speed"),
+    (["reproduce", "robot", "--surface", "mud"], "mud"),
+])
+def test_bad_flags_exit_2_with_one_line(argv: list[str], name: str, capsys) -> None:
+    with pytest.raises(SystemExit) as err:
+        cli.main(argv)
+    assert err.value.code == 2
+    errline = capsys.readouterr().err.strip().splitlines()[-1]
+    assert name in errline and "Traceback" not in errline

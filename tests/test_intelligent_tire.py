@@ -1,0 +1,287 @@
+"""The in-tire accelerometer emulator, the encoder and the sample clock."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tire_env.params import GRAVITY, get_vehicle
+from tire_env.physics.tire import contact_half_length, effective_radius
+from tire_env.sensors import (
+    AccelerometerSpec,
+    Encoder,
+    IntelligentTire,
+    SampleClock,
+    default_accelerometer,
+    liner_acceleration,
+    patch_half_angle,
+)
+from tire_env.sensors.intelligent_tire import EDGE_FRACTION
+
+TRAILER = get_vehicle("trailer")
+TIRE = TRAILER.tire
+EDGE = EDGE_FRACTION * TIRE.liner_radius
+
+
+def _core(psi, omega, a, *, alpha=0.0, grade=0.0, gravity=GRAVITY, hub_x=0.0):
+    return liner_acceleration(psi, omega, alpha, a, TIRE.liner_radius, tire_radius=TIRE.radius,
+                              edge_length=EDGE, grade=grade, hub_accel_x=hub_x, gravity=gravity)
+
+
+def _zones(a):
+    theta = float(patch_half_angle(a, TIRE.radius))
+    eps = min(0.5 * EDGE / TIRE.liner_radius, 0.5 * theta)
+    return theta, eps
+
+
+@pytest.mark.parametrize("speed", [2.0, 6.7, 15.6, 30.0])
+@pytest.mark.parametrize("load", [2000.0, 4000.0])
+def test_radial_is_centripetal_outside_and_small_inside_the_patch(speed, load):
+    a = float(contact_half_length(load, speed, TIRE))
+    omega = speed / float(effective_radius(load, speed, TIRE))
+    theta, eps = _zones(a)
+    psi = np.linspace(-math.pi, math.pi, 20001, endpoint=False)
+    grade = 0.02
+    rad, _ = _core(psi, omega, a, grade=grade)
+    w2r = omega**2 * TIRE.liner_radius
+    out = np.abs(psi) > theta + eps
+    # gravity removed: g·cos(ψ − β) on the circle, g·cos β on the flat
+    assert np.max(np.abs(rad[out] - GRAVITY * np.cos(psi[out] - grade) - w2r)) <= 0.02 * w2r
+    inside = np.abs(psi) < theta - eps
+    assert inside.sum() > 10
+    assert np.max(np.abs(rad[inside] - GRAVITY * math.cos(grade))) < 0.10 * w2r
+
+
+@pytest.mark.parametrize("speed", [4.0, 15.6])
+def test_circumferential_peaks_have_opposite_signs_at_entry_and_exit(speed):
+    a = float(contact_half_length(3000.0, speed, TIRE))
+    omega = speed / float(effective_radius(3000.0, speed, TIRE))
+    theta, eps = _zones(a)
+    psi = np.linspace(-0.8, 0.8, 16001)
+    _, circ = _core(psi, omega, a, gravity=0.0)
+    i_entry, i_exit = int(np.argmin(circ)), int(np.argmax(circ))
+    assert circ[i_entry] < 0.0 < circ[i_exit]
+    assert circ[i_exit] == pytest.approx(-circ[i_entry], rel=1e-9)
+    # the lobes sit on the edges ψ = ∓θ (the point slows entering, speeds up leaving)
+    assert psi[i_entry] == pytest.approx(-theta, abs=2e-4)
+    assert psi[i_exit] == pytest.approx(theta, abs=2e-4)
+    assert np.all(np.abs(circ[np.abs(np.abs(psi) - theta) > eps]) < 1e-9 * omega**2)
+
+
+def test_kinematics_are_one_consistent_contour():
+    """ds/dψ (circumferential), s·b (radial) and the orientation that projects gravity
+    belong to one motion: the orientation's rate equals the bending rate, the speed
+    returns to its value and the tangent turns exactly once per revolution."""
+    a = 0.09
+    psi = np.linspace(-math.pi, math.pi, 400001)
+    dpsi = psi[1] - psi[0]
+    omega = 1.0
+    rad, circ = _core(psi, omega, a, gravity=0.0)
+    s = TIRE.liner_radius + np.concatenate(([0.0], np.cumsum(0.5 * (circ[1:] + circ[:-1]))
+                                            )) * dpsi
+    assert s[-1] == pytest.approx(TIRE.liner_radius, rel=1e-9)
+    theta = float(patch_half_angle(a, TIRE.radius))
+    assert np.min(s) == pytest.approx(TIRE.liner_radius * math.sin(theta) / theta, rel=1e-6)
+    b = rad / s
+    assert np.sum(0.5 * (b[1:] + b[:-1])) * dpsi == pytest.approx(2.0 * math.pi, rel=1e-6)
+    # gravity alone (ω = 0): the sensor axes' turn B(ψ) from (radial, circumferential)
+    g_rad, g_circ = _core(psi, 0.0, a)
+    turn = np.unwrap(np.arctan2(g_circ, g_rad))
+    rate = np.gradient(turn, dpsi)
+    assert np.max(np.abs(rate - b)[5:-5]) < 1e-3
+
+
+def test_angular_acceleration_and_hub_acceleration_enter_the_circumferential_axis():
+    a = 0.08
+    psi = np.array([2.0, -2.5])  # on the circle
+    _, c0 = _core(psi, 20.0, a, gravity=0.0)
+    _, c1 = _core(psi, 20.0, a, alpha=-50.0, gravity=0.0)
+    assert np.allclose(c1 - c0, -50.0 * TIRE.liner_radius)
+    _, ch = _core(psi, 20.0, a, gravity=0.0, hub_x=3.0)
+    # hub acceleration projected on the tangent T = (−cos ψ, sin ψ) of the circle
+    assert np.allclose(ch - c0, -3.0 * np.cos(psi))
+
+
+def test_core_broadcasts_over_a_batch_of_wheels():
+    psi = np.linspace(-1.0, 1.0, 50)
+    omegas = np.array([10.0, 30.0, 50.0])[:, None]
+    lengths = np.array([0.07, 0.09, 0.11])[:, None]
+    rad, circ = _core(psi[None, :], omegas, lengths)
+    assert rad.shape == circ.shape == (3, 50)
+    for k in range(3):
+        r1, c1 = _core(psi, float(omegas[k, 0]), float(lengths[k, 0]))
+        assert np.allclose(rad[k], r1, rtol=1e-12, atol=1e-9)
+        assert np.allclose(circ[k], c1, rtol=1e-12, atol=1e-9)
+
+
+# --- the emulator ------------------------------------------------------------------------
+
+
+def _states(speed=15.0, load=3000.0, duration=1.0, dt=1e-3, decel=0.0):
+    t = np.arange(0.0, duration + 0.5 * dt, dt)
+    v = np.maximum(speed - decel * t, 0.0)
+    fz = np.full_like(t, load)
+    a = contact_half_length(fz, v, TIRE)
+    w = v / effective_radius(fz, v, TIRE)
+    ang = np.concatenate(([0.0], np.cumsum(0.5 * dt * (w[1:] + w[:-1]))))
+    return t, ang, w, a, fz
+
+
+def _quiet(fs=1000.0, **kw):
+    return AccelerometerSpec(sample_rate_hz=fs, noise_density=0.0, adc_bits=0,
+                             range_g=1e4, **kw)
+
+
+def test_emulator_radial_outside_patch_and_true_length():
+    t, ang, w, a, fz = _states(speed=15.0)
+    sensor = IntelligentTire(TRAILER, _quiet(fs=5000.0, bandwidth_hz=1e5), rng=0)
+    smp = sensor.step(t, ang, w, a, normal_load=fz)
+    assert np.all(np.diff(smp.t) > 0.0)
+    assert np.allclose(np.diff(smp.t), 1.0 / 5000.0)
+    psi = np.remainder(smp.true_angle + math.pi, 2 * math.pi) - math.pi
+    theta, eps = _zones(float(a[0]))
+    far = np.abs(psi) > theta + eps + 0.05
+    w2r = smp.true_omega**2 * TIRE.liner_radius
+    grav = GRAVITY * np.cos(psi)
+    assert np.max(np.abs(smp.radial[far] - grav[far] - w2r[far]) / w2r[far]) < 0.02
+    assert np.allclose(smp.true_contact_length, 2.0 * a[0])
+    assert np.allclose(smp.true_normal_load, 3000.0)
+    assert np.max(np.abs(smp.lateral)) == 0.0
+
+
+def test_noise_saturation_and_quantization():
+    t, ang, w, a, _ = _states(speed=15.0)
+    spec = AccelerometerSpec(sample_rate_hz=1000.0, range_g=20.0)
+    smp = IntelligentTire(TRAILER, spec, rng=3).step(t, ang, w, a)
+    fs = spec.full_scale
+    assert np.max(smp.radial) == pytest.approx(fs - spec.lsb)  # ω²R ≈ 73 g clips at 20 g
+    assert np.min(smp.circumferential) >= -fs
+    for x in (smp.radial, smp.circumferential, smp.lateral):
+        q = x / spec.lsb
+        assert np.allclose(q, np.round(q), atol=1e-6)
+    # lateral is noise only: its RMS is the spec's
+    assert np.std(smp.lateral) == pytest.approx(spec.noise_rms, rel=0.1)
+    assert spec.noise_rms == pytest.approx(spec.noise_density * math.sqrt(math.pi / 2 * 400.0))
+
+
+def test_dropouts_are_nan_samples():
+    t, ang, w, a, _ = _states(duration=2.0)
+    spec = AccelerometerSpec(dropout_probability=0.05)
+    smp = IntelligentTire(TRAILER, spec, rng=1).step(t, ang, w, a)
+    lost = np.isnan(smp.circumferential)
+    assert 0.02 < lost.mean() < 0.09
+    assert np.array_equal(lost, np.isnan(smp.radial))
+    assert np.all(np.isfinite(smp.encoder_angle))
+
+
+@pytest.mark.parametrize("fs", [1000.0, 1333.0, 250.0])
+def test_intervals_give_the_same_samples_as_one_call(fs):
+    """The env calls the sensor once per 10 ms control step: cutting a run into such
+    intervals changes nothing (same clock, noise stream, filter state)."""
+    t, ang, w, a, _ = _states(speed=20.0, duration=1.0, decel=8.0)
+    spec = AccelerometerSpec(sample_rate_hz=fs, dropout_probability=0.01)
+    one = IntelligentTire(TRAILER, spec, rng=7).step(t, ang, w, a)
+    sensor = IntelligentTire(TRAILER, spec, rng=7)
+    parts = [sensor.step(t[k:k + 11], ang[k:k + 11], w[k:k + 11], a[k:k + 11])
+             for k in range(0, len(t) - 1, 10)]
+    tt = np.concatenate([p.t for p in parts])
+    assert np.array_equal(tt, one.t)
+    for name in ("radial", "circumferential", "encoder_angle", "encoder_omega"):
+        x = np.concatenate([getattr(p, name) for p in parts])
+        y = getattr(one, name)
+        assert np.array_equal(np.isnan(x), np.isnan(y))
+        ok = ~np.isnan(x)
+        # at most one ADC step apart (rounding of the two filter forms)
+        assert np.max(np.abs(x[ok] - y[ok])) <= spec.lsb * 1.0001
+
+
+def test_batch_of_wheels_equals_single_wheels():
+    runs = [_states(speed=v, load=f, duration=0.3) for v, f in ((10.0, 2000.0), (20.0, 4000.0))]
+    t = runs[0][0]
+    spec = _quiet()
+    batch = IntelligentTire(TRAILER, spec, rng=0)
+    ang = np.stack([r[1] for r in runs])
+    w = np.stack([r[2] for r in runs])
+    a = np.stack([r[3] for r in runs])
+    got = [batch.step(t[k:k + 11], ang[:, k:k + 11], w[:, k:k + 11], a[:, k:k + 11])
+           for k in range(0, len(t) - 1, 10)]
+    for i, r in enumerate(runs):
+        single = IntelligentTire(TRAILER, spec, rng=0).step(t, r[1], r[2], r[3])
+        circ = np.concatenate([g.circumferential[i] for g in got])
+        assert np.allclose(circ, single.circumferential, atol=1e-7)
+
+
+def test_same_seed_same_samples_other_seed_other_noise():
+    t, ang, w, a, _ = _states(duration=0.5)
+    s1 = IntelligentTire(TRAILER, rng=11).step(t, ang, w, a)
+    s2 = IntelligentTire(TRAILER, rng=11).step(t, ang, w, a)
+    s3 = IntelligentTire(TRAILER, rng=np.random.default_rng(12)).step(t, ang, w, a)
+    assert np.array_equal(s1.circumferential, s2.circumferential)
+    assert not np.array_equal(s1.circumferential, s3.circumferential)
+
+
+def test_sample_clock_never_repeats_or_skips():
+    clock = SampleClock(1000.0, offset=0.0003)
+    taken = np.concatenate([clock.take(k * 0.0007, (k + 1) * 0.0007) for k in range(3000)])
+    assert np.array_equal(taken, np.arange(taken[0], taken[-1] + 1))
+    assert clock.times(taken[:2]) == pytest.approx([0.0003, 0.0013])
+
+
+def test_encoder_counts_angle_and_speed():
+    enc = Encoder(1024, sample_rate_hz=1000.0)
+    t = np.arange(0, 1.0, 1e-3)
+    true = 0.3 + 37.0 * t
+    r = enc.read(t, true, true_omega=np.full_like(t, 37.0))
+    res = 2 * math.pi / 1024
+    assert np.all(np.abs(r.angle - true) < res)
+    assert np.all(r.angle <= true)
+    assert np.allclose(r.omega, 37.0, rtol=1e-3)
+    stopped = Encoder(1024, sample_rate_hz=1000.0).read(t, np.full_like(t, 1.0),
+                                                        true_omega=np.zeros_like(t))
+    assert np.all(stopped.omega == 0.0)
+
+
+def test_encoder_and_emulator_read_the_wheel_speed():
+    t, ang, w, a, _ = _states(speed=20.0, decel=6.0, duration=1.0)
+    smp = IntelligentTire(TRAILER, rng=0).step(t, ang, w, a)
+    assert np.allclose(smp.encoder_omega, smp.true_omega, rtol=5e-3, atol=0.05)
+
+
+def test_sample_rate_outside_the_supported_range_is_refused():
+    with pytest.raises(ValueError, match="sample_rate_hz"):
+        AccelerometerSpec(sample_rate_hz=100.0)
+    with pytest.raises(ValueError, match="sample_rate_hz"):
+        default_accelerometer("trailer", sample_rate_hz=50000.0)
+    assert AccelerometerSpec(sample_rate_hz=20000.0).internal_steps == 1
+    assert AccelerometerSpec(sample_rate_hz=250.0).internal_steps == 32
+    with pytest.raises(ValueError, match="adc_bits"):
+        AccelerometerSpec(adc_bits=2)
+    with pytest.raises(ValueError, match="encoder.sample_rate_hz"):
+        IntelligentTire(TRAILER, AccelerometerSpec(sample_rate_hz=2000.0),
+                        encoder=Encoder(sample_rate_hz=1000.0))
+
+
+def test_bad_states_name_the_input():
+    t, ang, w, a, _ = _states(duration=0.05)
+    sensor = IntelligentTire(TRAILER, rng=0)
+    bad = ang.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match="angle"):
+        sensor.step(t, bad, w, a)
+    with pytest.raises(ValueError, match="half_length"):
+        sensor.step(t, ang, w, -a)
+    with pytest.raises(ValueError, match="shape"):
+        sensor.step(t, ang[:-1], w, a)
+    with pytest.raises(ValueError, match="t must"):
+        sensor.step(t[::-1], ang, w, a)
+    with pytest.raises(TypeError, match="rng"):
+        IntelligentTire(TRAILER, rng="seed")
+
+
+def test_small_tires_get_a_small_range_sensor():
+    robot = default_accelerometer("robot")
+    car = default_accelerometer("passenger_car")
+    assert robot.range_g < car.range_g
+    assert robot.noise_density < car.noise_density

@@ -1,0 +1,758 @@
+"""The emulated trailer campaign that trains and scores the load network.
+
+The paper's test matrix (Khaleghian et al. 2016, Table 1): 15/25/35 mph × 2000/3000/4000 N
+on the quarter-car trailer, the load held by an air spring (with a small fluctuation,
+Fig. 8), each test run in both directions on a slightly graded road and the two runs
+averaged to cancel the grade. Here each run is emulated end to end:
+
+* the towed wheel rolls freely, ω = V/R_e(Fz, V), at a speed with a slow cruise
+  fluctuation, under the set load plus the air spring's fluctuation (both
+  Ornstein–Uhlenbeck processes); the contact half-length and R_e are the tire model's
+  (``physics.tire``), so the sensor sees the load the physics has;
+* the in-tire accelerometer and the encoder (``sensors``) sample it, gravity tilted by
+  the road grade (uphill one way, downhill the other), and a VBOX-like speed sensor
+  gives V (20 Hz, 0.03 m/s noise, held between fixes);
+* ``estimators.contact_patch`` turns the samples into one length parameter per
+  revolution — located and segmented from the data alone, no ground truth used.
+
+A *training* campaign trains the network (per-revolution points: length parameter and
+speed → the force-hub load over that passage); an independently seeded *validation*
+campaign, whose set conditions differ slightly from the training ones (the paper:
+"validation data points are not exactly equal"), and a *generalization* set at unseen
+conditions score it. The headline error of a test is the paper's: the network's load
+at the test's averaged length and speed (both directions) against the test's average
+load; per-revolution errors are reported as well.
+
+The other presets get the same campaign scaled to them: loads ×0.6 to ×1.4 of the
+nominal load in five levels and speeds over what the vehicle does (car 2–30 m/s in
+seven, robot 1–2 m/s in five: below ~1 m/s gravity outweighs the patch in the robot's
+signal); the generalization set is the finer grid between them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from estimators.contact_patch import PatchConfig, estimate_contact_patch
+from estimators.load_net import LoadNetwork, shipped_path, train_load_network
+from tire_env._validation import check_choice, check_real
+from tire_env.params import TireParams, VehicleParams, get_vehicle
+from tire_env.physics.tire import contact_half_length, effective_radius
+from tire_env.sensors.encoder import Encoder
+from tire_env.sensors.intelligent_tire import (
+    MAX_SAMPLE_RATE,
+    MIN_SAMPLE_RATE,
+    AccelerometerSpec,
+    IntelligentTire,
+    default_accelerometer,
+)
+
+MPH = 0.44704
+"""One mile per hour [m/s]."""
+
+DEFAULT_SEED = 2016
+"""Seed of the shipped weights and of ``tire-env reproduce trailer``."""
+
+KINDS = ("train", "validation", "generalization")
+
+MIN_VALID_FRACTION = 0.25
+"""A test needs this fraction of valid revolutions in each direction to be a data point."""
+
+SWEEP_RATES = (250.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
+"""Sample rates of the error-versus-sample-rate study [Hz]."""
+
+
+# --- conditions --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TestCondition:
+    """One test of the matrix: a set load and speed (and optionally a pressure)."""
+
+    __test__ = False  # not a pytest test class
+
+    load: float
+    """set normal load [N]"""
+    speed: float
+    """set speed [m/s]"""
+    pressure: float = 0.0
+    """inflation pressure [Pa] (0: the tire's own)"""
+
+    @property
+    def label(self) -> str:
+        p = f" {self.pressure / 1e5:.2f} bar" if self.pressure else ""
+        return f"{self.load:.0f} N @ {self.speed:.2f} m/s{p}"
+
+
+@dataclass(frozen=True)
+class CampaignSettings:
+    """How a campaign's runs are emulated (defaults: the trailer of the paper)."""
+
+    revolutions: int = 60
+    """evaluated revolutions per run (one direction)"""
+    settle_revolutions: int = 2
+    """revolutions discarded at the start of each run"""
+    grade: float = 0.015
+    """road grade (rise over run) [-]; uphill in one direction, downhill in the other"""
+    load_fluctuation: float = 0.012
+    """RMS of the air-spring load fluctuation, fraction of the set load [-]"""
+    load_time: float = 0.3
+    """correlation time of the load fluctuation [s]"""
+    speed_fluctuation: float = 0.004
+    """RMS of the cruise speed fluctuation, fraction of the set speed [-]"""
+    speed_time: float = 2.0
+    """correlation time of the speed fluctuation [s]"""
+    speed_noise: float = 0.03
+    """speed sensor (VBOX-like) noise RMS [m/s]"""
+    speed_rate: float = 20.0
+    """speed sensor update rate [Hz]"""
+    condition_jitter: float = 0.0
+    """uniform relative deviation of the realised set loads and speeds [-]"""
+    physics_dt: float = 1e-3
+    """physics step [s]"""
+    encoder_counts: int = 2048
+    """encoder counts per revolution"""
+
+    def __post_init__(self) -> None:
+        for name in ("revolutions", "settle_revolutions", "encoder_counts"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < (1 if name != "settle_revolutions" else 0):
+                raise ValueError(f"CampaignSettings.{name}={v!r} must be a positive integer")
+        for name, lo, hi in (("grade", -0.2, 0.2), ("load_fluctuation", 0.0, 0.2),
+                             ("load_time", 1e-3, 100.0), ("speed_fluctuation", 0.0, 0.2),
+                             ("speed_time", 1e-3, 100.0), ("speed_noise", 0.0, 5.0),
+                             ("speed_rate", 0.1, 1e5), ("condition_jitter", 0.0, 0.2),
+                             ("physics_dt", 1e-5, 1e-2)):
+            check_real(f"CampaignSettings.{name}", getattr(self, name), lo, hi)
+
+
+def _scaled_matrix(nominal: float, speeds: Sequence[float], factors: Sequence[float]
+                   ) -> list[TestCondition]:
+    return [TestCondition(round(nominal * f, 1), float(v)) for v in speeds for f in factors]
+
+
+def test_matrix(vehicle: str | VehicleParams, kind: str = "train") -> list[TestCondition]:
+    """The test conditions of a campaign.
+
+    ``train`` and ``validation``: the paper's Table 1 for the trailer (15/25/35 mph ×
+    2000/3000/4000 N), for other vehicles the nominal load ×0.6/0.8/1/1.2/1.4 over their
+    speed range. ``generalization``: the unseen conditions of the finer grid (for the trailer
+    2000–4000 N in 500 N steps × 15–35 mph in 5 mph steps, minus Table 1).
+    """
+    veh = get_vehicle(vehicle)
+    check_choice("kind", kind, KINDS)
+    if veh.name == "trailer":
+        loads, speeds = (2000.0, 3000.0, 4000.0), tuple(s * MPH for s in (15, 25, 35))
+        g_loads = (2000.0, 2500.0, 3000.0, 3500.0, 4000.0)
+        g_speeds = tuple(s * MPH for s in (15, 20, 25, 30, 35))
+    else:
+        fz = veh.normal_load
+        # five load levels: with three (×0.67/1/1.33) the net is pinned at three loads
+        # only and misses the loads between them by up to ~6 %
+        factors = (0.6, 0.8, 1.0, 1.2, 1.4)
+        if veh.tire.radius < 0.2:  # the robot: ~95 rpm (1.26 m/s) on a 0.127 m wheel
+            speeds = (1.0, 1.25, 1.5, 1.75, 2.0)
+            g_speeds = (1.0, 1.125, 1.25, 1.375, 1.5, 1.625, 1.75, 1.875, 2.0)
+        else:  # a car corner braked from 100 km/h: 2–30 m/s
+            speeds = (2.0, 4.0, 7.0, 11.0, 16.0, 22.0, 30.0)
+            g_speeds = (2.0, 3.0, 4.0, 5.5, 7.0, 9.0, 11.0, 13.5, 16.0, 19.0, 22.0, 26.0, 30.0)
+        loads = tuple(round(fz * f, 1) for f in factors)
+        g_loads = tuple(round(fz * f, 1) for f in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4))
+    if kind != "generalization":
+        return [TestCondition(f, v) for v in speeds for f in loads]
+    seen = {(f, v) for v in speeds for f in loads}
+    return [TestCondition(f, v) for v in g_speeds for f in g_loads if (f, v) not in seen]
+
+
+def tire_fingerprint(tire: TireParams) -> dict[str, float]:
+    """The tire constants a load network depends on (stored with its weights)."""
+    fp = {f.name: float(getattr(tire, f.name)) for f in dataclasses.fields(tire)}
+    fp["liner_radius"] = float(tire.liner_radius)
+    return fp
+
+
+def campaign_settings(vehicle: str | VehicleParams) -> CampaignSettings:
+    """Default settings for a vehicle (fewer revolutions where revolutions are slow)."""
+    veh = get_vehicle(vehicle)
+    if veh.name == "trailer":
+        return CampaignSettings()
+    if veh.tire.radius < 0.2:
+        return CampaignSettings(revolutions=30, speed_noise=0.01, speed_rate=50.0)
+    return CampaignSettings(revolutions=30)
+
+
+# --- one run -----------------------------------------------------------------------------
+
+
+@dataclass
+class RunRecord:
+    """Per-revolution results of one run (one direction of one test)."""
+
+    test: int
+    direction: int
+    condition: TestCondition
+    """realised set condition (with the campaign's jitter)"""
+    length: np.ndarray
+    length_unrefined: np.ndarray
+    speed: np.ndarray
+    load: np.ndarray
+    """force-hub load over each passage [N]"""
+    true_length: np.ndarray
+    """tire-model contact length 2a over each passage [m]"""
+    valid: np.ndarray
+    reason: list[str]
+    mean_load: float
+    """average load of the whole run [N] (the paper's effective load)"""
+    mean_speed: float
+    """average true speed of the run [m/s]"""
+    samples: Any = None
+    """the raw samples (only when asked for)"""
+
+
+def _ou(rng: np.random.Generator, n: int, dt: float, tau: float) -> np.ndarray:
+    """Unit-variance Ornstein–Uhlenbeck samples at step dt (exact discretisation)."""
+    from scipy.signal import lfilter
+
+    a = math.exp(-dt / tau)
+    x0 = rng.standard_normal()
+    e = rng.standard_normal(n) * math.sqrt(1.0 - a * a)
+    e[0] = x0
+    return lfilter([1.0], [1.0, -a], e)
+
+
+def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, direction: int, *,
+                 sample_rate_hz: float, rng: np.random.Generator,
+                 settings: CampaignSettings | None = None, spec: AccelerometerSpec | None = None,
+                 mounting_angle: float = 0.0, config: PatchConfig | None = None,
+                 test: int = 0, keep_samples: bool = False) -> RunRecord:
+    """Emulate one run and estimate its per-revolution length parameters."""
+    veh = get_vehicle(vehicle)
+    st = settings or CampaignSettings()
+    tire = veh.tire
+    if condition.pressure:
+        tire = dataclasses.replace(tire, inflation_pressure=condition.pressure)
+    fs = check_real("sample_rate_hz", sample_rate_hz, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)
+    spec = (spec or default_accelerometer(tire, sample_rate_hz=fs)).replace(
+        sample_rate_hz=fs, mounting_angle=mounting_angle)
+    r_sensor, r_load, r_speed, r_vbox, r_clock = rng.spawn(5)
+    dt = st.physics_dt
+    v_set, f_set = condition.speed, condition.load
+    r_e0 = float(effective_radius(f_set, v_set, tire))
+    duration = (st.revolutions + st.settle_revolutions + 1.5) * 2.0 * math.pi * r_e0 / v_set
+    n = int(math.ceil(duration / dt)) + 1
+    t = np.arange(n) * dt
+    fz = f_set * (1.0 + st.load_fluctuation * _ou(r_load, n, dt, st.load_time))
+    v = v_set * (1.0 + st.speed_fluctuation * _ou(r_speed, n, dt, st.speed_time))
+    a_hub = np.gradient(v, dt)
+    half = contact_half_length(fz, v, tire)
+    omega = v / effective_radius(fz, v, tire)
+    angle = np.concatenate(([0.0], np.cumsum(0.5 * dt * (omega[1:] + omega[:-1]))))
+    grade = direction * math.atan(st.grade)
+    sensor = IntelligentTire(tire, spec, rng=r_sensor,
+                             encoder=Encoder(st.encoder_counts, sample_rate_hz=fs),
+                             clock_offset=float(r_clock.uniform(0.0, 1.0 / fs)))
+    smp = sensor.step(t, angle, omega, half, hub_accel_x=a_hub, grade=grade, normal_load=fz)
+    # VBOX-like speed: fixes at speed_rate with noise, held between fixes
+    fix_t = np.arange(0.0, t[-1] + 1.0 / st.speed_rate, 1.0 / st.speed_rate)
+    fix_v = np.interp(fix_t, t, v) + st.speed_noise * r_vbox.standard_normal(len(fix_t))
+    idx = np.minimum(np.searchsorted(fix_t, smp.t, side="right") - 1, len(fix_t) - 1)
+    v_meas = fix_v[np.maximum(idx, 0)]
+    est = estimate_contact_patch(smp.t, smp.circumferential, smp.encoder_angle, v_meas,
+                                 sample_rate_hz=fs, full_scale=spec.full_scale, config=config)
+    keep = np.arange(len(est)) >= st.settle_revolutions
+    keep &= np.cumsum(keep) <= st.revolutions
+    loads, lengths = [], []
+    for a, b, te, tx, ok in zip(est.t_start[keep], est.t_end[keep], est.t_entry[keep],
+                                est.t_exit[keep], est.valid[keep], strict=True):
+        lo, hi = (te, tx) if ok else (a, b)
+        sel = (smp.t >= lo) & (smp.t <= hi)
+        if not np.any(sel):
+            sel = (smp.t >= a) & (smp.t <= b)
+        loads.append(float(np.mean(smp.true_normal_load[sel])))
+        lengths.append(float(np.mean(smp.true_contact_length[sel])))
+    return RunRecord(
+        test=test, direction=direction, condition=condition, length=est.length[keep],
+        length_unrefined=est.length_unrefined[keep], speed=est.speed[keep],
+        load=np.array(loads), true_length=np.array(lengths), valid=est.valid[keep],
+        reason=[r for r, k in zip(est.reasons, keep, strict=True) if k],
+        mean_load=float(np.mean(fz)), mean_speed=float(np.mean(v)),
+        samples=(smp, v_meas, est) if keep_samples else None)
+
+
+# --- campaigns ---------------------------------------------------------------------------
+
+
+@dataclass
+class Campaign:
+    """All runs of a campaign, with per-revolution arrays and per-test averages."""
+
+    vehicle: str
+    kind: str
+    sample_rate_hz: float
+    seed: int
+    conditions: list[TestCondition]
+    runs: list[RunRecord]
+    settings: CampaignSettings
+    spec: AccelerometerSpec
+    tire: TireParams
+    mounting_angle: float = 0.0
+    elapsed_s: float = 0.0
+    _arrays: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
+
+    def revolutions(self) -> dict[str, np.ndarray]:
+        """Per-revolution arrays over all runs: test, direction, length, length_unrefined,
+        speed, load, true_length, valid."""
+        if not self._arrays:
+            cols: dict[str, list[np.ndarray]] = {k: [] for k in (
+                "test", "direction", "length", "length_unrefined", "speed", "load",
+                "true_length", "valid")}
+            for r in self.runs:
+                m = len(r.length)
+                cols["test"].append(np.full(m, r.test))
+                cols["direction"].append(np.full(m, r.direction))
+                for k in ("length", "length_unrefined", "speed", "load", "true_length", "valid"):
+                    cols[k].append(getattr(r, k))
+            self._arrays = {k: np.concatenate(v) for k, v in cols.items()}
+        return self._arrays
+
+    def test_points(self, refined: bool = True, *, min_valid: float = MIN_VALID_FRACTION
+                    ) -> dict[str, np.ndarray]:
+        """Per-test averages over both directions (the paper's data points): length,
+        speed, load, the direction difference of the length (%), the valid fraction and
+        the test index. A test whose runs have fewer than ``min_valid`` valid revolutions
+        in either direction has no data point (the estimator gave no length there)."""
+        rv = self.revolutions()
+        key = "length" if refined else "length_unrefined"
+        out: dict[str, list[float]] = {"length": [], "speed": [], "load": [],
+                                       "direction_diff_pct": [], "valid_fraction": [],
+                                       "test": []}
+        for i in range(len(self.conditions)):
+            per_dir = []
+            for d in (1, -1):
+                sel = (rv["test"] == i) & (rv["direction"] == d)
+                m = sel & rv["valid"]
+                run = next(r for r in self.runs if r.test == i and r.direction == d)
+                if np.any(m) and np.sum(m) >= min_valid * max(int(np.sum(sel)), 1):
+                    per_dir.append((float(np.mean(rv[key][m])), float(np.mean(rv["speed"][m])),
+                                    run.mean_load))
+            if len(per_dir) < 2:
+                continue
+            out["test"].append(i)
+            lens, spds, lds = zip(*per_dir, strict=True)
+            out["length"].append(float(np.mean(lens)))
+            out["speed"].append(float(np.mean(spds)))
+            out["load"].append(float(np.mean(lds)))
+            out["direction_diff_pct"].append(
+                100.0 * (lens[0] - lens[-1]) / np.mean(lens) if len(lens) == 2 else 0.0)
+            m_all = rv["test"] == i
+            out["valid_fraction"].append(float(np.mean(rv["valid"][m_all])))
+        return {k: np.array(v) for k, v in out.items()}
+
+
+def run_campaign(vehicle: str | VehicleParams, kind: str = "train", *,
+                 sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEED,
+                 settings: CampaignSettings | None = None, spec: AccelerometerSpec | None = None,
+                 conditions: Sequence[TestCondition] | None = None,
+                 config: PatchConfig | None = None, keep_samples: bool = False) -> Campaign:
+    """Emulate a whole campaign: every test of :func:`test_matrix`, both directions.
+
+    The seed is split with a SeedSequence: one child per campaign kind (so training and
+    validation are independent), then one per test and direction. The tire's mounting
+    angle is drawn once per seed (the same tire in every campaign of that seed). The
+    validation campaign's set conditions deviate by up to ±3 % from the matrix.
+    """
+    veh = get_vehicle(vehicle)
+    check_choice("kind", kind, KINDS)
+    fs = check_real("sample_rate_hz", sample_rate_hz, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)
+    st = settings or campaign_settings(veh)
+    if kind == "validation" and st.condition_jitter == 0.0:
+        st = dataclasses.replace(st, condition_jitter=0.03)
+    root = np.random.SeedSequence(int(seed))
+    tire_ss, *kind_ss = root.spawn(1 + len(KINDS))
+    mounting = float(np.random.default_rng(tire_ss).uniform(-math.pi, math.pi))
+    rng = np.random.default_rng(kind_ss[KINDS.index(kind)])
+    conds = list(conditions if conditions is not None else test_matrix(veh, kind))
+    t0 = time.perf_counter()
+    jit_rng, *test_rngs = rng.spawn(1 + len(conds))
+    runs: list[RunRecord] = []
+    realised = []
+    for i, (c, trng) in enumerate(zip(conds, test_rngs, strict=True)):
+        if st.condition_jitter:
+            u = jit_rng.uniform(-st.condition_jitter, st.condition_jitter, 2)
+            c = dataclasses.replace(c, load=c.load * (1.0 + u[0]), speed=c.speed * (1.0 + u[1]))
+        realised.append(c)
+        for d, drng in zip((1, -1), trng.spawn(2), strict=True):
+            runs.append(simulate_run(veh, c, d, sample_rate_hz=fs, rng=drng, settings=st,
+                                     spec=spec, mounting_angle=mounting, config=config, test=i,
+                                     keep_samples=keep_samples))
+    spec_used = (spec or default_accelerometer(veh, sample_rate_hz=fs)).replace(
+        sample_rate_hz=fs, mounting_angle=mounting)
+    return Campaign(veh.name, kind, fs, int(seed), realised, runs, st, spec_used, veh.tire,
+                    mounting, time.perf_counter() - t0)
+
+
+# --- training and scoring ----------------------------------------------------------------
+
+
+def training_points(campaign: Campaign, *, refined: bool = True, block: int = 5
+                    ) -> dict[str, np.ndarray]:
+    """The campaign's training points: blocks of ``block`` consecutive valid revolutions
+    of a run, averaged together with the matching block of the opposite direction (the
+    paper averages both directions to cancel the grade). Averaging matters: trained on
+    single revolutions, the net sees the length's noise as large as the spread the load
+    fluctuation causes within a test, learns a flattened slope inside each test and a
+    steep one between them — a staircase that misses every load between the tests."""
+    if isinstance(block, bool) or not isinstance(block, int) or block < 1:
+        raise ValueError(f"block={block!r} must be a positive integer")
+    key = "length" if refined else "length_unrefined"
+    out: dict[str, list[float]] = {"length": [], "speed": [], "load": [], "test": []}
+    for i in range(len(campaign.conditions)):
+        per_dir = []
+        for d in (1, -1):
+            run = next(r for r in campaign.runs if r.test == i and r.direction == d)
+            m = run.valid
+            per_dir.append((getattr(run, key)[m], run.speed[m], run.load[m]))
+        if any(len(p[0]) < MIN_VALID_FRACTION * campaign.settings.revolutions for p in per_dir):
+            continue
+        nb = min(len(p[0]) for p in per_dir) // block
+        for b in range(nb):
+            sl = slice(b * block, (b + 1) * block)
+            out["length"].append(float(np.mean([np.mean(p[0][sl]) for p in per_dir])))
+            out["speed"].append(float(np.mean([np.mean(p[1][sl]) for p in per_dir])))
+            out["load"].append(float(np.mean([np.mean(p[2][sl]) for p in per_dir])))
+            out["test"].append(i)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def train_on_campaign(campaign: Campaign, *, refined: bool = True, seed: int | None = None,
+                      block: int = 5, **train_kwargs: Any) -> LoadNetwork:
+    """Train the load network on a campaign (:func:`training_points`; metadata filled in)."""
+    pts = training_points(campaign, refined=refined, block=block)
+    if len(pts["load"]) < 8:
+        raise ValueError(f"the {campaign.kind} campaign gives only {len(pts['load'])} training "
+                         f"points; cannot train")
+    spec = campaign.spec
+    meta = {
+        "tire_name": campaign.vehicle,
+        "tire_fingerprint": tire_fingerprint(campaign.tire),
+        "sample_rate_hz": campaign.sample_rate_hz,
+        "refinement": "centroid" if refined else "none",
+        "campaign_seed": campaign.seed,
+        "training_block_revolutions": block,
+        "sensor": {"range_g": spec.range_g, "noise_density": spec.noise_density,
+                   "bandwidth_hz": spec.bandwidth, "adc_bits": spec.adc_bits,
+                   "edge_length": spec.edge_length},
+        "conditions": [[c.load, c.speed] for c in campaign.conditions],
+    }
+    net, _ = train_load_network(pts["length"], pts["speed"], pts["load"],
+                                seed=campaign.seed if seed is None else seed, metadata=meta,
+                                **train_kwargs)
+    return net
+
+
+def score(network: LoadNetwork, campaign: Campaign, *, refined: bool = True
+          ) -> dict[str, Any]:
+    """Errors of a network on a campaign: per test (both directions averaged, the paper's
+    data points) and per revolution; percentages of the true load."""
+    pts = campaign.test_points(refined)
+    pred, inside = network.predict(pts["length"], pts["speed"])
+    err = 100.0 * (pred - pts["load"]) / pts["load"]
+    rv = campaign.revolutions()
+    m = rv["valid"]
+    key = "length" if refined else "length_unrefined"
+    rpred, rin = network.predict(rv[key][m], rv["speed"][m])
+    rerr = 100.0 * (rpred - rv["load"][m]) / rv["load"][m]
+    a = np.abs(err)
+    ra = np.abs(rerr)
+    return {
+        "max_error_pct": float(a.max()) if a.size else float("nan"),
+        "mean_error_pct": float(a.mean()) if a.size else float("nan"),
+        "test_errors_pct": [float(e) for e in err],
+        "test_in_range": [bool(b) for b in inside],
+        "revolution_p95_error_pct": float(np.percentile(ra, 95)) if ra.size else float("nan"),
+        "revolution_max_error_pct": float(ra.max()) if ra.size else float("nan"),
+        "revolution_mean_error_pct": float(ra.mean()) if ra.size else float("nan"),
+        "revolution_errors_pct": rerr,
+        "revolution_in_range_fraction": float(np.mean(rin)) if rin.size else 0.0,
+        "valid_fraction": float(np.mean(m)) if m.size else 0.0,
+        "direction_diff_pct_max": float(np.max(np.abs(pts["direction_diff_pct"]))),
+        "tests": len(pts["load"]),
+        "tests_without_estimate": len(campaign.conditions) - len(pts["load"]),
+        "revolutions": int(np.sum(m)),
+    }
+
+
+def _public(s: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in s.items() if not isinstance(v, np.ndarray)}
+
+
+@dataclass
+class Study:
+    """A trained network and its scores on the three campaigns."""
+
+    network: LoadNetwork
+    network_unrefined: LoadNetwork
+    campaigns: dict[str, Campaign]
+    scores: dict[str, dict[str, Any]]
+    scores_unrefined: dict[str, dict[str, Any]]
+    elapsed_s: float
+
+
+def run_study(vehicle: str | VehicleParams = "trailer", *, sample_rate_hz: float = 1000.0,
+              seed: int = DEFAULT_SEED, settings: CampaignSettings | None = None,
+              kinds: Sequence[str] = KINDS, keep_samples: bool = False,
+              unrefined: bool = True) -> Study:
+    """Emulate the campaigns, train on the training one, score on all of them, with and
+    without sub-sample refinement."""
+    t0 = time.perf_counter()
+    camps = {k: run_campaign(vehicle, k, sample_rate_hz=sample_rate_hz, seed=seed,
+                             settings=settings, keep_samples=keep_samples and k == "validation")
+             for k in kinds}
+    net = train_on_campaign(camps["train"], refined=True)
+    net_u = train_on_campaign(camps["train"], refined=False) if unrefined else net
+    scores = {k: score(net, c, refined=True) for k, c in camps.items()}
+    scores_u = {k: score(net_u, c, refined=False) for k, c in camps.items()} if unrefined else {}
+    figures = {f"{k}_{m}": scores[k][f"{m}_error_pct"] for k in camps for m in ("max", "mean")}
+    figures.update({f"{k}_revolution_p95": scores[k]["revolution_p95_error_pct"] for k in camps})
+    net.metadata["figures_pct"] = figures
+    return Study(net, net_u, camps, scores, scores_u, time.perf_counter() - t0)
+
+
+def retrain_load(vehicle: str | VehicleParams, *, sample_rate_hz: float = 1000.0,
+                 seed: int = DEFAULT_SEED, out: str | Path | None = None,
+                 settings: CampaignSettings | None = None) -> tuple[LoadNetwork, Study, Path]:
+    """Train a load network for a vehicle's tire at a sample rate and write its ``.npz``
+    (default: the shipped path). Deterministic: the same arguments give the same bytes."""
+    veh = get_vehicle(vehicle)
+    study = run_study(veh, sample_rate_hz=sample_rate_hz, seed=seed, settings=settings,
+                      unrefined=False)
+    net = study.network
+    net.metadata["created_by"] = (f"tire-env retrain-load --vehicle {veh.name} --sample-rate "
+                                  f"{sample_rate_hz:g} --seed {seed}")
+    path = Path(out) if out is not None else shipped_path(veh.name, sample_rate_hz)
+    net.save(path)
+    return net, study, path
+
+
+# --- the reproduction report -------------------------------------------------------------
+
+
+def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEED,
+                      plots_dir: str | Path | None = None, sweep_rates: Sequence[float] = SWEEP_RATES,
+                      settings: CampaignSettings | None = None) -> dict[str, Any]:
+    """The paper's trailer study end to end; returns the JSON-ready report.
+
+    With ``plots_dir``, also the Fig. 11-style error histograms, a Fig. 6-style
+    revolution, the length parameter against the load, and the error-versus-sample-rate
+    study (a reduced campaign at each rate of ``sweep_rates``).
+    """
+    t0 = time.perf_counter()
+    study = run_study("trailer", sample_rate_hz=sample_rate_hz, seed=seed, settings=settings,
+                      keep_samples=plots_dir is not None)
+    s, su = study.scores, study.scores_unrefined
+    report: dict[str, Any] = {
+        "vehicle": "trailer",
+        "sample_rate_hz": float(sample_rate_hz),
+        "seed": int(seed),
+        "train_max_error_pct": s["train"]["max_error_pct"],
+        "train_mean_error_pct": s["train"]["mean_error_pct"],
+        "validation_max_error_pct": s["validation"]["max_error_pct"],
+        "validation_mean_error_pct": s["validation"]["mean_error_pct"],
+        "generalization_max_error_pct": s["generalization"]["max_error_pct"],
+        "generalization_mean_error_pct": s["generalization"]["mean_error_pct"],
+        "validation_revolution_p95_error_pct": s["validation"]["revolution_p95_error_pct"],
+        "train_revolution_p95_error_pct": s["train"]["revolution_p95_error_pct"],
+        "generalization_revolution_p95_error_pct":
+            s["generalization"]["revolution_p95_error_pct"],
+        "no_refinement_train_max_error_pct": su["train"]["max_error_pct"],
+        "no_refinement_validation_max_error_pct": su["validation"]["max_error_pct"],
+        "no_refinement_validation_mean_error_pct": su["validation"]["mean_error_pct"],
+        "no_refinement_generalization_max_error_pct": su["generalization"]["max_error_pct"],
+        "no_refinement_validation_revolution_p95_error_pct":
+            su["validation"]["revolution_p95_error_pct"],
+        "paper_train_max_error_pct": 4.0,
+        "paper_validation_max_error_pct": 9.0,
+        "details": {k: _public(v) for k, v in s.items()},
+        "details_no_refinement": {k: _public(v) for k, v in su.items()},
+        "conditions": {k: [[c.load, c.speed] for c in camp.conditions]
+                       for k, camp in study.campaigns.items()},
+        "valid_fraction": {k: v["valid_fraction"] for k, v in s.items()},
+        "campaign_seconds": {k: c.elapsed_s for k, c in study.campaigns.items()},
+    }
+    if plots_dir is not None:
+        out = Path(plots_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        sweep = sample_rate_sweep(rates=sweep_rates, seed=seed)
+        report["sample_rate_sweep"] = sweep
+        report["plots"] = [str(p) for p in make_plots(study, sweep, out)]
+    report["wall_time_s"] = time.perf_counter() - t0
+    return report
+
+
+def sample_rate_sweep(*, rates: Sequence[float] = SWEEP_RATES, seed: int = DEFAULT_SEED,
+                      revolutions: int = 25) -> dict[str, list[float]]:
+    """Validation errors against the sample rate (trailer, reduced campaigns: training and
+    validation only, ``revolutions`` per run; a network is trained at each rate)."""
+    st = dataclasses.replace(CampaignSettings(), revolutions=revolutions)
+    out: dict[str, list[float]] = {k: [] for k in (
+        "sample_rate_hz", "validation_max_error_pct", "validation_revolution_p95_error_pct",
+        "no_refinement_validation_max_error_pct",
+        "no_refinement_validation_revolution_p95_error_pct", "length_std_pct")}
+    for fs in rates:
+        study = run_study("trailer", sample_rate_hz=float(fs), seed=seed, settings=st,
+                          kinds=("train", "validation"))
+        out["sample_rate_hz"].append(float(fs))
+        out["validation_max_error_pct"].append(study.scores["validation"]["max_error_pct"])
+        out["validation_revolution_p95_error_pct"].append(
+            study.scores["validation"]["revolution_p95_error_pct"])
+        out["no_refinement_validation_max_error_pct"].append(
+            study.scores_unrefined["validation"]["max_error_pct"])
+        out["no_refinement_validation_revolution_p95_error_pct"].append(
+            study.scores_unrefined["validation"]["revolution_p95_error_pct"])
+        rv = study.campaigns["validation"].revolutions()
+        m = rv["valid"]
+        rel = []
+        for i in np.unique(rv["test"][m]):
+            sel = m & (rv["test"] == i)
+            rel.append(np.std(rv["length"][sel]) / np.mean(rv["length"][sel]))
+        out["length_std_pct"].append(100.0 * float(np.mean(rel)) if rel else float("nan"))
+    return out
+
+
+def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path) -> list[Path]:
+    """Write the report's figures as PNG files into ``out``; returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths: list[Path] = []
+    # Fig. 11: error histograms, training and validation (per revolution, tests marked)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), sharey=False)
+    for ax, kind in zip(axes, ("train", "validation"), strict=True):
+        sc = study.scores[kind]
+        ax.hist(sc["revolution_errors_pct"], bins=40, color="tab:blue", alpha=0.75,
+                label="per revolution")
+        for i, e in enumerate(sc["test_errors_pct"]):
+            ax.axvline(e, color="tab:red", lw=1.0, label="per test (both directions)" if i == 0
+                       else None)
+        ax.set_title(f"{kind}: max {sc['max_error_pct']:.2f} % (tests), p95 "
+                     f"{sc['revolution_p95_error_pct']:.2f} % (revolutions)", fontsize=9)
+        ax.set_xlabel("load error [%]")
+        ax.set_ylabel("count")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "fig11_error_histograms.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    # Fig. 6: radial and circumferential acceleration over one revolution
+    val = study.campaigns["validation"]
+    run = val.runs[len(val.runs) // 2]
+    if run.samples is not None:
+        smp, _v, est = run.samples
+        k = int(np.flatnonzero(est.valid)[len(np.flatnonzero(est.valid)) // 2])
+        sel = (smp.t >= est.t_start[k]) & (smp.t <= est.t_end[k])
+        tt = (smp.t[sel] - est.t_start[k]) * 1e3
+        fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+        axes[0].plot(tt, smp.radial[sel] / 9.81, ".-", ms=3, lw=0.8)
+        axes[0].set_ylabel("radial [g]")
+        axes[1].plot(tt, smp.circumferential[sel] / 9.81, ".-", ms=3, lw=0.8)
+        for tp, lab in ((est.t_entry[k], "entry"), (est.t_exit[k], "exit")):
+            axes[1].axvline((tp - est.t_start[k]) * 1e3, color="tab:red", lw=0.8)
+            axes[1].annotate(lab, ((tp - est.t_start[k]) * 1e3, 0), fontsize=8)
+        axes[1].set_ylabel("circumferential [g]")
+        axes[1].set_xlabel("time in the revolution [ms]")
+        axes[0].set_title(f"one revolution at {run.condition.label}, "
+                          f"{val.sample_rate_hz:g} Hz; L = {est.length[k] * 1e3:.1f} mm",
+                          fontsize=9)
+        fig.tight_layout()
+        paths.append(out / "fig6_revolution.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    # Fig. 9: length parameter against load, by speed, with the network
+    camp = study.campaigns["train"]
+    rv = camp.revolutions()
+    m = rv["valid"]
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    grid_l = np.linspace(rv["length"][m].min(), rv["length"][m].max(), 100)
+    speeds = sorted({c.speed for c in camp.conditions})
+    tests_at = {v: [i for i, c in enumerate(camp.conditions) if c.speed == v] for v in speeds}
+    for k, sp in enumerate(speeds):
+        colour = f"C{k}"
+        sel = m & np.isin(rv["test"], tests_at[sp])
+        ax.plot(rv["load"][sel], 1e3 * rv["length"][sel], ".", ms=2, alpha=0.4, color=colour)
+        pred, _ = study.network.predict(grid_l, np.full_like(grid_l, sp))
+        ax.plot(pred, 1e3 * grid_l, "-", color=colour,
+                label=f"{sp:.1f} m/s ({sp / MPH:.0f} mph): revolutions and network")
+    ax.set_xlabel("normal load [N]")
+    ax.set_ylabel("contact patch length parameter [mm]")
+    ax.set_title(f"training campaign, {camp.sample_rate_hz:g} Hz", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(out / "fig9_length_vs_load.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    if sweep:
+        fig, ax = plt.subplots(figsize=(6.5, 4.5))
+        r = sweep["sample_rate_hz"]
+        ax.loglog(r, sweep["validation_max_error_pct"], "o-", label="validation max (tests)")
+        ax.loglog(r, sweep["validation_revolution_p95_error_pct"], "s-",
+                  label="validation p95 (revolutions)")
+        ax.loglog(r, sweep["no_refinement_validation_max_error_pct"], "o--",
+                  label="max, no refinement")
+        ax.loglog(r, sweep["no_refinement_validation_revolution_p95_error_pct"], "s--",
+                  label="p95, no refinement")
+        ax.set_xlabel("sample rate [Hz]")
+        ax.set_ylabel("load error [%]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        paths.append(out / "error_vs_sample_rate.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths
+
+
+def format_report(report: dict[str, Any]) -> str:
+    """The error table of :func:`reproduce_trailer` as text."""
+    rows = [("training", "train"), ("validation", "validation"),
+            ("generalization", "generalization")]
+    lines = [f"trailer campaign at {report['sample_rate_hz']:g} Hz, seed {report['seed']}"
+             f" (paper, 1 kHz: training < 4 %, validation < 9 %)",
+             f"{'data set':16s}{'tests':>6s}{'max %':>9s}{'mean %':>9s}{'p95 rev %':>11s}"
+             f"{'max % (no refinement)':>23s}{'valid revs':>12s}"]
+    for name, k in rows:
+        d = report["details"][k]
+        du = report["details_no_refinement"][k]
+        lines.append(f"{name:16s}{d['tests']:6d}{d['max_error_pct']:9.2f}"
+                     f"{d['mean_error_pct']:9.2f}{d['revolution_p95_error_pct']:11.2f}"
+                     f"{du['max_error_pct']:23.2f}{100 * d['valid_fraction']:11.1f}%")
+    if "sample_rate_sweep" in report:
+        sw = report["sample_rate_sweep"]
+        lines.append("sample rate sweep (validation, reduced campaigns):")
+        lines.append(f"{'rate Hz':>10s}{'max %':>9s}{'p95 rev %':>11s}{'max % no ref':>14s}"
+                     f"{'p95 no ref':>12s}")
+        for i, fs in enumerate(sw["sample_rate_hz"]):
+            lines.append(f"{fs:10g}{sw['validation_max_error_pct'][i]:9.2f}"
+                         f"{sw['validation_revolution_p95_error_pct'][i]:11.2f}"
+                         f"{sw['no_refinement_validation_max_error_pct'][i]:14.2f}"
+                         f"{sw['no_refinement_validation_revolution_p95_error_pct'][i]:12.2f}")
+    lines.append(f"wall time {report.get('wall_time_s', 0.0):.1f} s")
+    return "\n".join(lines)
+
+
+def write_json(report: dict[str, Any], path: str | Path) -> Path:
+    """Write the report (NaN-free floats) as JSON."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(report, indent=2, sort_keys=True, default=float) + "\n")
+    return p

@@ -1,0 +1,204 @@
+"""tire_env/ABS-v0: brake one wheel from speed to standstill on estimator output."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from tire_env._validation import check_real
+from tire_env.envs.base import WheelEnv
+from tire_env.metrics import decel_limit, ideal_stop
+
+LOCK_SLIP = -0.9
+"""A wheel with slip below this is counted as locked."""
+LOCK_MIN_SPEED = 5.0
+"""Lock-up is counted above this speed [m/s] (ECE R13-H: above 15 km/h)."""
+
+
+class ABSEnv(WheelEnv):
+    """Anti-lock braking of one wheel, observed through an intelligent tire's estimators.
+
+    ## Description
+    One corner of a vehicle (default: a quarter of a 1500 kg car) brakes from an initial
+    speed to standstill on a road made of surfaces placed by distance. A brush tire gives
+    the longitudinal force; a brake actuator (lag and rate limit) applies the torque the
+    agent commands. What the agent sees by default is what a real car would know: the
+    Kalman filter's speed and friction-force estimates, the normal load from the
+    contact-patch length (in-tire accelerometer) through the load network, hence μ̂ and
+    slip κ̂ (Khaleghian, Ghasemalizadeh & Taheri 2016). The env does no physics itself.
+
+    ## Action Space
+    ``action_type="continuous"`` (default): ``Box(-1, 1, (1,), float32)``, mapped linearly
+    to the brake torque command ``(a + 1)/2 · τ_max`` (−1: released, +1: full). Values
+    outside [−1, 1] are clipped; NaN or infinite actions raise ``ValueError``.
+    ``action_type="discrete"``: ``Discrete(3)`` like an ABS valve — 0 dump (command falls
+    at ``dump_rate`` of full scale per second), 1 hold, 2 build (rises at ``build_rate``).
+
+    ## Observation Space
+    ``Box(float32)`` with finite bounds (values are clipped into them, also after the
+    episode ends). ``observation="estimated"`` (default):
+
+    | # | name | unit and scale |
+    |---|------|----------------|
+    | 0 | speed_est | v̂ / 40 m/s, Kalman filter, bounds [−0.5, 2] |
+    | 1 | slip_est | κ̂ = (R·ω − v̂)/max(v̂, 0.5 m/s), [−1.5, 1.5] |
+    | 2 | mu_est | μ̂ = F̂x/F̂z, [−2, 2] |
+    | 3 | load_est | F̂z / nominal static load, [0, 3] |
+    | 4 | wheel_speed | R·ω_encoder / 40 m/s, [−0.5, 2] |
+    | 5 | wheel_accel | R·ω̇_encoder / (10 g), [−5, 5] |
+    | 6 | torque | measured wheel torque / τ_max, [−2, 2] |
+    | 7 | last_action | previous action, [−1, 1] |
+    | 8 | valid | 1 when every estimate is valid, [0, 1] |
+
+    ``observation="true"``: privileged states — v/40, κ, μ, Fz/Fz_nom, R_e·ω/40,
+    R_e·ω̇/(10 g), brake torque/τ_max, last action, peak |μ| of the surface under the
+    wheel at this speed, and the slip at that peak. ``"both"``: the two concatenated.
+
+    ## Rewards
+    Per control step of length Δt, with d* and T* the distance and time of the ideal
+    stop (the body decelerating at the road's peak, (μ_peak(v, x) + f_r)·Fz/m, all the
+    way; :func:`tire_env.metrics.ideal_stop`):
+
+        r = (a / a_max)·Δt/T*  −  Δx/d*  −  lock_penalty·[κ < −0.9]·Δt/T*
+
+    where a is the deceleration achieved in the step and a_max what the road could give
+    at that speed and place. On a uniform road the first term sums to 1 over any stop, so
+    the return is ``1 − d/d* − lock penalty``: the shortest stop has the best return.
+    Pass ``reward_fn(info) -> float`` to use your own.
+
+    ## Starting State
+    Free rolling (R_e·ω = v) at ``initial_speed`` (a value, or a ``(low, high)`` range
+    drawn uniformly at reset), brake released. ``randomize=True`` also draws the surface
+    (uniform over dry/wet asphalt, dry concrete, wet cobblestone, snow, ice) and the
+    normal load (×U(0.85, 1.15)). ``reset(options={"surface"|"road", "initial_speed",
+    "normal_load"})`` overrides the scenario for one episode.
+
+    ## Episode End
+    Terminated when the vehicle speed falls to ``stop_speed`` (default 0.1 m/s); then
+    ``info["episode_metrics"]`` holds the stopping distance, the ideal distance d*,
+    efficiency d*/d, adhesion utilisation ε (mean deceleration over the mean of what the
+    road could give between 0.8 v₀ and 0.2 v₀, ECE R13-H style), lock time above 5 m/s,
+    slip RMSE to the peak slip and the estimators' errors. Truncated by the registered
+    ``max_episode_steps`` (6000 steps: 60 s at the default control rate).
+
+    ## Arguments
+    ``gym.make("tire_env/ABS-v0", **kwargs)``; every keyword has a default:
+
+    | keyword | default | meaning |
+    |---|---|---|
+    | vehicle | "passenger_car" | preset name (passenger_car, trailer, robot) or VehicleParams |
+    | surface / road | "dry_asphalt" | a surface name or Surface, or a Road (μ-jumps, patches) |
+    | initial_speed | 27.78 (100 km/h) | [m/s], a value or a (low, high) range, within [1, 70] |
+    | observation | "estimated" | "estimated", "true" or "both" |
+    | action_type | "continuous" | "continuous" or "discrete" |
+    | noise | 1.0 | sensor noise scale (0: noiseless sensors) |
+    | randomize | False | domain randomisation of surface, load and speed at reset |
+    | sensor_rate_hz | 1000 | sensor sample rate, a whole multiple of the control rate |
+    | control_rate_hz | 100 | agent steps per second |
+    | physics_rate_hz | 1000 | physics steps per second, a whole multiple of the control rate |
+    | world | "quasi_static" | "quasi_static" or "multibody" (pymunk half car) |
+    | load_transfer | False | quasi-static front-wheel load transfer |
+    | gnss | False | GNSS speed (10 Hz, 0.1 s latency) as a third Kalman measurement |
+    | faults | None | sensor faults to inject (see tire_env.envs.sensing) |
+    | reward_fn | None | callable(info) -> float replacing the default reward |
+    | lock_penalty | 0.1 | weight of the lock-up term of the default reward |
+    | build_rate / dump_rate | 6.67 / 20 | discrete valve rates [full scale per s] |
+    | stop_speed | 0.1 | speed that ends the episode [m/s] |
+    | render_mode | None | "human" or "rgb_array" |
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    task = "abs"
+    default_surface = "dry_asphalt"
+    default_speed = 100 / 3.6
+    speed_limits = (1.0, 70.0)
+
+    def _configure_task(self, *, lock_penalty: float = 0.1, build_rate: float = 1 / 0.15,
+                        dump_rate: float = 1 / 0.05, stop_speed: float = 0.1) -> None:
+        self.lock_penalty = check_real("lock_penalty", lock_penalty, 0.0, 1e3)
+        self.build_rate = check_real("build_rate", build_rate, 0.0, 1e3, low_open=True)
+        self.dump_rate = check_real("dump_rate", dump_rate, 0.0, 1e3, low_open=True)
+        self.stop_speed = check_real("stop_speed", stop_speed, 0.0, 1.0, low_open=True)
+
+    def _commands(self, level: float) -> tuple[float, float]:
+        return level * self.vehicle.brake.max_torque, 0.0
+
+    def _task_reset(self) -> None:
+        sc = self.scenario
+        self.ideal_distance, self.ideal_time = ideal_stop(sc.initial_speed, sc.road,
+                                                          self.vehicle, sc.normal_load)
+        self._acc = {"lock_time": 0.0, "lock_run": 0.0, "lock_max": 0.0, "slip_sq": 0.0,
+                     "slip_n": 0, "v_sq": 0.0, "mu_sq": 0.0, "load_abs": 0.0, "est_n": 0,
+                     "win_t0": math.nan, "win_t1": math.nan, "win_amax": 0.0, "win_n": 0}
+
+    def _task_step(self, prev: dict[str, float]) -> tuple[float, bool]:
+        s, o = self.world.state, self.world.outputs
+        dt = self.control_dt
+        v0, v = prev["speed"], float(s.v)
+        fz = self.scenario.normal_load
+        a_max = decel_limit(self.world.road.surface_at(prev["distance"]), self.vehicle, v0, fz)
+        decel = (v0 - v) / dt
+        locked = float(o.slip) < LOCK_SLIP and v > self.stop_speed
+        reward = (decel / a_max) * dt / self.ideal_time \
+            - (float(s.x) - prev["distance"]) / self.ideal_distance \
+            - self.lock_penalty * locked * dt / self.ideal_time
+        self._accumulate(v0, v, float(o.slip), a_max)
+        return reward, v <= self.stop_speed
+
+    def _accumulate(self, v0: float, v: float, slip: float, a_max: float) -> None:
+        acc, dt = self._acc, self.control_dt
+        locked = slip < LOCK_SLIP and v > LOCK_MIN_SPEED
+        acc["lock_time"] += dt * locked
+        acc["lock_run"] = acc["lock_run"] + dt if locked else 0.0
+        acc["lock_max"] = max(acc["lock_max"], acc["lock_run"])
+        if v > 2.0:
+            _, k_pk = self._peak()
+            acc["slip_sq"] += (slip - k_pk) ** 2
+            acc["slip_n"] += 1
+        vi = self.scenario.initial_speed
+        if v0 <= 0.8 * vi and math.isnan(acc["win_t0"]):
+            acc["win_t0"], acc["win_v0"] = self.time - self.control_dt, v0
+        if not math.isnan(acc["win_t0"]) and math.isnan(acc["win_t1"]):
+            acc["win_amax"] += a_max
+            acc["win_n"] += 1
+            if v <= 0.2 * vi:
+                acc["win_t1"], acc["win_v1"] = self.time, v
+        if self._est.get("valid_speed", False):
+            t = self._truth()
+            acc["v_sq"] += (self._est["speed"] - t["speed"]) ** 2
+            acc["mu_sq"] += (self._est["mu"] - t["mu"]) ** 2
+            acc["load_abs"] += abs(self._est["normal_load"] / t["normal_load"] - 1.0)
+            acc["est_n"] += 1
+
+    def _episode_metrics(self) -> dict[str, float]:
+        acc = self._acc
+        d = float(self.world.state.x)
+        eps = math.nan
+        if not math.isnan(acc["win_t1"]) and acc["win_n"] > 0:
+            mean_decel = (acc["win_v0"] - acc["win_v1"]) / (acc["win_t1"] - acc["win_t0"])
+            eps = mean_decel / (acc["win_amax"] / acc["win_n"])
+        n = max(acc["est_n"], 1)
+        out = {
+            "stopping_distance": d, "ideal_distance": self.ideal_distance,
+            "efficiency": self.ideal_distance / d if d > 0 else 0.0,
+            "stopping_time": self.time, "ideal_time": self.ideal_time,
+            "adhesion_utilization": eps, "lock_time": acc["lock_time"],
+            "max_lock_duration": acc["lock_max"],
+            "slip_rmse": math.sqrt(acc["slip_sq"] / max(acc["slip_n"], 1)),
+            "speed_rmse": math.sqrt(acc["v_sq"] / n) if acc["est_n"] else math.nan,
+            "mu_rmse": math.sqrt(acc["mu_sq"] / n) if acc["est_n"] else math.nan,
+            "load_error_pct": 100 * acc["load_abs"] / n if acc["est_n"] else math.nan,
+            "initial_speed": self.scenario.initial_speed,
+        }
+        return {k: (float(v) if np.isfinite(v) else -1.0) for k, v in out.items()}
+
+    def metrics_doc(self) -> dict[str, Any]:
+        """Units of :attr:`info["episode_metrics"]` (−1 marks a figure that could not be
+        computed, e.g. the estimator errors with observation="true")."""
+        return {"stopping_distance": "m", "ideal_distance": "m", "efficiency": "-",
+                "adhesion_utilization": "-", "lock_time": "s", "slip_rmse": "-",
+                "speed_rmse": "m/s", "mu_rmse": "-", "load_error_pct": "%"}

@@ -1,0 +1,334 @@
+"""Shared machinery of the single-wheel envs: world, sensors, estimators, observation.
+
+The env is thin: it wires a world (quasi-static or multibody), the sensors, the
+estimator pipeline and a reward, and does no physics of its own. Subclasses
+(:class:`~tire_env.envs.abs_env.ABSEnv`, :class:`~tire_env.envs.traction_env.TractionEnv`)
+say what the action drives, what the reward is and when the episode ends.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from tire_env._validation import check_real
+from tire_env.envs import options as opt
+from tire_env.envs.sensing import Sensing
+from tire_env.metrics import peak_at
+from tire_env.params import GRAVITY
+from tire_env.physics.world import QuasiStaticWorld
+from tire_env.surfaces import Road
+
+SPEED_SCALE = 40.0
+"""Speeds in the observation are divided by this [m/s]."""
+WHEEL_ACCEL_SCALE = 10.0 * GRAVITY
+"""Wheel circumferential accelerations R·ω̇ are divided by this [m/s^2]."""
+
+# (name, low, high, unit and scale) of each observation component, in order.
+ESTIMATED_FIELDS = (
+    ("speed_est", -0.5, 2.0, "v̂ / 40 m/s (Kalman filter)"),
+    ("slip_est", -1.5, 1.5, "κ̂ = (R·ω − v̂)/max(v̂, 0.5) (eq. 14)"),
+    ("mu_est", -2.0, 2.0, "μ̂ = F̂x/F̂z (eq. 13)"),
+    ("load_est", 0.0, 3.0, "F̂z / nominal Fz (load network)"),
+    ("wheel_speed", -0.5, 2.0, "R·ω / 40 m/s (encoder)"),
+    ("wheel_accel", -5.0, 5.0, "R·ω̇ / (10 g) (encoder)"),
+    ("torque", -2.0, 2.0, "measured wheel torque / τ_max"),
+    ("last_action", -1.0, 1.0, "previous action (continuous) or command level"),
+    ("valid", 0.0, 1.0, "1 when every estimate is valid, else 0"),
+)
+TRUE_FIELDS = (
+    ("speed", 0.0, 2.0, "v / 40 m/s"),
+    ("slip", -1.5, 1.5, "κ"),
+    ("mu", -2.0, 2.0, "μ = Fx/Fz"),
+    ("load", 0.0, 3.0, "Fz / nominal Fz"),
+    ("wheel_speed_true", -0.5, 2.0, "R_e·ω / 40 m/s"),
+    ("wheel_accel_true", -5.0, 5.0, "R_e·ω̇ / (10 g)"),
+    ("brake", 0.0, 1.0, "actual brake torque / τ_max (drive / τ_max for traction)"),
+    ("last_action_true", -1.0, 1.0, "previous action"),
+    ("mu_peak", 0.0, 2.0, "peak |μ| of the surface under the wheel at this speed"),
+    ("slip_peak", -1.0, 1.0, "slip κ* at that peak"),
+)
+
+RewardFn = Callable[[dict[str, Any]], float]
+
+
+class WheelEnv(gym.Env):
+    """Base class; see the subclasses' docstrings for the full description."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 50}
+
+    #: "abs" or "traction"; set by subclasses
+    task = "abs"
+    default_surface = "dry_asphalt"
+    default_speed: Any = 100 / 3.6
+    speed_limits = (0.0, 70.0)
+
+    def __init__(self, *, vehicle: Any = "passenger_car", surface: Any = None, road: Any = None,
+                 initial_speed: Any = None, observation: str = "estimated",
+                 action_type: str = "continuous", noise: float = 1.0, randomize: bool = False,
+                 sensor_rate_hz: float = 1000.0, control_rate_hz: float = 100.0,
+                 physics_rate_hz: float = 1000.0, world: str = "quasi_static",
+                 load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
+                 reward_fn: RewardFn | None = None, render_mode: str | None = None,
+                 **task_kwargs: Any):
+        self.vehicle = opt.check_vehicle_kw(vehicle)
+        self._road = opt.resolve_road(surface, road, self.default_surface)
+        speed = self.default_speed if initial_speed is None else initial_speed
+        self.speed_range = opt.check_speed_spec("initial_speed", speed, *self.speed_limits)
+        self.observation_mode = opt.check_choice_kw("observation", observation,
+                                                    opt.OBSERVATIONS)
+        self.action_type = opt.check_choice_kw("action_type", action_type, opt.ACTION_TYPES)
+        self.noise = check_real("noise", noise, 0.0, 10.0)
+        if not isinstance(randomize, bool):
+            raise ValueError(f"randomize must be True or False, got {randomize!r}")
+        self.randomize = randomize
+        self.physics_rate_hz = opt.check_rate("physics_rate_hz", physics_rate_hz, 100.0, 1e5)
+        self.control_rate_hz = opt.check_rate("control_rate_hz", control_rate_hz, 1.0, 1e4)
+        self.sensor_rate_hz = opt.check_rate("sensor_rate_hz", sensor_rate_hz, 250.0, 2e4)
+        self.substeps = opt.whole_ratio("physics_rate_hz", self.physics_rate_hz,
+                                        "control_rate_hz", self.control_rate_hz)
+        self.samples_per_step = opt.whole_ratio("sensor_rate_hz", self.sensor_rate_hz,
+                                                "control_rate_hz", self.control_rate_hz)
+        self.dt = 1.0 / self.physics_rate_hz
+        self.control_dt = 1.0 / self.control_rate_hz
+        self.world_kind = opt.check_choice_kw("world", world, opt.WORLDS)
+        if not isinstance(load_transfer, bool):
+            raise ValueError(f"load_transfer must be True or False, got {load_transfer!r}")
+        self.load_transfer = load_transfer
+        if not isinstance(gnss, bool):
+            raise ValueError(f"gnss must be True or False, got {gnss!r}")
+        self.gnss = gnss
+        if reward_fn is not None and not callable(reward_fn):
+            raise ValueError("reward_fn must be a callable taking the step's info dict")
+        self.reward_fn = reward_fn
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode={render_mode!r} is not valid; choose one of "
+                             f"{self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        import inspect
+
+        allowed = set(inspect.signature(self._configure_task).parameters)
+        unknown = sorted(set(task_kwargs) - allowed)
+        if unknown:
+            raise ValueError(f"unknown keyword(s) {unknown} for {type(self).__name__}; its own "
+                             f"keywords are {sorted(allowed)} besides the common ones")
+        self._configure_task(**task_kwargs)
+
+        self.world = self._make_world()
+        # the multibody half car's own static front load (from its CG), fixed at build
+        self._front_static = float(self.world.static_loads[0]) \
+            if self.world_kind == "multibody" else self.vehicle.normal_load
+        self.sensing = Sensing(self.vehicle, physics_dt=self.dt,
+                               sensor_rate_hz=self.sensor_rate_hz,
+                               samples_per_step=self.samples_per_step, noise=self.noise,
+                               gnss=self.gnss, estimate=self.observation_mode != "true",
+                               load_network=_load_network(load_network))
+        self.action_space = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+                             if self.action_type == "continuous" else spaces.Discrete(3))
+        fields = {"estimated": ESTIMATED_FIELDS, "true": TRUE_FIELDS,
+                  "both": ESTIMATED_FIELDS + TRUE_FIELDS}[self.observation_mode]
+        self.observation_fields = tuple(f[0] for f in fields)
+        self._obs_low = np.array([f[1] for f in fields], dtype=np.float32)
+        self._obs_high = np.array([f[2] for f in fields], dtype=np.float32)
+        self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+
+        self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
+        self._renderer: Any = None
+        self._started = False
+
+    # ---- hooks for subclasses -------------------------------------------------------------
+    def _configure_task(self) -> None:
+        """Validate and store the task's own keywords (subclasses)."""
+
+    def _commands(self, level: float) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def _task_reset(self) -> None:
+        raise NotImplementedError
+
+    def _task_step(self, prev: dict[str, float]) -> tuple[float, bool]:
+        raise NotImplementedError
+
+    def _episode_metrics(self) -> dict[str, float]:
+        raise NotImplementedError
+
+    # ---- world -----------------------------------------------------------------------------
+    def _make_world(self) -> Any:
+        if self.world_kind == "multibody":
+            from tire_env.physics.multibody import MultibodyWorld
+
+            return MultibodyWorld(self.vehicle, self._road, dt=self.dt)
+        return QuasiStaticWorld(self.vehicle, self._road, dt=self.dt,
+                                load_transfer=self.load_transfer)
+
+    # ---- Gymnasium API -----------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        base = opt.draw_scenario(self.np_random, road=self._road, speed_range=self.speed_range,
+                                 vehicle=self.vehicle, randomize=self.randomize)
+        if options:
+            if not isinstance(options, dict):
+                raise ValueError(f"options must be a dict, got {type(options).__name__}")
+            base = opt.scenario_from_options(options, base, self.vehicle, self.speed_limits,
+                                             self.np_random)
+        if self.world_kind == "multibody":
+            # the half car's own front load (its CG), scaled like the randomised load
+            base = opt.Scenario(base.road, base.initial_speed,
+                                self._front_static * base.normal_load / self.vehicle.normal_load)
+        self.scenario = base
+        self.world.reset(base.initial_speed, road=base.road, normal_load=base.normal_load)
+        self.sensing.reset(self.np_random, self.world, base)
+        self.time = 0.0
+        self.level = 0.0  # brake/drive command level in [0, 1]
+        self.last_action = -1.0
+        self._wheel_accel = 0.0
+        self._started = True
+        self._task_reset()
+        self._est = self.sensing.initial_estimate()
+        info = self._info()
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        self._apply_action(action)
+        brake_cmd, drive_cmd = self._commands(self.level)
+        prev = self._truth()
+        w0 = float(self.world.state.omega)
+        self.sensing.begin_step()
+        for _ in range(self.substeps):
+            self.world.step(brake_cmd, drive_cmd)
+            self.sensing.record(self.world)
+        self.time += self.control_dt
+        self._wheel_accel = (float(self.world.state.omega) - w0) / self.control_dt
+        self._est = self.sensing.end_step()
+        reward, terminated = self._task_step(prev)
+        info = self._info()
+        if self.reward_fn is not None:
+            reward = float(self.reward_fn(info))
+            if not np.isfinite(reward):
+                raise ValueError(f"reward_fn returned a non-finite reward {reward!r}")
+        if terminated:
+            info["episode_metrics"] = self._episode_metrics()
+        if self.render_mode == "human":
+            self.render()
+        return self._observation(), float(reward), bool(terminated), False, info
+
+    def _apply_action(self, action: Any) -> None:
+        if self.action_type == "continuous":
+            a = np.asarray(action, dtype=np.float64).reshape(-1)
+            if a.size != 1:
+                raise ValueError(f"action must hold one value, got shape {np.shape(action)}")
+            if not np.isfinite(a[0]):
+                raise ValueError(f"action must be finite, got {a[0]!r}")
+            x = min(max(float(a[0]), -1.0), 1.0)  # out-of-range actions are clipped
+            self.last_action = x
+            self.level = 0.5 * (x + 1.0)
+        else:
+            if isinstance(action, np.ndarray) and action.size == 1:
+                action = action.reshape(-1)[0]
+            if isinstance(action, bool) or not isinstance(action, int | np.integer) \
+                    or not 0 <= int(action) <= 2:
+                raise ValueError(f"action must be 0 (dump), 1 (hold) or 2 (build), got "
+                                 f"{action!r}")
+            # Valve-like: build/dump move the command at fixed rates; hold keeps it.
+            rate = {0: -self.dump_rate, 1: 0.0, 2: self.build_rate}[int(action)]
+            self.level = min(max(self.level + rate * self.control_dt, 0.0), 1.0)
+            self.last_action = 2.0 * self.level - 1.0
+
+    # ---- what is known --------------------------------------------------------------------
+    def _truth(self) -> dict[str, float]:
+        s, o = self.world.state, self.world.outputs
+        return {"speed": float(s.v), "wheel_speed": float(s.omega), "slip": float(o.slip),
+                "normal_load": float(o.fz), "friction_force": float(o.fx), "mu": float(o.mu),
+                "contact_length": float(2.0 * o.half_length), "distance": float(s.x),
+                "rolling_radius": float(o.rolling_radius)}
+
+    def _peak(self) -> tuple[float, float]:
+        s = self.world.state
+        return peak_at(self.world.surface, self.vehicle, float(s.v), self.scenario.normal_load,
+                       braking=self.task == "abs")
+
+    def _info(self) -> dict[str, Any]:
+        true = self._truth()
+        mu_pk, k_pk = self._peak()
+        true.update(mu_peak=mu_pk, slip_peak=k_pk, surface=self.world.surface.name)
+        est = dict(self._est)
+        return {"true": true, "estimated": est, "distance": true["distance"],
+                "time": self.time, "brake_torque": float(self.world.state.brake),
+                "drive_torque": float(self.world.state.drive)}
+
+    def _observation(self) -> np.ndarray:
+        parts = []
+        if self.observation_mode in ("estimated", "both"):
+            e = self._est
+            r = self.vehicle.rolling_radius
+            parts += [e["speed"] / SPEED_SCALE, e["slip"], e["mu"],
+                      e["normal_load"] / self.vehicle.normal_load,
+                      r * e["wheel_speed"] / SPEED_SCALE,
+                      r * e["wheel_accel"] / WHEEL_ACCEL_SCALE,
+                      e["torque"] / self.vehicle.brake.max_torque, self.last_action,
+                      1.0 if e["valid"] else 0.0]
+        if self.observation_mode in ("true", "both"):
+            t = self._truth()
+            mu_pk, k_pk = self._peak()
+            act = self.world.state.brake / self.vehicle.brake.max_torque if self.task == "abs" \
+                else self.world.state.drive / self.vehicle.motor.max_torque
+            parts += [t["speed"] / SPEED_SCALE, t["slip"], t["mu"],
+                      t["normal_load"] / self.vehicle.normal_load,
+                      t["rolling_radius"] * t["wheel_speed"] / SPEED_SCALE,
+                      t["rolling_radius"] * self._wheel_accel / WHEEL_ACCEL_SCALE,
+                      act, self.last_action, mu_pk, k_pk]
+        obs = np.asarray(parts, dtype=np.float64)
+        obs = np.nan_to_num(obs, nan=0.0)
+        return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
+
+    # ---- rendering --------------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to "
+                            "gym.make")
+            return None
+        if self._renderer is None:
+            from tire_env.envs.rendering import Renderer
+
+            self._renderer = Renderer(self, human=self.render_mode == "human")
+        return self._renderer.draw()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # ---- pickling: the renderer holds pygame objects -----------------------------------------
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
+
+    @property
+    def road(self) -> Road:
+        """The road of the current episode."""
+        return self.scenario.road
+
+
+def _load_network(value: Any) -> Any:
+    """The ``load_network`` keyword: None (the shipped weights), a path or a LoadNetwork."""
+    if value is None:
+        return None
+    from estimators.load_net import LoadNetwork
+
+    if isinstance(value, LoadNetwork):
+        return value
+    if isinstance(value, str | os.PathLike):
+        return LoadNetwork.load(value)
+    raise ValueError(f"load_network must be None, a path to a .npz or a LoadNetwork, got "
+                     f"{type(value).__name__}")

@@ -1,0 +1,618 @@
+"""The in-tire accelerometer of the intelligent tire, emulated on the deformed contour.
+
+Kinematics (DESIGN §4). The sensor sits on the inner liner and turns with the wheel.
+Its angular position from the contact centre is ψ = φ + ψ₀ (wheel angle φ, what the
+encoder reads, plus the mounting angle ψ₀), positive in the direction of rotation, so
+the sensor enters the contact patch at ψ = −θ and leaves it at ψ = +θ. The patch
+half-angle θ = asin(a/R) comes from the contact half-length ``a`` of the tire model
+(``physics.tire.contact_half_length``): the liner section under a tread element
+enters and leaves the patch together with that element, so the patch subtends the same
+angle 2θ at the liner; there the flat chord is a·R_l/R long on each side.
+
+The material point is described by its speed and its orientation along the contour,
+both as functions of ψ (so the wheel's ω and α enter analytically):
+
+* speed factor s(ψ) = |dp/dψ|: R_l on the circle; a_l/θ = R_l·sin θ/θ on the chord,
+  the speed at which the point crosses the chord in the time the wheel turns through
+  2θ. (R_l·sin θ/θ ≈ R_l(1 − δ/3R): the tread in the patch moves at the vehicle speed
+  ω·R_e with R_e ≈ R − δ/3, Pacejka 2012 §7.2.2, so this is the physical speed deficit.)
+* bending rate b(ψ) = −dγ/dψ of the tangent direction γ: 1 on the circle, 0 on the
+  chord, and at each edge a bump of area θ, the kink between the circle's tangent and
+  the flat that the carcass smooths over the edge zone.
+
+Both change over an edge zone of half-width ε around ψ = ±θ with the quintic
+smootherstep S(u) = 6u⁵ − 15u⁴ + 10u³, so the accelerations are continuous. With
+ψ̇ = ω, ψ̈ = α, the acceleration of the point in the sensor's own axes is
+
+    circumferential  a_t = ω²·ds/dψ + α·s        (speed change along the contour)
+    radial (inward)  a_n = ω²·s·b                (s²ω²·curvature)
+
+so the radial signal is ω²R_l outside the patch, 0 on the flat, with edge peaks, and
+the circumferential signal has a negative lobe at the entry (the point slows down)
+and a positive one at the exit, each centred on its edge. The accelerometer measures
+the specific force: these plus the hub acceleration minus gravity, projected on the
+sensor axes that follow the contour (gravity turns at ω; a road grade β tilts it).
+
+The emulator then adds the sensor: white noise of a given density, a first-order
+bandwidth (continuous, integrated on an internal grid ``oversampling`` times finer than
+the output so that the sampled signal aliases as a real one does), range saturation
+and ADC quantization, on a sample clock that is independent of the physics step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from tire_env._validation import bounded, check_real, validate_fields
+from tire_env.params import GRAVITY, TireParams, VehicleParams, get_vehicle
+from tire_env.sensors.encoder import Encoder
+
+MIN_SAMPLE_RATE = 250.0
+"""Lowest supported accelerometer sample rate [Hz]."""
+MAX_SAMPLE_RATE = 20000.0
+"""Highest supported accelerometer sample rate [Hz]."""
+
+EDGE_FRACTION = 0.15
+"""Default edge zone length as a fraction of the liner radius [-]."""
+
+_THETA_MIN = 1e-4  # [rad] a patch narrower than this is treated as this wide
+_THETA_MAX = 1.2  # [rad] a patch wider than this is treated as this wide
+_SMALL_N = 512  # up to this many internal samples the filter is one matrix product
+
+
+# --- the pure core ---------------------------------------------------------------------
+
+
+def patch_half_angle(half_length: Any, tire_radius: float) -> Any:
+    """Half-angle θ = asin(a/R) that the contact patch subtends at the wheel centre [rad]."""
+    ratio = np.minimum(np.maximum(np.asarray(half_length, dtype=float) / tire_radius, 0.0),
+                       math.sin(_THETA_MAX))
+    return np.maximum(np.arcsin(ratio), _THETA_MIN)
+
+
+def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length: Any,
+                       liner_radius: float, *, tire_radius: float, edge_length: float,
+                       grade: Any = 0.0, hub_accel_x: Any = 0.0, hub_accel_z: Any = 0.0,
+                       gravity: float = GRAVITY) -> tuple[np.ndarray, np.ndarray]:
+    """Specific force on the inner liner in the sensor axes, noise-free (module docstring).
+
+    Every argument broadcasts (a leading batch axis of N wheels, a trailing axis of
+    samples, or both).
+
+    Args:
+        position_angle: ψ, the sensor's angle from the contact centre, positive in the
+            direction of rotation [rad] (any value; it is wrapped to [−π, π)).
+        omega: wheel speed ω [rad/s].
+        alpha: wheel angular acceleration α [rad/s^2].
+        half_length: contact half-length a of the tire model [m].
+        liner_radius: R_l [m].
+        tire_radius: unloaded outer radius R [m] (sets θ = asin(a/R)).
+        edge_length: length of each edge (transition) zone along the liner [m]; its
+            half-width is clipped to θ/2 so that the two zones never overlap.
+        grade: road grade angle β [rad], positive uphill in the direction of travel.
+        hub_accel_x: hub acceleration along the road, forward positive [m/s^2].
+        hub_accel_z: hub acceleration normal to the road, up positive [m/s^2].
+        gravity: g [m/s^2] (0 removes gravity).
+
+    Returns:
+        (radial, circumferential) [m/s^2]. Radial is positive toward the wheel centre
+        (ω²R_l on the undeformed part at constant speed, plus g·cos(ψ − β) from
+        gravity); circumferential is positive in the direction of the sensor's motion.
+    """
+    psi = np.remainder(np.asarray(position_angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
+    x = np.abs(psi)
+    sg = np.sign(psi)
+    hl = np.asarray(half_length, dtype=float)
+    if hl.ndim == 0:  # one patch for all samples: its constants as floats
+        theta = max(math.asin(min(max(float(hl) / tire_radius, 0.0), math.sin(_THETA_MAX))),
+                    _THETA_MIN)
+        eps = min(0.5 * edge_length / liner_radius, 0.5 * theta)
+        d_s = liner_radius * (math.sin(theta) / theta - 1.0)
+    else:
+        theta = patch_half_angle(hl, tire_radius)
+        eps = np.minimum(0.5 * edge_length / liner_radius, 0.5 * theta)
+        d_s = liner_radius * (np.sin(theta) / theta - 1.0)
+    # u: 0 on the circle side of an edge zone, 1 on the chord side
+    u = np.minimum(np.maximum((theta + eps - x) * (0.5 / eps), 0.0), 1.0)
+    u2 = u * u
+    w = u2 * u * (10.0 + u * (6.0 * u - 15.0))  # weight of the chord, S(u)
+    v = 1.0 - u
+    dw = (15.0 / eps) * (u2 * v * v)  # |dw/dψ| = S'(u)/(2ε)
+    # speed factor s(ψ) = R_l + w·(s_chord − R_l) and ds/dψ (slows at entry, speeds at exit)
+    s = liner_radius + w * d_s
+    ds = (sg * dw) * (-d_s)
+    # bending rate b(ψ) = −dγ/dψ: 1 − w on the circle/flat, plus the edge kink θ·|dw/dψ|
+    b = (1.0 - w) + theta * dw
+    # tangent direction γ = π − sgn(ψ)·B(|ψ|), B = ∫₀^|ψ| b = |ψ| − W + θ(1 − w), with
+    # W = ∫₀^|ψ| w = θ − 2ε·Σ(u) in and inside the zone (Σ = ∫S = u⁶ − 3u⁵ + 2.5u⁴),
+    # W = θ outside it (Σ(0) = 0)
+    sig = u2 * u2 * (2.5 + u * (u - 3.0))
+    big_w = np.where(u >= 1.0, x, theta - (2.0 * eps) * sig)
+    turn = sg * ((x - big_w) + theta * (1.0 - w))
+    om2 = omega * omega
+    radial = om2 * (s * b)
+    circ = om2 * ds + alpha * s
+    # gravity and hub acceleration: f = a_hub − g_vec, g_vec = −g(sin β, cos β) in the
+    # road frame, projected on T = (−cos B, sin B) and the inward normal N = (sin B, cos B)
+    fx = hub_accel_x + gravity * np.sin(grade)
+    fz = hub_accel_z + gravity * np.cos(grade)
+    cb, sb = np.cos(turn), np.sin(turn)
+    return radial + (fx * sb + fz * cb), circ + (fz * sb - fx * cb)
+
+
+# --- sensor parameters -----------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class AccelerometerSpec:
+    """The in-tire triaxial accelerometer and its acquisition chain.
+
+    The defaults are a ±500 g MEMS sensor of the kind used inside passenger-car tires,
+    sampled at the paper's 1 kHz. :func:`default_accelerometer` picks a smaller range
+    (and proportionally lower noise) for small tires such as the robot's.
+    """
+
+    sample_rate_hz: float = bounded(
+        1000.0, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE, doc="output sample rate f_s [Hz]")
+    range_g: float = bounded(500.0, 0.0, 1.0e4, low_open=True, doc="full scale ±range [g]")
+    noise_density: float = bounded(
+        0.0196, 0.0, 10.0, doc="white noise density, each axis [m/s^2/√Hz] (2 mg/√Hz)")
+    bandwidth_hz: float = bounded(
+        0.0, 0.0, 1.0e6,
+        doc="first-order −3 dB bandwidth [Hz]; 0: 0.4·f_s, the usual anti-alias setting")
+    adc_bits: int = 16
+    """ADC resolution over the full scale [bits] (0: no quantization)"""
+    edge_length: float = bounded(
+        0.0, 0.0, 1.0,
+        doc="edge (transition) zone length along the liner [m]; 0: 0.15·R_l (8.6° of turn)")
+    mounting_angle: float = bounded(
+        0.0, -2.0 * math.pi, 2.0 * math.pi,
+        doc="sensor angle from the contact centre when the encoder reads 0 [rad]")
+    oversampling: int = 0
+    """internal integration steps per output sample (0: enough for an 8 kHz grid)"""
+    dropout_probability: float = bounded(
+        0.0, 0.0, 1.0, high_open=True, doc="probability that a sample is lost (NaN) [-]")
+    gravity: float = bounded(GRAVITY, 0.0, 20.0, doc="g seen by the sensor [m/s^2] (0: none)")
+
+    def __post_init__(self) -> None:
+        validate_fields(self)
+        for name, low, high in (("adc_bits", 0, 32), ("oversampling", 0, 256)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer) or not (
+                    low <= value <= high):
+                raise ValueError(f"AccelerometerSpec.{name}={value!r} is not valid; allowed an "
+                                 f"integer in [{low}, {high}]")
+            object.__setattr__(self, name, int(value))
+        if self.adc_bits and self.adc_bits < 4:
+            raise ValueError(f"AccelerometerSpec.adc_bits={self.adc_bits!r} is not valid; allowed "
+                             f"0 (no quantization) or 4..32")
+
+    @property
+    def bandwidth(self) -> float:
+        """The first-order bandwidth in use [Hz]."""
+        return self.bandwidth_hz if self.bandwidth_hz > 0.0 else 0.4 * self.sample_rate_hz
+
+    @property
+    def full_scale(self) -> float:
+        """Saturation level [m/s^2]."""
+        return self.range_g * GRAVITY
+
+    @property
+    def lsb(self) -> float:
+        """ADC step [m/s^2] (0 without quantization)."""
+        return 2.0 * self.full_scale / 2.0**self.adc_bits if self.adc_bits else 0.0
+
+    @property
+    def internal_steps(self) -> int:
+        """Internal integration steps per output sample."""
+        if self.oversampling:
+            return self.oversampling
+        return max(1, math.ceil(8000.0 / self.sample_rate_hz - 1e-9))
+
+    @property
+    def noise_rms(self) -> float:
+        """Output noise RMS per axis after the bandwidth filter [m/s^2] (ρ·√(π/2·f_c))."""
+        return self.noise_density * math.sqrt(0.5 * math.pi * self.bandwidth)
+
+    def replace(self, **changes: Any) -> AccelerometerSpec:
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+_SMALL_TIRE_RADIUS = 0.2  # [m] below this the default sensor is the small-range one
+
+
+def default_accelerometer(vehicle: str | VehicleParams | TireParams, *,
+                          sample_rate_hz: float = 1000.0) -> AccelerometerSpec:
+    """The default sensor for a vehicle (or tire): ±500 g, 2 mg/√Hz on car-size tires;
+    ±50 g, 0.2 mg/√Hz on small tires (R < 0.2 m, e.g. the robot's, whose centripetal
+    acceleration at 2 m/s is only ~3 g)."""
+    tire = vehicle if isinstance(vehicle, TireParams) else get_vehicle(vehicle).tire
+    fs = check_real("sample_rate_hz", sample_rate_hz, MIN_SAMPLE_RATE, MAX_SAMPLE_RATE)
+    if tire.radius < _SMALL_TIRE_RADIUS:
+        return AccelerometerSpec(sample_rate_hz=fs, range_g=50.0, noise_density=0.00196)
+    return AccelerometerSpec(sample_rate_hz=fs)
+
+
+# --- the sample clock ------------------------------------------------------------------
+
+
+class SampleClock:
+    """A fixed-rate sample clock, independent of the physics step.
+
+    Sample k is taken at ``offset + k/rate_hz``; integer indices, so no drift
+    accumulates over long runs. :meth:`take` returns the samples of an interval and
+    advances, so consecutive intervals never repeat or skip a sample.
+    """
+
+    def __init__(self, rate_hz: float, offset: float = 0.0) -> None:
+        self.rate_hz = check_real("rate_hz", rate_hz, 0.0, 1e9, low_open=True)
+        self.offset = check_real("offset", offset)
+        self._next: int | None = None
+
+    def reset(self) -> None:
+        """Forget the position: the next :meth:`take` starts at its own interval."""
+        self._next = None
+
+    @property
+    def next_index(self) -> int | None:
+        """Index of the next sample to be taken (None before the first interval)."""
+        return self._next
+
+    def take(self, t_start: float, t_end: float) -> np.ndarray:
+        """Indices of the samples with times in (t_start, t_end], [t_start, t_end] the
+        first time; the clock then waits for the sample after ``t_end``."""
+        if t_end < t_start:
+            raise ValueError(f"t_end={t_end!r} is before t_start={t_start!r}")
+        if self._next is None:
+            first = math.ceil((t_start - self.offset) * self.rate_hz - 1e-7)
+        else:
+            first = max(self._next, math.floor((t_start - self.offset) * self.rate_hz + 1e-7) + 1)
+        last = math.floor((t_end - self.offset) * self.rate_hz + 1e-7)
+        self._next = max(last + 1, first)
+        return np.arange(first, last + 1, dtype=np.int64)
+
+    def times(self, indices: np.ndarray) -> np.ndarray:
+        """Times of sample indices [s]."""
+        return self.offset + indices / self.rate_hz
+
+
+# --- the emulator ----------------------------------------------------------------------
+
+
+class TireSamples(NamedTuple):
+    """Samples of the intelligent tire over one interval.
+
+    ``t`` has shape (n,); every other array has shape (..., n), the leading axes those
+    of the physics states (none for one wheel, (N,) for N wheels on the same clock).
+    """
+
+    t: np.ndarray
+    """sample times [s]"""
+    radial: np.ndarray
+    """radial specific force, toward the wheel centre [m/s^2]"""
+    circumferential: np.ndarray
+    """circumferential specific force, in the direction of motion [m/s^2]"""
+    lateral: np.ndarray
+    """lateral specific force [m/s^2] (noise only: no lateral slip here)"""
+    encoder_angle: np.ndarray
+    """encoder angle, quantized to its counts [rad]"""
+    encoder_omega: np.ndarray
+    """wheel speed from the encoder [rad/s]"""
+    true_contact_length: np.ndarray
+    """contact length 2a of the tire model at the sample time [m] (for scoring)"""
+    true_angle: np.ndarray
+    """true wheel angle [rad]"""
+    true_omega: np.ndarray
+    """true wheel speed [rad/s]"""
+    true_normal_load: np.ndarray | None
+    """normal load [N] if it was given to :meth:`IntelligentTire.step`, else None"""
+
+
+def _interp_index(t_states: np.ndarray, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                     np.ndarray]:
+    """Physics step of each time, the fraction into it (held at the ends), its length."""
+    k = len(t_states) - 1
+    i = np.minimum(np.maximum(np.searchsorted(t_states, times, side="right") - 1, 0), k - 1)
+    h = t_states[i + 1] - t_states[i]
+    frac = np.minimum(np.maximum((times - t_states[i]) / h, 0.0), 1.0)
+    return i, frac, h
+
+
+def _lin_i(y: Any, i: np.ndarray, frac: np.ndarray, k1: int) -> Any:
+    """A state interpolated linearly at step indices/fractions (scalars pass through)."""
+    arr = np.asarray(y, dtype=float)
+    if arr.ndim == 0:
+        return float(arr)
+    if arr.shape[-1] != k1:
+        raise ValueError(f"a state array must have {k1} values along its last axis like t, "
+                         f"got shape {arr.shape}")
+    y0 = arr[..., i]
+    return y0 + frac * (arr[..., i + 1] - y0)
+
+
+def _lin_m(y: Any, lin: np.ndarray) -> Any:
+    """A state interpolated linearly to the internal samples (scalars pass through)."""
+    arr = np.asarray(y, dtype=float)
+    if arr.ndim == 0:
+        return float(arr)
+    if arr.shape[-1] != lin.shape[0]:
+        raise ValueError(f"a state array must have {lin.shape[0]} values along its last axis "
+                         f"like t, got shape {arr.shape}")
+    return arr @ lin
+
+
+class IntelligentTire:
+    """The in-tire accelerometer and the wheel encoder on one acquisition clock.
+
+    Call :meth:`step` with the physics states of an interval (any number K ≥ 1 of
+    physics steps, states at their K+1 boundary times); it returns the samples whose
+    clock times fall in the interval, with the sensor's filter state carried over to
+    the next call. The physics states can have a leading batch axis (N wheels on the
+    same clock): the sensor then keeps N filter states.
+
+    Args:
+        vehicle: preset name, :class:`VehicleParams` or the :class:`TireParams` itself.
+        spec: accelerometer (default :func:`default_accelerometer` of the vehicle).
+        encoder: wheel encoder (default 2048 counts per revolution at the same rate).
+        rng: generator for the noise and the dropouts (or an int seed).
+        clock_offset: time of sample 0 [s].
+    """
+
+    def __init__(self, vehicle: str | VehicleParams | TireParams = "passenger_car",
+                 spec: AccelerometerSpec | None = None, *, encoder: Encoder | None = None,
+                 rng: np.random.Generator | int = 0, clock_offset: float = 0.0) -> None:
+        self.tire = vehicle if isinstance(vehicle, TireParams) else get_vehicle(vehicle).tire
+        self.spec = default_accelerometer(self.tire) if spec is None else spec
+        if not isinstance(self.spec, AccelerometerSpec):
+            raise TypeError(f"spec must be an AccelerometerSpec, got {type(self.spec).__name__}")
+        fs = self.spec.sample_rate_hz
+        self.encoder = Encoder(sample_rate_hz=fs) if encoder is None else encoder
+        if abs(self.encoder.sample_rate_hz - fs) > 1e-9 * fs:
+            raise ValueError(f"encoder.sample_rate_hz={self.encoder.sample_rate_hz!r} must equal "
+                             f"spec.sample_rate_hz={fs!r}: both are read on one clock")
+        self._set_rng(rng)
+        self._m = self.spec.internal_steps
+        self.clock = SampleClock(fs * self._m, offset=clock_offset)
+        self._edge = self.spec.edge_length or EDGE_FRACTION * self.tire.liner_radius
+        self._a = math.exp(-2.0 * math.pi * self.spec.bandwidth / (fs * self._m))
+        # white noise of one-sided density ρ on the internal grid: σ² = ρ²·f_int/2
+        self._sigma_int = self.spec.noise_density * math.sqrt(0.5 * fs * self._m)
+        self._y: np.ndarray | None = None  # filter state, shape (..., 3)
+        self._mats: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._imats: dict[tuple[int, ...], Any] = {}
+
+    @property
+    def sample_rate_hz(self) -> float:
+        """Output sample rate [Hz]."""
+        return self.spec.sample_rate_hz
+
+    @property
+    def edge_length(self) -> float:
+        """Edge zone length in use [m]."""
+        return self._edge
+
+    def reset(self, rng: np.random.Generator | int | None = None) -> None:
+        """Clear the filter state, the clock and the encoder; optionally a new generator."""
+        self._y = None
+        self.clock.reset()
+        self.encoder.reset()
+        if rng is not None:
+            self._set_rng(rng)
+
+    def _set_rng(self, rng: np.random.Generator | int) -> None:
+        self.rng = _as_generator(rng)
+        self._noise_rng, self._drop_rng = self.rng.spawn(2)
+
+    def noise_free(self, t: np.ndarray, angle: Any, omega: Any, half_length: Any, *,
+                   alpha: Any = None, hub_accel_x: Any = 0.0, hub_accel_z: Any = 0.0,
+                   grade: Any = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The specific force the sensor would see at wheel angles ``angle`` (no sensor
+        effects): (radial, circumferential) [m/s^2]."""
+        del t
+        a = 0.0 if alpha is None else alpha
+        return liner_acceleration(np.asarray(angle) + self.spec.mounting_angle, omega, a,
+                                  half_length, self.tire.liner_radius,
+                                  tire_radius=self.tire.radius, edge_length=self._edge,
+                                  grade=grade, hub_accel_x=hub_accel_x, hub_accel_z=hub_accel_z,
+                                  gravity=self.spec.gravity)
+
+    def step(self, t: Any, angle: Any, omega: Any, half_length: Any, *,
+             hub_accel_x: Any = 0.0, hub_accel_z: Any = 0.0, grade: Any = 0.0,
+             normal_load: Any = None) -> TireSamples:
+        """The samples of the interval (t[0], t[-1]] (the first call includes t[0]).
+
+        Args:
+            t: physics state times, shape (K+1,), strictly increasing [s].
+            angle: wheel angle φ at those times, shape (..., K+1) [rad].
+            omega: wheel speed ω at those times [rad/s].
+            half_length: contact half-length a at those times [m] (from the tire model).
+            hub_accel_x: hub acceleration along the road [m/s^2] (scalar or like ``angle``).
+            hub_accel_z: hub acceleration normal to the road [m/s^2].
+            grade: road grade β [rad] (scalar or one per wheel).
+            normal_load: optional normal load [N], passed through for scoring.
+
+        Within a physics step the angle is the cubic Hermite interpolant of (φ, ω) at its
+        ends, ω is linear (α constant) and the other states are linear.
+        """
+        ts = np.asarray(t, dtype=float)
+        if ts.ndim != 1 or len(ts) < 2:
+            raise ValueError(f"t must be a 1-D array of at least 2 state times, got shape "
+                             f"{ts.shape}")
+        phi = np.asarray(angle, dtype=float)
+        w = np.asarray(omega, dtype=float)
+        hl = np.asarray(half_length, dtype=float)
+        k1 = len(ts)
+        if phi.shape[-1:] != ts.shape or w.shape != phi.shape or hl.shape[-1:] != ts.shape:
+            raise ValueError(f"angle, omega and half_length must have shape (..., {k1}) like t, "
+                             f"got {phi.shape}, {w.shape}, {hl.shape}")
+        if not math.isfinite(float(phi.sum()) + float(w.sum()) + float(hl.sum())):
+            bad = [n for n, v in (("angle", phi), ("omega", w), ("half_length", hl))
+                   if not np.all(np.isfinite(v))]
+            raise ValueError(f"{', '.join(bad)} must be finite")
+        d = ts[1:] - ts[:-1]
+        dmin, dmax = float(d.min()), float(d.max())
+        if not (dmin > 0.0 and math.isfinite(dmax)):
+            raise ValueError("t must be finite and strictly increasing")
+        if float(hl.min()) < 0.0:
+            raise ValueError("half_length must be >= 0")
+        batch = phi.shape[:-1]
+        m = self._m
+        j = self.clock.take(float(ts[0]), float(ts[-1]))
+        n_int = len(j)
+        if n_int == 0:
+            empty = np.zeros(batch + (0,))
+            return TireSamples(np.zeros(0), empty, empty, empty, empty, empty, empty, empty,
+                               empty, None if normal_load is None else empty)
+        first_out = int(-j[0] % m)
+        out_j = j[first_out::m]
+        n_out = len(out_j)
+        t_out = self.clock.times(out_j)
+        # angle: cubic Hermite in (φ, ω); ω linear (α constant); the rest linear
+        if n_int <= _SMALL_N:
+            (h_phi, h_w), lin, dif = self._interp(ts, j, dmin, dmax)
+            ang = phi @ h_phi + w @ h_w
+            om = w @ lin
+            alpha = w @ dif
+            a_len = hl @ lin
+
+            def interp(y: Any) -> Any:
+                return _lin_m(y, lin)
+        else:
+            i, f, h = _interp_index(ts, self.clock.times(j))
+            f2 = f * f
+            f3 = f2 * f
+            p0, w0, w1 = phi[..., i], w[..., i], w[..., i + 1]
+            ang = (p0 + (3.0 * f2 - 2.0 * f3) * (phi[..., i + 1] - p0)
+                   + h * ((f3 - 2.0 * f2 + f) * w0 + (f3 - f2) * w1))
+            om = w0 + f * (w1 - w0)
+            alpha = (w1 - w0) / h
+            a_len = hl[..., i] + f * (hl[..., i + 1] - hl[..., i])
+
+            def interp(y: Any) -> Any:
+                return _lin_i(y, i, f, k1)
+        hx = interp(hub_accel_x)
+        hz = interp(hub_accel_z)
+        g = np.asarray(grade, dtype=float)
+        if g.ndim:
+            g = g[..., None]
+        rad, circ = liner_acceleration(ang + self.spec.mounting_angle, om, alpha, a_len,
+                                       self.tire.liner_radius, tire_radius=self.tire.radius,
+                                       edge_length=self._edge, grade=g, hub_accel_x=hx,
+                                       hub_accel_z=hz, gravity=self.spec.gravity)
+        if self._sigma_int > 0.0:
+            # drawn sample-major, so a run cut into intervals draws the same noise
+            x = np.swapaxes(self._noise_rng.standard_normal(batch + (n_int, 3)), -1, -2)
+            x = x * self._sigma_int
+            x[..., 0, :] += rad
+            x[..., 1, :] += circ
+        else:
+            x = np.zeros(batch + (3, n_int))
+            x[..., 0, :] = rad
+            x[..., 1, :] = circ
+        y = self._filter(x, first_out, n_out)  # (..., 3, n_out)
+        fsc = self.spec.full_scale
+        if self.spec.adc_bits:
+            lsb = self.spec.lsb
+            y = np.minimum(np.maximum(np.round(y * (1.0 / lsb)) * lsb, -fsc), fsc - lsb)
+        else:
+            y = np.minimum(np.maximum(y, -fsc), fsc)
+        if self.spec.dropout_probability > 0.0:
+            lost = self._drop_rng.random(batch + (n_out,)) < self.spec.dropout_probability
+            y = np.where(lost[..., None, :], np.nan, y)
+        sel = slice(first_out, None, m)
+        true_angle = ang[..., sel]
+        true_omega = om[..., sel]
+        enc = self.encoder.read(t_out, true_angle, true_omega=true_omega)
+        load = None
+        if normal_load is not None:
+            load = interp(normal_load)
+            load = (load if np.shape(load) == ang.shape else np.broadcast_to(load, ang.shape)
+                    )[..., sel]
+        length = 2.0 * a_len
+        if length.shape != ang.shape:
+            length = np.broadcast_to(length, ang.shape)
+        length = length[..., sel]
+        return TireSamples(
+            t=t_out, radial=y[..., 0, :], circumferential=y[..., 1, :], lateral=y[..., 2, :],
+            encoder_angle=enc.angle, encoder_omega=enc.omega, true_contact_length=length,
+            true_angle=true_angle, true_omega=true_omega, true_normal_load=load)
+
+    def _interp(self, ts: np.ndarray, j: np.ndarray, dmin: float, dmax: float
+                ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:
+        """Matrices that map the K+1 state values to the internal samples: Hermite for the
+        angle (from φ and from ω), linear, and the step's difference quotient (α).
+        Equal physics steps repeat the same pattern, so those matrices are cached."""
+        k1 = len(ts)
+        f_int = self.clock.rate_hz
+        uniform = dmax - dmin <= 1e-9 * dmax
+        key = None
+        if uniform:
+            r0 = (self.clock.times(j[:1])[0] - ts[0]) / dmin
+            key = (k1, len(j), round(r0 * 1e6), round(dmin * f_int * 1e6))
+            hit = self._imats.get(key)
+            if hit is not None:
+                return hit
+        i, f, h = _interp_index(ts, self.clock.times(j))
+        f2, f3 = f * f, f * f * f
+        cols = np.arange(len(j))
+        shape = (k1, len(j))
+        h_phi = np.zeros(shape)
+        h_w = np.zeros(shape)
+        lin = np.zeros(shape)
+        dif = np.zeros(shape)
+        h01 = 3.0 * f2 - 2.0 * f3
+        h_phi[i, cols] = 1.0 - h01
+        h_phi[i + 1, cols] = h01
+        h_w[i, cols] = h * (f3 - 2.0 * f2 + f)
+        h_w[i + 1, cols] = h * (f3 - f2)
+        lin[i, cols] = 1.0 - f
+        lin[i + 1, cols] = f
+        dif[i, cols] = -1.0 / h
+        dif[i + 1, cols] = 1.0 / h
+        out = ((h_phi, h_w), lin, dif)
+        if key is not None and len(self._imats) < 64:
+            self._imats[key] = out
+        return out
+
+    # First-order lag y[j] = a·y[j−1] + (1−a)·x[j] on the internal grid, read at the
+    # output samples (every m-th internal sample, the first at ``first``).
+    def _filter(self, x: np.ndarray, first: int, n_out: int) -> np.ndarray:
+        n = x.shape[-1]
+        a = self._a
+        if self._y is None:
+            self._y = x[..., 0].copy()
+        idx = first + self._m * np.arange(n_out)
+        if n <= _SMALL_N:
+            key = (n, first)
+            mats = self._mats.get(key)
+            if mats is None:
+                jj = np.arange(n)
+                lag = idx[:, None] - jj[None, :]
+                mat = np.where(lag >= 0, (1.0 - a) * a ** np.maximum(lag, 0), 0.0)
+                decay_out = a ** (idx + 1.0)
+                mats = (mat.T.copy(), decay_out, (1.0 - a) * a ** (n - 1.0 - jj))
+                if len(self._mats) < 64:
+                    self._mats[key] = mats
+            mat_t, decay_out, last_row = mats
+            y = x @ mat_t + self._y[..., None] * decay_out
+            self._y = self._y * a**n + x @ last_row
+            return y
+        from scipy.signal import lfilter
+
+        full, _zf = lfilter([1.0 - a], [1.0, -a], x, axis=-1, zi=(a * self._y)[..., None])
+        self._y = full[..., -1].copy()
+        return full[..., idx]
+
+
+def _as_generator(rng: Any) -> np.random.Generator:
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, int | np.integer) and not isinstance(rng, bool):
+        return np.random.default_rng(int(rng))
+    raise TypeError(f"rng must be a numpy Generator or an int seed, got {type(rng).__name__}")
