@@ -23,6 +23,8 @@ import numpy as np
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE
 from tire_env.params import GRAVITY
 
+STEP_DOUBLING = 0.08
+"""The rule-based controller's step build rate doubles every this many seconds [s]."""
 GAIN_SPEED = 12.0
 """Below this speed [m/s] the slip loops' gains fall in proportion to the speed."""
 
@@ -105,7 +107,7 @@ class RuleBased(Controller):
     def __init__(self, env: Any, *, decel_threshold: float = 1.4 * GRAVITY,
                  accel_threshold: float = 0.9 * GRAVITY, slip_threshold: float = 0.14,
                  build_rate: float = 8.0, rebuild_share: float = 0.93, step_rate: float = 0.6,
-                 dump_rate: float = 3.8):
+                 dump_rate: float = 12.0):
         super().__init__(env)
         self.a_minus = -decel_threshold / WHEEL_ACCEL_SCALE
         self.a_plus = accel_threshold / WHEEL_ACCEL_SCALE
@@ -120,6 +122,17 @@ class RuleBased(Controller):
         super().reset()
         self.phase = "build"
         self.lock_level: float | None = None  # command at which the wheel last became unstable
+        self.dump_from = 1.0  # command when the current dump began
+        self.step_time = 0.0
+
+    def _friction_level(self, obs: np.ndarray) -> float:
+        """The estimated friction torque R·|μ̂|·F̂z as a command level."""
+        if "mu_est" in self.fields:
+            mu, load = self.field(obs, "mu_est"), self.field(obs, "load_est")
+        else:
+            mu, load = self.field(obs, "mu"), self.field(obs, "load")
+        v = self.env.vehicle
+        return v.rolling_radius * abs(mu) * load * v.normal_load / v.brake.max_torque
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         acc = self.field(obs, "wheel_accel" if "wheel_accel" in self.fields
@@ -127,9 +140,12 @@ class RuleBased(Controller):
         slip = self.field(obs, "slip_est" if "slip_est" in self.fields else "slip")
         ph, level = self.phase, self.level
         if ph != "dump" and slip < -self.slip_thr and acc < self.a_plus:
-            # past the slip threshold and not recovering: whatever the phase, dump
+            # past the slip threshold and not recovering: whatever the phase, dump; the
+            # road's limit is the friction torque the estimators report at this moment
             ph = "dump"
-            self.lock_level = max(level, 1e-3)
+            self.dump_from = level
+            self.lock_level = min(max(self._friction_level(obs), 0.02), level) \
+                if level > 0.0 else 0.02
         elif ph in ("build", "step") and acc < self.a_minus:
             ph = "hold1"
         elif ph == "hold1" and acc > self.a_minus:
@@ -139,13 +155,17 @@ class RuleBased(Controller):
         elif ph == "hold2" and acc < self.a_plus:
             ph = "step"
             level = max(level, self.rebuild_share * (self.lock_level or 1.0))
+        self.step_time = self.step_time + self.dt if ph == "step" else 0.0
         self.phase = ph
         if ph == "build" or (ph == "step" and self.lock_level is None):
             level += self.build_rate * self.dt  # no lock seen yet: keep building fast
         elif ph == "step":
-            level += self.step_rate * self.lock_level * self.dt
+            # small steps, doubling every STEP_DOUBLING s while the wheel stays stable
+            # (the road may have got better)
+            level += self.step_rate * self.lock_level * 2.0 ** (
+                self.step_time / STEP_DOUBLING) * self.dt
         elif ph == "dump":
-            level -= self.dump_rate * (self.lock_level or 1.0) * self.dt
+            level -= self.dump_rate * self.dump_from * self.dt
         return self.encode(level)
 
 

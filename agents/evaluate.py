@@ -23,6 +23,7 @@ import numpy as np
 
 import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import CONTROLLERS, make_controller
+from tire_env.metrics import ideal_stopping_distance
 from tire_env.surfaces import SURFACES, Road
 
 ENV_ID = "tire_env/ABS-v0"
@@ -30,7 +31,8 @@ DEFAULT_SURFACES = ("dry_asphalt", "wet_asphalt", "snow", "ice", "cobblestone_we
                     "dry_asphalt->ice", "ice->dry_asphalt")
 DEFAULT_SPEEDS_KMH = (50.0, 100.0)
 JUMP_AT = 20.0
-"""μ-jumps happen this far into the stop [m]."""
+"""μ-jumps happen this far into the stop [m] — or at 40 % of the ideal stop on the first
+surface if that is shorter, so the jump always falls inside the stop."""
 
 ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
             "stopping_distance_m", "ideal_distance_m", "efficiency", "adhesion_utilization",
@@ -38,8 +40,9 @@ ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
             "load_error_pct", "stopping_time_s")
 
 
-def parse_surface(label: str) -> Road:
-    """``name`` → uniform road; ``A->B`` → μ-jump from A to B at :data:`JUMP_AT` m."""
+def parse_surface(label: str, initial_speed: float = 100 / 3.6,
+                  vehicle: str = "passenger_car") -> Road:
+    """``name`` → uniform road; ``A->B`` → μ-jump from A to B (see :data:`JUMP_AT`)."""
     parts = label.split("->")
     for p in parts:
         if p not in SURFACES:
@@ -48,7 +51,8 @@ def parse_surface(label: str) -> Road:
     if len(parts) == 1:
         return Road.uniform(parts[0])
     if len(parts) == 2:
-        return Road.mu_jump(parts[0], parts[1], JUMP_AT)
+        first = ideal_stopping_distance(initial_speed, parts[0], vehicle)
+        return Road.mu_jump(parts[0], parts[1], min(JUMP_AT, 0.4 * first))
     raise ValueError(f"surface {label!r}: use NAME or FROM->TO")
 
 
@@ -111,7 +115,8 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] = DEFAULT_SURFAC
             ) -> tuple[list[dict[str, Any]], dict[tuple, dict[str, np.ndarray]]]:
     """Run the suite; returns the rows and (with ``keep_traces``) the traces by
     (controller, surface, speed, observation)."""
-    roads = {s: parse_surface(s) for s in surfaces}
+    for s in surfaces:
+        parse_surface(s)
     for v in speeds_kmh:
         if not (isinstance(v, int | float) and math.isfinite(v) and 5.0 <= v <= 250.0):
             raise ValueError(f"speed {v!r} km/h is not valid; allowed [5, 250]")
@@ -122,8 +127,9 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] = DEFAULT_SURFAC
     for obs_mode in observations:
         env = gym.make(ENV_ID, vehicle=vehicle, observation=obs_mode, **(env_kwargs or {}))
         actors = {c: make_actor(c, env, policy_path) for c in controllers}
-        for label, road in roads.items():
+        for label in surfaces:
             for v_kmh in speeds_kmh:
+                road = parse_surface(label, v_kmh / 3.6, vehicle)
                 for c, actor in actors.items():
                     for ep in range(episodes):
                         opts = {"road": road, "initial_speed": v_kmh / 3.6}
