@@ -585,6 +585,23 @@ def _as_arrays(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
     return arrs[0], arrs[1], arrs[2], arrs[3]
 
 
+def _as_chunk(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_as_arrays` with the few operations a 10-sample chunk can afford."""
+    arrs = tuple(np.asarray(a, dtype=float) for a in (t, circumferential, encoder_angle, speed))
+    n = arrs[0].shape
+    for name, a in zip(("t", "circumferential", "encoder_angle", "speed"), arrs, strict=True):
+        if a.ndim != 1 or a.shape != n:
+            raise ValueError(f"{name} must be a 1-D array like t, got shape {a.shape} (t has "
+                             f"{n[0] if len(n) else 0} samples)")
+    tt = arrs[0]
+    if len(tt) and not math.isfinite(float(tt.sum())):
+        raise ValueError("t must be finite (a missing sample is left out, not NaN-timed)")
+    if len(tt) > 1 and not float((tt[1:] - tt[:-1]).min()) > 0.0:
+        raise ValueError("t must be strictly increasing")
+    return arrs
+
+
 def _check_spacing(t: np.ndarray, fs: float) -> None:
     """A sample rate that does not match the sample times is a ValueError."""
     if len(t) < 2:
@@ -780,72 +797,117 @@ class ContactPatchTracker:
         """Drop buffered samples (the patch angle, if located, is kept)."""
         located = getattr(self, "patch_angle", None)
         self.patch_angle: float | None = self._given_angle if located is None else located
-        self._buf = np.empty((4, 0))
+        self._buf = np.empty((4, 2 * self._capacity + 64))
+        self._n = 0  # samples in the buffer
         self._rev: int | None = None  # window being filled
+        self._hi = math.inf  # encoder angle that completes it
         self._last_t = -math.inf
-        self._last_phi = -math.inf
+        self._checked = 0  # samples whose spacing has been checked against the rate
+
+    def _append(self, *cols: np.ndarray) -> None:
+        m = len(cols[0])
+        if self._n + m > self._buf.shape[1]:
+            grown = np.empty((4, 2 * (self._n + m)))
+            grown[:, :self._n] = self._buf[:, :self._n]
+            self._buf = grown
+        k = self._n
+        for row, col in enumerate(cols):
+            self._buf[row, k:k + m] = col
+        self._n += m
+
+    def _drop(self, k: int) -> None:
+        """Forget the first k buffered samples."""
+        rest = self._n - k
+        if rest > 0:
+            self._buf[:, :rest] = self._buf[:, k:self._n]
+        self._n = max(rest, 0)
+        self._checked = max(self._checked - k, 0)
 
     def push(self, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
              ) -> list[RevolutionEstimate]:
         """Add samples; return the revolutions completed by them (possibly none)."""
-        tt, x, phi, v = _as_arrays(t, circumferential, encoder_angle, speed)
-        if len(tt) == 0:
+        tt, x, phi, v = _as_chunk(t, circumferential, encoder_angle, speed)
+        n = len(tt)
+        if n == 0:
             return []
         if tt[0] <= self._last_t:
             raise ValueError(f"t must continue after the last pushed sample (t={self._last_t!r}),"
                              f" got t[0]={tt[0]!r}")
         fs = self.sample_rate_hz
-        _check_spacing(np.concatenate(([self._last_t], tt)) if math.isfinite(self._last_t)
-                       else tt, fs)
+        first_gap = tt[0] - self._last_t
+        if first_gap < 0.98 / fs:
+            raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
+                             f"{first_gap * 1e3:.4g} ms apart ({1.0 / first_gap:.6g} Hz)")
         self._last_t = float(tt[-1])
-        self._buf = np.concatenate((self._buf, np.stack((tt, x, phi, v))), axis=1)
+        self._append(tt, x, phi, v)
+        # the spacing against the rate, over what has arrived (cheap: every 64 samples)
+        if self._n - self._checked >= 64:
+            _check_spacing(self._buf[0, self._checked:self._n], fs)
+            self._checked = self._n
         out: list[RevolutionEstimate] = []
         if self.patch_angle is None:
             self._try_locate()
             if self.patch_angle is None:
-                if self._buf.shape[1] > self._capacity:
-                    self._buf = self._buf[:, -self._capacity // 2:]
+                if self._n > self._capacity:
+                    self._drop(self._n - self._capacity // 2)
                 return out
-        centre = self.patch_angle
+        last = float(phi[-1]) if math.isfinite(phi[-1]) else self._last_angle()
         while True:
-            buf = self._buf
-            phis = buf[2]
-            fin = np.isfinite(phis)
-            if not np.any(fin):
-                break
-            last = float(phis[fin][-1])
             if self._rev is None:
-                # start at the first window boundary after the first sample
-                first = float(phis[fin][0])
-                self._rev = int(math.floor((first - centre + math.pi) / TWO_PI)) + 1
-            lo = centre + TWO_PI * self._rev - math.pi
-            hi = lo + TWO_PI
-            if last < hi:
-                if buf.shape[1] > self._capacity:
+                first = self._first_angle()
+                if first is None:
+                    break
+                self._rev = int(math.floor((first - self.patch_angle + math.pi) / TWO_PI)) + 1
+                self._hi = self.patch_angle + TWO_PI * self._rev + math.pi
+            if not last >= self._hi:
+                if self._n > self._capacity:
                     # the window has not completed within the buffer: report and re-sync
-                    out.append(_invalid(self._rev, float(buf[0, 0]), float(buf[0, -1]),
-                                        buf.shape[1], TOO_LONG))
-                    self._buf = buf[:, -1:]
+                    buf = self._buf
+                    out.append(_invalid(self._rev, float(buf[0, 0]), float(buf[0, self._n - 1]),
+                                        self._n, TOO_LONG))
+                    self._drop(self._n - 1)
                     self._rev = None
                 break
-            held = np.maximum.accumulate(np.nan_to_num(phis, nan=-np.inf))
-            a = int(np.searchsorted(held, lo, side="left"))
-            b = int(np.searchsorted(held, hi, side="left"))
-            seg = buf[:, a:b]
-            if seg[0, -1] - seg[0, 0] > self.max_revolution_time:
-                out.append(_invalid(self._rev, float(seg[0, 0]), float(seg[0, -1]),
-                                    seg.shape[1], TOO_LONG))
-            else:
-                out.append(estimate_revolution(
-                    seg[0], seg[1], seg[2] - (centre + TWO_PI * self._rev), seg[3],
-                    sample_rate_hz=fs, revolution=self._rev, full_scale=self.full_scale,
-                    config=self.config))
-            self._buf = buf[:, b:]
+            out.append(self._process())
             self._rev += 1
+            self._hi += TWO_PI
         return out
 
+    def _first_angle(self) -> float | None:
+        phis = self._buf[2, :self._n]
+        fin = np.flatnonzero(np.isfinite(phis))
+        return float(phis[fin[0]]) if len(fin) else None
+
+    def _last_angle(self) -> float:
+        phis = self._buf[2, :self._n]
+        fin = np.flatnonzero(np.isfinite(phis))
+        return float(phis[fin[-1]]) if len(fin) else -math.inf
+
+    def _process(self) -> RevolutionEstimate:
+        """Estimate the completed window and drop it from the buffer."""
+        buf = self._buf[:, :self._n]
+        centre = self.patch_angle
+        assert centre is not None and self._rev is not None
+        lo = self._hi - TWO_PI
+        held = np.maximum.accumulate(np.nan_to_num(buf[2], nan=-np.inf))
+        a = int(np.searchsorted(held, lo, side="left"))
+        b = int(np.searchsorted(held, self._hi, side="left"))
+        seg = buf[:, a:b]
+        if seg.shape[1] == 0:
+            est = _invalid(self._rev, 0.0, 0.0, 0, TOO_FEW)
+        elif seg[0, -1] - seg[0, 0] > self.max_revolution_time:
+            est = _invalid(self._rev, float(seg[0, 0]), float(seg[0, -1]), seg.shape[1],
+                           TOO_LONG)
+        else:
+            est = estimate_revolution(
+                seg[0], seg[1], seg[2] - (centre + TWO_PI * self._rev), seg[3],
+                sample_rate_hz=self.sample_rate_hz, revolution=self._rev,
+                full_scale=self.full_scale, config=self.config)
+        self._drop(b)
+        return est
+
     def _try_locate(self) -> None:
-        buf = self._buf
+        buf = self._buf[:, :self._n]
         phis = buf[2]
         fin = np.isfinite(phis)
         if not np.any(fin) or phis[fin][-1] - phis[fin][0] < 3.0 * TWO_PI:
@@ -853,4 +915,4 @@ class ContactPatchTracker:
         try:
             self.patch_angle = locate_patch(buf[0], buf[1], phis, revolutions=3)
         except ValueError:
-            self._buf = buf[:, np.flatnonzero(phis >= phis[fin][-1] - TWO_PI)[0]:]
+            self._drop(int(np.flatnonzero(phis >= phis[fin][-1] - TWO_PI)[0]))

@@ -11,7 +11,9 @@ averaged to cancel the grade. Here each run is emulated end to end:
   (``physics.tire``), so the sensor sees the load the physics has;
 * the in-tire accelerometer and the encoder (``sensors``) sample it, gravity tilted by
   the road grade (uphill one way, downhill the other), and a VBOX-like speed sensor
-  gives V (20 Hz, 0.03 m/s noise, held between fixes);
+  gives V (20 Hz, 0.03 m/s noise, held between fixes). The estimator's gravity model
+  removes the tilt, so noise-free the two directions give the same length to < 0.05 %;
+  the averaging is kept, as the paper's protocol, and halves the run-to-run noise;
 * ``estimators.contact_patch`` turns the samples into one length parameter per
   revolution — located and segmented from the data alone, no ground truth used.
 

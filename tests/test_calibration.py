@@ -1,0 +1,189 @@
+"""The emulated trailer campaign, the headline figures, the shipped weights, the commands."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.cmd_trailer import build_parser, main
+from estimators.load_net import load_shipped
+from tire_env.calibration import (
+    DEFAULT_SEED,
+    MPH,
+    CampaignSettings,
+    TestCondition,
+    retrain_load,
+    run_campaign,
+    run_study,
+    score,
+    simulate_run,
+    tire_fingerprint,
+)
+from tire_env.calibration import test_matrix as matrix_of
+from tire_env.params import get_vehicle
+
+REDUCED = CampaignSettings(revolutions=20)
+TINY = CampaignSettings(revolutions=6, settle_revolutions=1)
+
+
+def test_the_trailer_matrix_is_table_1():
+    train = matrix_of("trailer", "train")
+    assert {(c.load, round(c.speed / MPH)) for c in train} == {
+        (f, s) for f in (2000.0, 3000.0, 4000.0) for s in (15, 25, 35)}
+    gen = matrix_of("trailer", "generalization")
+    assert len(gen) == 16
+    assert not {(c.load, c.speed) for c in gen} & {(c.load, c.speed) for c in train}
+    assert {c.load for c in gen} == {2000.0, 2500.0, 3000.0, 3500.0, 4000.0}
+    car = matrix_of("passenger_car", "train")
+    speeds = sorted({c.speed for c in car})
+    assert speeds[0] <= 2.0 and speeds[-1] >= 30.0
+    robot = matrix_of("robot", "train")
+    assert max(c.speed for c in robot) == 2.0
+    with pytest.raises(ValueError, match="kind"):
+        matrix_of("trailer", "test")
+
+
+def test_campaigns_are_deterministic_and_independently_seeded():
+    conds = [TestCondition(3000.0, 25 * MPH), TestCondition(2000.0, 35 * MPH)]
+    a = run_campaign("trailer", "train", settings=TINY, conditions=conds).revolutions()
+    b = run_campaign("trailer", "train", settings=TINY, conditions=conds).revolutions()
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k
+    other = run_campaign("trailer", "train", settings=TINY, conditions=conds, seed=1)
+    assert not np.array_equal(a["length"], other.revolutions()["length"])
+    val = run_campaign("trailer", "validation", settings=TINY, conditions=conds)
+    for c, v in zip(conds, val.conditions, strict=True):
+        assert v != c  # the paper: validation points are not exactly equal
+        assert abs(v.load / c.load - 1.0) <= 0.03 and abs(v.speed / c.speed - 1.0) <= 0.03
+    assert not np.array_equal(a["length"], val.revolutions()["length"])
+
+
+def test_the_sensor_sees_the_load_the_physics_has():
+    camp = run_campaign("trailer", "train", settings=TINY,
+                        conditions=[TestCondition(3000.0, 25 * MPH)])
+    rv = camp.revolutions()
+    # the load fluctuates around the set load, and the contact length follows it
+    assert 0.0 < np.std(rv["load"]) / 3000.0 < 0.05
+    assert np.corrcoef(rv["load"], rv["true_length"])[0, 1] > 0.9
+
+
+@pytest.fixture(scope="module")
+def reduced_study():
+    return run_study("trailer", sample_rate_hz=1000.0, settings=REDUCED)
+
+
+def test_headline_figures_on_a_reduced_campaign(reduced_study):
+    """Goals at 1 kHz (the paper: < 4 % training, < 9 % validation)."""
+    s = reduced_study.scores
+    assert s["train"]["max_error_pct"] <= 1.5
+    assert s["validation"]["max_error_pct"] <= 2.0
+    assert s["generalization"]["max_error_pct"] <= 3.0
+    assert s["validation"]["revolution_p95_error_pct"] <= 3.0
+    for sc in s.values():
+        assert sc["valid_fraction"] > 0.95
+        assert all(sc["test_in_range"])
+
+
+def test_sub_sample_refinement_is_what_makes_the_figures(reduced_study):
+    s, su = reduced_study.scores, reduced_study.scores_unrefined
+    assert su["validation"]["revolution_p95_error_pct"] > 3.0 * s["validation"][
+        "revolution_p95_error_pct"]
+    assert su["generalization"]["max_error_pct"] > s["generalization"]["max_error_pct"]
+
+
+def test_the_grade_tilts_gravity_but_not_the_length_parameter():
+    """Uphill and downhill the sensor's gravity is tilted by ±β; the estimator's gravity
+    model removes it, so without noise both directions give the same length (the
+    campaign still averages them, as the paper does)."""
+    quiet = CampaignSettings(revolutions=8, grade=0.05, load_fluctuation=0.0,
+                             speed_fluctuation=0.0, speed_noise=0.0)
+    lengths, circ = [], []
+    for d in (1, -1):
+        rec = simulate_run("trailer", TestCondition(3000.0, 25 * MPH), d, sample_rate_hz=1000.0,
+                           rng=np.random.default_rng(0), settings=quiet, keep_samples=True)
+        lengths.append(np.mean(rec.length))
+        circ.append(rec.samples[0].circumferential)
+    assert not np.array_equal(circ[0], circ[1])
+    assert abs(lengths[0] / lengths[1] - 1.0) < 5e-4
+
+
+def test_shipped_trailer_weights_match_the_campaign_figures():
+    net = load_shipped("trailer", 1000.0,
+                       tire_fingerprint=tire_fingerprint(get_vehicle("trailer").tire))
+    assert net.metadata["campaign_seed"] == DEFAULT_SEED
+    figures = net.metadata["figures_pct"]
+    for kind in ("train", "validation"):
+        camp = run_campaign("trailer", kind, seed=DEFAULT_SEED)
+        sc = score(net, camp)
+        assert sc["max_error_pct"] == pytest.approx(figures[f"{kind}_max"], rel=1e-6, abs=1e-9)
+        assert sc["mean_error_pct"] == pytest.approx(figures[f"{kind}_mean"], rel=1e-6,
+                                                     abs=1e-9)
+    assert figures["train_max"] <= 1.5
+    assert figures["validation_max"] <= 2.0
+    assert figures["generalization_max"] <= 3.0
+
+
+def test_retraining_is_deterministic(tmp_path):
+    _, _, p1 = retrain_load("trailer", settings=TINY, out=tmp_path / "a.npz")
+    _, _, p2 = retrain_load("trailer", settings=TINY, out=tmp_path / "b.npz")
+    assert p1.read_bytes() == p2.read_bytes()
+
+
+# --- the commands ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["reproduce", "trailer", "--sample-rate", "100"], "--sample-rate"),
+    (["reproduce", "trailer", "--sample-rate", "fast"], "--sample-rate"),
+    (["reproduce", "trailer", "--seed", "-1"], "--seed"),
+    (["reproduce", "trailer", "--revolutions", "0"], "--revolutions"),
+    (["retrain-load", "--vehicle", "bus"], "--vehicle"),
+    (["retrain-load", "--sample-rate", "30000"], "--sample-rate"),
+    (["retrain-load", "--out", "weights.txt"], "--out"),
+    (["estimate-load", "no/such/file.csv"], "CSV"),
+])
+def test_bad_flags_exit_2_with_one_line_naming_them(argv, flag, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert flag in err[-1] and "Traceback" not in "\n".join(err)
+
+
+def test_register_adds_the_commands_to_a_given_parser():
+    parser = build_parser()
+    args = parser.parse_args(["reproduce", "trailer", "--sample-rate", "2000", "--seed", "4"])
+    assert args.sample_rate == 2000.0 and args.seed == 4 and callable(args.func)
+    args = parser.parse_args(["retrain-load", "--vehicle", "robot"])
+    assert args.vehicle == "robot" and callable(args.func)
+
+
+def test_reproduce_trailer_writes_the_json(tmp_path, capsys):
+    out = tmp_path / "report.json"
+    assert main(["reproduce", "trailer", "--revolutions", "6", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    for key in ("train_max_error_pct", "train_mean_error_pct", "validation_max_error_pct",
+                "validation_mean_error_pct", "generalization_max_error_pct", "sample_rate_hz",
+                "no_refinement_validation_max_error_pct"):
+        assert isinstance(report[key], float), key
+    assert report["sample_rate_hz"] == 1000.0
+    assert "validation" in capsys.readouterr().out
+
+
+def test_ten_kilohertz_validation_is_within_one_percent():
+    study = run_study("trailer", sample_rate_hz=10000.0, unrefined=False,
+                      kinds=("train", "validation"))
+    assert study.scores["validation"]["max_error_pct"] <= 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["trailer", "passenger_car", "robot"])
+def test_shipped_weights_regenerate_byte_for_byte(name, tmp_path, request):
+    if "slow" not in (request.config.getoption("markexpr") or ""):
+        pytest.skip("slow (40 s for the three presets): run with -m slow")
+    from estimators.load_net import shipped_path
+
+    _, _, path = retrain_load(name, out=tmp_path / "w.npz")
+    assert path.read_bytes() == shipped_path(name, 1000.0).read_bytes()
