@@ -99,7 +99,8 @@ class RuleBased(Controller):
     to a share of the command at which the wheel became unstable, then in small steps
     until −a is passed again. Like the hydraulic unit remembering the lock pressure, the
     dump and step rates are fractions of that lock command per second, so one tuning
-    serves ice and dry asphalt alike.
+    serves ice and dry asphalt alike. Below ``cutout_speed`` the ABS switches off and
+    the brake is applied fully, as production systems do near standstill.
     """
 
     name = "rule_based"
@@ -107,8 +108,9 @@ class RuleBased(Controller):
     def __init__(self, env: Any, *, decel_threshold: float = 1.4 * GRAVITY,
                  accel_threshold: float = 0.9 * GRAVITY, slip_threshold: float = 0.14,
                  build_rate: float = 8.0, rebuild_share: float = 0.93, step_rate: float = 0.6,
-                 dump_rate: float = 12.0):
+                 dump_rate: float = 12.0, cutout_speed: float = 2.5):
         super().__init__(env)
+        self.cutout_speed = cutout_speed
         self.a_minus = -decel_threshold / WHEEL_ACCEL_SCALE
         self.a_plus = accel_threshold / WHEEL_ACCEL_SCALE
         self.slip_thr = slip_threshold
@@ -138,6 +140,11 @@ class RuleBased(Controller):
         acc = self.field(obs, "wheel_accel" if "wheel_accel" in self.fields
                          else "wheel_accel_true")
         slip = self.field(obs, "slip_est" if "slip_est" in self.fields else "slip")
+        speed = SPEED_SCALE * self.field(obs, "speed_est" if "speed_est" in self.fields
+                                         else "speed")
+        if speed < self.cutout_speed:
+            # ABS cut-out at walking pace: lock-up costs nothing any more
+            return self.encode(1.0)
         ph, level = self.phase, self.level
         if ph != "dump" and slip < -self.slip_thr and acc < self.a_plus:
             # past the slip threshold and not recovering: whatever the phase, dump; the
