@@ -588,30 +588,40 @@ def _as_arrays(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
 def _as_chunk(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`_as_arrays` with the few operations a 10-sample chunk can afford."""
-    arrs = tuple(np.asarray(a, dtype=float) for a in (t, circumferential, encoder_angle, speed))
+    arrs = (np.asarray(t, dtype=float), np.asarray(circumferential, dtype=float),
+            np.asarray(encoder_angle, dtype=float), np.asarray(speed, dtype=float))
     n = arrs[0].shape
-    for name, a in zip(("t", "circumferential", "encoder_angle", "speed"), arrs, strict=True):
-        if a.ndim != 1 or a.shape != n:
-            raise ValueError(f"{name} must be a 1-D array like t, got shape {a.shape} (t has "
-                             f"{n[0] if len(n) else 0} samples)")
+    if len(n) != 1 or arrs[1].shape != n or arrs[2].shape != n or arrs[3].shape != n:
+        for name, a in zip(("t", "circumferential", "encoder_angle", "speed"), arrs,
+                           strict=True):
+            if a.ndim != 1 or a.shape != n:
+                raise ValueError(f"{name} must be a 1-D array like t, got shape {a.shape} (t "
+                                 f"has {n[0] if len(n) else 0} samples)")
     tt = arrs[0]
-    if len(tt) and not math.isfinite(float(tt.sum())):
+    if n[0] and not math.isfinite(float(_sum(tt))):
         raise ValueError("t must be finite (a missing sample is left out, not NaN-timed)")
-    if len(tt) > 1 and not float((tt[1:] - tt[:-1]).min()) > 0.0:
+    if n[0] > 1 and not float(_min(tt[1:] - tt[:-1])) > 0.0:
         raise ValueError("t must be strictly increasing")
     return arrs
+
+
+_sum = np.add.reduce
+_min = np.minimum.reduce
+_max = np.maximum.reduce
 
 
 def _check_spacing(t: np.ndarray, fs: float) -> None:
     """A sample rate that does not match the sample times is a ValueError."""
     if len(t) < 2:
         return
-    d = np.diff(t)
-    dmin = float(np.min(d))
+    d = t[1:] - t[:-1]
+    dmin = float(_min(d))
     if dmin < 0.98 / fs:
         raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
                          f"{dmin * 1e3:.4g} ms apart ({1.0 / dmin:.6g} Hz)")
-    if len(t) >= 8:
+    # the median lies in [min, max]: when both pass, so does it (and no sort is needed)
+    if len(t) >= 8 and not (abs(dmin * fs - 1.0) <= 0.02
+                            and abs(float(_max(d)) * fs - 1.0) <= 0.02):
         med = float(np.median(d))
         if abs(med * fs - 1.0) > 0.02:
             raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: their "

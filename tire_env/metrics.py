@@ -12,6 +12,7 @@ which on a uniform road with a speed-independent peak is v₀²/(2g(μ_peak + f_
 
 from __future__ import annotations
 
+import bisect
 from functools import lru_cache
 
 import numpy as np
@@ -40,14 +41,68 @@ def _peak_table(surface: Surface, tire: TireParams, normal_load: float, braking:
     return mu_pk, k_pk
 
 
+# The envs look the peak up several times per control step: the tables as Python lists,
+# found by the identity of their surface and tire (hashing the frozen dataclasses costs
+# more than the lookup), and interpolated in Python with np.interp's own arithmetic.
+_GRID = SPEED_GRID.tolist()
+_PEAK_LISTS: dict[tuple[int, int, float, bool], tuple[Surface, TireParams, list, list]] = {}
+
+
+def _peak_lists(surface: Surface, tire: TireParams, normal_load: float, braking: bool
+                ) -> tuple[list, list]:
+    key = (id(surface), id(tire), normal_load, braking)
+    hit = _PEAK_LISTS.get(key)
+    if hit is None or hit[0] is not surface or hit[1] is not tire:
+        mu_pk, k_pk = _peak_table(surface, tire, normal_load, braking)
+        if len(_PEAK_LISTS) >= 256:
+            _PEAK_LISTS.clear()
+        hit = _PEAK_LISTS[key] = (surface, tire, mu_pk.tolist(), k_pk.tolist())
+    return hit[2], hit[3]
+
+
+def _interp(x: float, j: int, fp: list) -> float:
+    """``np.interp(x, SPEED_GRID, fp)`` for one float in the grid's range, j the index of
+    its interval (``bisect_right(_GRID, x) - 1``): the same operations in the same order
+    (numpy/_core/src/multiarray/compiled_base.c, ``arr_interp``)."""
+    if x != x:
+        return x
+    xp = _GRID
+    if j < 0:
+        return fp[0]
+    if j >= len(xp) - 1:
+        return fp[-1]
+    x0 = xp[j]
+    if x0 == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - x0)
+    y = slope * (x - x0) + fp[j]
+    if y != y:
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if y != y and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+# the last two lookups: the env asks for the same state's peak several times a step
+_RECENT: list[tuple] = [(None,) * 6, (None,) * 6]
+
+
 def peak_at(surface: Surface, vehicle: str | VehicleParams, speed: float,
             normal_load: float | None = None, *, braking: bool = True) -> tuple[float, float]:
     """(|μ| at the peak, slip κ at the peak) of the steady-state curve at ``speed``."""
+    for r in _RECENT:
+        if r[0] is surface and r[1] is vehicle and r[2] == speed and r[3] == normal_load \
+                and r[4] is braking:
+            return r[5]
     p = get_vehicle(vehicle)
     fz = p.normal_load if normal_load is None else float(normal_load)
-    mu_pk, k_pk = _peak_table(surface, p.tire, fz, braking)
-    v = min(max(float(speed), 0.0), SPEED_GRID[-1])
-    return float(np.interp(v, SPEED_GRID, mu_pk)), float(np.interp(v, SPEED_GRID, k_pk))
+    mu_pk, k_pk = _peak_lists(surface, p.tire, fz, braking)
+    v = min(max(float(speed), 0.0), _GRID[-1])
+    j = bisect.bisect_right(_GRID, v) - 1
+    out = (_interp(v, j, mu_pk), _interp(v, j, k_pk))
+    _RECENT[1] = _RECENT[0]
+    _RECENT[0] = (surface, vehicle, speed, normal_load, braking, out)
+    return out
 
 
 def _cumulative(integrand: np.ndarray) -> np.ndarray:

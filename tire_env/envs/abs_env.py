@@ -167,11 +167,12 @@ class ABSEnv(WheelEnv):
             acc["win_n"] += 1
             if v <= 0.2 * vi:
                 acc["win_t1"], acc["win_v1"] = self.time, v
-        if self._est.get("valid_speed", False):
-            t = self._truth()
-            acc["v_sq"] += (self._est["speed"] - t["speed"]) ** 2
-            acc["mu_sq"] += (self._est["mu"] - t["mu"]) ** 2
-            acc["load_abs"] += abs(self._est["normal_load"] / t["normal_load"] - 1.0)
+        est = self._est
+        if est.get("valid_speed", False):
+            s, o = self.world.state, self.world.outputs  # what _truth() reports
+            acc["v_sq"] += (est["speed"] - float(s.v)) ** 2
+            acc["mu_sq"] += (est["mu"] - float(o.mu)) ** 2
+            acc["load_abs"] += abs(est["normal_load"] / float(o.fz) - 1.0)
             acc["est_n"] += 1
 
     def _episode_metrics(self) -> dict[str, float]:

@@ -34,8 +34,9 @@ import numpy as np
 
 from tire_env._validation import check_real
 from tire_env.params import VehicleParams, get_vehicle
-from tire_env.physics._ops import ops_for
+from tire_env.physics._ops import FLOAT, ops_for
 from tire_env.physics.tire import (
+    _TINY,
     SPEED_EPS,
     Friction,
     brush_mu,
@@ -214,6 +215,8 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
         (state after the step, forces of the step).
     """
     xp = ops_for(s.v)
+    if xp is FLOAT:
+        return step_float(s, brake_cmd, drive_cmd, model, f, dt, normal_load)
     tire = model.tire
     v, w = s.v, s.omega
     if normal_load is None:
@@ -242,6 +245,163 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
     return state, WheelOutputs(fz=fz, fx=tf.fx, mu=tf.mu, slip=slip,
                                half_length=tf.half_length, wheel_torque=torque,
                                rolling_radius=r_e)
+
+
+# --- the float path, fused ---------------------------------------------------------------
+#
+# One wheel steps ten physics steps per control step, and the per-call overhead of the
+# functions above (and of ``ops_for`` in each) dominates their few float operations. The
+# same operations, in the same order (so the results are bit-identical to :func:`step` on
+# floats), inlined into one function with the step's constants computed once per
+# (model, dt). tests/test_physics.py holds this path equal to the array path.
+
+
+class _FloatConstants(NamedTuple):
+    normal_load: Any
+    load_transfer_gain: float
+    brake_max: float
+    brake_lag: float  # 1 − exp(−dt/T_b), or −1 for no lag
+    brake_rate: float  # rate limit · dt
+    motor_max: float
+    motor_power: float
+    motor_lag: float  # 1 − exp(−dt/T_m), or −1 for no lag
+    stiffness: float  # k_z(0) at the inflation pressure
+    speed_stiffening: float
+    d_max: float  # 0.9 R
+    two_r: float  # 2 R
+    radius: float
+    shape: float
+    two_cp: float  # 2 c_p
+    carcass: float
+    rolling_resistance: float
+    drag_coef: float
+    mass: Any
+    inertia: float
+    half_dt: float
+
+
+def _lag_factor(time_constant: float, dt: float) -> float:
+    return 1.0 - math.exp(-dt / time_constant) if time_constant > 0.0 else -1.0
+
+
+_CONSTANTS: dict[tuple[int, float], tuple[WheelModel, _FloatConstants]] = {}
+
+
+def float_constants(model: WheelModel, dt: float) -> _FloatConstants:
+    """The constants :func:`step_float` needs, computed once per (model, dt)."""
+    hit = _CONSTANTS.get((id(model), dt))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    tire = model.tire
+    c = _FloatConstants(
+        normal_load=model.normal_load, load_transfer_gain=model.load_transfer_gain,
+        brake_max=model.brake_max, brake_lag=_lag_factor(model.brake_time_constant, dt),
+        brake_rate=model.brake_rate * dt, motor_max=model.motor_max,
+        motor_power=model.motor_power, motor_lag=_lag_factor(model.motor_time_constant, dt),
+        stiffness=tire.pressure_stiffness, speed_stiffening=tire.speed_stiffening,
+        d_max=0.9 * tire.radius, two_r=2.0 * tire.radius, radius=tire.radius,
+        shape=tire.contact_shape_factor, two_cp=2.0 * tire.tread_stiffness,
+        carcass=tire.carcass_stiffness, rolling_resistance=tire.rolling_resistance,
+        drag_coef=model.drag_coef, mass=model.mass, inertia=model.inertia, half_dt=0.5 * dt)
+    if len(_CONSTANTS) >= 64:
+        _CONSTANTS.clear()
+    _CONSTANTS[(id(model), dt)] = (model, c)
+    return c
+
+
+def friction_constants(f: Friction) -> tuple[float, float, float, float, float, float]:
+    """(stiffness factor, μ_s, 3 μ_s, μ_∞, μ_k0 − μ_∞, v_St) of a surface for
+    :func:`step_float`."""
+    mu_s = f.mu_static
+    return (f.stiffness_factor, mu_s, 3.0 * mu_s, f.mu_sliding, f.mu_kinetic - f.mu_sliding,
+            f.stribeck_speed)
+
+
+_new = tuple.__new__
+_sqrt = math.sqrt
+_exp = math.exp
+_copysign = math.copysign
+
+
+def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
+               f: Friction, dt: float, normal_load: Any = None,
+               c: _FloatConstants | None = None, fc: tuple | None = None
+               ) -> tuple[WheelState, WheelOutputs]:
+    """:func:`step` for one wheel of floats (bit-identical to it). ``c`` is
+    :func:`float_constants` of (model, dt) and ``fc`` :func:`friction_constants` of ``f``,
+    computed here when not given."""
+    if c is None:
+        c = float_constants(model, dt)
+    (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag, kz0,
+     speed_stiff, d_max, two_r, radius, shape, two_cp, carcass, f_r, drag, mass, inertia,
+     half_dt) = c
+    sf, mu_s, three_mu_s, mu_inf, mu_dk, v_st = friction_constants(f) if fc is None else fc
+    v, w, u, brake, drive, x, s_ax, angle = s
+    if normal_load is None:
+        fz = fz0 - load_gain * s_ax
+        if not fz > 0.0:
+            fz = 0.0
+    else:
+        fz = normal_load
+
+    # actuators: lags (exact), brake rate limit, commands clipped to the actuator limits
+    b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
+    b_step = (b_cmd if brake_lag < 0.0 else brake + (b_cmd - brake) * brake_lag) - brake
+    brake_new = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
+    aw = abs(w)
+    d_cap = motor_power / (aw if aw > 1e-3 else 1e-3)
+    d_lim = motor_max if motor_max < d_cap else d_cap
+    d_cmd = -d_lim if drive_cmd < -d_lim else (d_lim if drive_cmd > d_lim else drive_cmd)
+    drive_new = d_cmd if motor_lag < 0.0 else drive + (d_cmd - drive) * motor_lag
+
+    # tire forces: contact geometry, brush model at the transient slip u/σ_κ
+    d = fz / (kz0 * (1.0 + speed_stiff * abs(v)))
+    d = 0.0 if d < 0.0 else (d_max if d > d_max else d)
+    chord = d * (two_r - d)
+    a = shape * _sqrt(chord if chord > 0.0 else 0.0)
+    r_e = radius - d / 3.0
+    cx = two_cp * sf * a * a
+    sigma = cx / carcass
+    if not sigma > 1e-4:
+        sigma = 1e-4
+    slip_t = u / sigma
+    theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
+    t_abs = theta * abs(slip_t)
+    den = 1.0 + slip_t
+    t_floor = t_abs if t_abs > _TINY else _TINY
+    sz = t_abs / (den if den > t_floor else t_floor)
+    lam = 1.0 - sz
+    mu_k = mu_inf + mu_dk * _exp(-abs(r_e * w - v) / v_st)
+    mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+    fx = mu * fz
+
+    # body: traction minus rolling-resistance drag (while rolling) and aero; no reversing
+    rolling = r_e * w / (v if v > SPEED_EPS else SPEED_EPS)
+    rolling = 0.0 if rolling < 0.0 else (1.0 if rolling > 1.0 else rolling)
+    ax = (fx - f_r * fz * rolling - drag * v * v) / mass
+    v_raw = v + dt * ax
+    v_new = v_raw if v_raw > 0.0 else 0.0
+    if v_raw < 0.0:
+        neg = -ax
+        dx = v * v / (2.0 * (neg if neg > 1e-12 else 1e-12))
+    else:
+        dx = half_dt * (v + v_new)
+
+    # wheel spin, the brake as Coulomb friction resolved within the step
+    rfx = r_e * fx
+    w_free = w + dt * (drive_new - rfx) / inertia
+    w_cap = dt * brake_new / inertia
+    w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
+    torque = inertia * (w_new - w) / dt + rfx
+
+    # deflection, relaxation implicit
+    av = abs(v_new)
+    vs = r_e * w_new - v_new
+    u_new = (u + dt * vs) / (1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
+    slip = vs / (v_new if v_new > SPEED_EPS else SPEED_EPS)
+    return (_new(WheelState, (v_new, w_new, u_new, brake_new, drive_new, x + dx,
+                              (v_new - v) / dt, angle + half_dt * (w + w_new))),
+            _new(WheelOutputs, (fz, fx, mu, slip, a, torque, r_e)))
 
 
 # --- simulate ------------------------------------------------------------------------------

@@ -11,7 +11,16 @@ from typing import Any
 from tire_env._validation import check_real
 from tire_env.params import VehicleParams, get_vehicle
 from tire_env.physics.tire import contact_half_length, effective_radius
-from tire_env.physics.wheel import WheelModel, WheelOutputs, WheelState, initial_state, step
+from tire_env.physics.wheel import (
+    WheelModel,
+    WheelOutputs,
+    WheelState,
+    float_constants,
+    friction_constants,
+    initial_state,
+    step,
+    step_float,
+)
 from tire_env.surfaces import Road, Surface, as_road
 
 
@@ -34,6 +43,8 @@ class QuasiStaticWorld:
         self.load_transfer = bool(load_transfer)
         self.road = as_road(road)
         self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=self.load_transfer)
+        # model, dt, road, their constants, the road's one surface, last surface, its constants
+        self._fast: list | None = None
         self.time = 0.0
         self.state: WheelState = initial_state(0.0, self.model)
         self.outputs: WheelOutputs = self._rest_outputs()
@@ -66,9 +77,24 @@ class QuasiStaticWorld:
 
     def step(self, brake_cmd: float, drive_cmd: float = 0.0) -> tuple[WheelState, WheelOutputs]:
         """One physics step with the given brake and drive torque commands [N m]."""
-        self.state, self.outputs = step(self.state, brake_cmd, drive_cmd, self.model,
-                                        self.road.surface_at(self.state.x), self.dt)
-        self.time += self.dt
+        road, model, dt = self.road, self.model, self.dt
+        s = self.state
+        if type(s.v) is float:
+            # the fused float path with the (model, dt) constants held between steps
+            fast = self._fast
+            if fast is None or fast[0] is not model or fast[1] != dt or fast[2] is not road:
+                uniform = isinstance(road, Road) and len(road.segments) == 1
+                fast = self._fast = [model, dt, road, float_constants(model, dt),
+                                     road.segments[0][1] if uniform else None, None, None]
+            surface = fast[4] if fast[4] is not None else road.surface_at(s.x)
+            if surface is not fast[5]:
+                fast[5], fast[6] = surface, friction_constants(surface)
+            self.state, self.outputs = step_float(s, brake_cmd, drive_cmd, model, surface, dt,
+                                                  None, fast[3], fast[6])
+        else:
+            self.state, self.outputs = step(s, brake_cmd, drive_cmd, model,
+                                            road.surface_at(s.x), dt)
+        self.time += dt
         return self.state, self.outputs
 
     def snapshot(self) -> dict[str, Any]:

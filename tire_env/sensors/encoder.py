@@ -18,6 +18,8 @@ import numpy as np
 
 from tire_env._validation import check_real
 
+_min = np.minimum.reduce
+
 
 class EncoderReading(NamedTuple):
     """What the encoder reports at each sample (arrays of shape (..., n))."""
@@ -83,14 +85,22 @@ class Encoder:
             return EncoderReading(c.astype(np.int64), empty, empty)
         if true_omega is None:
             om = np.gradient(ang, t, axis=-1) if n > 1 else np.zeros(ang.shape)
+        elif type(true_omega) is np.ndarray and true_omega.shape == ang.shape \
+                and true_omega.dtype == np.float64:
+            om = true_omega
         else:
             om = np.broadcast_to(np.asarray(true_omega, dtype=float), ang.shape)
         # time the angle crossed the boundary of the current count (forward or backward)
-        boundary = np.where(om >= 0.0, c, c + 1.0) * res
-        small = np.abs(om) < 1e-9
-        edge = t - np.where(small, 0.0, (ang - boundary) / np.where(small, 1.0, om))
+        quantized = None
+        if float(_min(om, axis=None)) >= 1e-9:  # turning forward at every sample
+            quantized = c * res
+            edge = t - (ang - quantized) / om
+        else:
+            boundary = np.where(om >= 0.0, c, c + 1.0) * res
+            small = np.abs(om) < 1e-9
+            edge = t - np.where(small, 0.0, (ang - boundary) / np.where(small, 1.0, om))
         if self.timer_resolution > 0.0:
-            edge = np.round(edge * (1.0 / self.timer_resolution)) * self.timer_resolution
+            edge = np.rint(edge * (1.0 / self.timer_resolution)) * self.timer_resolution
         w = self.window
         if self._hist_c is None:
             back = np.arange(-w, 0) / self.sample_rate_hz
@@ -106,7 +116,9 @@ class Encoder:
         dc = all_c[..., w:] - all_c[..., :-w]
         de = all_e[..., w:] - all_e[..., :-w]
         ok = (dc != 0.0) & (de > 0.0)
-        omega = np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
+        omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0),
+                                                         0.0)
         self._hist_c = all_c[..., -w:]
         self._hist_e = all_e[..., -w:]
-        return EncoderReading(c.astype(np.int64), c * res, omega)
+        return EncoderReading(c.astype(np.int64), c * res if quantized is None else quantized,
+                              omega)

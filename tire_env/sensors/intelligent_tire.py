@@ -105,8 +105,6 @@ def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length:
         gravity); circumferential is positive in the direction of the sensor's motion.
     """
     psi = np.remainder(np.asarray(position_angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
-    x = np.abs(psi)
-    sg = np.sign(psi)
     hl = np.asarray(half_length, dtype=float)
     if hl.ndim == 0:  # one patch for all samples: its constants as floats
         theta = max(math.asin(min(max(float(hl) / tire_radius, 0.0), math.sin(_THETA_MAX))),
@@ -114,9 +112,30 @@ def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length:
         eps = min(0.5 * edge_length / liner_radius, 0.5 * theta)
         d_s = liner_radius * (math.sin(theta) / theta - 1.0)
     else:
-        theta = patch_half_angle(hl, tire_radius)
-        eps = np.minimum(0.5 * edge_length / liner_radius, 0.5 * theta)
-        d_s = liner_radius * (np.sin(theta) / theta - 1.0)
+        theta, eps, d_s = _patch_terms(hl, tire_radius, liner_radius, edge_length)
+    # gravity and hub acceleration: f = a_hub − g_vec, g_vec = −g(sin β, cos β) in the
+    # road frame
+    fx = hub_accel_x + gravity * np.sin(grade)
+    fz = hub_accel_z + gravity * np.cos(grade)
+    return _liner_core(psi, omega, alpha, theta, eps, d_s, liner_radius, fx, fz)
+
+
+def _patch_terms(half_length: np.ndarray, tire_radius: float, liner_radius: float,
+                 edge_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Patch half-angle θ, edge half-width ε and chord speed deficit s_chord − R_l of
+    each sample."""
+    theta = patch_half_angle(half_length, tire_radius)
+    eps = np.minimum(0.5 * edge_length / liner_radius, 0.5 * theta)
+    d_s = liner_radius * (np.sin(theta) / theta - 1.0)
+    return theta, eps, d_s
+
+
+def _liner_core(psi: np.ndarray, omega: Any, alpha: Any, theta: Any, eps: Any, d_s: Any,
+                liner_radius: float, fx: Any, fz: Any) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`liner_acceleration` from the wrapped angle ψ, the patch terms and the
+    specific force of gravity and hub in the road frame (fx, fz)."""
+    x = np.abs(psi)
+    sg = np.sign(psi)
     # u: 0 on the circle side of an edge zone, 1 on the chord side
     u = np.minimum(np.maximum((theta + eps - x) * (0.5 / eps), 0.0), 1.0)
     u2 = u * u
@@ -137,12 +156,18 @@ def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length:
     om2 = omega * omega
     radial = om2 * (s * b)
     circ = om2 * ds + alpha * s
-    # gravity and hub acceleration: f = a_hub − g_vec, g_vec = −g(sin β, cos β) in the
-    # road frame, projected on T = (−cos B, sin B) and the inward normal N = (sin B, cos B)
-    fx = hub_accel_x + gravity * np.sin(grade)
-    fz = hub_accel_z + gravity * np.cos(grade)
+    # projected on T = (−cos B, sin B) and the inward normal N = (sin B, cos B)
     cb, sb = np.cos(turn), np.sin(turn)
     return radial + (fx * sb + fz * cb), circ + (fz * sb - fx * cb)
+
+
+_sum = np.add.reduce
+_min = np.minimum.reduce
+_max = np.maximum.reduce
+_minimum = np.minimum
+_maximum = np.maximum
+_rint = np.rint  # what np.round does for decimals=0
+_new = tuple.__new__
 
 
 # --- sensor parameters -----------------------------------------------------------------
@@ -267,6 +292,11 @@ class SampleClock:
     def take(self, t_start: float, t_end: float) -> np.ndarray:
         """Indices of the samples with times in (t_start, t_end], [t_start, t_end] the
         first time; the clock then waits for the sample after ``t_end``."""
+        first, last = self._take_range(t_start, t_end)
+        return np.arange(first, last + 1, dtype=np.int64)
+
+    def _take_range(self, t_start: float, t_end: float) -> tuple[int, int]:
+        """:meth:`take` as the first and last index (an empty interval: last < first)."""
         if t_end < t_start:
             raise ValueError(f"t_end={t_end!r} is before t_start={t_start!r}")
         if self._next is None:
@@ -275,7 +305,7 @@ class SampleClock:
             first = max(self._next, math.floor((t_start - self.offset) * self.rate_hz + 1e-7) + 1)
         last = math.floor((t_end - self.offset) * self.rate_hz + 1e-7)
         self._next = max(last + 1, first)
-        return np.arange(first, last + 1, dtype=np.int64)
+        return first, last
 
     def times(self, indices: np.ndarray) -> np.ndarray:
         """Times of sample indices [s]."""
@@ -386,6 +416,11 @@ class IntelligentTire:
         self._y: np.ndarray | None = None  # filter state, shape (..., 3)
         self._mats: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._imats: dict[tuple[int, ...], Any] = {}
+        self._patterns: dict[tuple[int, ...], tuple] = {}  # for _step_one
+        self._consts: tuple[float, Any, Any] = (math.nan, 0.0, 0.0)  # grade, g sin, g cos
+        lsb = self.spec.lsb
+        fsc = self.spec.full_scale
+        self._adc = (1.0 / lsb, lsb, -fsc, fsc - lsb) if self.spec.adc_bits else None
 
     @property
     def sample_rate_hz(self) -> float:
@@ -451,19 +486,29 @@ class IntelligentTire:
         if phi.shape[-1:] != ts.shape or w.shape != phi.shape or hl.shape[-1:] != ts.shape:
             raise ValueError(f"angle, omega and half_length must have shape (..., {k1}) like t, "
                              f"got {phi.shape}, {w.shape}, {hl.shape}")
-        if not math.isfinite(float(phi.sum()) + float(w.sum()) + float(hl.sum())):
+        if not math.isfinite(float(_sum(phi, axis=None)) + float(_sum(w, axis=None))
+                             + float(_sum(hl, axis=None))):
             bad = [n for n, v in (("angle", phi), ("omega", w), ("half_length", hl))
                    if not np.all(np.isfinite(v))]
             raise ValueError(f"{', '.join(bad)} must be finite")
         d = ts[1:] - ts[:-1]
-        dmin, dmax = float(d.min()), float(d.max())
+        dmin, dmax = float(_min(d)), float(_max(d))
         if not (dmin > 0.0 and math.isfinite(dmax)):
             raise ValueError("t must be finite and strictly increasing")
-        if float(hl.min()) < 0.0:
+        if float(_min(hl, axis=None)) < 0.0:
             raise ValueError("half_length must be >= 0")
         batch = phi.shape[:-1]
         m = self._m
-        j = self.clock.take(float(ts[0]), float(ts[-1]))
+        t0, t1 = float(ts[0]), float(ts[-1])
+        if not batch and type(hub_accel_z) is float and type(grade) is float \
+                and dmax - dmin <= 1e-9 * dmax:
+            clock_next = self.clock._next
+            first, last = self.clock._take_range(t0, t1)
+            if 0 < last - first + 1 <= _SMALL_N:
+                return self._step_one(ts, phi, w, hl, first, last, dmin, hub_accel_x,
+                                      hub_accel_z, grade, normal_load)
+            self.clock._next = clock_next  # not the single-wheel case: take it again below
+        j = self.clock.take(t0, t1)
         n_int = len(j)
         if n_int == 0:
             empty = np.zeros(batch + (0,))
@@ -542,6 +587,100 @@ class IntelligentTire:
             t=t_out, radial=y[..., 0, :], circumferential=y[..., 1, :], lateral=y[..., 2, :],
             encoder_angle=enc.angle, encoder_omega=enc.omega, true_contact_length=length,
             true_angle=true_angle, true_omega=true_omega, true_normal_load=load)
+
+    def _step_one(self, ts: np.ndarray, phi: np.ndarray, w: np.ndarray, hl: np.ndarray,
+                  first: int, last: int, dmin: float, hub_accel_x: Any, hub_accel_z: float,
+                  grade: float, normal_load: Any) -> TireSamples:
+        """:meth:`step` for one wheel on equal physics steps with few samples (what a
+        single env does every control step): the same operations on the same values as
+        the general path, with everything that depends only on the sampling pattern
+        (interpolation and filter matrices, sample selection) computed once per pattern."""
+        clock = self.clock
+        f_int = clock.rate_hz
+        n_int = last - first + 1
+        r0 = (clock.offset + first / f_int - float(ts[0])) / dmin
+        key = (len(ts), n_int, round(r0 * 1e6), round(dmin * f_int * 1e6), (-first) % self._m)
+        pat = self._patterns.get(key)
+        if pat is None:
+            pat = self._pattern(ts, first, last, dmin)
+            if len(self._patterns) < 64:
+                self._patterns[key] = pat
+        h_phi, h_w, lin, dif, first_out, n_out, mat_t, decay_out, last_row, decay_n = pat
+        m = self._m
+        out_first = first + first_out
+        t_out = clock.offset + np.arange(out_first, out_first + m * n_out, m,
+                                         dtype=np.int64) / f_int
+        ang = phi @ h_phi + w @ h_w
+        om = w @ lin
+        alpha = w @ dif
+        a_len = hl @ lin
+        hx = hub_accel_x @ lin if type(hub_accel_x) is np.ndarray and hub_accel_x.shape == \
+            ts.shape and hub_accel_x.dtype == np.float64 else _lin_m(hub_accel_x, lin)
+        c = self._consts
+        if c[0] != grade:
+            c = self._consts = (grade, self.spec.gravity * np.sin(grade),
+                                self.spec.gravity * np.cos(grade))
+        tire = self.tire
+        liner_radius = tire.liner_radius
+        psi = np.remainder(ang + self.spec.mounting_angle + math.pi, 2.0 * math.pi) - math.pi
+        theta, eps, d_s = _patch_terms(a_len, tire.radius, liner_radius, self._edge)
+        rad, circ = _liner_core(psi, om, alpha, theta, eps, d_s, liner_radius, hx + c[1],
+                                hub_accel_z + c[2])
+        if self._sigma_int > 0.0:
+            x = np.swapaxes(self._noise_rng.standard_normal((n_int, 3)), -1, -2)
+            x = x * self._sigma_int
+            x[0] += rad
+            x[1] += circ
+        else:
+            x = np.zeros((3, n_int))
+            x[0] = rad
+            x[1] = circ
+        # first-order lag, read at the output samples (see _filter)
+        if self._y is None:
+            self._y = x[..., 0].copy()
+        yf = self._y
+        y = x @ mat_t + yf[..., None] * decay_out
+        self._y = yf * decay_n + x @ last_row
+        adc = self._adc
+        if adc is not None:
+            y = _minimum(_maximum(_rint(y * adc[0]) * adc[1], adc[2]), adc[3])
+        else:
+            fsc = self.spec.full_scale
+            y = _minimum(_maximum(y, -fsc), fsc)
+        if self.spec.dropout_probability > 0.0:
+            lost = self._drop_rng.random((n_out,)) < self.spec.dropout_probability
+            y = np.where(lost[None, :], np.nan, y)
+        sel = slice(first_out, None, m)
+        true_angle = ang[sel]
+        true_omega = om[sel]
+        enc = self.encoder.read(t_out, true_angle, true_omega=true_omega)
+        load = None
+        if normal_load is not None:
+            if type(normal_load) is np.ndarray and normal_load.shape == ts.shape \
+                    and normal_load.dtype == np.float64:
+                load = (normal_load @ lin)[sel]
+            else:
+                load = _lin_m(normal_load, lin)
+                load = (load if np.shape(load) == ang.shape
+                        else np.broadcast_to(load, ang.shape))[sel]
+        return _new(TireSamples, (t_out, y[0], y[1], y[2], enc.angle, enc.omega,
+                                  2.0 * a_len[sel], true_angle, true_omega, load))
+
+    def _pattern(self, ts: np.ndarray, first: int, last: int, dmin: float) -> tuple:
+        j = np.arange(first, last + 1, dtype=np.int64)
+        (h_phi, h_w), lin, dif = self._interp(ts, j, dmin, dmin)
+        m = self._m
+        first_out = int(-j[0] % m)
+        n_out = len(j[first_out::m])
+        n = len(j)
+        a = self._a
+        idx = first_out + m * np.arange(n_out)
+        jj = np.arange(n)
+        lag = idx[:, None] - jj[None, :]
+        mat = np.where(lag >= 0, (1.0 - a) * a ** np.maximum(lag, 0), 0.0)
+        decay_out = a ** (idx + 1.0)
+        return (h_phi, h_w, lin, dif, first_out, n_out, mat.T.copy(), decay_out,
+                (1.0 - a) * a ** (n - 1.0 - jj), a**n)
 
     def _interp(self, ts: np.ndarray, j: np.ndarray, dmin: float, dmax: float
                 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:

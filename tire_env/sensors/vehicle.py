@@ -21,7 +21,12 @@ from tire_env._validation import bounded, check_real, validate_fields
 
 
 def _quantise(x: np.ndarray, step: float) -> np.ndarray:
-    return np.round(x / step) * step if step > 0.0 else x
+    return np.rint(x / step) * step if step > 0.0 else x  # np.round with decimals=0
+
+
+def _clip(x: np.ndarray, low: float, high: float) -> np.ndarray:
+    """np.clip with scalar bounds, without its dispatch overhead (the same values)."""
+    return np.minimum(np.maximum(x, low), high)
 
 
 @dataclass(frozen=True)
@@ -63,10 +68,11 @@ class ChassisAccelerometer:
         """Samples of the true a_x → measured a_x (noise, bias, saturation, quantisation)."""
         ax = np.asarray(ax, dtype=float)
         z = ax + self.bias + self.extra_bias
-        if self.noise_std > 0:
-            z = z + self.rng.normal(0.0, self.noise_std, size=ax.shape)
-        z = np.clip(z, -self.params.range, self.params.range)
-        return _quantise(z, self.params.resolution)
+        std = self.noise_std
+        if std > 0:
+            z = z + self.rng.normal(0.0, std, size=ax.shape)
+        p = self.params
+        return _quantise(_clip(z, -p.range, p.range), p.resolution)
 
 
 @dataclass(frozen=True)
@@ -111,11 +117,12 @@ class TorqueSensor:
 
     def measure(self, torque: np.ndarray) -> np.ndarray:
         """Samples of the true wheel torque → measured torque."""
-        tau = np.asarray(torque, dtype=float) * (1.0 + self.params.relative_error)
-        if self.noise_std > 0:
-            tau = tau + self.rng.normal(0.0, self.noise_std, size=tau.shape)
-        tau = np.clip(tau, -self.params.range, self.params.range)
-        return _quantise(tau, self.params.resolution)
+        p = self.params
+        tau = np.asarray(torque, dtype=float) * (1.0 + p.relative_error)
+        std = self.noise_std
+        if std > 0:
+            tau = tau + self.rng.normal(0.0, std, size=tau.shape)
+        return _quantise(_clip(tau, -p.range, p.range), p.resolution)
 
 
 @dataclass(frozen=True)
