@@ -24,12 +24,53 @@ Validity flags say which estimates are good: a window with non-finite samples is
 flagged and the last good estimate held (the Kalman filter skips the missing
 measurements; the load holds its last good value). No estimate is ever NaN.
 
+Sensor faults (``detect_faults``). Before the filter each control step's samples are
+screened, and what is found is named in ``faults`` (a tuple of strings) and clears the
+``valid_*`` flags; distrusted samples are treated as missing, so the filter carries on
+with the sensors it can still believe and every estimate holds or coasts on the model
+until the fault clears:
+
+* ``<channel>_missing``: non-finite samples (dropouts) of accel, encoder, torque,
+  tire_accel. Missing torque samples are replaced by the wheel's balance
+  τ = J·ω̇ + R·(m·a_x + F_res) (with the torque held instead, the ω row would drag F̂x
+  and v̂ away).
+* ``encoder_stuck``: the angle does not advance between samples while the encoder's own
+  speed says it must (more than 3 counts a sample). Angle and speed are then missing.
+  An encoder stuck at 0 reads as a locked wheel and is not told from one (at a lock the
+  measured torque is R·Fx, so a zero reading with a spin-up the torque predicts looks
+  exactly like a biased a_x, and the a_x monitor below may take it for one).
+* ``encoder_glitch``: a speed sample off the curve through its neighbours (second
+  difference above ``omega_glitch``): missing counts, a spike; that sample is missing.
+* ``accel_inconsistent`` (consistency checks only): the chassis a_x disagrees with the
+  wheel — the residual a_x − (τ − J·ω̇ − R·F_res)/(R·m) per block of at least 10 samples,
+  whose median over the last ``bias_window`` blocks exceeds ``bias_threshold`` plus
+  eight standard errors (from the sensors' noise): a bias step or a clipping sensor.
+  a_x is then missing (the filter runs on ω and τ) until the median falls below half
+  the threshold (a gross one — one block beyond ten thresholds, or three beyond three —
+  trips at once). The single-wheel model must hold for this, so ``consistency_checks``
+  is off by default: the env turns it on in the quasi-static world; on the multibody
+  half car the chassis' a_x differs from the corner's Fx/m by several m/s² (load
+  transfer, rear brake) and the checks stay off.
+* ``tire_accel_saturated``: three or more in-tire samples of one step at the same,
+  largest value (a clipped sensor reads its limit): they are missing, the revolution is
+  not used, the load is held.
+* ``gnss_outage``: no GNSS fix for ``gnss_timeout`` s although GNSS is fitted.
+* ``load_stale``: the last revolution was lost to missing or clipped samples; the load
+  is the last good one until a revolution succeeds again.
+
+A step with missing or distrusted samples runs the full filter (the steady-state gain
+without its a_x column is unstable, see ``_choose_filter``); ``REJOIN`` clean samples
+later the steady-state path takes over again. Without a fault none of this changes a
+number of the estimates (tested against ``detect_faults=False``); it costs ≈10 µs per
+control step.
+
 Depends on numpy, filterpy (through the Kalman module) and the exported load-network
 weights only; it never imports ``tire_env``, so it runs on logged data.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -37,14 +78,62 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from estimators.contact_patch import ContactPatchTracker, PatchConfig
-from estimators.kalman import KalmanParams, NumpyKF, SteadyStateKF, initial_state
+from estimators.contact_patch import (
+    MISSING,
+    NON_FINITE,
+    REASONS,
+    SATURATED,
+    ContactPatchTracker,
+    PatchConfig,
+)
+from estimators.kalman import (
+    KalmanParams,
+    NumpyKF,
+    SteadyStateKF,
+    discretize,
+    initial_covariance,
+    initial_state,
+    measurement_model,
+)
 from estimators.load_net import LoadNetwork
 
 SPEED_EPS = 0.5
 """v_ε [m/s] of the slip definition κ = (R·ω − v)/max(v, v_ε)."""
 STANDSTILL_SPEED = 0.1
 """Below this estimated speed [m/s], a wheel that did not turn in a step is at rest."""
+SAT_MIN = 20.0
+"""In-tire peaks below this [m/s^2] are not tested for clipping."""
+SAT_REPEATS = 6
+"""A step maximum of the in-tire signal met exactly this often (no larger one between,
+each within 0.5 s of the last) is a clipped sensor: noise makes real peaks differ."""
+BLOCK = 10
+"""Samples in one block of the a_x consistency residual (at least)."""
+_LOST = (REASONS[MISSING], REASONS[NON_FINITE], REASONS[SATURATED])
+GROSS = 10.0
+"""An a_x residual of one block beyond this many thresholds trips at once (≈3 m/s² for
+the car; the model error of the single-wheel world stays below 1.1 m/s², lock-ups
+included)."""
+_KF_FAULTS = ("accel_missing", "accel_inconsistent", "torque_missing")
+REJOIN = 1000
+"""Clean samples after a fault before the steady-state filter takes over again (its gain
+is within 1e-12 of the limit after ≈700 samples from a fresh covariance)."""
+
+@functools.lru_cache(maxsize=32)
+def _steady_covariance(kp: KalmanParams) -> np.ndarray:
+    """Posterior covariance of the [a_x, ω] filter after 2000 samples from
+    :func:`initial_covariance` (its observable part has converged; v's keeps growing, as
+    it does inside the steady-state path): the full filter's start when it takes over."""
+    F, _, Q = discretize(kp)
+    H, R, _ = measurement_model(kp, gnss=False)
+    P = initial_covariance(kp, 20.0)
+    eye = np.eye(len(P))
+    for _ in range(2000):
+        P = F @ P @ F.T + Q
+        K = P @ H.T @ np.linalg.inv(H @ P @ H.T + R)
+        A = eye - K @ H
+        P = A @ P @ A.T + K @ R @ K.T  # Joseph form
+    P.setflags(write=False)  # shared by every pipeline of these parameters
+    return P
 
 
 @dataclass(frozen=True)
@@ -66,6 +155,17 @@ class PipelineConfig:
             input of the filter, so ``kalman.resistive_force`` should be 0.
         max_speed_change: a revolution whose wheel speed varied by more than this
             fraction of its mean is not used for the load (see ``_steady_revolution``).
+        encoder_resolution: angle of one encoder count [rad] (for the stuck-encoder test).
+        detect_faults: screen the samples for sensor faults (module docstring).
+        consistency_checks: also test a_x against the wheel's torque balance (needs the
+            single-wheel model to hold: off for a vehicle whose chassis does not follow it).
+        omega_glitch: largest second difference of the encoder speed between samples
+            that is physical [rad/s] (the wheel's angular acceleration times dt, plus
+            margin); beyond it a sample is a glitch.
+        bias_threshold: smallest a_x inconsistency flagged [m/s^2] (eight standard
+            errors of the residual are added to it).
+        bias_window: blocks (of at least 10 samples) in the median of the a_x residual.
+        gnss_timeout: time without a fix after which GNSS is flagged out [s].
     """
 
     kalman: KalmanParams
@@ -78,6 +178,13 @@ class PipelineConfig:
     track_nis: bool = False
     rolling_resistance: float = 0.0
     max_speed_change: float = 0.1
+    encoder_resolution: float = 2.0 * math.pi / 2048
+    detect_faults: bool = True
+    consistency_checks: bool = False
+    omega_glitch: float = 8.0
+    bias_threshold: float = 0.2
+    bias_window: int = 10
+    gnss_timeout: float = 0.5
 
     def __post_init__(self) -> None:
         if not isinstance(self.kalman, KalmanParams):
@@ -92,6 +199,19 @@ class PipelineConfig:
         if not (math.isfinite(self.gnss_latency) and 0.0 <= self.gnss_latency <= 1.0):
             raise ValueError(f"PipelineConfig.gnss_latency={self.gnss_latency!r} must lie in "
                              "[0, 1] s")
+        for name in ("encoder_resolution", "omega_glitch", "bias_threshold", "gnss_timeout"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
+                                           and v > 0):
+                raise ValueError(f"PipelineConfig.{name}={v!r} must be a positive number")
+        for name in ("detect_faults", "consistency_checks"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"PipelineConfig.{name} must be True or False, got "
+                                 f"{getattr(self, name)!r}")
+        w = self.bias_window
+        if isinstance(w, bool) or not isinstance(w, int) or not 3 <= w <= 1000:
+            raise ValueError(f"PipelineConfig.bias_window={w!r} is not valid; allowed an "
+                             "integer in [3, 1000]")
 
 
 class StepSamples(NamedTuple):
@@ -139,6 +259,17 @@ class EstimatorPipeline:
                                            patch_angle=config.patch_angle,
                                            full_scale=config.full_scale, config=config.patch)
         self._lat_n = max(1, int(round(config.gnss_latency * config.sample_rate_hz)))
+        # a_x residual of a block of >= BLOCK samples: its noise, hence the threshold
+        fs = config.sample_rate_hz
+        sig_tau = kp.inertia * math.sqrt(kp.omega_model_psd * fs)
+        rm = kp.radius * kp.mass
+        n = BLOCK
+        sig_e = math.sqrt(kp.accel_noise_std**2 / n + (sig_tau / rm) ** 2 / n
+                          + (2.0 * kp.omega_noise_std * kp.inertia * fs / (n * rm)) ** 2)
+        self.bias_threshold = config.bias_threshold + 8.0 * 1.2533 * sig_e / math.sqrt(
+            config.bias_window)
+        """a_x inconsistency flagged [m/s^2]: the configured floor plus eight standard
+        errors of the median residual"""
         self.reset(0.0)
 
     # ------------------------------------------------------------------------------------
@@ -160,23 +291,41 @@ class EstimatorPipeline:
         self.contact_length = 0.0
         self.revolutions = 0
         self._omega_prev = float(self.x[1])
+        # fault screening state
+        w0 = float(self.x[1])
+        self._w_hist = (w0, w0)  # the last two encoder speeds delivered
+        self._phi_prev = math.nan  # the last encoder angle
+        self._accel_bad = False
+        self._resid: deque[float] = deque(maxlen=self.config.bias_window)
+        self._block = [0.0, 0.0, 0.0, 0, math.nan, math.nan]  # Σa, Στ, ΣF_res, n, t0, ω0
+        self._load_stale = False
+        self._last_fix = math.nan
+        self._clean = 0
+        self._sums = (0.0, 0.0)
+        self._sat = [0.0, 0, -math.inf]  # in-tire record peak, times met, when last met
+        self._tire_noisy = False  # learned from the first valid revolution
         self.last = self._estimates(valid_kf=True, valid_torque=True, wheel_accel=0.0,
                                     torque=self._last_torque, nis=0.0)
         return self.last
 
     def _estimates(self, *, valid_kf: bool, valid_torque: bool, wheel_accel: float,
-                   torque: float, nis: float) -> dict[str, Any]:
+                   torque: float, nis: float, det: tuple[str, ...] = (),
+                   valid_wheel: bool = True, valid_gnss: bool = True) -> dict[str, Any]:
         v, w, fx = (float(self.x[0]), float(self.x[1]), float(self.x[2]))
         v_pos = max(v, 0.0)
         slip = (self.radius * w - v_pos) / max(v_pos, SPEED_EPS)
+        valid_load = self.load_valid and not self._load_stale and not (
+            det and any(d.startswith("tire_accel") for d in det))
         return {
             "speed": v_pos, "wheel_speed": w, "friction_force": fx,
             "normal_load": self.load, "mu": fx / max(self.load, 1e-9), "slip": slip,
             "contact_length": self.contact_length, "wheel_accel": wheel_accel,
             "torque": torque, "nis": nis,
             "valid_speed": valid_kf, "valid_friction": valid_kf and valid_torque,
-            "valid_load": self.load_valid,
-            "valid": valid_kf and valid_torque and self.load_valid,
+            "valid_load": valid_load,
+            "valid": (valid_kf and valid_torque and valid_load and valid_wheel
+                      and valid_gnss),
+            "valid_wheel": valid_wheel, "valid_gnss": valid_gnss, "faults": det,
             "revolutions": self.revolutions, "standstill": False, "gnss_fix": False,
         }
 
@@ -190,9 +339,17 @@ class EstimatorPipeline:
             if len(getattr(s, name)) != k:
                 raise ValueError(f"samples.{name} must have {k} entries like samples.t")
         omega0 = float(self.x[1])
-        finite_in = bool(np.isfinite(s.accel).all() and np.isfinite(s.encoder_omega).all()
-                         and np.isfinite(s.torque).all())
+        raw = s
+        det: list[str] = []
+        if self.config.detect_faults:
+            s, finite_in = self._screen(s, det)
+        else:
+            finite_in = bool(np.isfinite(s.accel).all() and np.isfinite(s.encoder_omega).all()
+                             and np.isfinite(s.torque).all())
         gnss_here = s.gnss is not None and bool(np.isfinite(s.gnss).any())
+        valid_gnss = True
+        if s.gnss is not None and self.config.detect_faults:
+            valid_gnss = self._gnss_ok(s, gnss_here, det)
         nis = 0.0
         if self._at_standstill(s):
             # Zero-velocity update: the wheel has not turned in the whole step and the
@@ -206,8 +363,14 @@ class EstimatorPipeline:
             torque_ok = np.isfinite(s.torque)
             torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \
                 self._last_torque
+            self._block[3] = 0  # the residual blocks restart when the wheel moves
+            self._block[4] = math.nan
+            if self._load_stale:
+                det.append("load_stale")
             self.last = self._estimates(valid_kf=True, valid_torque=False, wheel_accel=0.0,
-                                        torque=torque, nis=0.0)
+                                        torque=torque, nis=0.0, det=tuple(det),
+                                        valid_wheel=not any(d.startswith("encoder") for d in det),
+                                        valid_gnss=valid_gnss)
             self.last["standstill"] = True
             self.last["gnss_fix"] = gnss_here
             return self.last
@@ -216,11 +379,22 @@ class EstimatorPipeline:
         # drag separately — exact, since v enters neither the innovations nor the other
         # states (without GNSS; the full filter applies it per sample).
         f_res = self._resistive_force(s)
+        if self.config.detect_faults and self.config.consistency_checks:
+            was_bad = self._accel_bad
+            self._monitor(raw, s, f_res, det)
+            if self._accel_bad and not was_bad:  # tripped by this step: not used now
+                s = s._replace(accel=np.full(len(s.t), np.nan))
+                finite_in = False
+                self._choose_filter(False, len(s.t))
         kp = self.config.kalman
         accel = np.asarray(s.accel, dtype=float) + f_res / kp.mass
         # the encoder's ω is late by omega_lag: its known torque term (kalman.py)
-        omega = np.asarray(s.encoder_omega, dtype=float) + kp.omega_lag * np.nan_to_num(
-            np.asarray(s.torque, dtype=float), nan=self._last_torque) / kp.inertia
+        tau_in = np.asarray(s.torque, dtype=float)
+        if not finite_in:
+            tau_in = np.nan_to_num(tau_in, nan=self._last_torque)
+        omega = np.asarray(s.encoder_omega, dtype=float) + kp.omega_lag * tau_in / kp.inertia
+        if s.gnss is None:
+            self._choose_filter(finite_in and not det, len(s.t))
         if s.gnss is None and self._full is None:
             res = self._steady.run_window(self.x, s.torque, accel, omega,
                                           prev_torque=self._last_torque,
@@ -240,13 +414,45 @@ class EstimatorPipeline:
         self._update_load(s)
         dt_step = float(s.t[-1] - s.t[0]) + self.config.kalman.dt
         wheel_accel = (float(self.x[1]) - omega0) / dt_step
-        torque_ok = np.isfinite(s.torque)
-        torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else self._last_torque
+        if finite_in:
+            torque = float(np.mean(s.torque))
+        else:
+            torque_ok = np.isfinite(s.torque)
+            torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \
+                self._last_torque
+        valid_wheel = True
+        if self.config.detect_faults:
+            if self._load_stale:
+                det.append("load_stale")
+            if det:
+                valid_wheel = not any(d.startswith("encoder") for d in det)
+                if not valid_wheel or any(d in _KF_FAULTS for d in det):
+                    valid_kf = False
         self.last = self._estimates(valid_kf=valid_kf and finite_in, valid_torque=True,
-                                    wheel_accel=wheel_accel, torque=torque, nis=nis)
+                                    wheel_accel=wheel_accel, torque=torque, nis=nis,
+                                    det=tuple(det), valid_wheel=valid_wheel,
+                                    valid_gnss=valid_gnss)
         self.last["gnss_fix"] = gnss_here
         self.last["standstill"] = False
         return self.last
+
+    def _choose_filter(self, clean: bool, k: int) -> None:
+        """The steady-state gain holds only while both measurements arrive: with a_x
+        missing, (I − K H) F of the gain's ω column alone has an eigenvalue above 1 (the
+        estimate diverges within a second). So a step with missing or distrusted samples
+        switches to the full filter, which propagates P; after ``REJOIN`` clean samples
+        (P has re-converged) it returns to the steady-state path."""
+        if not clean:
+            self._clean = 0
+            if self._full is None:
+                self._full = NumpyKF(self._full_params, float(self.x[0]), float(self.x[1]),
+                                     torque0=self._last_torque,
+                                     P0=_steady_covariance(self._full_params))
+                self._full.x = self.x.copy()
+        elif self._full is not None:
+            self._clean += k
+            if self._clean >= REJOIN:
+                self._full = None
 
     def _steady_revolution(self, t0: float, t1: float) -> bool:
         """The wheel speed changed by at most ``max_speed_change`` over the revolution:
@@ -260,15 +466,212 @@ class EstimatorPipeline:
         return mean > 0.0 and (max(v) - min(v)) / mean <= self.config.max_speed_change
 
     def _at_standstill(self, s: StepSamples) -> bool:
+        if float(self.x[0]) >= STANDSTILL_SPEED:
+            return False
         w = np.asarray(s.encoder_omega, dtype=float)
-        return bool(np.all(w == 0.0)) and float(self.x[0]) < STANDSTILL_SPEED
+        if np.all(w == 0.0):
+            return True
+        ok = np.isfinite(w)  # missing samples do not say the wheel turned
+        return bool(ok.any() and np.all(w[ok] == 0.0))
+
+    # ---- sensor faults ------------------------------------------------------------------
+    def _screen(self, s: StepSamples, det: list[str]) -> tuple[StepSamples, bool]:
+        """The samples with what is not to be believed set missing (module docstring),
+        and whether a_x, ω and τ are then all finite."""
+        cfg = self.config
+        w = np.asarray(s.encoder_omega, dtype=float)
+        phi = np.asarray(s.encoder_angle, dtype=float)
+        k = len(w)
+        dt = cfg.kalman.dt
+        wl = w.tolist()
+        # second differences of ω, and the angle the speeds say the wheel turned
+        a0, b0 = a, b = self._w_hist
+        d2max, wsum = 0.0, 0.0
+        for x in wl:
+            d = abs(x - 2.0 * b + a)
+            if d > d2max or d != d:  # NaN counts as a jump
+                d2max = d if d == d else math.inf
+            wsum += x
+            a, b = b, x
+        self._w_hist = (a, b)
+        phi_prev = self._phi_prev
+        self._phi_prev = float(phi[-1])
+        bad_w: np.ndarray | None = None
+        bad_phi: np.ndarray | None = None
+        if not math.isfinite(wsum) or not math.isfinite(self._phi_prev):
+            fin = np.isfinite(w) & np.isfinite(phi)
+            if not fin.all():
+                det.append("encoder_missing")
+        # stuck: the angle did not advance while the speed says it must
+        res = cfg.encoder_resolution
+        advance = self._phi_prev - phi_prev
+        if not (abs(advance - wsum * dt) <= max(2.0 * res, 0.05 * abs(wsum) * dt)):
+            frozen = np.diff(phi, prepend=phi_prev) == 0.0
+            stuck = frozen & (np.abs(w) * dt > 3.0 * res)
+            if stuck.any():
+                det.append("encoder_stuck")
+                bad_w = bad_phi = stuck | (frozen & (w != 0.0))
+        if d2max > cfg.omega_glitch:
+            hist = np.concatenate(((a0, b0), w))
+            with np.errstate(invalid="ignore", over="ignore"):  # inf − inf of a dropout
+                d2 = np.abs(hist[2:] - 2.0 * hist[1:-1] + hist[:-2])
+            glitch = d2 > cfg.omega_glitch  # NaN compares False
+            if glitch.any():
+                det.append("encoder_glitch")
+                bad_w = glitch if bad_w is None else bad_w | glitch
+        # a clipped in-tire sensor: its lobes all peak at exactly the same value
+        circ = np.asarray(s.circumferential, dtype=float)
+        cl = circ.tolist()
+        bad_c = None
+        c_ok = math.isfinite(sum(cl))
+        if not c_ok and not np.isfinite(circ).all():
+            det.append("tire_accel_missing")
+        cmax = 0.0
+        if self._tire_noisy and float(self.x[0]) > 1.0:
+            if c_ok:
+                cmax = max(max(cl), -min(cl))
+            elif np.isfinite(circ).any():
+                cmax = float(np.nanmax(np.abs(circ)))
+        if cmax >= SAT_MIN:
+            t_end = float(s.t[-1])
+            if cmax > self._sat[0] or t_end - self._sat[2] > 0.5:
+                self._sat = [cmax, 1, t_end]  # a new record (or the old one has aged)
+            elif cmax == self._sat[0]:
+                self._sat[1] += 1
+                self._sat[2] = t_end
+                if self._sat[1] >= SAT_REPEATS:
+                    det.append("tire_accel_saturated")
+                    bad_c = np.abs(circ) == cmax
+        # sums: NaN (or an absurd value) anywhere shows; the monitor uses them too
+        self._sums = (sum(s.accel.tolist()), sum(s.torque.tolist()))
+        a_ok, t_ok = math.isfinite(self._sums[0]), math.isfinite(self._sums[1])
+        if not a_ok and not np.isfinite(s.accel).all():
+            det.append("accel_missing")
+        tau_fill = None
+        if not t_ok and not np.isfinite(s.torque).all():
+            det.append("torque_missing")
+            tau_fill = self._virtual_torque(s, w, b0, bad_w)
+        if bad_w is None and bad_c is None and not self._accel_bad and tau_fill is None:
+            return s, a_ok and t_ok and math.isfinite(wsum)
+        out: dict[str, np.ndarray] = {}
+        if tau_fill is not None:
+            out["torque"] = tau_fill
+        if bad_w is not None:
+            out["encoder_omega"] = np.where(bad_w, np.nan, w)
+        if bad_phi is not None:
+            out["encoder_angle"] = np.where(bad_phi, np.nan, phi)
+        if bad_c is not None:
+            out["circumferential"] = np.where(bad_c, np.nan, s.circumferential)
+        if self._accel_bad:
+            out["accel"] = np.full(k, np.nan)
+        s = s._replace(**out)
+        return s, bool(np.isfinite(s.accel).all() and np.isfinite(s.encoder_omega).all()
+                       and np.isfinite(s.torque).all())
+
+    def _virtual_torque(self, s: StepSamples, w: np.ndarray, w_before: float,
+                        bad_w: np.ndarray | None) -> np.ndarray:
+        """Missing torque samples from the wheel's balance, τ = J·ω̇ + R·(m·a_x + F_res):
+        without it the filter would hold the last torque, and the ω row, fed a wrong
+        input, would drag F̂x (and so v̂) away while the torque is out."""
+        kp = self.config.kalman
+        tau = np.array(s.torque, dtype=float)
+        miss = ~np.isfinite(tau)
+        if self._accel_bad:
+            return tau
+        ww = np.where(bad_w, np.nan, w) if bad_w is not None else w
+        f_res = self._resistive_force(s)  # drag while rolling, none on a locked wheel
+        with np.errstate(invalid="ignore", over="ignore"):  # missing ω or a_x: no value
+            dw = np.diff(ww, prepend=w_before) / kp.dt
+            virt = kp.inertia * dw + kp.radius * (kp.mass * np.asarray(s.accel, dtype=float)
+                                                  + f_res)
+        use = miss & np.isfinite(virt)
+        tau[use] = virt[use]
+        return tau
+
+    def _monitor(self, raw: StepSamples, s: StepSamples, f_res: np.ndarray,
+                 det: list[str]) -> None:
+        """Consistency of a_x with the wheel's torque balance (bias steps, clipping)."""
+        kp = self.config.kalman
+        blk = self._block
+        w = s.encoder_omega
+        t = s.t
+        w_end, t_end = float(w[-1]), float(t[-1])
+        acc, tq = raw.accel, raw.torque  # as measured (not the virtual torque)
+        a_sum, tau_sum = self._sums  # of raw (from _screen)
+        n = len(t)
+        if not (math.isfinite(a_sum) and math.isfinite(tau_sum)):
+            fa, ft = np.isfinite(acc), np.isfinite(tq)
+            if fa.sum() < 0.5 * n or ft.sum() < 0.5 * n:
+                blk[3], blk[4] = 0, math.nan  # too little to judge: start again
+                self._flag_accel(det)
+                return
+            a_sum = float(acc[fa].mean()) * n
+            tau_sum = float(tq[ft].mean()) * n
+        fr_sum = sum(f_res.tolist())
+        if not math.isfinite(w_end):
+            blk[3], blk[4] = 0, math.nan
+            self._flag_accel(det)
+            return
+        if blk[3] == 0:
+            if not math.isfinite(blk[4]):  # a block starts at a good speed sample
+                blk[4], blk[5] = t_end, w_end
+                self._flag_accel(det)
+                return
+            blk[0] = blk[1] = blk[2] = 0.0
+        blk[0] += a_sum
+        blk[1] += tau_sum
+        blk[2] += fr_sum
+        blk[3] += n
+        if blk[3] >= BLOCK:
+            m = blk[3]
+            span = t_end - blk[4]
+            a_w = ((blk[1] / m - kp.inertia * (w_end - blk[5]) / span) / kp.radius
+                   - blk[2] / m) / kp.mass
+            self._resid.append(blk[0] / m - a_w)
+            blk[3], blk[4], blk[5] = 0, t_end, w_end
+            r = self._resid
+            thr = self.bias_threshold
+            if not self._accel_bad and len(r) == r.maxlen and max(map(abs, r)) <= thr:
+                self._flag_accel(det)  # all within the threshold: nothing to test
+                return
+            last3 = sorted((r[-1], r[-2], r[-3]))[1] if len(r) >= 3 else r[-1]
+            level = sorted(r)[len(r) // 2] if len(r) == r.maxlen else math.nan
+            if not self._accel_bad:
+                # gross: one block beyond GROSS thresholds, or the median of three beyond
+                # three (clipping in hard braking); else the median of the window
+                self._accel_bad = (abs(r[-1]) > GROSS * thr
+                                   or (len(r) >= 3 and abs(last3) > max(1.0, 3.0 * thr))
+                                   or abs(level) > thr)
+            elif abs(level) < 0.5 * thr and abs(last3) < 0.5 * thr:
+                self._accel_bad = False  # consistent again
+        self._flag_accel(det)
+
+    def _flag_accel(self, det: list[str]) -> None:
+        if self._accel_bad:
+            det.append("accel_inconsistent")
+
+    def _gnss_ok(self, s: StepSamples, fix: bool, det: list[str]) -> bool:
+        t_end = float(s.t[-1])
+        if fix:
+            self._last_fix = float(s.t[np.flatnonzero(np.isfinite(s.gnss))[-1]])
+            return True
+        if not math.isfinite(self._last_fix):
+            self._last_fix = float(s.t[0])
+        if t_end - self._last_fix > self.config.gnss_timeout:
+            det.append("gnss_outage")
+            return False
+        return True
 
     def _resistive_force(self, s: StepSamples) -> np.ndarray:
         fr = self.config.rolling_resistance
         if fr == 0.0:
             return np.zeros(len(s.t))
-        w = np.nan_to_num(np.asarray(s.encoder_omega, dtype=float), nan=float(self.x[1]))
-        rolling = np.clip(self.radius * w / max(float(self.x[0]), SPEED_EPS), 0.0, 1.0)
+        w = np.asarray(s.encoder_omega, dtype=float)
+        if not math.isfinite(float(w.sum())):
+            w = np.nan_to_num(w, nan=float(self.x[1]))
+        # clip(R·ω/max(v̂, v_ε), 0, 1) (np.minimum/maximum: the same numbers, faster)
+        rolling = np.minimum(np.maximum(self.radius * w / max(float(self.x[0]), SPEED_EPS),
+                                        0.0), 1.0)
         return fr * self.load * rolling
 
     def _full_filter(self, s: StepSamples, accel: np.ndarray, omega: np.ndarray,
@@ -291,7 +694,7 @@ class EstimatorPipeline:
             step = kf.step(float(s.torque[j]), float(accel[j]), float(omega[j]),
                            gnss_speed=g)
             valid &= bool(step.valid)
-            if step.dof:
+            if step.dof and math.isfinite(step.nis):  # absurd input: no NIS, not inf
                 nis_sum += float(step.nis)
                 nis_n += 1
             self._v_hist.append(float(kf.x[0]))
@@ -302,8 +705,13 @@ class EstimatorPipeline:
         self._speed_hist.extend(zip(np.asarray(s.t, dtype=float).tolist(), speed.tolist(),
                                     strict=True))
         for rev in self.tracker.push(s.t, s.circumferential, s.encoder_angle, speed):
+            if not rev.valid and rev.reason in _LOST:
+                self._load_stale = True  # lost to missing or clipped samples
             if not rev.valid or not self._steady_revolution(rev.t_start, rev.t_end):
                 continue
+            self._load_stale = False
+            # the repeat test needs a noisy sensor (a noiseless one repeats its peaks)
+            self._tire_noisy = rev.noise_rms > 0.1
             self.revolutions += 1
             self.contact_length = float(rev.length)
             if self.load_net is None:

@@ -23,10 +23,15 @@ def register_envs() -> None:
         "tire_env/ABS-v0": "tire_env.envs.abs_env:ABSEnv",
         "tire_env/Traction-v0": "tire_env.envs.traction_env:TractionEnv",
     }
+    vector = {
+        "tire_env/ABS-v0": "tire_env.envs.vector:ABSVectorEnv",
+        "tire_env/Traction-v0": "tire_env.envs.vector:TractionVectorEnv",
+    }
     for env_id, entry in specs.items():
         if env_id in gym.registry:
             continue
-        gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS)
+        gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
+                     vector_entry_point=vector[env_id])
 
 
 register_envs()

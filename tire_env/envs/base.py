@@ -18,6 +18,7 @@ from gymnasium import spaces
 
 from tire_env._validation import check_real
 from tire_env.envs import options as opt
+from tire_env.envs.faults import resolve_faults
 from tire_env.envs.sensing import Sensing
 from tire_env.metrics import peak_at
 from tire_env.params import GRAVITY
@@ -74,8 +75,8 @@ class WheelEnv(gym.Env):
                  sensor_rate_hz: float = 1000.0, control_rate_hz: float = 100.0,
                  physics_rate_hz: float = 1000.0, world: str = "quasi_static",
                  load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
-                 reward_fn: RewardFn | None = None, render_mode: str | None = None,
-                 **task_kwargs: Any):
+                 faults: Any = None, reward_fn: RewardFn | None = None,
+                 render_mode: str | None = None, **task_kwargs: Any):
         self.vehicle = opt.check_vehicle_kw(vehicle)
         self._road = opt.resolve_road(surface, road, self.default_surface)
         speed = self.default_speed if initial_speed is None else initial_speed
@@ -103,6 +104,7 @@ class WheelEnv(gym.Env):
         if not isinstance(gnss, bool):
             raise ValueError(f"gnss must be True or False, got {gnss!r}")
         self.gnss = gnss
+        self.faults = resolve_faults(faults)
         if reward_fn is not None and not callable(reward_fn):
             raise ValueError("reward_fn must be a callable taking the step's info dict")
         self.reward_fn = reward_fn
@@ -127,7 +129,8 @@ class WheelEnv(gym.Env):
                                sensor_rate_hz=self.sensor_rate_hz,
                                samples_per_step=self.samples_per_step, noise=self.noise,
                                gnss=self.gnss, estimate=self.observation_mode != "true",
-                               load_network=_load_network(load_network))
+                               load_network=_load_network(load_network),
+                               faults=self.faults, world=self.world_kind)
         self.action_space = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
                              if self.action_type == "continuous" else spaces.Discrete(3))
         fields = {"estimated": ESTIMATED_FIELDS, "true": TRUE_FIELDS,
@@ -264,7 +267,8 @@ class WheelEnv(gym.Env):
         est = dict(self._est)
         return {"true": true, "estimated": est, "distance": true["distance"],
                 "time": self.time, "brake_torque": float(self.world.state.brake),
-                "drive_torque": float(self.world.state.drive)}
+                "drive_torque": float(self.world.state.drive),
+                "faults": self.sensing.active_faults(self.time)}
 
     def _observation(self) -> np.ndarray:
         parts = []

@@ -8,6 +8,9 @@ sensor and optionally GNSS — and feeds them to the
 "true") the sensors and estimators are skipped entirely.
 
 All randomness comes from generators spawned from the env's ``np_random`` at reset.
+
+Sensor faults (``faults=``, :mod:`tire_env.envs.faults`) are applied to the samples
+between the sensors and the pipeline; without faults that step is skipped entirely.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import numpy as np
 from estimators.kalman import KalmanParams
 from estimators.load_net import LoadNetwork, load_shipped
 from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples
+from tire_env.envs.faults import FaultInjector, FaultSpec
 from tire_env.params import VehicleParams
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.intelligent_tire import IntelligentTire, default_accelerometer
@@ -64,7 +68,8 @@ class Sensing:
 
     def __init__(self, vehicle: VehicleParams, *, physics_dt: float, sensor_rate_hz: float,
                  samples_per_step: int, noise: float, gnss: bool, estimate: bool,
-                 load_network: LoadNetwork | None = None, track_nis: bool = False):
+                 load_network: LoadNetwork | None = None, track_nis: bool = False,
+                 faults: FaultSpec = (), world: str = "quasi_static"):
         self.vehicle = vehicle
         self.dt = physics_dt
         self.rate = sensor_rate_hz
@@ -73,10 +78,14 @@ class Sensing:
         self.use_gnss = gnss
         self.estimate = estimate
         self._states: list[tuple[float, ...]] = []
+        self.injector: FaultInjector | None = None
         if not estimate:
+            if faults:
+                raise ValueError("faults= needs the estimators: they act on the sensor "
+                                 "samples, which observation='true' does not simulate; use "
+                                 "observation='estimated' or 'both'")
             return
-        self.load_net = load_network if load_network is not None else load_shipped(
-            vehicle.name, sensor_rate_hz)
+        self.load_net = _check_network(load_network, vehicle, sensor_rate_hz)
         self.accel_params = ChassisAccelerometerParams()
         self.torque_params = torque_sensor_params(vehicle)
         spec = default_accelerometer(vehicle, sample_rate_hz=sensor_rate_hz)
@@ -97,8 +106,16 @@ class Sensing:
                            patch_angle=(-spec.mounting_angle) % (2.0 * math.pi),
                            full_scale=spec.full_scale,
                            gnss_latency=GnssParams().latency, track_nis=track_nis,
-                           rolling_resistance=vehicle.tire.rolling_resistance),
+                           rolling_resistance=vehicle.tire.rolling_resistance,
+                           encoder_resolution=2.0 * math.pi / ENCODER_COUNTS,
+                           # the consistency checks of a_x against the wheel need the
+                           # single-wheel model; the half car's chassis does not follow it
+                           consistency_checks=world == "quasi_static"),
             self.load_net)
+        if faults:
+            self.injector = FaultInjector(faults, sample_rate_hz=sensor_rate_hz,
+                                          encoder_resolution=2.0 * math.pi / ENCODER_COUNTS,
+                                          accel_range=self.accel_params.range, gnss=gnss)
 
     # ---- episode ---------------------------------------------------------------------------
     def reset(self, rng: np.random.Generator, world: Any, scenario: Any) -> None:
@@ -107,6 +124,8 @@ class Sensing:
             return
         seeds = rng.integers(0, 2**63 - 1, size=4)
         gens = [np.random.default_rng(int(s)) for s in seeds]
+        if self.injector is not None:  # drawn after the sensors': same noise as without
+            self.injector.reset(np.random.default_rng(int(rng.integers(0, 2**63 - 1))))
         enc = Encoder(ENCODER_COUNTS, sample_rate_hz=self.rate, omega_window=1.0 / self.rate)
         self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc, rng=gens[0])
         self.chassis = ChassisAccelerometer(self.accel_params, rng=gens[1], scale=self.noise)
@@ -148,10 +167,56 @@ class Sensing:
         accel = self.chassis.measure(ax[idx])
         tau = self.torque.measure(torque[idx])
         gnss = self.gnss.measure(samples.t, np.interp(samples.t, t, v)) if self.gnss else None
-        est = self.pipeline.update(StepSamples(
+        step = StepSamples(
             t=samples.t, circumferential=samples.circumferential,
             encoder_angle=samples.encoder_angle, encoder_omega=samples.encoder_omega,
-            accel=accel, torque=tau, gnss=gnss))
+            accel=accel, torque=tau, gnss=gnss)
+        if self.injector is not None:
+            step = self.injector.apply(step)
+        est = self.pipeline.update(step)
         self.last_samples = samples
         return {k: (float(v) if isinstance(v, float) and math.isfinite(v) else v)
                 for k, v in est.items()}
+
+    def active_faults(self, t: float) -> tuple[str, ...]:
+        """Kinds of the faults injected at time ``t`` (the truth; () without faults)."""
+        return self.injector.active_kinds(t) if self.injector is not None else ()
+
+
+# the tire constants the contact length, hence the load network, depends on
+_PATCH_FIELDS = ("radius", "vertical_stiffness", "reference_pressure", "inflation_pressure",
+                 "pressure_exponent", "speed_stiffening", "contact_shape_factor",
+                 "liner_thickness")
+
+
+def _check_network(net: LoadNetwork | None, vehicle: VehicleParams, rate: float
+                   ) -> LoadNetwork:
+    """The load network for this tire and sample rate (the shipped one when None), or a
+    ValueError saying why the weights do not fit."""
+    if net is None:
+        try:
+            net = load_shipped(vehicle.name, rate)
+        except ValueError as err:
+            raise ValueError(f"vehicle={vehicle.name!r}, sensor_rate_hz={rate:g}: {err}; or pass "
+                             "load_network= (a .npz or LoadNetwork), or use "
+                             "observation='true'") from None
+    if net.n_inputs != 2:
+        raise ValueError(f"load_network takes {net.n_inputs} inputs (length, speed, "
+                         "pressure); the env's estimator feeds it (length, speed) only")
+    if net.sample_rate_hz and not math.isclose(net.sample_rate_hz, rate, rel_tol=1e-6):
+        raise ValueError(f"load_network was trained at {net.sample_rate_hz:g} Hz, the env "
+                         f"samples at sensor_rate_hz={rate:g}; retrain it (tire-env "
+                         f"retrain-load --sample-rate {rate:g})")
+    stored = net.metadata.get("tire_fingerprint")
+    if isinstance(stored, dict):
+        tire = vehicle.tire
+        diff = [f"{k}: trained {stored[k]!r}, vehicle {getattr(tire, k)!r}" for k in
+                _PATCH_FIELDS if k in stored and not math.isclose(
+                    float(stored[k]), float(getattr(tire, k)), rel_tol=1e-9, abs_tol=1e-12)]
+        if diff:
+            raise ValueError(f"load_network ({net.metadata.get('source', 'these weights')}, "
+                             f"tire {net.tire_name!r}) does not fit the tire of vehicle="
+                             f"{vehicle.name!r} ({'; '.join(diff)}): the contact length "
+                             "depends on these; retrain for this tire (tire-env retrain-load) "
+                             "or use observation='true'")
+    return net

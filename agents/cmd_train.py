@@ -1,0 +1,169 @@
+"""The ``tire-env train`` sub-command (wired into :mod:`agents.cli` by ``register``).
+
+    tire-env train --algo ppo --env tire_env/ABS-v0 --timesteps 300000 --out runs/ppo
+    tire-env train ... --resume          # continue a killed run from its last checkpoint
+
+A bad flag value prints one line naming it and exits with code 2. Also runnable alone:
+``python -m agents.cmd_train --algo ppo ...``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+ALGOS = ("ppo", "sac", "td3", "dqn")  # = agents.rl.ALGOS, kept here so --help stays light
+ENV_IDS = ("tire_env/ABS-v0", "tire_env/Traction-v0")
+OBSERVATIONS = ("estimated", "true", "both")
+
+
+def _int_at_least(low: int) -> Any:
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    parse.__name__ = f"integer >= {low}"
+    return parse
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1], got {value}")
+    return value
+
+
+def _labels(text: str) -> list[str]:
+    labels = [t.strip() for t in text.split(",") if t.strip()]
+    if not labels:
+        raise argparse.ArgumentTypeError("give at least one scenario label")
+    return labels
+
+
+def _key_value(text: str) -> tuple[str, Any]:
+    key, sep, raw = text.partition("=")
+    if not sep or not key.isidentifier():
+        raise argparse.ArgumentTypeError(f"{text!r} is not KEY=VALUE")
+    try:
+        value = ast.literal_eval(raw)
+    except (ValueError, SyntaxError):
+        value = raw  # a bare word, e.g. activation names
+    return key, value
+
+
+def _one_line_errors(parser: argparse.ArgumentParser) -> None:
+    """Make ``parser.error`` print only ``prog: error: message`` (no usage block)."""
+
+    def error(message: str) -> None:  # argparse calls this, then expects no return
+        parser.exit(2, f"{parser.prog}: error: {message}\n")
+
+    parser.error = error  # type: ignore[method-assign]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``train`` flags."""
+    p.add_argument("--algo", required=True, choices=ALGOS, type=str.lower,
+                   help="PPO, SAC, TD3 (continuous brake torque) or DQN (discrete valve)")
+    p.add_argument("--env", required=True, choices=ENV_IDS, metavar="ID",
+                   help=f"registered env id, one of {', '.join(ENV_IDS)}")
+    p.add_argument("--timesteps", required=True, type=_int_at_least(1), metavar="N",
+                   help="total env steps (a resumed run continues up to this total)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="output directory: model.zip/.json, best_model, checkpoints/, tb/")
+    p.add_argument("--seed", type=_int_at_least(0), default=0, metavar="N",
+                   help="seed of torch, numpy, envs and evaluation (default 0)")
+    p.add_argument("--observation", choices=OBSERVATIONS, default="estimated",
+                   help="what the agent observes (default: estimated, as a real car)")
+    p.add_argument("--n-envs", type=_int_at_least(1), default=8, metavar="N",
+                   help="parallel training envs (default 8)")
+    p.add_argument("--vec-env", choices=("auto", "dummy", "subproc"), default="auto",
+                   help="in-process or one process per env (auto: in-process, the faster "
+                        "on 2 cores)")
+    p.add_argument("--eval-freq", type=_int_at_least(0), default=50_000, metavar="N",
+                   help="env steps between held-out evaluations (0: only at the end)")
+    p.add_argument("--checkpoint-freq", type=_int_at_least(0), default=20_000, metavar="N",
+                   help="env steps between atomic checkpoints (0: only at the end)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from the latest complete checkpoint in DIR")
+    p.add_argument("--eval-scenarios", type=_labels, default=None, metavar="LABELS",
+                   help="comma-separated held-out scenario labels (default: all), "
+                        "e.g. dry_asphalt@50,snow@100")
+    p.add_argument("--mu-jump-prob", type=_probability, default=0.25, metavar="P",
+                   help="share of training episodes on a random μ-jump road (ABS)")
+    p.add_argument("--surface-alpha", type=float, default=0.5, metavar="A",
+                   help="surface draw probabilities ∝ μ_peak^A (0: equal episodes per "
+                        "surface, 1: equal env steps; default 0.5)")
+    p.add_argument("--hp", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
+                   help="algorithm hyper-parameter override, repeatable (e.g. n_steps=256)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``train``: returns the exit code (2 for a bad value, one line)."""
+    prog = getattr(args, "prog", "tire-env train")
+    try:
+        from agents import rl
+
+        result = rl.train(args.algo, args.env, args.timesteps, args.out, seed=args.seed,
+                          env_kwargs={"observation": args.observation}, n_envs=args.n_envs,
+                          vec_env=args.vec_env, eval_freq=args.eval_freq,
+                          checkpoint_freq=args.checkpoint_freq, resume=args.resume,
+                          progress_bar=not args.no_progress,
+                          tensorboard=not args.no_tensorboard, hyperparams=dict(args.hp),
+                          mu_jump_prob=args.mu_jump_prob, surface_alpha=args.surface_alpha,
+                          eval_scenarios=args.eval_scenarios)
+    except (ValueError, TypeError, FileNotFoundError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    except ImportError as err:
+        print(f"{prog}: error: training needs the [rl] extra (pip install 'tire-env[rl]'): "
+              f"{err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; continue with the same command and --resume",
+              file=sys.stderr)
+        return 130
+    print(rl.format_eval(result.eval, name=args.algo))
+    print(f"model: {result.model_path}  best: {result.best_model_path}  "
+          f"steps: {result.num_timesteps}  wall time: {result.wall_time:.1f} s")
+    return 0
+
+
+def register(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``train`` to the ``tire-env`` sub-parsers; returns its parser."""
+    p = subparsers.add_parser(
+        "train", help="train an RL agent (PPO, SAC, TD3, DQN) with stable-baselines3",
+        description="Train PPO/SAC/TD3/DQN on a tire-env id with domain randomisation, "
+                    "TensorBoard logs, atomic checkpoints (--resume) and a held-out "
+                    "evaluation that keeps the best model.")
+    add_arguments(p)
+    _one_line_errors(p)
+    p.set_defaults(handler=run, prog=p.prog)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m agents.cmd_train``: the sub-command on its own."""
+    parser = argparse.ArgumentParser(prog="tire-env train",
+                                     description="Train an RL agent on a tire-env id.")
+    add_arguments(parser)
+    _one_line_errors(parser)
+    args = parser.parse_args(argv)
+    args.prog = parser.prog
+    return run(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1214 @@
+"""Reinforcement learning with stable-baselines3: training, checkpoints, shipped policies.
+
+Train PPO, SAC, TD3 (continuous actions) or DQN (the discrete build/hold/dump valve) on
+a registered tire-env id, with domain randomisation, a progress bar, TensorBoard logs,
+periodic atomic checkpoints that a killed run resumes from, and an evaluation callback
+on a fixed list of held-out scenarios that keeps the best model::
+
+    result = train("ppo", "tire_env/ABS-v0", 200_000, "runs/ppo", seed=0)
+    policy = load_policy(result.best_model_path, env=env)   # checks the metadata
+    obs, info = env.reset(seed=0); policy.reset()
+    action = policy.act(obs, info)                          # like a classical controller
+
+What the agent trains on (all recorded in the policy metadata):
+
+* domain randomisation: initial speed uniform in 40–120 km/h, normal load ×U(0.85, 1.15)
+  (the env's ``randomize=True``), the surface drawn from the env's randomisation list
+  with probabilities ∝ μ_peak^alpha (:func:`surface_weights`), and a share of episodes on
+  a random μ-jump road (:class:`ScenarioRandomization`);
+* the env's reward scaled by T*/Δt per episode (:class:`PerStepReward`), which leaves
+  the ranking of stops unchanged and makes each step O(1) on every surface;
+* for the continuous algos, a log action scale (:class:`LogAction`): the torque a road
+  can take spans ~25× from ice to dry asphalt. The shipped :class:`Policy` applies the
+  mapping itself, so it acts in the plain env like a classical controller.
+
+Layout of an output directory ``DIR``::
+
+    DIR/model.zip, DIR/model.json            final policy and its metadata
+    DIR/best_model.zip, DIR/best_model.json  best mean held-out efficiency so far
+    DIR/checkpoints/ckpt_<steps>.zip         periodic checkpoints (+ _replay.pkl for
+    DIR/checkpoints/ckpt_<steps>.json        off-policy algos); the JSON is written last
+    DIR/tb/                                  TensorBoard logs (tensorboard --logdir DIR/tb)
+    DIR/eval.jsonl                           one line of held-out metrics per evaluation
+
+Every file is written to a temporary name and moved into place with :func:`os.replace`,
+so a run killed at any instant leaves only complete files; a checkpoint counts once its
+JSON exists and the sizes it lists match. Resuming reloads the latest complete
+checkpoint (model, step counter, replay buffer, best score) and continues with
+``reset_num_timesteps=False`` until the requested total. The environments' random
+streams restart from their seeds on resume, so a resumed run is reproducible but not
+bit-identical to an uninterrupted one.
+
+A policy file ``X.zip`` ships with ``X.json``: format name and version, algorithm, env
+id, tire_env version, observation mode and field names, action type and the env
+keywords it was trained with. :func:`load_policy` checks the file (zip integrity and the
+SHA-256 recorded in the metadata) and :meth:`Policy.check_env` checks the env it is used
+with; any mismatch is a :class:`ValueError` naming it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import re
+import time
+import zipfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import tire_env
+from tire_env.envs.options import RANDOM_SURFACES
+from tire_env.surfaces import Road
+
+FORMAT = "tire-env-policy"
+FORMAT_VERSION = 1
+"""Version of the policy metadata layout; bumped when it changes incompatibly."""
+CHECKPOINT_FORMAT_VERSION = 1
+
+ALGOS = ("ppo", "sac", "td3", "dqn")
+DISCRETE_ALGOS = ("dqn",)
+OFF_POLICY_ALGOS = ("sac", "td3", "dqn")
+VEC_ENVS = ("auto", "dummy", "subproc")
+
+DATA_DIR = Path(__file__).resolve().parent / "data"
+DEFAULT_POLICY = DATA_DIR / "ppo_abs_estimated.zip"
+"""The shipped PPO policy for ``tire_env/ABS-v0`` on estimated observations."""
+
+TRAIN_SPEED_RANGE = {"tire_env/ABS-v0": (40 / 3.6, 120 / 3.6),
+                     "tire_env/Traction-v0": (0.0, 3.0)}
+"""Initial speeds [m/s] drawn at each training reset (the held-out 50 and 100 km/h lie
+inside, not at the edge: the brake ramp-up from the start speed needs training there)."""
+
+
+# ---- scenarios ------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class EvalScenario:
+    """One held-out evaluation episode: a label and its ``reset(options=...)``."""
+
+    label: str
+    options: dict[str, Any] = field(hash=False)
+
+
+def _abs_scenarios() -> tuple[EvalScenario, ...]:
+    out = []
+    for kmh in (50, 100):
+        v = kmh / 3.6
+        for name in ("dry_asphalt", "wet_asphalt", "snow", "ice", "cobblestone_wet"):
+            out.append(EvalScenario(f"{name}@{kmh}", {"surface": name, "initial_speed": v}))
+        for a, b in (("dry_asphalt", "ice"), ("ice", "dry_asphalt")):
+            out.append(EvalScenario(f"{a}->{b}@20m@{kmh}",
+                                    {"road": Road.mu_jump(a, b, 20.0), "initial_speed": v}))
+    return tuple(out)
+
+
+def _traction_scenarios() -> tuple[EvalScenario, ...]:
+    return tuple(EvalScenario(f"{name}@0", {"surface": name, "initial_speed": 0.0})
+                 for name in ("snow", "ice", "wet_asphalt", "cobblestone_wet"))
+
+
+EVAL_SCENARIOS: dict[str, tuple[EvalScenario, ...]] = {
+    "tire_env/ABS-v0": _abs_scenarios(),
+    "tire_env/Traction-v0": _traction_scenarios(),
+}
+"""Held-out scenarios per env id (fixed surfaces/roads and speeds, nominal load)."""
+
+
+def check_env_id(env_id: Any) -> str:
+    """A registered tire-env id, else ValueError naming the valid ones."""
+    if env_id not in tire_env.ENV_IDS:
+        raise ValueError(f"env {env_id!r} is not valid; choose one of {list(tire_env.ENV_IDS)}")
+    return str(env_id)
+
+
+def select_scenarios(env_id: str, labels: Sequence[str] | None) -> tuple[EvalScenario, ...]:
+    """The held-out scenarios of ``env_id`` whose labels are in ``labels`` (None: all)."""
+    table = EVAL_SCENARIOS[check_env_id(env_id)]
+    if labels is None:
+        return table
+    by_label = {sc.label: sc for sc in table}
+    unknown = [lb for lb in labels if lb not in by_label]
+    if unknown or not labels:
+        raise ValueError(f"eval scenario(s) {unknown} are not valid; choose from "
+                         f"{list(by_label)}")
+    return tuple(by_label[lb] for lb in labels)
+
+
+def check_algo(algo: Any) -> str:
+    """A supported algorithm name (case-insensitive), else ValueError."""
+    name = algo.lower() if isinstance(algo, str) else algo
+    if name not in ALGOS:
+        raise ValueError(f"algo {algo!r} is not valid; choose one of {list(ALGOS)}")
+    return str(name)
+
+
+def default_env_kwargs(env_id: str, algo: str = "ppo") -> dict[str, Any]:
+    """Training env keywords: domain randomisation of surface and load, a speed range,
+    estimated observations and the action type the algorithm needs."""
+    check_env_id(env_id)
+    return {"observation": "estimated", "randomize": True,
+            "initial_speed": TRAIN_SPEED_RANGE[env_id],
+            "action_type": "discrete" if check_algo(algo) in DISCRETE_ALGOS else "continuous"}
+
+
+def default_hyperparams(algo: str, n_envs: int = 1) -> dict[str, Any]:
+    """Algorithm keywords for this short-horizon control task.
+
+    PPO: rollouts of ~512 steps in all (``n_steps`` per env), minibatches of 128,
+    γ = 0.97 (a 0.33 s horizon: the slip dynamics settle in a few control steps, and the
+    reward already credits each step's deceleration), lr 1e-3 decaying linearly to 2e-5
+    (a constant 1e-3 learns fastest but drifts off after ~200 k steps), a [64, 64] tanh MLP with
+    the initial action std e^−1 (0.37; on the log action scale a factor ~2.3 in torque).
+    The off-policy algos use the same γ and network.
+    """
+    net = {"net_arch": [64, 64]}
+    algo = check_algo(algo)
+    if algo == "ppo":
+        return {"n_steps": max(64, 512 // max(int(n_envs), 1)), "batch_size": 128,
+                "n_epochs": 10, "gamma": 0.97, "gae_lambda": 0.95,
+                "learning_rate": "linear:1e-3",
+                "clip_range": 0.2, "ent_coef": 0.0,
+                "policy_kwargs": {**net, "log_std_init": -1.0}}
+    if algo == "sac":
+        return {"buffer_size": 200_000, "learning_starts": 2000, "batch_size": 256,
+                "gamma": 0.97, "learning_rate": 3e-4, "train_freq": 1, "policy_kwargs": net}
+    if algo == "td3":
+        return {"buffer_size": 200_000, "learning_starts": 2000, "batch_size": 256,
+                "gamma": 0.97, "learning_rate": 1e-3, "train_freq": 1, "policy_kwargs": net,
+                "action_noise_sigma": 0.1}
+    return {"buffer_size": 200_000, "learning_starts": 2000, "batch_size": 128, "gamma": 0.97,
+            "learning_rate": 1e-3, "train_freq": 4, "target_update_interval": 2000,
+            "exploration_fraction": 0.2, "exploration_final_eps": 0.02, "policy_kwargs": net}
+
+
+# ---- wrappers used in training ---------------------------------------------------------------
+def surface_weights(alpha: float, vehicle: str = "passenger_car") -> np.ndarray:
+    """Draw probabilities of :data:`RANDOM_SURFACES` ∝ μ_peak^alpha (at 20 m/s).
+
+    A stop lasts ∝ 1/μ_peak, so alpha = 0 gives every surface the same share of episodes
+    (ice then takes most of the env steps) and alpha = 1 the same share of steps.
+    """
+    from tire_env.metrics import peak_at
+    from tire_env.surfaces import get_surface
+
+    mu = np.array([peak_at(get_surface(n), vehicle, 20.0)[0] for n in RANDOM_SURFACES])
+    w = mu ** float(alpha)
+    return w / w.sum()
+
+
+class ScenarioRandomization(gym.Wrapper):
+    """Domain randomisation of the road on top of the env's own (load, speed; ABS only).
+
+    Each reset draws the surface from :data:`RANDOM_SURFACES` with
+    :func:`surface_weights` (``alpha``), or with probability ``jump_prob`` a μ-jump
+    between two distinct surfaces (drawn uniformly) at a distance uniform in ``jump_at``
+    [m]. The draws use the wrapper's own generator, seeded from the first
+    ``reset(seed=...)``, so a seeded run is reproducible. Explicit
+    ``reset(options={"surface"|"road": ...})`` wins.
+    """
+
+    def __init__(self, env: gym.Env, *, alpha: float = 0.5, jump_prob: float = 0.25,
+                 jump_at: tuple[float, float] = (5.0, 60.0)):
+        super().__init__(env)
+        if not 0.0 <= jump_prob <= 1.0:
+            raise ValueError(f"mu_jump_prob must be in [0, 1], got {jump_prob!r}")
+        self.jump_prob = float(jump_prob)
+        self.jump_at = jump_at
+        self.weights = surface_weights(alpha, env.unwrapped.vehicle)
+        self._rng = np.random.default_rng()
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        if seed is not None:
+            self._rng = np.random.default_rng([seed, 0x6A75])
+        options = dict(options or {})
+        if "road" not in options and "surface" not in options:
+            rng = self._rng
+            if rng.random() < self.jump_prob:
+                i, j = rng.choice(len(RANDOM_SURFACES), size=2, replace=False)
+                at = float(rng.uniform(*self.jump_at))
+                options["road"] = Road.mu_jump(RANDOM_SURFACES[i], RANDOM_SURFACES[j], at)
+            else:
+                options["surface"] = RANDOM_SURFACES[int(rng.choice(len(RANDOM_SURFACES),
+                                                                    p=self.weights))]
+        return self.env.reset(seed=seed, options=options)
+
+
+ACTION_MODES = ("log", "direct")
+LOG_FLOOR = 0.01
+"""Command level of the action −1 in the log action mode (1 % of the actuator's τ_max)."""
+
+
+def log_action(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
+    """Log action mode → env action: the command level is ``floor^((1 − a)/2)``, so
+    a = 1 is full scale, a = −1 is ``floor`` and equal steps of a are equal *ratios* of
+    torque.
+
+    The brake torque a road can take spans ~25× from ice to dry asphalt; on a log scale
+    the same policy resolution serves every surface, and a relative torque change has
+    the same effect on the slip dynamics everywhere (they scale with μ·Fz·R).
+    """
+    x = float(np.clip(np.asarray(a, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
+    level = floor ** (0.5 * (1.0 - x))
+    return np.array([2.0 * level - 1.0], dtype=np.float32)
+
+
+class LogAction(gym.ActionWrapper):
+    """The agent acts in the log action mode (:func:`log_action`); continuous only."""
+
+    def __init__(self, env: gym.Env, floor: float = LOG_FLOOR):
+        super().__init__(env)
+        if env.unwrapped.action_type != "continuous":
+            raise ValueError("the log action mode needs action_type='continuous'")
+        self.floor = float(floor)
+
+    def action(self, action: Any) -> np.ndarray:
+        return log_action(action, self.floor)
+
+
+class PerStepReward(gym.Wrapper):
+    """Scale the reward by T*/Δt (ideal stop or launch time over the control step).
+
+    The default ABS reward sums to ``1 − d/d*`` over an episode of T*/Δt steps, so its
+    per-step size ranges from ~5e-3 (dry asphalt) to ~2e-4 (ice). The scale makes every
+    step O(1) on every surface, so no surface drowns in PPO's advantage normalisation.
+    It is constant within an episode: the ranking of stops is unchanged.
+    """
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        base = self.env.unwrapped
+        self._scale = float(base.ideal_time) / float(base.control_dt)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, float(reward) * self._scale, terminated, truncated, info
+
+
+class StepErrorGuard(gym.Wrapper):
+    """Training only: an exception raised inside ``step`` ends the episode as truncated
+    (with a warning naming it and the episode's seed and scenario) instead of killing a
+    long training run. The count is in ``info["step_errors"]`` of that step."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.errors = 0
+        self._last: tuple[Any, dict[str, Any]] | None = None
+        self._where = ""
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        sc = self.env.unwrapped.scenario
+        self._where = (f"reset seed {seed}, {sc.label} from {sc.initial_speed:.2f} m/s, "
+                       f"Fz {sc.normal_load:.0f} N")
+        self._last = (obs, info)
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        try:
+            out = self.env.step(action)
+        except (ValueError, IndexError, FloatingPointError, np.linalg.LinAlgError) as err:
+            self.errors += 1
+            gym.logger.warn(f"env step raised {type(err).__name__}: {err} ({self._where}); "
+                            f"episode truncated ({self.errors} so far)")
+            obs, info = self._last if self._last is not None else (None, {})
+            return obs, 0.0, False, True, dict(info, step_errors=self.errors)
+        self._last = (out[0], out[4])
+        return out
+
+
+def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, mu_jump_prob: float = 0.25,
+             surface_alpha: float = 0.5, per_step_reward: bool = True,
+             action_mode: str = "direct", monitor: bool = True, guard: bool = True) -> gym.Env:
+    """One training env: ``gym.make(env_id, **env_kwargs)`` with the training wrappers."""
+    check_env_id(env_id)
+    env = gym.make(env_id, **(env_kwargs or {}))
+    if guard:
+        env = StepErrorGuard(env)
+    if env_id == "tire_env/ABS-v0" and (env_kwargs or {}).get("randomize", False):
+        env = ScenarioRandomization(env, alpha=surface_alpha, jump_prob=mu_jump_prob)
+    if per_step_reward:
+        env = PerStepReward(env)
+    if action_mode == "log":
+        env = LogAction(env)
+    if monitor:
+        from stable_baselines3.common.monitor import Monitor
+
+        env = Monitor(env, info_keywords=())
+    return env
+
+
+@dataclass(frozen=True)
+class TrainEnv:
+    """How the training envs are built; picklable, so SubprocVecEnv can ship it.
+
+    Calling it builds one env with :func:`make_env`.
+    """
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    mu_jump_prob: float = 0.25
+    surface_alpha: float = 0.5
+    per_step_reward: bool = True
+    action_mode: str = "direct"
+
+    def __call__(self) -> gym.Env:
+        return make_env(self.env_id, self.env_kwargs, mu_jump_prob=self.mu_jump_prob,
+                        surface_alpha=self.surface_alpha, per_step_reward=self.per_step_reward,
+                        action_mode=self.action_mode)
+
+    def settings(self) -> dict[str, Any]:
+        """The training-env settings as plain JSON values (for metadata and resume)."""
+        return json.loads(json.dumps({"env_id": self.env_id, "env_kwargs": self.env_kwargs,
+                                      "mu_jump_prob": self.mu_jump_prob,
+                                      "surface_alpha": self.surface_alpha,
+                                      "per_step_reward": self.per_step_reward,
+                                      "action_mode": self.action_mode},
+                                     default=_jsonable, sort_keys=True))
+
+
+# ---- evaluation ------------------------------------------------------------------------------
+ActFn = Callable[[np.ndarray, dict[str, Any]], Any]
+
+
+def eval_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The training keywords without randomisation (the scenario sets surface and speed)."""
+    kw = {k: v for k, v in env_kwargs.items() if k not in ("randomize", "initial_speed",
+                                                          "surface", "road")}
+    kw["randomize"] = False
+    return kw
+
+
+def run_scenarios(act: ActFn | Any, env: gym.Env, scenarios: Sequence[EvalScenario],
+                  *, seed: int = 10_000) -> dict[str, dict[str, float]]:
+    """Run one episode per scenario; ``act`` is a callable or an object with
+    ``reset()``/``act(obs, info)``. Returns each label's ``info["episode_metrics"]``;
+    an episode cut by the time limit has efficiency 0."""
+    reset = getattr(act, "reset", None)
+    fn = act.act if hasattr(act, "act") else act
+    out: dict[str, dict[str, float]] = {}
+    for i, sc in enumerate(scenarios):
+        obs, info = env.reset(seed=seed + i, options=sc.options)
+        if reset is not None:
+            reset()
+        while True:
+            obs, _, term, trunc, info = env.step(fn(obs, info))
+            if term or trunc:
+                break
+        metrics = dict(info.get("episode_metrics") or {})
+        if not term:
+            metrics["efficiency"] = 0.0
+        out[sc.label] = metrics
+    return out
+
+
+def mean_efficiency(results: dict[str, dict[str, float]]) -> float:
+    """Mean of the scenarios' efficiencies."""
+    return float(np.mean([m.get("efficiency", 0.0) for m in results.values()]))
+
+
+# ---- files -----------------------------------------------------------------------------------
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _atomic_write(path: Path, write: Callable[[Path], None]) -> None:
+    """``write(tmp)`` then rename onto ``path``; a crash leaves the old file or none."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        write(tmp)
+        _fsync(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _atomic_json(path: Path, data: dict[str, Any]) -> None:
+    _atomic_write(path, lambda p: p.write_text(json.dumps(data, indent=2, sort_keys=True,
+                                                          default=_jsonable) + "\n"))
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, tuple):
+        return list(value)
+    return repr(value)
+
+
+def _algo_class(algo: str) -> Any:
+    import stable_baselines3 as sb3
+
+    return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3, "dqn": sb3.DQN}[check_algo(algo)]
+
+
+def _env_facts(env: gym.Env) -> dict[str, Any]:
+    base = env.unwrapped
+    spec = base.spec if base.spec is not None else env.spec
+    return {"env_id": spec.id if spec is not None else None,
+            "tire_env_version": tire_env.__version__,
+            "observation": base.observation_mode, "action_type": base.action_type,
+            "observation_fields": list(base.observation_fields),
+            "observation_shape": list(base.observation_space.shape)}
+
+
+def policy_metadata(algo: str, env: gym.Env, env_kwargs: dict[str, Any], **extra: Any
+                    ) -> dict[str, Any]:
+    """The metadata written beside a policy zip (without its checksum)."""
+    import stable_baselines3 as sb3
+
+    meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "algo": check_algo(algo),
+            **_env_facts(env), "env_kwargs": env_kwargs,
+            "stable_baselines3_version": sb3.__version__}
+    meta.update(extra)
+    return meta
+
+
+def save_policy(model: Any, path: str | os.PathLike, metadata: dict[str, Any]) -> Path:
+    """Write ``model`` to ``path`` (.zip) and its metadata (+ SHA-256) beside it, atomically."""
+    path = Path(path)
+    if path.suffix != ".zip":
+        raise ValueError(f"policy path must end in .zip, got {str(path)!r}")
+    _atomic_write(path, lambda p: model.save(p))
+    meta = dict(metadata, sha256=_sha256(path), size=path.stat().st_size)
+    _atomic_json(path.with_suffix(".json"), meta)
+    return path
+
+
+# ---- loading a policy ------------------------------------------------------------------------
+_REQUIRED = ("format", "format_version", "algo", "env_id", "tire_env_version", "observation",
+             "action_type", "observation_fields", "sha256")
+
+
+def _numpy_actor(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The deterministic actor of an SB3 MLP policy as numpy ops (~10× faster than
+    ``model.predict`` for one observation); None when the network is not a plain MLP.
+
+    Returns raw outputs: PPO's mean, SAC's tanh(mean), TD3's actor, DQN's Q-values.
+    """
+    from torch import nn
+
+    pol = model.policy
+    name = type(model).__name__
+    if name == "PPO":
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+
+        if not isinstance(pol.pi_features_extractor, FlattenExtractor):
+            return None
+        layers = [*pol.mlp_extractor.policy_net, pol.action_net]
+    elif name == "SAC":
+        layers = [*pol.actor.latent_pi, pol.actor.mu, nn.Tanh()]
+    elif name == "TD3":
+        layers = [*pol.actor.mu]
+    elif name == "DQN":
+        layers = [*pol.q_net.q_net]
+    else:
+        return None
+    ops: list[tuple[str, np.ndarray | None, np.ndarray | None]] = []
+    for m in layers:
+        if isinstance(m, nn.Linear):
+            ops.append(("linear", m.weight.detach().cpu().numpy().T.copy(),
+                        m.bias.detach().cpu().numpy().copy()))
+        elif isinstance(m, nn.Tanh | nn.ReLU):
+            ops.append((type(m).__name__.lower(), None, None))
+        elif not isinstance(m, nn.Identity | nn.Flatten):
+            return None
+
+    def forward(x: np.ndarray) -> np.ndarray:
+        h = np.asarray(x, dtype=np.float32).reshape(1, -1)
+        for kind, w, b in ops:
+            if kind == "linear":
+                h = h @ w + b
+            elif kind == "tanh":
+                h = np.tanh(h)
+            else:
+                h = np.maximum(h, 0.0)
+        return h[0]
+
+    return forward
+
+
+# estimated-layout field ← true-layout field, for running an estimated-observation policy
+# on the truth (a perfect estimator); "torque" and "valid" are filled in by Policy.
+TRUTH_FOR_ESTIMATE = {"speed_est": "speed", "slip_est": "slip", "mu_est": "mu",
+                      "load_est": "load", "wheel_speed": "wheel_speed_true",
+                      "wheel_accel": "wheel_accel_true", "last_action": "last_action_true"}
+
+
+class Policy:
+    """A trained policy with the controllers' interface: ``reset()``, ``act(obs, info)``.
+
+    Actions are deterministic (the distribution's mode) and are env actions: a policy
+    trained in the log action mode maps its output to the env's action itself
+    (:func:`log_action`). Build one with :func:`load_policy`;
+    :attr:`metadata` holds what it was trained for. Unbound, ``act`` takes observations
+    in the policy's own layout; :meth:`bind` adapts it to an env whose observation holds
+    more fields (``"both"``) or, with ``true_inputs=True``, feeds an estimated-observation
+    policy the true states instead of the estimates.
+    """
+
+    def __init__(self, model: Any, metadata: dict[str, Any], path: Path):
+        self.model = model
+        self.metadata = metadata
+        self.path = path
+        self.name = f"{metadata['algo']}:{path.name}"
+        self.fields: list[str] = list(metadata["observation_fields"])
+        self.discrete = metadata["action_type"] == "discrete"
+        self.action_mode = metadata.get("action_mode", "direct")
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"policy {str(path)!r} has an unknown action_mode "
+                             f"{self.action_mode!r}")
+        self._index: np.ndarray | None = None
+        self._torque_scale: float | None = None
+        self.true_inputs = False
+        self._forward = _numpy_actor(model)
+
+    def check_env(self, env: gym.Env) -> None:
+        """Raise ValueError naming the first difference between this policy's metadata and
+        ``env`` (id, tire_env version, observation mode and fields, action type)."""
+        facts = _env_facts(env)
+        for key in ("env_id", "tire_env_version", "observation", "action_type",
+                    "observation_fields"):
+            self._compare(key, facts[key])
+
+    def _compare(self, key: str, got: Any) -> None:
+        want = self.metadata.get(key)
+        if want != got:
+            raise ValueError(f"policy {str(self.path)!r} was trained for {key}={want!r} but "
+                             f"the env has {key}={got!r}")
+
+    def bind(self, env: gym.Env, *, true_inputs: bool = False) -> Policy:
+        """Check ``env`` and adapt :meth:`act` to its observation layout; returns self.
+
+        Args:
+            env: the env to act in (wrapped or not).
+            true_inputs: feed the true states in place of the estimates (the env must
+                observe "true" or "both"; the policy must be an estimated-observation one).
+                Its figures show what the policy does with a perfect estimator.
+        """
+        facts = _env_facts(env)
+        env_fields = facts["observation_fields"]
+        self._index, self._torque_scale, self.true_inputs = None, None, False
+        if not true_inputs and env_fields == self.fields:
+            self.check_env(env)
+            return self
+        for key in ("env_id", "tire_env_version", "action_type"):
+            self._compare(key, facts[key])
+        pos = {f: k for k, f in enumerate(env_fields)}
+        if true_inputs:
+            if self.metadata["observation"] != "estimated":
+                raise ValueError(f"true_inputs needs a policy trained on estimated observations;"
+                                 f" {str(self.path)!r} observes "
+                                 f"{self.metadata['observation']!r}")
+            missing = sorted(set(TRUTH_FOR_ESTIMATE.values()) - set(pos))
+            if missing:
+                raise ValueError(f"true_inputs needs an env with observation='true' or 'both'; "
+                                 f"this one observes {facts['observation']!r}")
+            src = [pos.get(TRUTH_FOR_ESTIMATE.get(f, ""), -1) for f in self.fields]
+            base = env.unwrapped
+            self._torque_scale = 1.0 / float(base.vehicle.brake.max_torque)
+            self.true_inputs = True
+        else:
+            missing = [f for f in self.fields if f not in pos]
+            if missing:
+                self._compare("observation", facts["observation"])
+                self._compare("observation_fields", env_fields)
+            src = [pos[f] for f in self.fields]
+        self._index = np.array(src, dtype=np.int64)
+        return self
+
+    def inputs(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
+        """The observation in the policy's own layout."""
+        obs = np.asarray(obs, dtype=np.float32).reshape(-1)
+        if self._index is None:
+            return obs
+        x = obs[np.maximum(self._index, 0)].copy()
+        if self.true_inputs:
+            if info is None:
+                raise ValueError("a policy bound with true_inputs=True needs the step's info")
+            for k, f in enumerate(self.fields):
+                if f == "torque":  # net wheel torque τ = τ_drive − τ_brake, over brake τ_max
+                    x[k] = np.clip((info["drive_torque"] - info["brake_torque"])
+                                   * self._torque_scale, -2.0, 2.0)
+                elif f == "valid":
+                    x[k] = 1.0
+        return x
+
+    def reset(self) -> None:
+        """Start of an episode (the policy is memoryless)."""
+
+    def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> Any:
+        """The deterministic env action for one observation."""
+        x = self.inputs(obs, info)
+        if self._forward is not None:
+            out = self._forward(x)
+            if self.discrete:
+                return int(np.argmax(out))
+            action = np.clip(out, -1.0, 1.0)
+        else:
+            action, _ = self.model.predict(x, deterministic=True)
+        if self.discrete:
+            return int(np.asarray(action).reshape(-1)[0])
+        if self.action_mode == "log":
+            return log_action(action)
+        return np.asarray(action, dtype=np.float32).reshape(-1)
+
+    def __call__(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> Any:
+        return self.act(obs, info)
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
+    """The metadata JSON of the policy ``path`` (.zip), validated; ValueError if bad."""
+    path = Path(path)
+    meta_path = path.with_suffix(".json")
+    if not meta_path.is_file():
+        raise ValueError(f"policy {str(path)!r} has no metadata file {meta_path.name!r} beside "
+                         f"it")
+    try:
+        meta = json.loads(meta_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"policy metadata {str(meta_path)!r} is not valid JSON "
+                         f"(corrupt or truncated): {err}") from None
+    if not isinstance(meta, dict):
+        raise ValueError(f"policy metadata {str(meta_path)!r} must be a JSON object")
+    missing = [k for k in _REQUIRED if k not in meta]
+    if missing:
+        raise ValueError(f"policy metadata {str(meta_path)!r} lacks {missing}")
+    if meta["format"] != FORMAT:
+        raise ValueError(f"{str(meta_path)!r} is not a tire-env policy (format "
+                         f"{meta['format']!r}, expected {FORMAT!r})")
+    if meta["format_version"] != FORMAT_VERSION:
+        raise ValueError(f"policy {str(path)!r} has format version {meta['format_version']!r}; "
+                         f"this tire-env reads version {FORMAT_VERSION}")
+    if meta["algo"] not in ALGOS:
+        raise ValueError(f"policy {str(path)!r} names an unknown algo {meta['algo']!r}")
+    return meta
+
+
+def load_policy(path: str | os.PathLike | None = None, env: gym.Env | None = None, *,
+                true_inputs: bool = False) -> Policy:
+    """Load a policy zip and its metadata; check ``env`` and bind to it when given.
+
+    Args:
+        path: the ``.zip`` (its ``.json`` must sit beside it); None loads the shipped
+            :data:`DEFAULT_POLICY`.
+        env: the env the policy will act in (wrapped or not); see :meth:`Policy.bind`.
+        true_inputs: with ``env``, feed the true states in place of the estimates.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: corrupt or truncated file, checksum or format mismatch, or an env
+            that differs from the one the policy was trained for.
+    """
+    path = Path(DEFAULT_POLICY if path is None else path)
+    if not path.is_file():
+        raise FileNotFoundError(f"policy file {str(path)!r} does not exist")
+    meta = read_metadata(path)
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"policy {str(path)!r} is not a valid zip (corrupt or truncated)")
+    if _sha256(path) != meta["sha256"]:
+        raise ValueError(f"policy {str(path)!r} does not match the checksum in its metadata "
+                         f"(corrupt or truncated, or replaced without its metadata)")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            bad = zf.testzip()
+        if bad is not None:
+            raise ValueError(f"member {bad!r} is damaged")
+        model = _algo_class(meta["algo"]).load(path, device="cpu",
+                                               custom_objects=_LOAD_OBJECTS)
+    except Exception as err:  # SB3/torch raise many kinds on a damaged file
+        raise ValueError(f"policy {str(path)!r} could not be loaded (corrupt or truncated?): "
+                         f"{type(err).__name__}: {err}") from None
+    policy = Policy(model, meta, path)
+    shape = list(model.observation_space.shape)
+    if shape != [len(meta["observation_fields"])]:
+        raise ValueError(f"policy {str(path)!r} has observation shape {shape} but its metadata "
+                         f"lists {len(meta['observation_fields'])} fields")
+    if env is not None:
+        policy.bind(env, true_inputs=true_inputs)
+    return policy
+
+
+# Schedules are pickled closures; they are not needed to act, so replace them on load.
+_LOAD_OBJECTS = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0,
+                 "clip_range": lambda _: 0.0, "exploration_schedule": lambda _: 0.0}
+
+
+# ---- checkpoints -----------------------------------------------------------------------------
+_CKPT_RE = re.compile(r"^ckpt_(\d+)\.json$")
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """A complete checkpoint on disk."""
+
+    steps: int
+    model: Path
+    replay: Path | None
+    state: dict[str, Any]
+
+
+def list_checkpoints(out_dir: str | os.PathLike) -> list[Checkpoint]:
+    """Complete checkpoints of a run, oldest first (a JSON whose listed files exist with
+    the recorded sizes)."""
+    ckdir = Path(out_dir) / "checkpoints"
+    found = []
+    for p in ckdir.glob("ckpt_*.json") if ckdir.is_dir() else ():
+        m = _CKPT_RE.match(p.name)
+        if not m:
+            continue
+        try:
+            state = json.loads(p.read_text())
+            files = state["files"]
+            ok = all((ckdir / name).is_file() and (ckdir / name).stat().st_size == size
+                     for name, size in files.items())
+            steps, model, replay = int(state["num_timesteps"]), state["model"], state["replay"]
+        except (OSError, ValueError, KeyError, TypeError, AttributeError):
+            continue
+        if ok and model in files and (replay is None or replay in files):
+            found.append(Checkpoint(steps, ckdir / model, ckdir / replay if replay else None,
+                                    state))
+    return sorted(found, key=lambda c: c.steps)
+
+
+def latest_checkpoint(out_dir: str | os.PathLike) -> Checkpoint | None:
+    """The latest complete checkpoint, or None."""
+    cks = list_checkpoints(out_dir)
+    return cks[-1] if cks else None
+
+
+def _sb3_callbacks() -> Any:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class AtomicCheckpoint(BaseCallback):
+        """Every ``freq`` steps (at a rollout boundary, after the update, so every counted
+        step is learnt from) write model [+ replay buffer] then the JSON, each atomically."""
+
+        def __init__(self, run: _Run, freq: int, keep: int = 3):
+            super().__init__()
+            self.run, self.freq, self.keep = run, freq, keep
+            self.last = 0
+
+        def _init_callback(self) -> None:
+            self.last = self.model.num_timesteps
+
+        def _on_rollout_start(self) -> None:
+            if self.model.num_timesteps - self.last >= self.freq:
+                self.save()
+
+        def _on_training_end(self) -> None:
+            if self.model.num_timesteps > self.last:
+                self.save()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def save(self) -> None:
+            n = self.model.num_timesteps
+            ckdir = self.run.out_dir / "checkpoints"
+            model_p = ckdir / f"ckpt_{n}.zip"
+            _atomic_write(model_p, lambda p: self.model.save(p))
+            files = {model_p.name: model_p.stat().st_size}
+            replay = None
+            if self.run.algo in OFF_POLICY_ALGOS:
+                rp = ckdir / f"ckpt_{n}_replay.pkl"
+                _atomic_write(rp, lambda p: self.model.save_replay_buffer(p))
+                files[rp.name] = rp.stat().st_size
+                replay = rp.name
+            state = {"checkpoint_format_version": CHECKPOINT_FORMAT_VERSION,
+                     "num_timesteps": n, "model": model_p.name, "replay": replay,
+                     "files": files, "best_efficiency": self.run.best_efficiency,
+                     "last_eval": self.run.last_eval, "wall_time": self.run.elapsed(),
+                     **self.run.identity()}
+            _atomic_json(ckdir / f"ckpt_{n}.json", state)
+            self.last = n
+            self._prune()
+
+        def _prune(self) -> None:
+            for ck in list_checkpoints(self.run.out_dir)[:-self.keep]:
+                for p in (ck.model.with_suffix(".json"), ck.model, ck.replay):
+                    if p is not None and p.exists():
+                        p.unlink()
+
+    class ScenarioEval(BaseCallback):
+        """Every ``freq`` steps run the held-out scenarios deterministically, log the
+        efficiencies to TensorBoard and eval.jsonl, and keep the best model."""
+
+        def __init__(self, run: _Run, freq: int):
+            super().__init__()
+            self.run, self.freq = run, freq
+            self.last = 0
+
+        def _init_callback(self) -> None:
+            self.last = self.model.num_timesteps
+
+        def _on_rollout_start(self) -> None:
+            if self.model.num_timesteps - self.last >= self.freq:
+                self.evaluate()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def evaluate(self) -> float:
+            n = self.model.num_timesteps
+            self.last = n
+            results = self.run.evaluate(self.model)
+            mean = mean_efficiency(results)
+            self.logger.record("eval/mean_efficiency", mean)
+            for label, m in results.items():
+                self.logger.record(f"eval/efficiency/{label}", m.get("efficiency", 0.0))
+            self.logger.dump(n)
+            line = {"num_timesteps": n, "mean_efficiency": mean, "wall_time": self.run.elapsed(),
+                    "efficiency": {k: m.get("efficiency", 0.0) for k, m in results.items()}}
+            with open(self.run.out_dir / "eval.jsonl", "a") as f:
+                f.write(json.dumps(line) + "\n")
+            self.run.last_eval = line
+            if self.run.best_efficiency is None or mean > self.run.best_efficiency:
+                self.run.best_efficiency = mean
+                self.run.save(self.model, self.run.out_dir / "best_model.zip",
+                              eval_results=results, mean_efficiency=mean)
+            if self.run.verbose:
+                print(f"[eval] {n} steps: mean efficiency {mean:.3f} "
+                      f"(best {self.run.best_efficiency:.3f})", flush=True)
+            return mean
+
+    return AtomicCheckpoint, ScenarioEval
+
+
+# ---- training --------------------------------------------------------------------------------
+@dataclass
+class TrainResult:
+    """What :func:`train` produced."""
+
+    model_path: Path
+    """The final policy (``DIR/model.zip``)."""
+    best_model_path: Path | None
+    """The policy with the best mean held-out efficiency (``DIR/best_model.zip``)."""
+    wall_time: float
+    """Seconds spent in this call (construction, training, evaluations) [s]."""
+    num_timesteps: int
+    """Env steps the final model has been trained on (counting resumed ones)."""
+    resumed_from: int | None
+    """Step counter of the checkpoint the run resumed from, or None."""
+    eval: dict[str, dict[str, float]]
+    """Final held-out metrics of the final model, by scenario label."""
+    mean_efficiency: float
+    """Mean of the final held-out efficiencies."""
+    best_efficiency: float | None
+    """Best mean held-out efficiency seen during training."""
+
+
+class _Run:
+    """Shared state of one training run (callbacks, saving, evaluation)."""
+
+    def __init__(self, algo: str, spec: TrainEnv, out_dir: Path, seed: int,
+                 hyperparams: dict[str, Any], scenarios: tuple[EvalScenario, ...],
+                 verbose: int):
+        self.algo, self.spec, self.out_dir, self.seed = algo, spec, out_dir, seed
+        self.env_id, self.env_kwargs = spec.env_id, spec.env_kwargs
+        self.hyperparams = hyperparams
+        self.scenarios = scenarios
+        self.verbose = verbose
+        self.best_efficiency: float | None = None
+        self.last_eval: dict[str, Any] | None = None
+        self.t0 = time.perf_counter()
+        self.elapsed_before = 0.0
+        self._eval_env: gym.Env | None = None
+
+    def elapsed(self) -> float:
+        return self.elapsed_before + time.perf_counter() - self.t0
+
+    def identity(self) -> dict[str, Any]:
+        """What a resumed run must agree on."""
+        return {"algo": self.algo, "seed": self.seed, **self.spec.settings(),
+                "tire_env_version": tire_env.__version__}
+
+    @property
+    def eval_env(self) -> gym.Env:
+        if self._eval_env is None:
+            self._eval_env = gym.make(self.env_id, **eval_env_kwargs(self.env_kwargs))
+        return self._eval_env
+
+    def metadata(self, model: Any, **extra: Any) -> dict[str, Any]:
+        settings = self.spec.settings()
+        return policy_metadata(self.algo, self.eval_env, settings.pop("env_kwargs"),
+                               action_mode=self.spec.action_mode, seed=self.seed,
+                               num_timesteps=int(model.num_timesteps),
+                               hyperparams=self.hyperparams, training=settings,
+                               eval_scenarios=[sc.label for sc in self.scenarios],
+                               wall_time=self.elapsed(), **extra)
+
+    def evaluate(self, model: Any) -> dict[str, dict[str, float]]:
+        policy = Policy(model, self.metadata(model), self.out_dir / "live")
+        return run_scenarios(policy.bind(self.eval_env), self.eval_env, self.scenarios,
+                             seed=10_000 + self.seed)
+
+    def save(self, model: Any, path: Path, **extra: Any) -> Path:
+        return save_policy(model, path, self.metadata(model, **extra))
+
+    def close(self) -> None:
+        if self._eval_env is not None:
+            self._eval_env.close()
+
+
+def _check_int(name: str, value: Any, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ValueError(f"{name} must be an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+def _schedule(name: str, value: Any) -> Any:
+    """A float, or "linear:<start>" — decays linearly to 2 % of start over the run."""
+    if isinstance(value, str):
+        kind, _, start = value.partition(":")
+        try:
+            x = float(start)
+        except ValueError:
+            x = math.nan
+        if kind != "linear" or not math.isfinite(x) or x <= 0:
+            raise ValueError(f"{name} must be a number or 'linear:<start>', got {value!r}")
+        from stable_baselines3.common.utils import LinearSchedule
+
+        return LinearSchedule(x, 0.02 * x, 1.0)
+    return value
+
+
+def _build_model(algo: str, vec_env: Any, hp: dict[str, Any], seed: int, tb: str | None) -> Any:
+    cls = _algo_class(algo)
+    hp = dict(hp)
+    if "learning_rate" in hp:
+        hp["learning_rate"] = _schedule("learning_rate", hp["learning_rate"])
+    sigma = hp.pop("action_noise_sigma", None)
+    if sigma is not None:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        n = vec_env.action_space.shape[0]
+        hp["action_noise"] = NormalActionNoise(np.zeros(n), sigma * np.ones(n))
+    import inspect
+
+    allowed = set(inspect.signature(cls.__init__).parameters) - {"self", "policy", "env"}
+    unknown = sorted(set(hp) - allowed)
+    if unknown:
+        raise ValueError(f"unknown {algo} hyper-parameter(s) {unknown}")
+    return cls("MlpPolicy", vec_env, seed=seed, tensorboard_log=tb, verbose=0, device="cpu",
+               **hp)
+
+
+def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *, seed: int = 0,
+          env_kwargs: dict[str, Any] | None = None, n_envs: int = 1, vec_env: str = "auto",
+          eval_freq: int = 50_000, checkpoint_freq: int = 20_000, resume: bool = False,
+          progress_bar: bool = True, tensorboard: bool = True,
+          hyperparams: dict[str, Any] | None = None, mu_jump_prob: float = 0.25,
+          surface_alpha: float = 0.5, per_step_reward: bool = True,
+          action_mode: str | None = None, eval_scenarios: Sequence[str] | None = None,
+          torch_threads: int | None = 1, verbose: int = 1) -> TrainResult:
+    """Train ``algo`` on ``env_id`` for ``timesteps`` env steps, writing into ``out_dir``.
+
+    Args:
+        algo: "ppo", "sac", "td3" (continuous actions) or "dqn" (discrete valve).
+        env_id: a registered id, ``tire_env/ABS-v0`` or ``tire_env/Traction-v0``.
+        timesteps: total env steps (a resumed run continues up to this total).
+        out_dir: output directory (layout in the module docstring).
+        seed: seeds torch, numpy, the envs (env i gets seed + i) and the evaluation.
+        env_kwargs: ``gym.make`` keywords, merged over :func:`default_env_kwargs`
+            (randomised surface/load, a speed range, estimated observations).
+        n_envs: parallel training envs.
+        vec_env: "dummy" (in process), "subproc" (one process per env) or "auto"
+            (in process; measured as fast on 2 cores).
+        eval_freq: env steps between held-out evaluations (0: only at the end).
+        checkpoint_freq: env steps between checkpoints (0: only at the end).
+        resume: continue from the latest complete checkpoint in ``out_dir`` (its model,
+            hyper-parameters, step counter and replay buffer; the algo, env settings and
+            seed must match) or start afresh when there is none; without it an
+            ``out_dir`` that already holds checkpoints is refused.
+        progress_bar: show a tqdm/rich progress bar.
+        tensorboard: write TensorBoard logs to ``out_dir/tb``.
+        hyperparams: algorithm keywords merged over :func:`default_hyperparams`.
+        mu_jump_prob: probability of a random μ-jump road per training episode (ABS).
+        surface_alpha: surface draw probabilities ∝ μ_peak^alpha (:func:`surface_weights`;
+            0: equal episodes per surface, 1: equal env steps).
+        per_step_reward: scale rewards by T*/Δt (:class:`PerStepReward`).
+        action_mode: "log" (the action sets the command on a log scale,
+            :class:`LogAction`) or "direct" (the env's linear action); None: log for the
+            continuous algos, direct for DQN.
+        eval_scenarios: labels of the held-out scenarios to evaluate on (None: all of
+            :data:`EVAL_SCENARIOS` for the env id).
+        torch_threads: torch intra-op threads (None: torch's default).
+        verbose: 1 prints evaluations and a summary, 0 is silent.
+
+    Returns:
+        A :class:`TrainResult`.
+
+    Raises:
+        ValueError: a bad argument, or a checkpoint to resume from that was made with a
+            different algo, env, seed or env keywords.
+    """
+    algo = check_algo(algo)
+    env_id = check_env_id(env_id)
+    timesteps = _check_int("timesteps", timesteps, 1)
+    seed = _check_int("seed", seed, 0)
+    n_envs = _check_int("n_envs", n_envs, 1)
+    eval_freq = _check_int("eval_freq", eval_freq, 0)
+    checkpoint_freq = _check_int("checkpoint_freq", checkpoint_freq, 0)
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env {vec_env!r} is not valid; choose one of {list(VEC_ENVS)}")
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise ValueError(f"env_kwargs must be a dict, got {type(env_kwargs).__name__}")
+    kw = {**default_env_kwargs(env_id, algo), **(env_kwargs or {})}
+    want_action = "discrete" if algo in DISCRETE_ALGOS else "continuous"
+    if kw["action_type"] != want_action:
+        raise ValueError(f"algo {algo!r} needs action_type={want_action!r}, got "
+                         f"{kw['action_type']!r}")
+    hp = {**default_hyperparams(algo, n_envs), **(hyperparams or {})}
+    scenarios = select_scenarios(env_id, eval_scenarios)
+    out = Path(out_dir)
+
+    t_start = time.perf_counter()
+    # build one env up front: bad env keywords fail here, before any process is started
+    probe = gym.make(env_id, **kw)
+    probe.close()
+
+    ckpt = None
+    if resume:
+        ckpt = latest_checkpoint(out)
+    elif list_checkpoints(out):
+        raise ValueError(f"{str(out)!r} already holds checkpoints; pass resume=True "
+                         f"(--resume) to continue that run or choose another output directory")
+    if not 0.0 <= mu_jump_prob <= 1.0:
+        raise ValueError(f"mu_jump_prob must be in [0, 1], got {mu_jump_prob!r}")
+    if action_mode is None:
+        action_mode = "direct" if algo in DISCRETE_ALGOS else "log"
+    if action_mode not in ACTION_MODES:
+        raise ValueError(f"action_mode {action_mode!r} is not valid; choose one of "
+                         f"{list(ACTION_MODES)}")
+    if action_mode == "log" and algo in DISCRETE_ALGOS:
+        raise ValueError(f"algo {algo!r} acts on the discrete valve; action_mode must be "
+                         f"'direct'")
+    spec = TrainEnv(env_id, kw, float(mu_jump_prob), float(surface_alpha),
+                    bool(per_step_reward), action_mode)
+    run = _Run(algo, spec, out, seed, hp, scenarios, verbose)
+    if ckpt is not None:
+        ident = run.identity()
+        for key, value in ident.items():
+            if ckpt.state.get(key) != value:
+                raise ValueError(f"cannot resume: the checkpoint {ckpt.model.name!r} in "
+                                 f"{str(out)!r} was made with {key}={ckpt.state.get(key)!r}, "
+                                 f"this run asks for {key}={value!r}")
+        run.best_efficiency = ckpt.state.get("best_efficiency")
+        try:  # a best model saved after that checkpoint (then the run was killed) counts
+            best_meta = json.loads((out / "best_model.json").read_text())
+            best_on_disk = float(best_meta["mean_efficiency"])
+            if run.best_efficiency is None or best_on_disk > run.best_efficiency:
+                run.best_efficiency = best_on_disk
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
+        run.last_eval = ckpt.state.get("last_eval")
+        run.elapsed_before = float(ckpt.state.get("wall_time", 0.0))
+        for stale in (out / "checkpoints").glob(".*.tmp"):  # left by a killed write
+            stale.unlink()
+    out.mkdir(parents=True, exist_ok=True)
+
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if torch_threads is not None:
+        torch.set_num_threads(torch_threads)
+    set_random_seed(seed)
+    # "auto" is in-process: on the 2-core reference machine SubprocVecEnv(8) ran no faster
+    # (1.50 k vs 1.48 k steps/s), the PPO update and inference being serial anyway.
+    use_subproc = vec_env == "subproc"
+    venv = SubprocVecEnv([spec] * n_envs) if use_subproc else DummyVecEnv([spec] * n_envs)
+    tb = str(out / "tb") if tensorboard else None
+    try:
+        if ckpt is not None:
+            model = _algo_class(algo).load(ckpt.model, env=venv, device="cpu",
+                                           tensorboard_log=tb)
+            if ckpt.replay is not None:
+                model.load_replay_buffer(ckpt.replay)
+            model.set_random_seed(seed + ckpt.steps)
+            if verbose:
+                print(f"resuming {algo} on {env_id} from {ckpt.model} "
+                      f"({ckpt.steps} steps)", flush=True)
+        else:
+            model = _build_model(algo, venv, hp, seed, tb)
+        AtomicCheckpoint, ScenarioEval = _sb3_callbacks()
+        ck_cb = AtomicCheckpoint(run, checkpoint_freq or timesteps + 1)
+        ev_cb = ScenarioEval(run, eval_freq or timesteps + 1)
+        remaining = timesteps - model.num_timesteps
+        if remaining > 0:
+            model.learn(remaining, callback=CallbackList([ck_cb, ev_cb]),
+                        reset_num_timesteps=ckpt is None, progress_bar=progress_bar,
+                        tb_log_name=algo)
+        else:
+            ck_cb.init_callback(model)
+            ev_cb.init_callback(model)
+        results = run.evaluate(model)
+        mean = mean_efficiency(results)
+        if run.best_efficiency is None or mean > run.best_efficiency:
+            run.best_efficiency = mean
+            run.save(model, out / "best_model.zip", eval_results=results,
+                     mean_efficiency=mean)
+        model_path = run.save(model, out / "model.zip", eval_results=results,
+                              mean_efficiency=mean)
+        best = out / "best_model.zip"
+        result = TrainResult(model_path=model_path,
+                             best_model_path=best if best.is_file() else None,
+                             wall_time=time.perf_counter() - t_start,
+                             num_timesteps=int(model.num_timesteps),
+                             resumed_from=ckpt.steps if ckpt is not None else None,
+                             eval=results, mean_efficiency=mean,
+                             best_efficiency=run.best_efficiency)
+    finally:
+        venv.close()
+        run.close()
+    if verbose:
+        print(f"trained {algo} on {env_id}: {result.num_timesteps} steps in "
+              f"{result.wall_time:.1f} s; held-out mean efficiency {mean:.3f} "
+              f"(best {result.best_efficiency:.3f}); wrote {model_path}", flush=True)
+    return result
+
+
+def format_eval(results: dict[str, dict[str, float]], *others: tuple[str, dict[str, dict[str,
+                float]]], name: str = "policy") -> str:
+    """A Markdown table of efficiency and stopping distance per scenario, with columns for
+    other result sets ``(name, results)`` beside it."""
+    cols = [(name, results), *others]
+    head = "| scenario | " + " | ".join(f"{n} eff | {n} d [m]" for n, _ in cols) + " |"
+    rule = "|---|" + "---|---|" * len(cols)
+    rows = [head, rule]
+    for label in results:
+        cells = []
+        for _, res in cols:
+            m = res.get(label, {})
+            eff = m.get("efficiency", math.nan)
+            d = m.get("stopping_distance", m.get("launch_time", math.nan))
+            cells.append(f"{eff:.3f} | {d:.1f}")
+        rows.append(f"| {label} | " + " | ".join(cells) + " |")
+    rows.append("| mean | " + " | ".join(f"{mean_efficiency(r):.3f} | " for _, r in cols) + " |")
+    return "\n".join(rows)

@@ -1,0 +1,1543 @@
+"""Batched estimator pieces: N wheels' samples in, N wheels' estimates out.
+
+The twins of :mod:`estimators.contact_patch` and :mod:`estimators.pipeline` over a
+leading batch axis, for the native vector env (and any logged fleet of tires):
+
+* :func:`estimate_revolutions` — :func:`~estimators.contact_patch.estimate_revolution`
+  on R revolution windows at once (padded to a common length, each with its own sample
+  count). Same steps, same decisions, same numbers to round-off (tested against the
+  scalar function on thousands of windows). Configurations it does not vectorise
+  (``entry_sign=0``; a window whose angles are not sorted) fall back to the scalar
+  function row by row, so it always returns what the scalar function would.
+* :class:`BatchPatchTracker` — :class:`~estimators.contact_patch.ContactPatchTracker`
+  for N wheels: each wheel's samples are buffered until its encoder has turned through
+  its own next revolution window, so wheels at different speeds finish revolutions at
+  different steps; the windows completed by a push are estimated together. The buffers
+  are chunks of a shared pool, so memory follows the samples actually pending (a locked
+  wheel buffers up to ``max_revolution_time`` of samples, as the scalar tracker does).
+* :class:`BatchEstimatorPipeline` — :class:`~estimators.pipeline.EstimatorPipeline`
+  (steady-state Kalman filter on [a_x, ω], contact patch per revolution, load network)
+  for N wheels; estimates as arrays.
+
+Like the rest of ``estimators/`` this works on arrays of samples and never imports
+``tire_env``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from estimators.contact_patch import (
+    _FINE,
+    _KERNEL,
+    _NTAP,
+    _RAW_HALF,
+    _SS,
+    _SU,
+    _WIDE,
+    MISSING,
+    NO_PEAKS,
+    NON_FINITE,
+    OK,
+    REASONS,
+    SATURATED,
+    SLOW,
+    TOO_FEW,
+    TOO_LONG,
+    TWO_PI,
+    PatchConfig,
+    _check_angle,
+    _check_rate,
+    estimate_revolution,
+)
+from estimators.kalman import (
+    KalmanParams,
+    SteadyStateKF,
+    discretize,
+    kf_predict,
+    kf_update,
+    measurement_model,
+    nis,
+    process_offset,
+)
+from estimators.load_net import LoadNetwork
+from estimators.pipeline import (
+    _KF_FAULTS,
+    _LOST,
+    BLOCK,
+    GROSS,
+    REJOIN,
+    SAT_MIN,
+    SAT_REPEATS,
+    SPEED_EPS,
+    STANDSTILL_SPEED,
+    EstimatorPipeline,
+    PipelineConfig,
+    _steady_covariance,
+)
+
+__all__ = [
+    "BatchEstimatorPipeline",
+    "BatchPatchTracker",
+    "RevolutionBatch",
+    "TrackerOutput",
+    "estimate_revolutions",
+]
+
+_DEFAULT = PatchConfig()
+
+
+# --- R revolutions at once -------------------------------------------------------------
+
+
+class RevolutionBatch(NamedTuple):
+    """Results of :func:`estimate_revolutions`: the fields of
+    :class:`~estimators.contact_patch.RevolutionEstimate` as arrays of length R, the
+    reason as ``reason_code`` (an index into :data:`~estimators.contact_patch.REASONS`)."""
+
+    revolution: np.ndarray
+    t_start: np.ndarray
+    t_end: np.ndarray
+    t_entry: np.ndarray
+    t_exit: np.ndarray
+    length: np.ndarray
+    length_unrefined: np.ndarray
+    speed: np.ndarray
+    entry_height: np.ndarray
+    exit_height: np.ndarray
+    noise_rms: np.ndarray
+    gravity_step: np.ndarray
+    lobe_width: np.ndarray
+    n_samples: np.ndarray
+    valid: np.ndarray
+    reason_code: np.ndarray
+
+    def __len__(self) -> int:  # type: ignore[override]
+        return len(self.revolution)
+
+    @property
+    def reasons(self) -> list[str]:
+        """Reason of each revolution ('' when valid)."""
+        return [REASONS[int(c)] for c in self.reason_code]
+
+    def take(self, index: Any) -> RevolutionBatch:
+        """The rows selected by ``index``."""
+        return RevolutionBatch(*(np.asarray(f)[index] for f in self))
+
+    @classmethod
+    def empty(cls) -> RevolutionBatch:
+        f = np.zeros(0)
+        i = np.zeros(0, dtype=np.int64)
+        return cls(i, f, f, f, f, f, f, f, f, f, f, f, f, i, np.zeros(0, dtype=bool), i)
+
+    @classmethod
+    def concatenate(cls, parts: list[RevolutionBatch]) -> RevolutionBatch:
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate(cols) for cols in zip(*parts, strict=True)))
+
+
+_FLOAT_FIELDS = ("t_start", "t_end", "t_entry", "t_exit", "length", "length_unrefined",
+                 "speed", "entry_height", "exit_height", "noise_rms", "gravity_step",
+                 "lobe_width")
+
+
+def _take(a: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """a[r, cols[r, j]] for a (R, L) array and per-row integer columns (R, W)
+    (``np.take_along_axis`` without its per-call overhead)."""
+    return a[np.arange(a.shape[0])[:, None], cols]
+
+
+def _at(a: np.ndarray, i: np.ndarray) -> np.ndarray:
+    """a[r, i[r]] for each row r."""
+    return a[np.arange(a.shape[0]), i]
+
+
+def _masked_sum(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    return np.where(mask, a, 0.0).sum(axis=1)
+
+
+def _solve3_batch(g00: np.ndarray, g01: np.ndarray, g02: np.ndarray, g11: np.ndarray,
+                  g12: np.ndarray, g22: np.ndarray, b0: np.ndarray, b1: np.ndarray,
+                  b2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contact_patch._solve3` per row: (coefficients (R, 3), solvable (R,))."""
+    a, d, e, f, h, k = g00, g01, g02, g11, g12, g22
+    c00 = f * k - h * h
+    c01 = e * h - d * k
+    c02 = d * h - e * f
+    det = a * c00 + d * c01 + e * c02
+    ok = np.abs(det) > 1e-12 * (np.abs(a) * np.abs(f) * np.abs(k) + 1e-300)
+    c11 = a * k - e * e
+    c12 = d * e - a * h
+    c22 = a * f - d * d
+    with np.errstate(divide="ignore", invalid="ignore"):
+        det_s = np.where(ok, det, 1.0)
+        coef = np.stack((c00 * b0 + c01 * b1 + c02 * b2, c01 * b0 + c11 * b1 + c12 * b2,
+                         c02 * b0 + c12 * b1 + c22 * b2), axis=1) / det_s[:, None]
+    return coef, ok
+
+
+def _box_same(r: np.ndarray, width: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """``np.convolve(row, box(width), mode="same")`` of each row over its valid part
+    (zero outside), for rows with width >= 3; other rows are returned unchanged."""
+    out = r.copy()
+    for w in np.unique(width[width >= 3]):
+        rows = np.flatnonzero(width == w)
+        seg = np.where(valid[rows], r[rows], 0.0)
+        h = int(w) // 2
+        pad = np.pad(seg, ((0, 0), (h, h)))
+        inv = 1.0 / int(w)
+        acc = pad[:, 0:seg.shape[1]] * inv
+        for m in range(1, int(w)):
+            acc = acc + pad[:, m:m + seg.shape[1]] * inv
+        out[rows] = acc
+    return out
+
+
+def _peaks_batch(r: np.ndarray, jc: np.ndarray, lw: np.ndarray, sgn: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`contact_patch._peaks` per row (sgn = ±1)."""
+    pos = np.arange(r.shape[1])[None, :]
+    ys = r * sgn
+    i1 = np.where(pos < jc[:, None], ys, -np.inf).argmax(axis=1)
+    i2 = np.where((pos >= jc[:, None]) & (pos < lw[:, None]), ys, np.inf).argmin(axis=1)
+    return i1, i2, _at(ys, i1), -_at(ys, i2)
+
+
+def _angle_at_batch(ps: np.ndarray, p: np.ndarray, lw: np.ndarray) -> np.ndarray:
+    k = np.minimum(np.maximum(np.floor(p).astype(np.int64), 0), lw - 2)
+    a = _at(ps, k)
+    return a + (p - k) * (_at(ps, k + 1) - a)
+
+
+def _time_at_batch(ts: np.ndarray, p: np.ndarray, lw: np.ndarray) -> np.ndarray:
+    return _angle_at_batch(ts, p, lw)
+
+
+def _window_batch(ps: np.ndarray, a: np.ndarray, b: np.ndarray, half_width: float
+                  ) -> np.ndarray:
+    """:func:`contact_patch._window` per row (edges a, b (R,))."""
+    if half_width > 0.0:
+        eps = np.full_like(a, half_width)
+    else:
+        eps = np.maximum(0.15 * (b - a), 1e-3)
+    k = (0.5 / eps)[:, None]
+    return (np.interp((ps - (a - eps)[:, None]) * k, _SU, _SS)
+            * np.interp(((b + eps)[:, None] - ps) * k, _SU, _SS))
+
+
+def _step_edges_batch(xw: np.ndarray, full: np.ndarray, frozen: np.ndarray, jc: np.ndarray,
+                      lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contact_patch._step_edges` per row."""
+    r, w = xw.shape
+    e_in = (xw - frozen[:, None]) ** 2
+    e_out = (xw - full) ** 2
+    zero = np.zeros((r, 1))
+    ci = np.concatenate((zero, np.cumsum(e_in, axis=1)), axis=1)
+    co = np.concatenate((zero, np.cumsum(e_out, axis=1)), axis=1)
+    pos = np.arange(w + 1)[None, :]
+    ci_jc = _at(ci, jc)
+    co_m = _at(co, lw)
+    left = np.where(pos <= jc[:, None], co + (ci_jc[:, None] - ci), np.inf)
+    right = np.where((pos >= jc[:, None]) & (pos <= lw[:, None]),
+                     (ci - ci_jc[:, None]) + (co_m[:, None] - co), np.inf)
+    return left.argmin(axis=1).astype(float), right.argmin(axis=1).astype(float)
+
+
+def _extent_batch(y: np.ndarray, c: np.ndarray, thr: np.ndarray, lo_b: np.ndarray,
+                  hi_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contact_patch._extent` per row: the run of ``y > thr`` containing column c,
+    within columns [lo_b, hi_b] (inclusive)."""
+    pos = np.arange(y.shape[1])[None, :]
+    inside = (pos >= lo_b[:, None]) & (pos <= hi_b[:, None])
+    stop = ~inside | (y <= thr[:, None])
+    cc = c[:, None]
+    below = np.where(stop & (pos < cc), pos, -1).max(axis=1)
+    above = np.where(stop & (pos > cc), pos, y.shape[1]).min(axis=1)
+    return np.maximum(below + 1, lo_b), np.minimum(above - 1, hi_b)
+
+
+def _centroid_batch(y: np.ndarray, i: np.ndarray, lw: np.ndarray, threshold: float
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`contact_patch._centroid` per row (positive lobe of row r at column i[r])."""
+    r_n, w_n = y.shape
+    pos_out = i.astype(float)
+    width_out = np.zeros(r_n)
+    peak = _at(y, i)
+    live = peak > 0.0
+    thr = threshold * peak
+    # samples above the threshold near the peak decide between the two methods
+    near = np.arange(-3, 4)[None, :] + i[:, None]
+    near_ok = (near >= 0) & (near < lw[:, None])
+    near_v = _take(y, np.clip(near, 0, w_n - 1))
+    wide = live & (np.sum(near_ok & (near_v > thr[:, None]), axis=1) >= _WIDE)
+    rows = np.flatnonzero(wide)
+    if rows.size:
+        rel = np.arange(-_RAW_HALF, _RAW_HALF + 1)
+        ii = i[rows]
+        cols = ii[:, None] + rel[None, :]
+        ok = (cols >= 0) & (cols < lw[rows, None])
+        vals = _take(y[rows], np.clip(cols, 0, w_n - 1))
+        lo_b = np.full(rows.size, 0)
+        hi_b = np.full(rows.size, 2 * _RAW_HALF)
+        first_ok = np.maximum(_RAW_HALF - ii, 0)
+        last_ok = np.minimum(lw[rows] - 1 - ii + _RAW_HALF, 2 * _RAW_HALF)
+        lo_b = np.maximum(lo_b, first_ok)
+        hi_b = np.minimum(hi_b, last_ok)
+        t = thr[rows]
+        lo, hi = _extent_batch(np.where(ok, vals, -np.inf), np.full(rows.size, _RAW_HALF), t,
+                               lo_b, hi_b)
+        sel = (np.arange(2 * _RAW_HALF + 1)[None, :] >= lo[:, None]) & (
+            np.arange(2 * _RAW_HALF + 1)[None, :] <= hi[:, None])
+        wv = np.where(sel, vals - t[:, None], 0.0)
+        ramp = np.arange(2 * _RAW_HALF + 1)[None, :] - lo[:, None]
+        total = wv.sum(axis=1)
+        cen = (wv * ramp).sum(axis=1) / total
+        var = (wv * (ramp * ramp)).sum(axis=1) / total - cen * cen
+        pos_out[rows] = (ii - _RAW_HALF + lo) + cen
+        width_out[rows] = np.sqrt(np.maximum(var, 0.0))
+    rows = np.flatnonzero(live & ~wide)
+    if rows.size:
+        ii = i[rows]
+        cols = ii[:, None] + np.arange(-_NTAP, _NTAP + 1)[None, :]
+        ok = (cols >= 0) & (cols < lw[rows, None])
+        seg = np.where(ok, _take(y[rows], np.clip(cols, 0, w_n - 1)), 0.0)
+        f = seg @ _KERNEL.T
+        j = f.argmax(axis=1)
+        t = threshold * _at(f, j)
+        nf = f.shape[1]
+        a, b = _extent_batch(f, j, t, np.zeros(rows.size, dtype=np.int64),
+                             np.full(rows.size, nf - 1))
+        fp = np.arange(nf)[None, :]
+        sel = (fp >= a[:, None]) & (fp <= b[:, None])
+        wv = np.where(sel, f - t[:, None], 0.0)
+        total = wv.sum(axis=1)
+        good = total > 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cen = (wv * _FINE[None, :]).sum(axis=1) / total
+            var = (wv * (_FINE * _FINE)[None, :]).sum(axis=1) / total - cen * cen
+        pos_out[rows] = np.where(good, ii + cen, ii.astype(float))
+        width_out[rows] = np.where(good, np.sqrt(np.maximum(var, 0.0)), 0.0)
+    return pos_out, width_out
+
+
+def _parabolic_batch(y: np.ndarray, i: np.ndarray, lw: np.ndarray) -> np.ndarray:
+    inner = (i > 0) & (i < lw - 1)
+    w_n = y.shape[1]
+    y0 = _at(y, np.clip(i - 1, 0, w_n - 1))
+    y1 = _at(y, i)
+    y2 = _at(y, np.clip(i + 1, 0, w_n - 1))
+    d = y0 - 2.0 * y1 + y2
+    use = inner & (d < 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.minimum(np.maximum(0.5 * (y0 - y2) / np.where(use, d, -1.0), -0.5), 0.5)
+    return np.where(use, i + off, i.astype(float))
+
+
+def estimate_revolutions(t: np.ndarray, circumferential: np.ndarray,
+                         position_angle: np.ndarray, speed: np.ndarray, n: np.ndarray, *,
+                         sample_rate_hz: float, revolution: Any = 0,
+                         full_scale: float | None = None,
+                         config: PatchConfig | None = None) -> RevolutionBatch:
+    """:func:`~estimators.contact_patch.estimate_revolution` of R windows at once.
+
+    Args:
+        t: sample times (R, L) [s]; row r holds its window in columns [0, n[r]).
+        circumferential: circumferential acceleration (R, L) [m/s^2].
+        position_angle: encoder angle minus the window's contact centre (R, L) [rad].
+        speed: speed at the samples (R, L) [m/s].
+        n: samples in each window (R,); columns beyond are ignored.
+        sample_rate_hz: nominal sample rate [Hz].
+        revolution: the index reported for each window (scalar or (R,)).
+        full_scale: the sensor's saturation level [m/s^2], if known.
+        config: processing settings.
+
+    Returns:
+        The :class:`RevolutionBatch` (row r is what ``estimate_revolution`` gives for
+        row r's samples, to round-off).
+    """
+    cfg = config or _DEFAULT
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(circumferential, dtype=float)
+    psi = np.asarray(position_angle, dtype=float)
+    v = np.asarray(speed, dtype=float)
+    if t.ndim != 2 or not t.shape == x.shape == psi.shape == v.shape:
+        raise ValueError(f"t, circumferential, position_angle and speed must be (R, L) arrays of "
+                         f"one shape, got {t.shape}, {x.shape}, {psi.shape}, {v.shape}")
+    n = np.asarray(n, dtype=np.int64).reshape(-1)
+    r_n, l_n = t.shape
+    if n.shape != (r_n,) or np.any(n < 0) or np.any(n > l_n):
+        raise ValueError(f"n must hold R={r_n} sample counts in [0, {l_n}]")
+    fs = _check_rate(sample_rate_hz)
+    rev = np.broadcast_to(np.asarray(revolution, dtype=np.int64), (r_n,)).copy()
+    out = {f: np.zeros(r_n) for f in _FLOAT_FIELDS}
+    code = np.zeros(r_n, dtype=np.int64)
+    if r_n == 0:
+        return RevolutionBatch.empty()
+    last = np.maximum(n - 1, 0)
+    has = n > 0
+    out["t_start"] = np.where(has, t[:, 0], 0.0)
+    out["t_end"] = np.where(has, _at(t, last), 0.0)
+    if l_n == 0:
+        code[:] = TOO_FEW
+        return _finish(rev, out, n, code)
+    cols = np.arange(l_n)[None, :]
+    valid = cols < n[:, None]
+    code[n < 16] = TOO_FEW
+    live = code == OK
+    with np.errstate(invalid="ignore", over="ignore"):
+        total = _masked_sum(x, valid) + _masked_sum(v, valid) + _masked_sum(psi, valid)
+    code[live & ~np.isfinite(total)] = NON_FINITE
+    live = code == OK
+    period = 1.0 / fs
+    nf = n.astype(float)
+    span = _at(t, last) - t[:, 0]
+    cover = _at(psi, last) - psi[:, 0]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        gap = (span > (nf - 2.0 + cfg.max_gap) * period) | (
+            cover < cfg.min_coverage * TWO_PI * (nf - 1) / np.maximum(nf, 1.0))
+    code[live & gap] = MISSING
+    live = code == OK
+    with np.errstate(invalid="ignore", divide="ignore"):
+        v_bar = _masked_sum(v, valid) / np.maximum(nf, 1.0)
+    slow = live & (v_bar < cfg.min_speed)
+    code[slow] = SLOW
+    out["speed"][slow] = np.maximum(v_bar[slow], 0.0)
+    live = code == OK
+    # the vectorised path needs sorted angles (searchsorted) and a known entry sign
+    if cfg.entry_sign == 0:
+        scalar = live.copy()
+    else:
+        with np.errstate(invalid="ignore"):
+            d = np.diff(np.where(valid, psi, np.inf), axis=1)
+            scalar = live & np.any(d < 0.0, axis=1)
+    rows = np.flatnonzero(live & ~scalar)
+    if rows.size:
+        _heavy(rows, t, x, psi, v, n, v_bar, out, code, cfg, fs, full_scale)
+    for r in np.flatnonzero(scalar):
+        k = int(n[r])
+        e = estimate_revolution(t[r, :k], x[r, :k], psi[r, :k], v[r, :k], sample_rate_hz=fs,
+                                revolution=int(rev[r]), full_scale=full_scale, config=cfg)
+        for f in _FLOAT_FIELDS:
+            out[f][r] = getattr(e, f)
+        code[r] = REASONS.index(e.reason)
+    return _finish(rev, out, n, code)
+
+
+def _finish(rev: np.ndarray, out: dict[str, np.ndarray], n: np.ndarray, code: np.ndarray
+            ) -> RevolutionBatch:
+    bad = code != OK
+    for f in _FLOAT_FIELDS:
+        if f not in ("t_start", "t_end", "speed", "noise_rms"):
+            out[f][bad] = 0.0
+    return RevolutionBatch(rev, *(out[f] for f in _FLOAT_FIELDS), n.copy(), ~bad, code)
+
+
+def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: np.ndarray,
+           n: np.ndarray, v_bar_all: np.ndarray, out: dict[str, np.ndarray],
+           code: np.ndarray, cfg: PatchConfig, fs: float, full_scale: float | None) -> None:
+    """The baseline fit, peak search and refinement of the rows that passed the checks."""
+    nn = n[rows]
+    l_n = int(nn.max())
+    t, x, psi, v = t[rows, :l_n], x[rows, :l_n], psi[rows, :l_n], v[rows, :l_n]
+    v_bar = v_bar_all[rows]
+    r_n = rows.size
+    cols = np.arange(l_n)[None, :]
+    valid = cols < nn[:, None]
+    psi_v = np.where(valid, psi, 0.0)
+    x_v = np.where(valid, x, 0.0)
+    sn = np.sin(psi_v)
+    cs = np.cos(psi_v)
+    # first harmonic c0 + c1 sin ψ + c2 cos ψ (gravity), fitted away from the patch
+    fw = (valid & (np.abs(psi_v) > cfg.baseline_angle)).astype(float)
+    ws, wc = fw * sn, fw * cs
+    g00 = fw.sum(axis=1)
+    coef, solvable = _solve3_batch(g00, (fw * sn).sum(axis=1), (fw * cs).sum(axis=1),
+                                   (ws * sn).sum(axis=1), (ws * cs).sum(axis=1),
+                                   (wc * cs).sum(axis=1), (fw * x_v).sum(axis=1),
+                                   (ws * x_v).sum(axis=1), (wc * x_v).sum(axis=1))
+    rhs0, rhs1, rhs2 = (fw * x_v).sum(axis=1), (ws * x_v).sum(axis=1), (wc * x_v).sum(axis=1)
+    c0, c1, c2 = coef[:, 0], coef[:, 1], coef[:, 2]
+    rss = ((x_v * fw) * x_v).sum(axis=1) - (c0 * rhs0 + c1 * rhs1 + c2 * rhs2)
+    noise = np.sqrt(np.maximum(rss, 0.0) / np.maximum(g00 - 3.0, 1.0))
+    status = np.where(solvable, OK, TOO_FEW)
+    noise = np.where(solvable, noise, 0.0)
+    vb = np.where(solvable, v_bar, 0.0)
+    # work near the patch only (ψ sorted: a contiguous slice [js, je))
+    js = np.sum(valid & (psi_v < -cfg.search_angle), axis=1)
+    je = np.sum(valid & (psi_v < cfg.search_angle), axis=1)
+    jc = np.sum(valid & (psi_v < 0.0), axis=1) - js
+    lw = je - js
+    few = (lw < 8) | ~((jc > 0) & (jc < lw))
+    status = np.where((status == OK) & few, TOO_FEW, status)
+    go = status == OK
+    # rows that stop here
+    for f, val in (("noise_rms", noise), ("speed", vb)):
+        out[f][rows] = val
+    code[rows] = status
+    if not go.any():
+        return
+    keep = np.flatnonzero(go)
+    rows, nn, js, jc, lw = rows[keep], nn[keep], js[keep], jc[keep], lw[keep]
+    t, x, psi_v, x_v = t[keep], x[keep], psi_v[keep], x_v[keep]
+    sn, cs, coef, noise, v_bar = sn[keep], cs[keep], coef[keep], noise[keep], v_bar[keep]
+    r_n = rows.size
+    w_n = int(lw.max())
+    wpos = np.arange(w_n)[None, :]
+    wvalid = wpos < lw[:, None]
+    wcols = np.minimum(js[:, None] + wpos, x.shape[1] - 1)
+    ps = _take(psi_v, wcols)
+    xw = _take(x_v, wcols)
+    ts = _take(t, wcols)
+    c0, c1, c2 = coef[:, 0:1], coef[:, 1:2], coef[:, 2:3]
+    full = (c0 + c1 * _take(sn, wcols)) + c2 * _take(
+        cs, wcols)
+    frozen = coef[:, 0] + coef[:, 2]
+    step = full - frozen[:, None]
+    width = (np.floor(cfg.smoothing * nn).astype(np.int64)) | 1
+    boxed = width >= 3
+    r0 = np.where(wvalid, xw - full, 0.0)
+    if boxed.any():
+        r0 = _box_same(r0, width, wvalid)
+        noise = np.where(boxed, noise / np.sqrt(np.where(boxed, width, 1)), noise)
+    sgn = cfg.entry_sign
+    i1, i2, h1, h2 = _peaks_batch(r0, jc, lw, sgn)
+    r = r0
+    gstep = np.abs(coef[:, 1]) * np.sin(np.minimum(0.5 * np.abs(_at(ps, i2) - _at(ps, i1)), 1.5))
+    cen = cfg.refinement == "centroid"
+    found = None
+    if cfg.gravity_iterations:
+        passes = np.full(r_n, cfg.gravity_iterations)
+        dominated = np.minimum(h1, h2) < gstep
+        ea = _at(ps, i1)
+        eb = _at(ps, i2)
+        if dominated.any():
+            d = np.flatnonzero(dominated)
+            ia, ib = _step_edges_batch(xw[d], full[d], frozen[d], jc[d], lw[d])
+            ea[d] = _angle_at_batch(ps[d], ia, lw[d])
+            eb[d] = _angle_at_batch(ps[d], ib, lw[d])
+            passes[d] += 1
+        p1 = w1 = p2 = w2 = None
+        for it in range(int(passes.max())):
+            act = passes > it
+            corr = _window_batch(ps, ea, eb, cfg.edge_half_width) * step
+            if boxed.any():
+                corr = _box_same(np.where(wvalid, corr, 0.0), width, wvalid)
+            r_new = r0 + corr
+            ni1, ni2, nh1, nh2 = _peaks_batch(r_new, jc, lw, sgn)
+            np1, nw1 = _centroid_batch(r_new * sgn, ni1, lw, cfg.threshold)
+            np2, nw2 = _centroid_batch(r_new * -sgn, ni2, lw, cfg.threshold)
+            a2 = act[:, None]
+            r = np.where(a2, r_new, r)
+            i1, i2 = np.where(act, ni1, i1), np.where(act, ni2, i2)
+            h1, h2 = np.where(act, nh1, h1), np.where(act, nh2, h2)
+            if p1 is None:
+                p1, w1, p2, w2 = np1, nw1, np2, nw2
+            else:
+                p1, w1 = np.where(act, np1, p1), np.where(act, nw1, w1)
+                p2, w2 = np.where(act, np2, p2), np.where(act, nw2, w2)
+            ea = np.where(act, _angle_at_batch(ps, np1, lw), ea)
+            eb = np.where(act, _angle_at_batch(ps, np2, lw), eb)
+        found = (p1, w1, p2, w2)
+    floor = np.maximum(cfg.min_snr * noise, 1e-12)
+    smaller, larger = np.minimum(h1, h2), np.maximum(h1, h2)
+    e1, e2 = _at(ps, i1), _at(ps, i2)
+    bad = ((smaller <= floor) | (larger > cfg.max_peak_ratio * smaller) | ~((e1 < 0.0) & (0.0 < e2))
+           | (np.abs(e1 + e2) > cfg.max_asymmetry * (e2 - e1)))
+    status = np.where(bad, NO_PEAKS, OK)
+    if full_scale is not None:
+        lim = full_scale * (1.0 - 1e-6)
+        nb = np.arange(-3, 4)[None, :]
+        for ii in (i1 + js, i2 + js):
+            c = ii[:, None] + nb
+            ok = (c >= 0) & (c < nn[:, None])
+            vals = _take(np.abs(x_v), np.clip(c, 0, x_v.shape[1] - 1))
+            sat = np.max(np.where(ok, vals, -np.inf), axis=1) >= lim
+            status = np.where((status == OK) & sat, SATURATED, status)
+    period = 1.0 / fs
+    lobe_w = np.zeros(r_n)
+    if cen:
+        if found is None:
+            y1 = np.where((_at(r, i1) > 0.0)[:, None], r, -r)
+            p1, w1 = _centroid_batch(y1, i1, lw, cfg.threshold)
+            p2, w2 = _centroid_batch(-y1, i2, lw, cfg.threshold)
+        else:
+            p1, w1, p2, w2 = found
+        var = 0.5 * (w1 * w1 + w2 * w2) - np.where(boxed, (width * width - 1) / 12.0, 0.0)
+        lobe_w = np.sqrt(np.maximum(var, 0.0)) * period
+    elif cfg.refinement == "parabolic":
+        y1 = np.where((_at(r, i1) > 0.0)[:, None], r, -r)
+        p1, p2 = _parabolic_batch(y1, i1, lw), _parabolic_batch(-y1, i2, lw)
+    else:
+        p1, p2 = i1.astype(float), i2.astype(float)
+    te = _time_at_batch(ts, p1, lw)
+    tx = _time_at_batch(ts, p2, lw)
+    length = (tx - te) * v_bar
+    raw = (_at(ts, i2) - _at(ts, i1)) * v_bar
+    status = np.where((status == OK) & ~((length > 0.0) & np.isfinite(length)), NO_PEAKS, status)
+    code[rows] = status
+    good = status == OK
+    out["t_entry"][rows] = te
+    out["t_exit"][rows] = tx
+    out["length"][rows] = length
+    out["length_unrefined"][rows] = raw
+    out["entry_height"][rows] = _at(r, i1)
+    out["exit_height"][rows] = _at(r, i2)
+    out["noise_rms"][rows] = noise
+    out["gravity_step"][rows] = np.where(good, gstep, 0.0)
+    out["lobe_width"][rows] = lobe_w
+
+
+# --- the chunked sample pool -----------------------------------------------------------
+
+_CHUNK = 128  # samples per pool chunk
+
+
+class _SamplePool:
+    """Per-row FIFO buffers of C channels, stored in chunks of one shared pool.
+
+    A row's samples live in the chunks listed in its row of ``table``; ``start`` is the
+    position of its first sample within the first chunk. Memory follows the number of
+    pending samples over all rows, not the longest buffer times the rows.
+    """
+
+    def __init__(self, rows: int, channels: int, chunks_per_row: int = 4) -> None:
+        self.rows = rows
+        self.channels = channels
+        cap = max(rows * chunks_per_row, 64)
+        # np.zeros pages are mapped on first touch: the reserve costs nothing until used
+        self.data = np.zeros((channels, cap, _CHUNK))
+        self.free = np.arange(cap - 1, -1, -1, dtype=np.int64)  # pop from the end: low ids
+        self.n_free = cap
+        self.table = np.full((rows, 8), -1, dtype=np.int64)
+        self.n_chunks = np.zeros(rows, dtype=np.int64)
+        self.start = np.zeros(rows, dtype=np.int64)
+        self.length = np.zeros(rows, dtype=np.int64)
+
+    # chunk allocation
+    def _alloc(self, m: int) -> np.ndarray:
+        if m > self.n_free:
+            cap = self.data.shape[1]
+            new_cap = max(int(cap * 1.5) + 1, cap + m - self.n_free)
+            grown = np.zeros((self.channels, new_cap, _CHUNK))
+            grown[:, :cap] = self.data
+            self.data = grown
+            extra = np.arange(new_cap - 1, cap - 1, -1, dtype=np.int64)
+            self.free = np.concatenate((extra, self.free[:self.n_free]))
+            self.n_free += new_cap - cap
+        ids = self.free[self.n_free - m:self.n_free][::-1].copy()
+        self.n_free -= m
+        return ids
+
+    def _release(self, ids: np.ndarray) -> None:
+        if ids.size == 0:
+            return
+        need = self.n_free + ids.size
+        if need > self.free.size:
+            self.free = np.concatenate((self.free, np.empty(need - self.free.size + 64,
+                                                            dtype=np.int64)))
+        self.free[self.n_free:need] = ids[::-1]
+        self.n_free = need
+
+    def _widen(self, width: int) -> None:
+        if width > self.table.shape[1]:
+            new = np.full((self.rows, max(width, 2 * self.table.shape[1])), -1, dtype=np.int64)
+            new[:, :self.table.shape[1]] = self.table
+            self.table = new
+
+    def _flat(self, rows: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Flat indices into ``data[c]`` of buffer positions ``pos`` (R, W) of ``rows``."""
+        p = self.start[rows, None] + pos
+        chunk = _take(self.table[rows], p // _CHUNK)
+        return chunk * _CHUNK + p % _CHUNK
+
+    def append(self, rows: np.ndarray, values: list[np.ndarray]) -> None:
+        """Append values[c] (R, k) to the rows' buffers."""
+        k = values[0].shape[1]
+        end = self.start[rows] + self.length[rows] + k
+        need = -(-end // _CHUNK) - self.n_chunks[rows]
+        if need.any():
+            self._widen(int((self.n_chunks[rows] + need).max()))
+            m = int(need.sum())
+            ids = self._alloc(m)
+            owner = np.repeat(rows, need)
+            first = np.repeat(self.n_chunks[rows], need)
+            offs = np.arange(m) - np.repeat(np.cumsum(need) - need, need)
+            self.table[owner, first + offs] = ids
+            self.n_chunks[rows] += need
+        flat = self._flat(rows, self.length[rows, None] + np.arange(k)[None, :])
+        for c, val in enumerate(values):
+            self.data[c].reshape(-1)[flat] = val
+        self.length[rows] += k
+
+    def gather(self, rows: np.ndarray, first: np.ndarray, width: int, channel: int
+               ) -> np.ndarray:
+        """Channel values at buffer positions first + [0, width) (clipped at each row's end)."""
+        pos = first[:, None] + np.arange(width)[None, :]
+        pos = np.minimum(pos, np.maximum(self.length[rows, None] - 1, 0))
+        return self.data[channel].reshape(-1)[self._flat(rows, pos)]
+
+    def gather_all(self, rows: np.ndarray, width: int) -> list[np.ndarray]:
+        """Every channel at buffer positions [0, width) (clipped at each row's end)."""
+        pos = np.minimum(np.arange(width)[None, :], np.maximum(self.length[rows, None] - 1, 0))
+        flat = self._flat(rows, pos)
+        return [self.data[c].reshape(-1)[flat] for c in range(self.channels)]
+
+    def drop_front(self, rows: np.ndarray, count: np.ndarray) -> None:
+        """Forget the first ``count`` samples of each row."""
+        self.start[rows] += count
+        self.length[rows] -= count
+        gone = self.start[rows] // _CHUNK
+        if gone.any():
+            width = self.table.shape[1]
+            cols = np.arange(width)[None, :]
+            tab = self.table[rows]
+            self._release(tab[cols < gone[:, None]])
+            src = cols + gone[:, None]
+            shifted = _take(tab, np.minimum(src, width - 1))
+            shifted[src >= width] = -1
+            self.table[rows] = shifted
+            self.n_chunks[rows] -= gone
+            self.start[rows] -= gone * _CHUNK
+
+    def clear(self, rows: np.ndarray) -> None:
+        """Empty the rows' buffers."""
+        if rows.size == 0:
+            return
+        cols = np.arange(self.table.shape[1])[None, :]
+        tab = self.table[rows]
+        self._release(tab[cols < self.n_chunks[rows, None]])
+        self.table[rows] = -1
+        self.n_chunks[rows] = 0
+        self.start[rows] = 0
+        self.length[rows] = 0
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.data.nbytes + self.table.nbytes)
+
+
+# --- N trackers --------------------------------------------------------------------------
+
+
+class TrackerOutput(NamedTuple):
+    """Revolutions completed by one :meth:`BatchPatchTracker.push`, in the order the
+    scalar trackers would report them (``round`` 0 is each wheel's first)."""
+
+    env: np.ndarray
+    """wheel (row) index of each revolution"""
+    round: np.ndarray
+    """0 for a wheel's first revolution in this push, 1 for its second, ..."""
+    revolutions: RevolutionBatch
+    speed_stats: np.ndarray
+    """(M, 4): sum (in sample order), count, min and max of the finite speed samples of
+    each revolution's window (zeros for a buffer reported "too long")"""
+
+
+def _empty_output() -> TrackerOutput:
+    return TrackerOutput(np.zeros(0, np.int64), np.zeros(0, np.int64), RevolutionBatch.empty(),
+                         np.zeros((0, 4)))
+
+
+def _bucket_groups(n: np.ndarray) -> list[np.ndarray]:
+    """Indices grouped so that padding to a group's longest costs little: one group when
+    the padded total is small or within 1.5× of the data, else lengths within √2×."""
+    if n.size == 0:
+        return []
+    total = int(n.sum())
+    padded = n.size * int(n.max())
+    if padded <= max(50_000, int(1.5 * total)):
+        return [np.arange(n.size)]
+    key = np.floor(np.log2(np.maximum(n, 1) / 16.0) * 2.0).astype(np.int64)
+    return [np.flatnonzero(key == k) for k in np.unique(key)]
+
+
+class BatchPatchTracker:
+    """N :class:`~estimators.contact_patch.ContactPatchTracker` s at once.
+
+    Each wheel (row) keeps its own buffer and revolution window (centred on
+    ``patch_angle + 2πk`` of its own encoder angle); :meth:`push` appends a chunk of
+    samples to some rows and returns every revolution those samples complete, estimated
+    together by :func:`estimate_revolutions`. The reports equal the scalar trackers'
+    (tested), including the "too long" revolutions of a stuck wheel.
+
+    Args:
+        n: number of wheels.
+        sample_rate_hz: nominal sample rate [Hz].
+        patch_angle: encoder angle of the contact centre [rad] (required here: locating
+            it per wheel is the scalar tracker's job).
+        full_scale: sensor saturation level [m/s^2], to flag clipped peaks.
+        config: processing settings.
+        max_revolution_time: buffer length [s], as the scalar tracker's.
+    """
+
+    def __init__(self, n: int, sample_rate_hz: float, *, patch_angle: float,
+                 full_scale: float | None = None, config: PatchConfig | None = None,
+                 max_revolution_time: float = 10.0) -> None:
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be a positive integer, got {n!r}")
+        self.n = int(n)
+        self.sample_rate_hz = _check_rate(sample_rate_hz)
+        if patch_angle is None:
+            raise ValueError("patch_angle is required by the batched tracker (locate it once "
+                             "with estimators.contact_patch.locate_patch)")
+        self.patch_angle = _check_angle(patch_angle)
+        self.full_scale = None if full_scale is None else float(full_scale)
+        self.config = config or _DEFAULT
+        if not (isinstance(max_revolution_time, int | float) and math.isfinite(max_revolution_time)
+                and max_revolution_time > 0.0):
+            raise ValueError(f"max_revolution_time={max_revolution_time!r} must be a positive "
+                             f"number of seconds")
+        self.max_revolution_time = float(max_revolution_time)
+        self._capacity = int(math.ceil(max_revolution_time * self.sample_rate_hz)) + 1
+        self._pool = _SamplePool(self.n, 4)
+        self._rev = np.zeros(self.n, dtype=np.int64)
+        self._hi = np.full(self.n, np.inf)
+        self._has_rev = np.zeros(self.n, dtype=bool)
+        self._last_phi = np.full(self.n, -np.inf)
+        self._first_phi = np.full(self.n, np.nan)
+        self._dirty = np.zeros(self.n, dtype=bool)  # holds a non-finite angle
+
+    def reset(self, rows: Any = None) -> None:
+        """Drop the buffered samples of ``rows`` (default all)."""
+        idx = np.arange(self.n) if rows is None else np.arange(self.n)[np.asarray(rows)]
+        self._pool.clear(idx)
+        self._has_rev[idx] = False
+        self._rev[idx] = 0
+        self._hi[idx] = np.inf
+        self._last_phi[idx] = -np.inf
+        self._first_phi[idx] = np.nan
+        self._dirty[idx] = False
+
+    def pending(self, rows: Any = None) -> np.ndarray:
+        """Buffered samples per row."""
+        return self._pool.length.copy() if rows is None else self._pool.length[rows]
+
+    def push(self, rows: Any, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
+             ) -> TrackerOutput:
+        """Append a chunk of k samples to each of ``rows`` and return the revolutions they
+        complete.
+
+        Args:
+            rows: wheel indices (R,) (distinct).
+            t, circumferential, encoder_angle, speed: (R, k) arrays (times must continue
+                each wheel's record at its sample rate; not re-checked here).
+        """
+        idx = np.asarray(rows, dtype=np.int64).reshape(-1)
+        arrs = [np.asarray(a, dtype=float) for a in (t, circumferential, encoder_angle, speed)]
+        shape = (idx.size, arrs[0].shape[-1] if arrs[0].ndim == 2 else -1)
+        for name, a in zip(("t", "circumferential", "encoder_angle", "speed"), arrs,
+                           strict=True):
+            if a.ndim != 2 or a.shape != (idx.size, shape[1]):
+                raise ValueError(f"{name} must have shape ({idx.size}, k) like rows, got "
+                                 f"{a.shape}")
+        if idx.size == 0 or shape[1] == 0:
+            return _empty_output()
+        tt, xx, phi, vv = arrs
+        self._pool.append(idx, [tt, xx, phi, vv])
+        fin = np.isfinite(phi)
+        if not fin.all():
+            self._dirty[idx[~fin.all(axis=1)]] = True
+        anyf = fin.any(axis=1)
+        last_pos = phi[:, -1] if fin.all() else _last_finite(phi, fin)
+        self._last_phi[idx] = np.where(anyf, last_pos, self._last_phi[idx])
+        need_first = ~self._has_rev[idx] & np.isnan(self._first_phi[idx]) & anyf
+        if need_first.any():
+            self._first_phi[idx[need_first]] = _first_finite(phi[need_first], fin[need_first])
+        envs, rounds, parts, stats = [], [], [], []
+        rnd = 0
+        active = idx
+        centre = self.patch_angle
+        while active.size:
+            start = active[~self._has_rev[active] & ~np.isnan(self._first_phi[active])]
+            if start.size:
+                first = self._first_phi[start]
+                rev = np.floor((first - centre + math.pi) / TWO_PI).astype(np.int64) + 1
+                self._rev[start] = rev
+                # as the scalar tracker: the bound is set once, then advanced by 2π
+                self._hi[start] = centre + TWO_PI * rev + math.pi
+                self._has_rev[start] = True
+            cand = active[self._has_rev[active]]
+            hi = self._hi[cand]
+            done = self._last_phi[cand] >= hi
+            # an incomplete window that has outgrown the buffer: report and re-sync
+            over = cand[~done & (self._pool.length[cand] > self._capacity)]
+            if over.size:
+                envs.append(over)
+                rounds.append(np.full(over.size, rnd))
+                parts.append(self._too_long_buffer(over))
+                stats.append(np.zeros((over.size, 4)))
+                self._pool.drop_front(over, self._pool.length[over] - 1)
+                self._has_rev[over] = False
+                self._first_phi[over] = self._pool.gather(over, np.zeros(over.size, np.int64),
+                                                          1, 2)[:, 0]
+            comp = cand[done]
+            if comp.size == 0:
+                break
+            out, b, st = self._cut(comp, hi[done] - TWO_PI, hi[done])
+            envs.append(comp)
+            rounds.append(np.full(comp.size, rnd))
+            parts.append(out)
+            stats.append(st)
+            self._pool.drop_front(comp, b)
+            self._rev[comp] += 1
+            self._hi[comp] += TWO_PI
+            active = comp
+            rnd += 1
+        if not parts:
+            return _empty_output()
+        return TrackerOutput(np.concatenate(envs), np.concatenate(rounds),
+                             RevolutionBatch.concatenate(parts), np.concatenate(stats))
+
+    def _too_long_buffer(self, rows: np.ndarray) -> RevolutionBatch:
+        pool = self._pool
+        length = pool.length[rows]
+        t0 = pool.gather(rows, np.zeros(rows.size, np.int64), 1, 0)[:, 0]
+        t1 = pool.gather(rows, length - 1, 1, 0)[:, 0]
+        return _invalid_batch(self._rev[rows], t0, t1, length, TOO_LONG)
+
+    def _cut(self, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
+             ) -> tuple[RevolutionBatch, np.ndarray, np.ndarray]:
+        """Estimate the completed windows [lo, hi) of ``rows``; returns them, where each
+        row's next window starts and the windows' speed statistics."""
+        pool = self._pool
+        length = pool.length[rows]
+        b_all = np.zeros(rows.size, dtype=np.int64)
+        stats = np.zeros((rows.size, 4))
+        parts, order = [], []
+        for g in _bucket_groups(length):
+            rg = rows[g]
+            width = int(length[g].max())
+            tt, xx, pp, vv = pool.gather_all(rg, width)
+            inside = np.arange(width)[None, :] < length[g, None]
+            held = np.maximum.accumulate(np.where(inside & np.isfinite(pp), pp, -np.inf),
+                                         axis=1)
+            held = np.where(inside, held, np.inf)
+            a = np.sum(held < lo[g, None], axis=1)
+            b = np.sum(held < hi[g, None], axis=1)
+            b_all[g] = b
+            m = b - a
+            wm = max(int(m.max()), 1)
+            cols = np.minimum(a[:, None] + np.arange(wm)[None, :], width - 1)
+            t_w = _take(tt, cols)
+            v_w = _take(vv, cols)
+            use = (np.arange(wm)[None, :] < m[:, None]) & np.isfinite(v_w)
+            stats[g, 0] = np.cumsum(np.where(use, v_w, 0.0), axis=1)[:, -1]
+            stats[g, 1] = use.sum(axis=1)
+            stats[g, 2] = np.where(use, v_w, np.inf).min(axis=1)
+            stats[g, 3] = np.where(use, v_w, -np.inf).max(axis=1)
+            t_first = t_w[:, 0]
+            t_last = _at(t_w, np.maximum(m - 1, 0))
+            res = estimate_revolutions(
+                t_w, _take(xx, cols),
+                _take(pp, cols)
+                - (self.patch_angle + TWO_PI * self._rev[rg])[:, None],
+                v_w, m, sample_rate_hz=self.sample_rate_hz, revolution=self._rev[rg],
+                full_scale=self.full_scale, config=self.config)
+            long_ = (t_last - t_first > self.max_revolution_time) & (m > 0)
+            if long_.any():
+                bad = _invalid_batch(self._rev[rg], t_first, t_last, m, TOO_LONG)
+                res = RevolutionBatch(*(np.where(long_, bf, rf) for rf, bf in zip(res, bad,
+                                                                                  strict=True)))
+            empty = m == 0
+            if empty.any():  # as the scalar tracker: an empty window is "too few samples"
+                z = np.zeros(rg.size)
+                bad = _invalid_batch(self._rev[rg], z, z, m, TOO_FEW)
+                res = RevolutionBatch(*(np.where(empty, bf, rf) for rf, bf in zip(res, bad,
+                                                                                  strict=True)))
+            parts.append(res)
+            order.append(g)
+        res = RevolutionBatch.concatenate(parts)
+        inv = np.empty(rows.size, dtype=np.int64)
+        inv[np.concatenate(order)] = np.arange(rows.size)
+        return res.take(inv), b_all, stats
+
+
+def _first_finite(phi: np.ndarray, fin: np.ndarray) -> np.ndarray:
+    j = fin.argmax(axis=1)
+    return _take(phi, j[:, None])[:, 0]
+
+
+def _last_finite(phi: np.ndarray, fin: np.ndarray) -> np.ndarray:
+    k = phi.shape[1]
+    j = k - 1 - fin[:, ::-1].argmax(axis=1)
+    return _take(phi, j[:, None])[:, 0]
+
+
+def _invalid_batch(rev: np.ndarray, t0: np.ndarray, t1: np.ndarray, n: np.ndarray, code: int
+                   ) -> RevolutionBatch:
+    z = np.zeros(rev.size)
+    return RevolutionBatch(rev.copy(), t0, t1, z, z, z, z, z, z, z, z, z, z,
+                           np.asarray(n, dtype=np.int64).copy(), np.zeros(rev.size, bool),
+                           np.full(rev.size, code, dtype=np.int64))
+
+
+# --- N pipelines -------------------------------------------------------------------------
+
+# the kinds of fault the scalar pipeline names, in the order it names them
+_FAULTS = ("encoder_missing", "encoder_stuck", "encoder_glitch",
+           "tire_accel_missing", "tire_accel_saturated", "accel_missing", "torque_missing",
+           "accel_inconsistent", "load_stale")
+(_F_ENC_MISSING, _F_STUCK, _F_GLITCH, _F_TIRE_MISSING, _F_SATURATED,
+ _F_ACCEL_MISSING, _F_TORQUE_MISSING, _F_ACCEL_BAD, _F_STALE) = range(len(_FAULTS))
+_SCREEN_FAULTS = slice(0, _F_ACCEL_BAD)
+_ENCODER_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("encoder")]
+_LOST_CODES = tuple(REASONS.index(r) for r in _LOST)
+_KF_FAULT_IDX = [i for i, f in enumerate(_FAULTS) if f in _KF_FAULTS]
+_TIRE_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("tire_accel")]
+
+
+class BatchEstimates(NamedTuple):
+    """The estimates of N wheels (arrays (N,)), keys as the scalar pipeline's dict."""
+
+    speed: np.ndarray
+    wheel_speed: np.ndarray
+    friction_force: np.ndarray
+    normal_load: np.ndarray
+    mu: np.ndarray
+    slip: np.ndarray
+    contact_length: np.ndarray
+    wheel_accel: np.ndarray
+    torque: np.ndarray
+    nis: np.ndarray
+    valid_speed: np.ndarray
+    valid_friction: np.ndarray
+    valid_load: np.ndarray
+    valid: np.ndarray
+    valid_wheel: np.ndarray
+    valid_gnss: np.ndarray
+    faults: np.ndarray
+    """a tuple of fault names per wheel (object array), as the scalar pipeline's"""
+    revolutions: np.ndarray
+    standstill: np.ndarray
+    gnss_fix: np.ndarray
+
+
+class _FullFilter:
+    """The full (covariance-propagating) filter of :class:`~estimators.kalman.NumpyKF`
+    for the wheels that need it, on the functional core of :mod:`estimators.kalman`,
+    without GNSS: a missing a_x or ω sample drops that row, as NumpyKF does."""
+
+    def __init__(self, kp: KalmanParams, n: int) -> None:
+        F, B, Q = discretize(kp)
+        self.F, self.Q = F, Q
+        self.B = np.hstack([B, process_offset(kp)[:, None]])
+        H, R, offset = measurement_model(kp, gnss=False)
+        self.H, self.R, self.offset = H, R, offset
+        self.P0 = _steady_covariance(kp)
+        self.P = np.zeros((n, 4, 4))
+        self.last_torque = np.zeros(n)
+
+    def start(self, rows: np.ndarray, torque0: np.ndarray) -> None:
+        self.P[rows] = self.P0
+        self.last_torque[rows] = torque0
+
+    def step(self, rows: np.ndarray, x: np.ndarray, tau: np.ndarray, acc: np.ndarray,
+             om: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """One sample of ``rows``: (x (R, 4), valid, nis, dof)."""
+        before = self.last_torque[rows]
+        tau_ok = np.isfinite(tau)
+        last = np.where(tau_ok, tau, before)
+        a_ok, w_ok = np.isfinite(acc), np.isfinite(om)
+        valid = tau_ok & a_ok & w_ok
+        u = np.stack([last, np.ones(rows.size)], axis=1)
+        P = self.P[rows]
+        xp, Pp = kf_predict(x, P, self.F, self.B, u, self.Q)
+        x_new, P_new = xp.copy(), Pp.copy()
+        eps = np.zeros(rows.size)
+        dof = a_ok.astype(np.int64) + w_ok
+        z = np.stack([acc - self.offset[0], om - self.offset[1]], axis=1)
+        for sel, cols in (((a_ok & w_ok), [0, 1]), ((a_ok & ~w_ok), [0]), ((~a_ok & w_ok), [1])):
+            if sel.any():
+                c = np.array(cols)
+                xs, Ps, y, S = kf_update(xp[sel], Pp[sel], z[sel][:, c], self.H[c],
+                                         self.R[np.ix_(c, c)])
+                x_new[sel], P_new[sel] = xs, Ps
+                eps[sel] = np.atleast_1d(nis(y, S))
+        good = np.isfinite(x_new).all(axis=1) & np.isfinite(P_new).all(axis=(1, 2))
+        x_new = np.where(good[:, None], x_new, x)
+        self.P[rows] = np.where(good[:, None, None], P_new, P)
+        self.last_torque[rows] = np.where(good, last, before)
+        return x_new, valid & good, np.where(good, eps, 0.0), np.where(good, dof, 0)
+
+
+class BatchEstimatorPipeline:
+    """N :class:`~estimators.pipeline.EstimatorPipeline` s (without GNSS) at once.
+
+    Per wheel the same steps as the scalar pipeline: the sensor-fault screening, the
+    steady-state Kalman filter advancing each control step's window in one batched
+    product (the full filter, sample by sample, for the wheels whose samples are missing
+    or distrusted, until they have been clean for ``REJOIN`` samples), the contact patch
+    per revolution (:class:`BatchPatchTracker`), the load network on every valid steady
+    revolution (batched inference), the zero-velocity update at standstill and the a_x
+    consistency monitor. Wheels are updated in groups of equal window length (a wheel's
+    first control step can hold one sample more than the others).
+
+    Args:
+        n: number of wheels.
+        config: the wheel's and the sensors' constants (``patch_angle`` must be given).
+        load_net: the trained load network (None: the load stays nominal, invalid).
+    """
+
+    def __init__(self, n: int, config: PipelineConfig, load_net: LoadNetwork | None = None
+                 ) -> None:
+        if not isinstance(config, PipelineConfig):
+            raise TypeError("config must be a PipelineConfig")
+        if config.track_nis:
+            raise ValueError("track_nis is not supported by the batched pipeline")
+        self.n = int(n)
+        self.config = config
+        self.load_net = load_net
+        kp = config.kalman
+        self.radius = kp.radius
+        self._kp = kp
+        self._steady = SteadyStateKF(kp)
+        self._full = _FullFilter(kp, self.n)
+        self.tracker = BatchPatchTracker(self.n, config.sample_rate_hz,
+                                         patch_angle=config.patch_angle,
+                                         full_scale=config.full_scale, config=config.patch)
+        # the scalar pipeline's a_x inconsistency threshold
+        self.bias_threshold = EstimatorPipeline(config, None).bias_threshold
+        n = self.n
+        w = config.bias_window
+        self.x = np.zeros((n, 4))
+        self._last_torque = np.zeros(n)
+        self.load = np.full(n, float(config.nominal_load))
+        self.load_valid = np.zeros(n, dtype=bool)
+        self.contact_length = np.zeros(n)
+        self.revolutions = np.zeros(n, dtype=np.int64)
+        self._w_hist = np.zeros((n, 2))
+        self._phi_prev = np.full(n, np.nan)
+        self._accel_bad = np.zeros(n, dtype=bool)
+        self._resid = np.zeros((n, w))
+        self._resid_n = np.zeros(n, dtype=np.int64)
+        self._block = np.zeros((n, 6))
+        self._sum_a = np.zeros(n)
+        self._sum_t = np.zeros(n)
+        self._load_stale = np.zeros(n, dtype=bool)
+        self._clean = np.zeros(n, dtype=np.int64)
+        self._in_full = np.zeros(n, dtype=bool)
+        self._sat = np.zeros((n, 3))
+        self._tire_noisy = np.zeros(n, dtype=bool)
+        self._det = np.zeros((n, len(_FAULTS)), dtype=bool)
+        z, f = np.zeros(n), np.zeros(n, dtype=bool)
+        self._est = {"wheel_accel": z.copy(), "torque": z.copy(), "nis": z.copy(),
+                     "valid_kf": np.ones(n, dtype=bool), "valid_torque": np.ones(n, dtype=bool),
+                     "valid_wheel": np.ones(n, dtype=bool), "standstill": f.copy()}
+
+    def reset(self, rows: Any, omega0: Any, torque0: Any = 0.0) -> None:
+        """Start the episodes of ``rows`` from free rolling at wheel speeds ``omega0``."""
+        idx = np.arange(self.n)[np.asarray(rows)]
+        w = np.broadcast_to(np.asarray(omega0, dtype=float), idx.shape)
+        tau = np.broadcast_to(np.asarray(torque0, dtype=float), idx.shape)
+        if not np.all(np.isfinite(w)):
+            raise ValueError("omega0 must be finite")
+        r = self.radius
+        # estimators.kalman.initial_state, per wheel
+        self.x[idx] = np.stack([r * w, w, (tau - 0.0) / r, np.zeros(idx.size)], axis=1)
+        self._last_torque[idx] = np.where(np.isfinite(tau), tau, 0.0)
+        self.tracker.reset(idx)
+        self.load[idx] = self.config.nominal_load
+        self.load_valid[idx] = False
+        self.contact_length[idx] = 0.0
+        self.revolutions[idx] = 0
+        self._w_hist[idx] = self.x[idx, 1:2]
+        self._phi_prev[idx] = np.nan
+        self._accel_bad[idx] = False
+        self._resid_n[idx] = 0
+        self._block[idx] = [0.0, 0.0, 0.0, 0.0, np.nan, np.nan]
+        self._load_stale[idx] = False
+        self._clean[idx] = 0
+        self._in_full[idx] = False
+        self._sat[idx] = [0.0, 0.0, -np.inf]
+        self._tire_noisy[idx] = False
+        self._det[idx] = False
+        e = self._est
+        e["wheel_accel"][idx] = 0.0
+        e["torque"][idx] = self._last_torque[idx]
+        e["nis"][idx] = 0.0
+        e["valid_kf"][idx] = True
+        e["valid_torque"][idx] = True
+        e["valid_wheel"][idx] = True
+        e["standstill"][idx] = False
+
+    def estimates(self) -> BatchEstimates:
+        """The current estimates of all wheels (fresh arrays)."""
+        v = np.maximum(self.x[:, 0], 0.0)
+        w = self.x[:, 1].copy()
+        fx = self.x[:, 2].copy()
+        e = self._est
+        valid_kf, valid_torque = e["valid_kf"], e["valid_torque"]
+        n = self.n
+        valid_load = self.load_valid & ~self._load_stale & ~self._det[:, _TIRE_FAULTS].any(axis=1)
+        faults = np.empty(n, dtype=object)
+        faults[:] = [()] * n
+        for i in np.flatnonzero(self._det.any(axis=1)).tolist():
+            faults[i] = tuple(_FAULTS[j] for j in np.flatnonzero(self._det[i]).tolist())
+        return BatchEstimates(
+            speed=v, wheel_speed=w, friction_force=fx, normal_load=self.load.copy(),
+            mu=fx / np.maximum(self.load, 1e-9),
+            slip=(self.radius * w - v) / np.maximum(v, SPEED_EPS),
+            contact_length=self.contact_length.copy(), wheel_accel=e["wheel_accel"].copy(),
+            torque=e["torque"].copy(), nis=e["nis"].copy(), valid_speed=valid_kf.copy(),
+            valid_friction=valid_kf & valid_torque, valid_load=valid_load,
+            valid=valid_kf & valid_torque & valid_load & e["valid_wheel"],
+            valid_wheel=e["valid_wheel"].copy(), valid_gnss=np.ones(n, dtype=bool),
+            faults=faults, revolutions=self.revolutions.copy(),
+            standstill=e["standstill"].copy(), gnss_fix=np.zeros(n, dtype=bool))
+
+    # ---- one control step ------------------------------------------------------------
+    def update(self, rows: Any, t: np.ndarray, circumferential: np.ndarray,
+               encoder_angle: np.ndarray, encoder_omega: np.ndarray, accel: np.ndarray,
+               torque: np.ndarray) -> None:
+        """Feed one control step's samples (R, k) of ``rows`` (equal k); see
+        :meth:`estimates` for the result."""
+        idx = np.asarray(rows, dtype=np.int64).reshape(-1)
+        t = np.asarray(t, dtype=float)
+        if t.ndim != 2 or t.shape[0] != idx.size or t.shape[1] == 0:
+            raise ValueError(f"samples must have shape ({idx.size}, k) with k >= 1, got "
+                             f"{t.shape}")
+        arrs = {}
+        for name, a in (("circumferential", circumferential), ("encoder_angle", encoder_angle),
+                        ("encoder_omega", encoder_omega), ("accel", accel), ("torque", torque)):
+            arrs[name] = np.asarray(a, dtype=float)
+            if arrs[name].shape != t.shape:
+                raise ValueError(f"samples.{name} must have shape {t.shape} like t, got "
+                                 f"{np.shape(a)}")
+        circ, phi, enc_w = arrs["circumferential"], arrs["encoder_angle"], arrs["encoder_omega"]
+        accel_raw, torque_raw = arrs["accel"], arrs["torque"]
+        kp = self._kp
+        k = t.shape[1]
+        x = self.x[idx]
+        omega0 = x[:, 1].copy()
+        det = np.zeros((idx.size, len(_FAULTS)), dtype=bool)
+        accel, torque = accel_raw, torque_raw
+        detect = self.config.detect_faults
+        if detect:
+            circ, phi, enc_w, accel, torque = self._screen(idx, t, circ, phi, enc_w, accel_raw,
+                                                           torque_raw, x, det)
+        finite_in = (np.isfinite(accel).all(axis=1) & np.isfinite(enc_w).all(axis=1)
+                     & np.isfinite(torque).all(axis=1))
+        fin_w = np.isfinite(enc_w)
+        still = (x[:, 0] < STANDSTILL_SPEED) & fin_w.any(axis=1) & np.all(
+            ~fin_w | (enc_w == 0.0), axis=1)
+        last_torque = self._last_torque[idx]
+        valid_kf = np.ones(idx.size, dtype=bool)
+        nis_out = np.zeros(idx.size)
+        move = np.flatnonzero(~still)
+        f_res = np.zeros((idx.size, k))
+        if move.size:
+            xm = x[move]
+            gm = idx[move]
+            if self.config.rolling_resistance != 0.0:
+                f_res[move] = self._resistive(gm, xm, enc_w[move])
+            fm = f_res[move]
+            acc_m = accel[move]
+            fin_m = finite_in[move]
+            if detect and self.config.consistency_checks:
+                was_bad = self._accel_bad[gm].copy()
+                self._monitor(gm, t[move], enc_w[move], accel_raw[move], torque_raw[move], fm,
+                              xm)
+                bad = self._accel_bad[gm]
+                det[move, _F_ACCEL_BAD] = bad
+                tripped = bad & ~was_bad  # tripped by this step: a_x not used now
+                if tripped.any():
+                    acc_m = np.where(tripped[:, None], np.nan, acc_m)
+                    fin_m = fin_m & ~tripped
+                    self._choose_filter(gm[tripped], np.zeros(int(tripped.sum()), bool), k)
+            acc = acc_m + fm / kp.mass
+            tq = torque[move]
+            tq_filled = np.nan_to_num(np.where(np.isnan(tq), last_torque[move, None], tq))
+            om = enc_w[move] + kp.omega_lag * tq_filled / kp.inertia
+            clean = fin_m & ~det[move, :_F_STALE].any(axis=1)
+            self._choose_filter(gm, clean, k)
+            full = self._in_full[gm]
+            x_new = xm.copy()
+            ok_kf = np.ones(move.size, dtype=bool)
+            st = np.flatnonzero(~full)
+            if st.size:
+                res = self._steady.run_window(xm[st], tq[st], acc[st], om[st],
+                                              prev_torque=last_torque[move[st]])
+                xs = res.x.copy()
+                xs[:, 0] -= np.sum(fm[st], axis=1) * kp.dt / kp.mass
+                last_torque[move[st]] = res.last_torque
+                x_new[st] = xs
+                ok_kf[st] = res.valid.all(axis=1)
+            fl = np.flatnonzero(full)
+            if fl.size:
+                xf, ok, nis_f = self._full_window(gm[fl], xm[fl], fm[fl], tq[fl], acc[fl],
+                                                  om[fl])
+                x_new[fl] = xf
+                ok_kf[fl] = ok
+                nis_out[move[fl]] = nis_f
+            good = np.isfinite(x_new).all(axis=1)
+            x[move] = np.where(good[:, None], x_new, xm)
+            valid_kf[move] = ok_kf & good & fin_m
+        if still.any():
+            s_ = np.flatnonzero(still)
+            x[s_] = np.stack([np.zeros(s_.size), np.zeros(s_.size), x[s_, 2],
+                              np.zeros(s_.size)], axis=1)
+            self._block[idx[s_], 3] = 0.0  # the residual blocks restart when the wheel moves
+            self._block[idx[s_], 4] = np.nan
+        self.x[idx] = x
+        self._last_torque[idx] = last_torque
+        self._update_load(idx, t, circ, phi, enc_w)
+        tok = np.isfinite(torque)
+        cnt = tok.sum(axis=1)
+        if tok.all():
+            mean_tq = np.mean(torque, axis=1)
+        else:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                mean_tq = np.where(tok, torque, 0.0).sum(axis=1) / cnt
+        tq_out = np.where(cnt > 0, mean_tq, last_torque)
+        dt_step = (t[:, -1] - t[:, 0]) + kp.dt
+        wheel_accel = np.where(still, 0.0, (x[:, 1] - omega0) / dt_step)
+        if detect:
+            det[:, _F_STALE] = self._load_stale[idx]
+            kf_bad = det[:, _KF_FAULT_IDX].any(axis=1) | det[:, _ENCODER_FAULTS].any(axis=1)
+            valid_kf = valid_kf & ~(kf_bad & ~still)
+        valid_wheel = ~det[:, _ENCODER_FAULTS].any(axis=1)
+        e = self._est
+        e["wheel_accel"][idx] = wheel_accel
+        e["torque"][idx] = tq_out
+        e["nis"][idx] = np.where(still, 0.0, nis_out)
+        e["valid_kf"][idx] = np.where(still, True, valid_kf)
+        e["valid_torque"][idx] = ~still
+        e["valid_wheel"][idx] = valid_wheel
+        e["standstill"][idx] = still
+        self._det[idx] = det
+
+    def _choose_filter(self, rows: np.ndarray, clean: np.ndarray, k: int) -> None:
+        """EstimatorPipeline._choose_filter per wheel: a step with missing or distrusted
+        samples runs the full filter, until REJOIN clean samples have passed."""
+        dirty = rows[~clean]
+        start = dirty[~self._in_full[dirty]]
+        if start.size:
+            self._full.start(start, self._last_torque[start])
+            self._in_full[start] = True
+        self._clean[dirty] = 0
+        back = rows[clean & self._in_full[rows]]
+        self._clean[back] += k
+        self._in_full[back[self._clean[back] >= REJOIN]] = False
+
+    def _resistive(self, rows: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """EstimatorPipeline._resistive_force: f_r·F̂z·clip(R·ω/max(v̂, v_ε), 0, 1)."""
+        fr = self.config.rolling_resistance
+        if fr == 0.0:
+            return np.zeros(w.shape)
+        w = np.nan_to_num(np.where(np.isnan(w), x[:, 1:2], w))
+        rolling = np.minimum(np.maximum(self.radius * w / np.maximum(x[:, 0:1], SPEED_EPS),
+                                        0.0), 1.0)
+        return fr * self.load[rows, None] * rolling
+
+    def _full_window(self, rows: np.ndarray, x: np.ndarray, f_res: np.ndarray, tq: np.ndarray,
+                     acc: np.ndarray, om: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                               np.ndarray]:
+        """EstimatorPipeline._full_filter (no GNSS) of ``rows``: sample by sample."""
+        kp = self._kp
+        valid = np.ones(rows.size, dtype=bool)
+        nis_sum = np.zeros(rows.size)
+        nis_n = np.zeros(rows.size, dtype=np.int64)
+        for j in range(tq.shape[1]):
+            x = x - np.stack([f_res[:, j] * kp.dt / kp.mass, np.zeros(rows.size),
+                              np.zeros(rows.size), np.zeros(rows.size)], axis=1)
+            x, ok, eps, dof = self._full.step(rows, x, tq[:, j], acc[:, j], om[:, j])
+            valid &= ok
+            counted = (dof > 0) & np.isfinite(eps)  # an absurd input gives no NIS
+            nis_sum = np.where(counted, nis_sum + eps, nis_sum)
+            nis_n += counted
+        return x, valid, nis_sum / np.maximum(nis_n, 1)
+
+    def _screen(self, idx: np.ndarray, t: np.ndarray, circ: np.ndarray, phi: np.ndarray,
+                w: np.ndarray, accel: np.ndarray, torque: np.ndarray, x: np.ndarray,
+                det: np.ndarray) -> tuple[np.ndarray, ...]:
+        """EstimatorPipeline._screen per wheel: the samples not to be believed set missing."""
+        cfg = self.config
+        dt = cfg.kalman.dt
+        r_n, k = w.shape
+        hist = np.concatenate((self._w_hist[idx], w), axis=1)
+        with np.errstate(invalid="ignore"):
+            d2 = np.abs((hist[:, 2:] - 2.0 * hist[:, 1:-1]) + hist[:, :-2])
+            d2max = np.where(np.isnan(d2).any(axis=1), np.inf,
+                             np.maximum(np.nanmax(np.where(np.isnan(d2), -np.inf, d2), axis=1),
+                                        0.0))
+        wsum = np.cumsum(w, axis=1)[:, -1]  # sequential, as the scalar loop
+        self._w_hist[idx] = hist[:, -2:]
+        phi_prev = self._phi_prev[idx]
+        phi_last = phi[:, -1]
+        self._phi_prev[idx] = phi_last
+        bad_w = np.zeros((r_n, k), dtype=bool)
+        bad_phi = np.zeros((r_n, k), dtype=bool)
+        fin_wp = np.isfinite(w) & np.isfinite(phi)
+        det[:, _F_ENC_MISSING] = (~np.isfinite(wsum) | ~np.isfinite(phi_last)) & ~fin_wp.all(
+            axis=1)
+        res = cfg.encoder_resolution
+        with np.errstate(invalid="ignore"):
+            advance = phi_last - phi_prev
+            off = ~(np.abs(advance - wsum * dt) <= np.maximum(2.0 * res,
+                                                             0.05 * np.abs(wsum) * dt))
+            frozen = np.diff(phi, prepend=phi_prev[:, None], axis=1) == 0.0
+            stuck = frozen & (np.abs(w) * dt > 3.0 * res)
+        hit = off & stuck.any(axis=1)
+        det[:, _F_STUCK] = hit
+        sw = (stuck | (frozen & (w != 0.0))) & hit[:, None]
+        bad_w |= sw
+        bad_phi |= sw
+        gl = d2max > cfg.omega_glitch
+        if gl.any():
+            with np.errstate(invalid="ignore"):
+                glitch = (d2 > cfg.omega_glitch) & gl[:, None]
+            det[:, _F_GLITCH] = glitch.any(axis=1)
+            bad_w |= glitch
+        c = np.abs(circ)
+        cmax = c.max(axis=1)
+        nf = ~np.isfinite(cmax)
+        if nf.any():
+            det[:, _F_TIRE_MISSING] = nf & ~np.isfinite(c).all(axis=1)
+            anyf = np.isfinite(c).any(axis=1)
+            with np.errstate(invalid="ignore"):
+                cmax = np.where(nf, np.where(anyf, np.nanmax(np.where(np.isfinite(c), c,
+                                                                      -np.inf), axis=1), 0.0),
+                                cmax)
+        bad_c = np.zeros((r_n, k), dtype=bool)
+        test = self._tire_noisy[idx] & (cmax >= SAT_MIN) & (x[:, 0] > 1.0)
+        if test.any():
+            tr = np.flatnonzero(test)
+            g = idx[tr]
+            sat = self._sat[g]
+            t_end = t[tr, -1]
+            cm = cmax[tr]
+            new = (cm > sat[:, 0]) | (t_end - sat[:, 2] > 0.5)
+            same = ~new & (cm == sat[:, 0])
+            sat[new] = np.stack([cm[new], np.ones(int(new.sum())), t_end[new]], axis=1)
+            sat[same, 1] += 1.0
+            sat[same, 2] = t_end[same]
+            flag = same & (sat[:, 1] >= SAT_REPEATS)
+            self._sat[g] = sat
+            det[tr[flag], _F_SATURATED] = True
+            bad_c[tr[flag]] = c[tr[flag]] == cm[flag, None]
+        # sequential sums of the raw a_x and τ (the scalar pipeline's, for the monitor)
+        self._sum_a[idx] = np.cumsum(accel, axis=1)[:, -1]
+        self._sum_t[idx] = np.cumsum(torque, axis=1)[:, -1]
+        det[:, _F_ACCEL_MISSING] = ~np.isfinite(accel).all(axis=1)
+        t_miss = ~np.isfinite(torque).all(axis=1)
+        det[:, _F_TORQUE_MISSING] = t_miss
+        bad_a = self._accel_bad[idx]
+        if t_miss.any():  # _virtual_torque: τ = J·ω̇ + R·(m·a_x + F_res) where it is missing
+            kp = cfg.kalman
+            torque = torque.copy()
+            for i in np.flatnonzero(t_miss & ~bad_a).tolist():
+                ww = np.where(bad_w[i], np.nan, w[i])
+                dw = np.diff(ww, prepend=hist[i, 1]) / kp.dt
+                f_res = self._resistive(idx[i:i + 1], x[i:i + 1], ww[None, :])[0]
+                virt = kp.inertia * dw + kp.radius * (kp.mass * accel[i] + f_res)
+                use = ~np.isfinite(torque[i]) & np.isfinite(virt)
+                torque[i, use] = virt[use]
+        if bad_w.any() or bad_phi.any():
+            w = np.where(bad_w, np.nan, w)
+            phi = np.where(bad_phi, np.nan, phi)
+        if bad_c.any():
+            circ = np.where(bad_c, np.nan, circ)
+        if bad_a.any():
+            accel = np.where(bad_a[:, None], np.nan, accel)
+        return circ, phi, w, accel, torque
+
+    def _monitor(self, rows: np.ndarray, t: np.ndarray, w: np.ndarray, acc: np.ndarray,
+                 tau: np.ndarray, f_res: np.ndarray, x: np.ndarray) -> None:
+        """EstimatorPipeline._monitor per wheel: a_x against the wheel's torque balance."""
+        kp = self._kp
+        blk = self._block[rows]
+        n = t.shape[1]
+        w_end, t_end = w[:, -1], t[:, -1]
+        a_sum, tau_sum = self._sum_a[rows], self._sum_t[rows]  # of the raw samples
+        live = np.ones(rows.size, dtype=bool)
+        odd = ~(np.isfinite(a_sum) & np.isfinite(tau_sum))
+        if odd.any():
+            fa, ft = np.isfinite(acc), np.isfinite(tau)
+            few = odd & ((fa.sum(axis=1) < 0.5 * n) | (ft.sum(axis=1) < 0.5 * n))
+            blk[few, 3], blk[few, 4] = 0.0, np.nan
+            live &= ~few
+            fix = odd & ~few
+            for i in np.flatnonzero(fix).tolist():
+                a_sum[i] = float(acc[i][fa[i]].mean()) * n
+                tau_sum[i] = float(tau[i][ft[i]].mean()) * n
+        fr_sum = np.cumsum(f_res, axis=1)[:, -1]  # sequential, as the scalar sum()
+        bad_w = live & ~np.isfinite(w_end)
+        blk[bad_w, 3], blk[bad_w, 4] = 0.0, np.nan
+        live &= ~bad_w
+        fresh = live & (blk[:, 3] == 0)
+        begin = fresh & ~np.isfinite(blk[:, 4])  # a block starts at a good speed sample
+        blk[begin, 4], blk[begin, 5] = t_end[begin], w_end[begin]
+        live &= ~begin
+        zero_sums = fresh & ~begin
+        blk[zero_sums, 0:3] = 0.0
+        blk[live, 0] += a_sum[live]
+        blk[live, 1] += tau_sum[live]
+        blk[live, 2] += fr_sum[live]
+        blk[live, 3] += n
+        full = live & (blk[:, 3] >= BLOCK)
+        if full.any():
+            m = blk[full, 3]
+            span = t_end[full] - blk[full, 4]
+            a_w = ((blk[full, 1] / m - kp.inertia * (w_end[full] - blk[full, 5]) / span)
+                   / kp.radius - blk[full, 2] / m) / kp.mass
+            r = rows[full]
+            wlen = self._resid.shape[1]
+            pos = self._resid_n[r] % wlen
+            newest = blk[full, 0] / m - a_w
+            self._resid[r, pos] = newest
+            self._resid_n[r] += 1
+            blk[full, 3], blk[full, 4], blk[full, 5] = 0.0, t_end[full], w_end[full]
+            thr = self.bias_threshold
+            count = np.minimum(self._resid_n[r], wlen)
+            window = np.where(np.arange(wlen)[None, :] < count[:, None], self._resid[r], np.nan)
+            bad = self._accel_bad[r]
+            quiet = ~bad & (count == wlen) & (np.nanmax(np.abs(window), axis=1) <= thr)
+            back = (self._resid_n[r, None] - 1 - np.arange(3)[None, :]) % wlen
+            last3 = np.where(count >= 3, np.sort(_take(self._resid[r], back), axis=1)[:, 1],
+                             newest)
+            level = np.where(count == wlen, np.sort(self._resid[r], axis=1)[:, wlen // 2],
+                             np.nan)
+            with np.errstate(invalid="ignore"):
+                trip = ((np.abs(newest) > GROSS * thr)
+                        | ((count >= 3) & (np.abs(last3) > max(1.0, 3.0 * thr)))
+                        | (np.abs(level) > thr))
+                calm = (np.abs(level) < 0.5 * thr) & (np.abs(last3) < 0.5 * thr)
+            self._accel_bad[r[~bad & ~quiet & trip]] = True
+            self._accel_bad[r[bad & calm]] = False
+        self._block[rows] = blk
+
+    def _update_load(self, idx: np.ndarray, t: np.ndarray, circ: Any, angle: Any,
+                     enc_w: np.ndarray) -> None:
+        out = self.tracker.push(idx, t, circ, angle, self.radius * enc_w)
+        if out.env.size == 0:
+            return
+        revs = out.revolutions
+        # _steady_revolution: the wheel speed varied by at most max_speed_change
+        st = out.speed_stats
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = st[:, 0] / st[:, 1]
+            steady = (st[:, 1] > 0) & (mean > 0.0) & (
+                (st[:, 3] - st[:, 2]) / mean <= self.config.max_speed_change)
+        lost = ~revs.valid & np.isin(revs.reason_code, _LOST_CODES)
+        for rnd in range(int(out.round.max()) + 1):
+            here = out.round == rnd
+            self._load_stale[out.env[here & lost]] = True
+            sel = here & revs.valid & steady
+            if not sel.any():
+                continue
+            rows = out.env[sel]
+            self._load_stale[rows] = False
+            self._tire_noisy[rows] = revs.noise_rms[sel] > 0.1
+            length = revs.length[sel]
+            self.revolutions[rows] += 1
+            self.contact_length[rows] = length
+            if self.load_net is None:
+                continue
+            load, inside = self.load_net.predict(length, revs.speed[sel])
+            good = np.isfinite(load) & (load > 0.0)
+            self.load[rows[good]] = load[good]
+            self.load_valid[rows[good]] = inside[good]

@@ -1,0 +1,142 @@
+"""The documented full PPO training run for tire_env/ABS-v0 on estimated observations.
+
+    .venv/bin/python scripts/train_ppo.py                      # train, evaluate, report
+    .venv/bin/python scripts/train_ppo.py --ship               # ... and ship the policy
+    .venv/bin/python scripts/train_ppo.py --report-only PATH   # only the report of a policy
+
+It runs the same training as ``tire-env train --algo ppo --env tire_env/ABS-v0
+--timesteps N --out DIR --n-envs E`` (domain randomisation over surfaces, μ-jumps,
+speeds 40–120 km/h and loads; estimated observations), then scores the best model on
+the held-out scenarios with estimated observations and with the true states fed in
+their place, beside rule_based, pid_slip, adaptive_slip and the oracle, and writes
+``DIR/report.md`` and ``DIR/report.json``. ``--ship`` copies the best model and its
+metadata to ``agents/data/`` (the policy the demo uses). A killed run continues with
+``--resume``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+ENV_ID = "tire_env/ABS-v0"
+TIMESTEPS = 1_000_000
+N_ENVS = 8
+CONTROLLERS = ("rule_based", "pid_slip", "adaptive_slip", "oracle")
+
+
+def report(policy_path: Path) -> tuple[str, dict[str, Any]]:
+    """Held-out figures of the policy (estimated and true inputs) and the controllers."""
+    import gymnasium as gym
+
+    from agents import rl
+    from agents.classical import make_controller
+
+    scenarios = rl.EVAL_SCENARIOS[ENV_ID]
+    est_env = gym.make(ENV_ID, observation="estimated")
+    true_env = gym.make(ENV_ID, observation="true")
+    policy = rl.load_policy(policy_path, env=est_env)
+    t0 = time.perf_counter()
+    results = {"ppo": rl.run_scenarios(policy, est_env, scenarios)}
+    policy_s = time.perf_counter() - t0
+    policy.bind(true_env, true_inputs=True)
+    results["ppo (true inputs)"] = rl.run_scenarios(policy, true_env, scenarios)
+    for name in CONTROLLERS:
+        results[name] = rl.run_scenarios(make_controller(name, est_env), est_env, scenarios)
+        results[f"{name} (true)"] = rl.run_scenarios(make_controller(name, true_env), true_env,
+                                                     scenarios)
+    main = ["ppo", "ppo (true inputs)", "rule_based", "pid_slip", "adaptive_slip", "oracle"]
+    table = rl.format_eval(results["ppo"], *[(n, results[n]) for n in main[1:]], name="ppo")
+    true_table = rl.format_eval(results["ppo (true inputs)"],
+                                *[(f"{n} (true)", results[f"{n} (true)"]) for n in CONTROLLERS],
+                                name="ppo (true inputs)")
+    checks = []
+    for label, m in results["ppo"].items():
+        if label.startswith(("ice@", "cobblestone_wet@")) or label.endswith("ice@20m@50"):
+            continue  # not in the targets (the 50 km/h dry stop ends before the jump)
+        goal = 0.95 if label.endswith("@100") else 0.93
+        rb = results["rule_based"][label]["stopping_distance"]
+        checks.append(f"| {label} | {m['efficiency']:.3f} | ≥ {goal} | "
+                      f"{'yes' if m['efficiency'] >= goal else 'NO'} | "
+                      f"{m['stopping_distance']:.1f} < {rb:.1f} | "
+                      f"{'yes' if m['stopping_distance'] < rb else 'NO'} |")
+    meta = policy.metadata
+    text = "\n".join([
+        f"# PPO policy `{policy_path.name}`",
+        "",
+        f"{meta['num_timesteps']} steps, seed {meta['seed']}, trained in "
+        f"{meta.get('wall_time', float('nan')):.0f} s on observation={meta['observation']!r}; "
+        f"{policy_path.stat().st_size / 1024:.0f} KiB. Held-out episodes (nominal load); "
+        f"efficiency = d*/d.",
+        "",
+        "## Estimated observations (ppo (true inputs): the same policy fed the true states)",
+        "", table, "",
+        "## True observations", "", true_table, "",
+        "## Targets (estimated observations)", "",
+        "| scenario | efficiency | goal | met | distance vs rule_based [m] | shorter |",
+        "|---|---|---|---|---|---|", *checks, "",
+        f"Policy evaluation time, estimated observations: {policy_s:.1f} s for "
+        f"{len(scenarios)} episodes.",
+    ])
+    return text, results
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "ppo_abs")
+    ap.add_argument("--timesteps", type=int, default=TIMESTEPS)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--n-envs", type=int, default=N_ENVS)
+    ap.add_argument("--vec-env", choices=("auto", "dummy", "subproc"), default="auto")
+    ap.add_argument("--eval-freq", type=int, default=200_000)
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--ship", action="store_true",
+                    help="copy the best model to agents/data/ (the shipped policy)")
+    ap.add_argument("--report-only", type=Path, metavar="POLICY",
+                    help="skip training; report on this policy zip")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+
+    from agents import rl
+
+    if args.report_only is not None:
+        text, _ = report(args.report_only)
+        print(text)
+        return 0
+    result = rl.train("ppo", ENV_ID, args.timesteps, args.out, seed=args.seed,
+                      n_envs=args.n_envs, vec_env=args.vec_env, eval_freq=args.eval_freq,
+                      checkpoint_freq=50_000, resume=args.resume,
+                      progress_bar=not args.no_progress)
+    best = result.best_model_path or result.model_path
+    print(f"training wall time {result.wall_time:.1f} s for {result.num_timesteps} steps "
+          f"({args.n_envs} envs, {args.vec_env}); best mean held-out efficiency "
+          f"{result.best_efficiency:.3f}")
+    text, results = report(best)
+    text += (f"\n\nTraining: `scripts/train_ppo.py --timesteps {args.timesteps} --seed "
+             f"{args.seed} --n-envs {args.n_envs}`; wall time {result.wall_time:.0f} s "
+             f"(this call) for {result.num_timesteps} steps.\n")
+    (args.out / "report.md").write_text(text)
+    (args.out / "report.json").write_text(json.dumps(results, indent=1))
+    print(text)
+    if args.ship:
+        rl.DATA_DIR.mkdir(parents=True, exist_ok=True)
+        dst = rl.DEFAULT_POLICY
+        for src, target in ((best, dst), (best.with_suffix(".json"), dst.with_suffix(".json"))):
+            tmp = target.with_name(f".{target.name}.tmp")
+            shutil.copyfile(src, tmp)
+            tmp.replace(target)
+        rl.load_policy(dst)  # the shipped pair loads and matches its checksum
+        print(f"shipped {dst} ({dst.stat().st_size / 1024:.0f} KiB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,201 @@
+"""Property-based tests (hypothesis) over random configurations and action sequences.
+
+Configurations: env id, vehicle preset, world, road (uniform, μ-jumps, patches,
+checkerboards), initial speed, control and sensor rates, noise, observation and action
+type, GNSS, load transfer, randomisation and sensor faults (random schedules and the
+"random" preset). Actions: random sequences, partly outside [−1, 1]. Invariants at every
+step: no NaN or infinity in the observation, the reward or any number of the info;
+the observation inside its space; the vehicle speed never negative; the wheel never
+spinning backwards (a friction brake cannot reverse it, a drive does not). Episodes are
+capped at 30 control steps so the module stays well under 90 s with the "ci" profile
+(tests/conftest.py).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from hypothesis import given
+from hypothesis import strategies as st
+
+import tire_env  # noqa: F401  (registers the ids)
+from estimators.kalman import KalmanParams
+from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples
+from tire_env.envs.faults import FAULT_KINDS, SENSORS, Fault
+from tire_env.surfaces import Road
+
+STEPS = 30
+SURFACES = ("dry_asphalt", "wet_asphalt", "dry_concrete", "cobblestone_dry",
+            "cobblestone_wet", "snow", "ice")
+
+surface = st.sampled_from(SURFACES)
+
+
+@st.composite
+def roads(draw) -> Any:
+    kind = draw(st.sampled_from(["name", "jump", "patch", "checkerboard"]))
+    if kind == "name":
+        return {"surface": draw(surface)}
+    a, b = draw(surface), draw(surface)
+    if kind == "jump":
+        road = Road.mu_jump(a, b, draw(st.floats(0.5, 30.0)))
+    elif kind == "patch":
+        road = Road.patch(a, b, draw(st.floats(0.1, 10.0)), draw(st.floats(0.2, 10.0)))
+    else:
+        road = Road.checkerboard(a, b, draw(st.floats(0.3, 5.0)))
+    return {"road": road}
+
+
+@st.composite
+def faults(draw) -> Any:
+    form = draw(st.sampled_from(["none", "random", "list"]))
+    if form == "none":
+        return None
+    if form == "random":
+        return "random"
+    out = []
+    for _ in range(draw(st.integers(1, 3))):
+        kind = draw(st.sampled_from(FAULT_KINDS))
+        kw: dict[str, Any] = {"start": draw(st.floats(0.0, 0.3)),
+                              "duration": draw(st.floats(0.01, 0.5))}
+        if kind == "dropout":
+            kw["sensor"] = draw(st.sampled_from(SENSORS))
+            kw["probability"] = draw(st.floats(0.01, 1.0))
+        elif kind == "saturation":
+            kw["sensor"] = draw(st.sampled_from(["tire_accel", "chassis_accel"]))
+            kw["limit"] = draw(st.floats(0.5, 500.0))
+        elif kind == "bias_step":
+            kw["bias"] = draw(st.floats(0.05, 20.0)) * draw(st.sampled_from([-1, 1]))
+        elif kind == "delay":
+            kw["sensor"] = draw(st.sampled_from(SENSORS + ("all",)))
+            kw["delay"] = draw(st.integers(1, 60))
+        elif kind == "missing_counts":
+            kw["counts"] = draw(st.integers(1, 5000))
+            kw["rate"] = draw(st.floats(1.0, 500.0))
+        out.append(Fault(kind, **kw))
+    return out
+
+
+@st.composite
+def configs(draw) -> tuple[str, dict[str, Any]]:
+    env_id = draw(st.sampled_from(["tire_env/ABS-v0", "tire_env/Traction-v0"]))
+    vehicle = draw(st.sampled_from(["passenger_car", "trailer", "robot"]))
+    world = draw(st.sampled_from(["quasi_static", "quasi_static", "quasi_static", "multibody"]))
+    observation = draw(st.sampled_from(["estimated", "estimated", "both", "true"]))
+    control = draw(st.sampled_from([50.0, 100.0, 100.0, 200.0]))
+    kw: dict[str, Any] = {
+        "vehicle": vehicle, "world": world, "observation": observation,
+        "action_type": draw(st.sampled_from(["continuous", "discrete"])),
+        "control_rate_hz": control, "noise": draw(st.floats(0.0, 3.0)),
+        "randomize": draw(st.booleans()), "gnss": draw(st.booleans()),
+        **draw(roads()),
+    }
+    if world == "quasi_static":
+        kw["load_transfer"] = draw(st.booleans())
+    if observation == "true":
+        kw["sensor_rate_hz"] = draw(st.sampled_from([1000.0, 2000.0, 4000.0]))
+    else:
+        kw["faults"] = draw(faults())
+    top = 3.0 if vehicle == "robot" else 40.0
+    if env_id == "tire_env/ABS-v0":
+        lo = draw(st.floats(1.0, top))
+        kw["initial_speed"] = draw(st.sampled_from([lo, (lo, min(lo * 1.5, 70.0))]))
+    else:
+        kw["initial_speed"] = draw(st.floats(0.0, 0.5 if vehicle == "robot" else 8.0))
+        kw["target_speed"] = 3.0 if vehicle == "robot" else 15.0
+    return env_id, kw
+
+
+def _finite(x: Any, where: str = "info") -> None:
+    if isinstance(x, dict):
+        for k, v in x.items():
+            _finite(v, f"{where}[{k!r}]")
+    elif isinstance(x, list | tuple):
+        for i, v in enumerate(x):
+            _finite(v, f"{where}[{i}]")
+    elif isinstance(x, float | np.floating):
+        assert math.isfinite(x), f"{where} = {x!r}"
+
+
+# Found by this test in the multibody half car: its hub rolls back a little as the
+# chassis pitches back after a stop (−0.026 m/s, trailer, full brake from 1 m/s), and an
+# undriven, unbraked wheel starting from rest turns back while the car settles on its
+# suspension (−0.18 rad/s, Traction-v0 at zero torque). Under braking the wheel holds
+# (to round-off, −1e-14). The quasi-static world holds all of it exactly.
+MULTIBODY_SPEED_FLOOR = -0.05  # [m/s]
+MULTIBODY_OMEGA_FLOOR = -1e-9  # [rad/s], ABS only
+
+
+def _check_step(env: gym.Env, obs: np.ndarray, info: dict) -> None:
+    assert env.observation_space.contains(obs), obs
+    assert np.all(np.isfinite(obs)), obs
+    _finite(info)
+    t = info["true"]
+    multibody = env.unwrapped.world_kind == "multibody"
+    assert t["speed"] >= (MULTIBODY_SPEED_FLOOR if multibody else 0.0), t
+    # under braking the wheel never spins backwards (the brake is Coulomb friction: it
+    # stops and holds the wheel). A free, undriven wheel may: when a drive torque is cut
+    # at a crawl the tire's stored deflection turns it back (Traction-v0, −0.27 rad/s at
+    # 0.2 m/s in the quasi-static world), so the Traction env is not held to it.
+    if env.unwrapped.task == "abs":
+        assert t["wheel_speed"] >= (MULTIBODY_OMEGA_FLOOR if multibody else 0.0), t
+    assert info["estimated"]["speed"] >= 0.0
+
+
+@given(cfg=configs(), actions=st.lists(st.floats(-1.5, 1.5), min_size=1, max_size=STEPS),
+       seed=st.integers(0, 2**31 - 1))
+def test_random_configurations_keep_every_invariant(cfg, actions, seed) -> None:
+    env_id, kw = cfg
+    env = gym.make(env_id, **kw)
+    discrete = kw["action_type"] == "discrete"
+    obs, info = env.reset(seed=seed)
+    _check_step(env, obs, info)
+    for a in actions:
+        act = int(np.clip(round((a + 1.5) / 1.0), 0, 2)) if discrete \
+            else np.array([a], dtype=np.float32)
+        obs, reward, term, trunc, info = env.step(act)
+        assert math.isfinite(reward), reward
+        _check_step(env, obs, info)
+        if term or trunc:
+            break
+    env.close()
+
+
+# --- the estimator pipeline on arbitrary, partly broken samples ----------------------------
+
+_PIPE = EstimatorPipeline(PipelineConfig(
+    kalman=KalmanParams(mass=375.0, radius=0.305, inertia=1.2, accel_noise_std=0.05,
+                        omega_noise_std=0.004, omega_lag=0.0005, omega_model_psd=0.07),
+    nominal_load=3679.0, consistency_checks=True, rolling_resistance=0.012))
+
+sample = st.one_of(st.floats(-1e4, 1e4), st.just(math.nan), st.just(math.inf),
+                   st.just(-math.inf))
+
+
+@given(steps=st.lists(st.tuples(st.lists(sample, min_size=5, max_size=5),
+                                st.lists(sample, min_size=5, max_size=5),
+                                st.lists(sample, min_size=5, max_size=5),
+                                st.lists(sample, min_size=5, max_size=5)),
+                      min_size=1, max_size=30),
+       omega0=st.floats(0.0, 150.0))
+def test_pipeline_never_returns_nan_on_broken_samples(steps, omega0) -> None:
+    p = _PIPE
+    p.reset(omega0)
+    angle = 0.0
+    for j, (circ, w, acc, tau) in enumerate(steps):
+        t = 0.005 * j + np.arange(1, 6) * 1e-3
+        w_arr = np.asarray(w)
+        angle_arr = angle + np.cumsum(np.nan_to_num(w_arr, nan=0.0, posinf=0.0,
+                                                    neginf=0.0)) * 1e-3
+        angle = float(angle_arr[-1])
+        est = p.update(StepSamples(t=t, circumferential=np.asarray(circ),
+                                   encoder_angle=angle_arr, encoder_omega=w_arr,
+                                   accel=np.asarray(acc), torque=np.asarray(tau)))
+        for k, v in est.items():
+            if isinstance(v, float):
+                assert math.isfinite(v), (k, v)
+        assert est["speed"] >= 0.0
+        assert isinstance(est["faults"], tuple)

@@ -1,0 +1,542 @@
+"""The native vector env: equivalence with N single envs, Gymnasium's vector conventions,
+the batched estimators against their scalar twins, the SB3 adapter, bad input."""
+
+from __future__ import annotations
+
+import math
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+import tire_env  # noqa: F401  (registers the ids)
+from estimators.batch import BatchPatchTracker, estimate_revolutions
+from estimators.contact_patch import REASONS, ContactPatchTracker
+from estimators.kalman import BatchKF, KalmanParams, SpeedFrictionKF, SteadyStateKF
+from tire_env.envs.vector import ABSVectorEnv, TractionVectorEnv, WheelVectorEnv
+from tire_env.surfaces import Road
+
+IDS = {"tire_env/ABS-v0": ABSVectorEnv, "tire_env/Traction-v0": TractionVectorEnv}
+
+# scale of each info quantity: differences below 1e-9 of it are round-off
+_SCALE = {"speed": 40.0, "wheel_speed": 100.0, "slip": 1.0, "normal_load": 4000.0,
+          "friction_force": 4000.0, "mu": 1.0, "contact_length": 0.2, "distance": 100.0,
+          "rolling_radius": 0.3, "mu_peak": 1.0, "slip_peak": 1.0, "wheel_accel": 1000.0,
+          "torque": 3000.0, "nis": 1.0}
+
+
+def make_vec(env_id: str, n: int, **kw: object) -> WheelVectorEnv:
+    env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **kw)
+    assert isinstance(env, WheelVectorEnv)
+    return env
+
+
+def _ulps(a: np.ndarray, b: np.ndarray) -> int:
+    """Largest distance in float32 units in the last place (observations are float32)."""
+    ia = np.asarray(a, np.float32).view(np.int32).astype(np.int64)
+    ib = np.asarray(b, np.float32).view(np.int32).astype(np.int64)
+    return int(np.max(np.abs(ia - ib))) if ia.size else 0
+
+
+def _close(got: object, ref: object, key: str, where: str) -> None:
+    if isinstance(ref, bool | np.bool_ | str | tuple) or isinstance(ref, int | np.integer):
+        assert got == ref, f"{where} {key}: {got!r} != {ref!r}"
+        return
+    scale = _SCALE.get(key, max(abs(float(ref)), 1.0))
+    assert abs(float(got) - float(ref)) <= 1e-9 * max(abs(float(ref)), 1e-3 * scale), (
+        f"{where} {key}: {got!r} vs {ref!r}")
+
+
+def run_side_by_side(env_id: str, n: int, steps: int, policy, seeds: list[int],
+                     options_at_reset: list | None = None, **kw: object) -> int:
+    """Step a vector env and n single envs with the same seeds and actions; compare every
+    step (observations to float32 round-off, everything else to 1e-9). Returns the number
+    of episodes that ended (autoresets checked along the way)."""
+    venv = make_vec(env_id, n, **kw)
+    singles = [gym.make(env_id, **kw) for _ in range(n)]
+    ov, iv = venv.reset(seed=seeds)
+    for i, (e, s) in enumerate(zip(singles, seeds, strict=True)):
+        o, info = e.reset(seed=s)
+        assert _ulps(ov[i], o) <= 1, (ov[i], o)
+    rng = np.random.default_rng(1)
+    pending = np.zeros(n, dtype=bool)
+    ended = 0
+    for t in range(steps):
+        a = policy(rng, n)
+        ov, rv, tv, trv, iv = venv.step(a)
+        for i, e in enumerate(singles):
+            where = f"step {t} env {i}"
+            if pending[i]:
+                o, info = e.reset()
+                r, te, tr = 0.0, False, False
+            else:
+                o, r, te, tr, info = e.step(a[i])
+            assert _ulps(ov[i], o) <= 1, (where, ov[i], o)
+            assert abs(rv[i] - r) <= 1e-9 * max(abs(r), 1e-3), (where, rv[i], r)
+            assert (tv[i], trv[i]) == (te, tr), where
+            for group in ("true", "estimated"):
+                for key, ref in info[group].items():
+                    _close(iv[group][key][i], ref, key, f"{where} {group}")
+                    assert iv[group][f"_{key}"][i]
+            for key in ("distance", "time", "brake_torque", "drive_torque"):
+                _close(iv[key][i], info[key], key, where)
+            if "episode_metrics" in info:
+                assert iv["_episode_metrics"][i], where
+                for key, ref in info["episode_metrics"].items():
+                    _close(iv["episode_metrics"][key][i], ref, key, f"{where} metrics")
+            elif "episode_metrics" in iv:
+                assert not iv["_episode_metrics"][i], where
+            pending[i] = te or tr
+            ended += te or tr
+    return ended
+
+
+def _braking(rng: np.random.Generator, n: int) -> np.ndarray:
+    return rng.uniform(-1.0, 0.4, size=(n, 1)).astype(np.float32)
+
+
+@pytest.mark.parametrize("observation", ["true", "estimated"])
+def test_batch_of_8_equals_8_single_envs(observation: str) -> None:
+    ended = run_side_by_side("tire_env/ABS-v0", 8, 220, _braking, list(range(40, 48)),
+                             observation=observation, initial_speed=(4.0, 14.0))
+    assert ended >= 4  # autoresets were exercised
+
+
+def test_equivalence_with_randomisation_and_a_mu_jump_road() -> None:
+    run_side_by_side("tire_env/ABS-v0", 6, 150, _braking, [3, 1, 4, 1, 5, 9],
+                     observation="both", randomize=True, initial_speed=(5.0, 20.0))
+    road = Road.mu_jump("dry_asphalt", "ice", 6.0)
+    run_side_by_side("tire_env/ABS-v0", 4, 120, _braking, [7, 8, 9, 10], road=road,
+                     observation="true", initial_speed=(6.0, 12.0))
+
+
+def test_equivalence_traction_and_discrete_actions() -> None:
+    run_side_by_side("tire_env/Traction-v0", 5, 150,
+                     lambda rng, n: rng.uniform(-1.0, 1.0, size=(n, 1)).astype(np.float32),
+                     [11, 12, 13, 14, 15], observation="true", target_speed=3.0)
+    run_side_by_side("tire_env/Traction-v0", 4, 160,
+                     lambda rng, n: rng.uniform(-1.0, -0.2, size=(n, 1)).astype(np.float32),
+                     [16, 17, 18, 19], observation="estimated", target_speed=4.0)
+    run_side_by_side("tire_env/ABS-v0", 5, 150,
+                     lambda rng, n: rng.integers(0, 3, size=n), [21, 22, 23, 24, 25],
+                     observation="estimated", action_type="discrete",
+                     initial_speed=(4.0, 10.0))
+
+
+# --- Gymnasium's vector conventions --------------------------------------------------------
+
+
+@pytest.mark.parametrize("env_id", sorted(IDS))
+def test_spaces_are_batched_and_registration_points_here(env_id: str) -> None:
+    n = 3
+    env = make_vec(env_id, n)
+    assert type(env) is IDS[env_id]
+    single = gym.make(env_id)
+    assert env.single_observation_space == single.observation_space
+    assert env.single_action_space == single.action_space
+    assert env.observation_space == batch_space(single.observation_space, n)
+    assert env.action_space == batch_space(single.action_space, n)
+    assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert env.max_episode_steps == tire_env.MAX_EPISODE_STEPS
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    env.action_space.seed(0)
+    for _ in range(5):
+        obs, rew, term, trunc, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert rew.shape == term.shape == trunc.shape == (n,)
+        assert rew.dtype == np.float64 and term.dtype == trunc.dtype == np.bool_
+    # every info key carries its mask, nested dicts too
+    for key, val in info.items():
+        if not key.startswith("_"):
+            assert info[f"_{key}"].shape == (n,) and info[f"_{key}"].all(), key
+            if isinstance(val, dict):
+                for sub in val:
+                    if not sub.startswith("_"):
+                        assert val[sub].shape[0] == n and val[f"_{sub}"].all(), sub
+            else:
+                assert val.shape[0] == n, key
+
+
+def test_reset_seeds_are_reproducible() -> None:
+    env = make_vec("tire_env/ABS-v0", 4, randomize=True, initial_speed=(5.0, 30.0))
+    o1, _ = env.reset(seed=[5, 6, 7, 8])
+    steps1 = [env.step(np.full((4, 1), -0.5, np.float32))[0] for _ in range(10)]
+    o2, _ = env.reset(seed=5)  # an int seeds env i with seed + i
+    steps2 = [env.step(np.full((4, 1), -0.5, np.float32))[0] for _ in range(10)]
+    np.testing.assert_array_equal(o1, o2)
+    for a, b in zip(steps1, steps2, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert env.np_random_seeds == (5, 6, 7, 8)
+    o3, _ = env.reset(seed=[9, 6, None, 8])
+    assert not np.array_equal(o3[0], o1[0])
+    np.testing.assert_array_equal(o3[1], o1[1])
+    assert len({tuple(r) for r in o1}) == 4  # different seeds, different scenarios
+
+
+def _short(**kw: object) -> WheelVectorEnv:
+    return make_vec("tire_env/ABS-v0", 4, observation="true", initial_speed=(2.0, 6.0), **kw)
+
+
+def _until_done(env: WheelVectorEnv) -> tuple:
+    for _ in range(500):
+        out = env.step(np.ones((env.num_envs, 1), np.float32))
+        if (out[2] | out[3]).any():
+            return out
+    raise AssertionError("no episode ended")
+
+
+def test_next_step_autoreset() -> None:
+    env = _short()
+    env.reset(seed=0)
+    obs, rew, term, trunc, info = _until_done(env)
+    done = term | trunc
+    assert info["_episode_metrics"][term].all() and not info["_episode_metrics"][~term].any()
+    obs2, rew2, term2, trunc2, info2 = env.step(np.ones((4, 1), np.float32))
+    assert (rew2[done] == 0.0).all() and not (term2[done] | trunc2[done]).any()
+    assert (info2["time"][done] == 0.0).all() and (info2["distance"][done] == 0.0).all()
+    assert (info2["time"][~done] > 0.0).all()
+
+
+def test_same_step_autoreset_and_final_info() -> None:
+    env = _short(autoreset_mode="SameStep")
+    assert env.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
+    env.reset(seed=0)
+    obs, rew, term, trunc, info = _until_done(env)
+    done = term | trunc
+    assert (info["_final_obs"] == done).all() and (info["_final_info"] == done).all()
+    i = int(np.flatnonzero(done)[0])
+    assert info["final_obs"][i].shape == obs[i].shape
+    assert info["final_info"]["distance"][i] > 0.0
+    assert info["time"][i] == 0.0 and info["distance"][i] == 0.0  # already reset
+    assert info["final_info"]["_episode_metrics"][i] == term[i]
+
+
+def test_disabled_autoreset_and_reset_mask() -> None:
+    env = _short(autoreset_mode="Disabled")
+    env.reset(seed=0)
+    obs, rew, term, trunc, info = _until_done(env)
+    done = term | trunc
+    with pytest.raises(RuntimeError, match="reset_mask"):
+        env.step(np.ones((4, 1), np.float32))
+    before = env.state.x.copy()
+    obs2, info2 = env.reset(options={"reset_mask": done})
+    assert (info2["_distance"] == done).all()
+    assert (env.state.x[done] == 0.0).all() and (env.state.x[~done] == before[~done]).all()
+    env.step(np.ones((4, 1), np.float32))
+
+
+def test_gymnasium_vector_wrappers_work() -> None:
+    from gymnasium.wrappers.vector import NormalizeObservation, RecordEpisodeStatistics
+
+    env = NormalizeObservation(RecordEpisodeStatistics(_short()))
+    env.reset(seed=0)
+    episodes = 0
+    for _ in range(300):
+        _, _, _, _, info = env.step(np.ones((4, 1), np.float32))
+        episodes += int(info["_episode"].sum()) if "episode" in info else 0
+    assert episodes >= 4
+
+
+def test_pickled_env_continues_identically() -> None:
+    env = make_vec("tire_env/ABS-v0", 3, initial_speed=(5.0, 20.0))
+    env.reset(seed=3)
+    a = np.full((3, 1), -0.6, np.float32)
+    for _ in range(5):
+        env.step(a)
+    twin = pickle.loads(pickle.dumps(env))
+    for _ in range(20):
+        o1 = env.step(a)[0]
+        o2 = twin.step(a)[0]
+        np.testing.assert_array_equal(o1, o2)
+
+
+# --- bad input --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("num_envs", [0, -1, 2.5, True])
+def test_bad_num_envs(num_envs: object) -> None:
+    with pytest.raises(ValueError, match="num_envs"):
+        ABSVectorEnv(num_envs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(("kw", "name"), [
+    ({"world": "multibody"}, "world"), ({"gnss": True}, "gnss"),
+    ({"render_mode": "rgb_array"}, "render_mode"), ({"faults": "x"}, "faults"),
+    ({"observation": "nonsense"}, "observation"), ({"autoreset_mode": "later"}, "autoreset"),
+    ({"max_episode_steps": 0}, "max_episode_steps"),
+])
+def test_bad_keywords(kw: dict, name: str) -> None:
+    with pytest.raises(ValueError, match=name):
+        ABSVectorEnv(2, **kw)
+
+
+def test_bad_actions_and_seeds() -> None:
+    env = ABSVectorEnv(3)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros((3, 1), np.float32))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros((2, 1), np.float32))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([[0.0], [np.nan], [0.0]], np.float32))
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=[1, 2])
+    disc = ABSVectorEnv(2, action_type="discrete")
+    disc.reset(seed=0)
+    with pytest.raises(ValueError, match="0 \\(dump\\)"):
+        disc.step(np.array([0, 3]))
+    with pytest.raises(ValueError, match="reset_mask"):
+        env.reset(options={"reset_mask": np.ones(2, dtype=bool)})
+
+
+# --- the batched estimators against their scalar twins ------------------------------------
+
+
+def test_batched_revolutions_equal_the_scalar_estimates() -> None:
+    import estimators.contact_patch as cp
+
+    cases = []
+    orig = cp.estimate_revolution
+
+    def spy(*args, **kw):  # record the scalar function's inputs and outputs
+        res = orig(*args, **kw)
+        cases.append((tuple(np.array(a) for a in args[:4]), kw, res))
+        return res
+
+    cp.estimate_revolution = spy
+    try:
+        from tire_env.params import get_vehicle
+        from tire_env.physics.tire import contact_half_length
+        from tire_env.sensors.encoder import Encoder
+        from tire_env.sensors.intelligent_tire import IntelligentTire, default_accelerometer
+
+        rng = np.random.default_rng(0)
+        for veh in ("passenger_car", "robot"):
+            p = get_vehicle(veh)
+            for omega, noise, rg in ((2.5, 1.0, 1.0), (8.0, 0.2, 1.0), (30.0, 1.0, 1.0),
+                                     (90.0, 5.0, 0.02), (60.0, 1.0, 1.0)):
+                spec = default_accelerometer(p)
+                spec = spec.replace(noise_density=spec.noise_density * noise,
+                                    range_g=spec.range_g * rg)
+                tire = IntelligentTire(p, spec, encoder=Encoder(
+                    16384, sample_rate_hz=1000.0, omega_window=1e-3),
+                    rng=int(rng.integers(1 << 30)))
+                tracker = ContactPatchTracker(1000.0, patch_angle=0.0,
+                                              full_scale=spec.full_scale)
+                a = float(contact_half_length(p.normal_load, omega * p.rolling_radius, p.tire))
+                t, ang = 0.0, 0.0
+                while t < min(8.0, 12 * 2 * math.pi / omega):
+                    ts = t + 1e-3 * np.arange(11)
+                    ws = omega * (1.0 + 0.03 * np.sin(3.0 * ts))
+                    angs = ang + np.concatenate([[0.0], np.cumsum(0.5e-3 * (ws[1:] + ws[:-1]))])
+                    s = tire.step(ts, angs, ws, np.full(11, a))
+                    tracker.push(s.t, s.circumferential, s.encoder_angle,
+                                 p.rolling_radius * s.encoder_omega)
+                    t, ang = ts[-1], angs[-1]
+    finally:
+        cp.estimate_revolution = orig
+    assert len(cases) > 80
+    reasons = {c[2].reason for c in cases}
+    assert "" in reasons and len(reasons) >= 3  # valid and several kinds of invalid
+    groups: dict = {}
+    for c in cases:
+        groups.setdefault((c[1]["full_scale"],), []).append(c)
+    for (fsc,), cs in groups.items():
+        width = max(len(c[0][0]) for c in cs)
+        arrs = [np.full((len(cs), width), np.nan) for _ in range(4)]
+        n = np.array([len(c[0][0]) for c in cs])
+        for r, c in enumerate(cs):
+            for k in range(4):
+                arrs[k][r, :n[r]] = c[0][k]
+        res = estimate_revolutions(*arrs, n, sample_rate_hz=1000.0,
+                                   revolution=[c[1]["revolution"] for c in cs], full_scale=fsc)
+        for r, c in enumerate(cs):
+            ref = c[2]
+            assert REASONS[res.reason_code[r]] == ref.reason
+            for f in ("t_entry", "t_exit", "length", "length_unrefined", "speed",
+                      "entry_height", "exit_height", "gravity_step", "lobe_width"):
+                assert getattr(res, f)[r] == pytest.approx(getattr(ref, f), rel=1e-9,
+                                                           abs=1e-12), f
+            assert res.noise_rms[r] == pytest.approx(ref.noise_rms, rel=1e-8, abs=1e-12)
+
+
+def test_batched_tracker_equals_scalar_trackers() -> None:
+    """Wheels at different speeds, with a stuck (locked) stretch that overflows the buffer."""
+    n, fs = 4, 1000.0
+    batch = BatchPatchTracker(n, fs, patch_angle=0.3, max_revolution_time=0.5)
+    ref = [ContactPatchTracker(fs, patch_angle=0.3, max_revolution_time=0.5) for _ in range(n)]
+    rng = np.random.default_rng(2)
+    angle = np.zeros(n)
+    omega = np.array([20.0, 45.0, 90.0, 5.0])
+    got: list[list] = [[] for _ in range(n)]
+    want: list[list] = [[] for _ in range(n)]
+    for step in range(300):
+        t = (step * 10 + np.arange(1, 11))[None, :] / fs * np.ones((n, 1))
+        w = omega.copy()
+        if 100 <= step < 170:
+            w[1] = 0.0  # wheel 1 locks: its window outgrows the 0.5 s buffer
+        inc = np.cumsum(np.repeat(w[:, None], 10, axis=1) / fs, axis=1)
+        phi = angle[:, None] + inc
+        angle = phi[:, -1]
+        x = rng.normal(0.0, 5.0, (n, 10)) + 50.0 * np.cos(phi) ** 9
+        v = 0.3 * np.repeat(w[:, None], 10, axis=1)
+        out = batch.push(np.arange(n), t, x, np.floor(phi * 1e4) / 1e4, v)
+        for j, e in enumerate(out.env.tolist()):
+            got[e].append((int(out.revolutions.revolution[j]), REASONS[out.revolutions.reason_code[j]],
+                           float(out.revolutions.length[j])))
+        for i in range(n):
+            for rev in ref[i].push(t[i], x[i], np.floor(phi[i] * 1e4) / 1e4, v[i]):
+                want[i].append((rev.revolution, rev.reason, rev.length))
+    for i in range(n):
+        assert len(got[i]) == len(want[i]) > 0, i
+        for g, w in zip(got[i], want[i], strict=True):
+            assert g[:2] == w[:2]
+            assert g[2] == pytest.approx(w[2], rel=1e-9, abs=1e-12)
+    assert any(w[1] == REASONS[5] for w in want[1])  # the locked wheel's buffer overflowed
+
+
+def test_batched_kalman_filters_equal_filterpy() -> None:
+    """BatchKF (per-env params, per-env missing samples) against filterpy, and the
+    batched steady-state window against the single one."""
+    n, k = 5, 400
+    params = [KalmanParams(mass=375.0 + 10 * i, radius=0.3, inertia=1.2, dt=1e-3,
+                           accel_noise_std=0.05 + 0.01 * i) for i in range(n)]
+    rng = np.random.default_rng(0)
+    omega0 = 80.0 + rng.uniform(-5, 5, n)
+    ref = [SpeedFrictionKF(p, None, float(w)) for p, w in zip(params, omega0, strict=True)]
+    bkf = BatchKF(params, None, omega0)
+    for j in range(k):
+        tau = rng.normal(-500.0, 50.0, n)
+        acc = rng.normal(-5.0, 0.1, n)
+        om = omega0 - 0.05 * j + rng.normal(0.0, 0.01, n)
+        acc[rng.random(n) < 0.1] = np.nan
+        gnss = np.where(rng.random(n) < 0.02, 24.0, np.nan)
+        step = bkf.step(tau, acc, om, gnss)
+        for i in range(n):
+            r = ref[i].step(tau[i], acc[i], om[i], gnss[i])
+            np.testing.assert_allclose(step.x[i], r.x, rtol=1e-9, atol=1e-9)
+    kp = params[0]
+    ss = SteadyStateKF(kp)
+    x0 = np.tile([24.0, 80.0, -100.0, 0.0], (n, 1)) + rng.normal(0.0, 1.0, (n, 4))
+    T, A, W = (rng.normal(m, s, (n, 10)) for m, s in ((-500, 50), (-5, 0.1), (80, 0.5)))
+    res = ss.run_window(x0, T, A, W)
+    for i in range(n):
+        one = ss.run_window(x0[i], T[i], A[i], W[i])
+        np.testing.assert_allclose(res.x[i], one.x, rtol=1e-12, atol=1e-9)
+
+
+# --- the SB3 adapter ----------------------------------------------------------------------------
+
+
+def test_sb3_adapter_trains_ppo_and_reports_episode_ends() -> None:
+    from stable_baselines3 import PPO
+
+    from agents.sb3_vec import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("tire_env/ABS-v0", 4, seed=0, per_step_reward=True,
+                            mu_jump_prob=0.5, observation="true", initial_speed=(2.0, 8.0))
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0,
+                device="cpu", verbose=0)
+    model.learn(320)
+    assert model.num_timesteps >= 256
+    obs = venv.reset()
+    assert obs.shape == (4, venv.observation_space.shape[0])
+    ended = 0
+    for _ in range(400):
+        obs, rew, dones, infos = venv.step(np.ones((4, 1), np.float32))
+        for i in np.flatnonzero(dones):
+            assert infos[i]["terminal_observation"].shape == obs[i].shape
+            assert "episode" in infos[i] and "TimeLimit.truncated" in infos[i]
+            ended += 1
+        if ended >= 4:
+            break
+    assert ended >= 4
+    venv.close()
+
+
+def _record_pipeline_inputs(kw_list: list[dict], steps: int) -> list[dict]:
+    """The samples each single env's estimator pipeline was fed (after its fault
+    injector), one episode per env."""
+    from estimators import pipeline as pl
+
+    runs: list[dict] = []
+    orig = pl.EstimatorPipeline.update
+
+    def spy(self, s):
+        runs[-1]["steps"].append(tuple(None if a is None else np.array(a) for a in s))
+        return orig(self, s)
+
+    pl.EstimatorPipeline.update = spy
+    try:
+        for j, kw in enumerate(kw_list):
+            kw = dict(kw)
+            low, high = kw.pop("actions", (-1.0, 0.5))
+            env = gym.make("tire_env/ABS-v0", **kw)
+            runs.append({"steps": []})
+            env.reset(seed=100 + j)
+            p = env.unwrapped.sensing.pipeline
+            runs[-1].update(config=p.config, net=p.load_net, omega0=float(p.x[1]))
+            rng = np.random.default_rng(j)
+            for _ in range(steps):
+                out = env.step(rng.uniform(low, high, size=1).astype(np.float32))
+                if out[2] or out[3]:
+                    break
+    finally:
+        pl.EstimatorPipeline.update = orig
+    return runs
+
+
+def test_batched_pipeline_equals_scalar_pipelines_under_sensor_faults() -> None:
+    from estimators.batch import BatchEstimatorPipeline
+    from estimators.pipeline import EstimatorPipeline, StepSamples
+    from tire_env.envs.faults import Fault
+
+    base = {"initial_speed": (10.0, 25.0), "surface": "wet_asphalt"}
+    kws = [
+        dict(base, faults=[Fault("dropout", start=0.3, duration=0.4, sensor="encoder",
+                                 probability=0.3)]),
+        dict(base, faults=[Fault("encoder_stuck", start=0.5, duration=0.3)]),
+        dict(base, faults=[Fault("bias_step", start=0.2, bias=2.0)]),
+        dict(base, faults=[Fault("dropout", start=0.2, duration=0.5, sensor="torque")]),
+        dict(base, faults=[Fault("saturation", start=1.0, sensor="tire_accel", limit=30.0)],
+             actions=(-1.0, -0.9)),
+        dict(base, faults=[Fault("dropout", start=0.3, duration=0.3, sensor="tire_accel",
+                                 probability=0.2)]),
+        dict(base, faults=[Fault("dropout", start=0.2, duration=1.0, sensor="chassis_accel",
+                                 probability=0.5),
+                           Fault("missing_counts", start=0.4, duration=0.5)]),
+        dict(base),
+    ]
+    runs = _record_pipeline_inputs(kws, 200)
+    cfg, net = runs[0]["config"], runs[0]["net"]
+    n = len(runs)
+    batch = BatchEstimatorPipeline(n, cfg, net)
+    batch.reset(np.arange(n), [r["omega0"] for r in runs])
+    refs = []
+    for r in runs:
+        p = EstimatorPipeline(cfg, net)
+        p.reset(r["omega0"])
+        refs.append(p)
+    seen: set[str] = set()
+    for t in range(max(len(r["steps"]) for r in runs)):
+        live = [i for i in range(n) if t < len(runs[i]["steps"])]
+        by_k: dict[int, list[int]] = {}
+        for i in live:
+            by_k.setdefault(len(runs[i]["steps"][t][0]), []).append(i)
+        for rows in by_k.values():
+            cols = [np.stack([runs[i]["steps"][t][c] for i in rows]) for c in range(6)]
+            batch.update(np.array(rows), *cols)
+        est = batch.estimates()
+        for i in live:
+            ref = refs[i].update(StepSamples(*runs[i]["steps"][t]))
+            seen.update(ref["faults"])
+            for key, val in ref.items():
+                _close(getattr(est, key)[i], val, key, f"step {t} env {i}")
+    # the screening paths were exercised
+    assert {"encoder_missing", "encoder_stuck", "encoder_glitch", "accel_inconsistent",
+            "torque_missing", "accel_missing", "tire_accel_missing", "tire_accel_saturated",
+            "load_stale"} <= seen, seen

@@ -1,0 +1,1412 @@
+"""The native vector envs: N copies of ``tire_env/ABS-v0`` / ``tire_env/Traction-v0`` in
+one :class:`gymnasium.vector.VectorEnv`.
+
+``gym.make_vec("tire_env/ABS-v0", num_envs=N, vectorization_mode="vector_entry_point")``
+returns an :class:`ABSVectorEnv` (``TractionVectorEnv`` for the traction id); every
+keyword of the single env is a keyword here too and means the same (the single env
+validates them). The batch runs what N single envs run, on arrays:
+
+* the same physics functions (:func:`tire_env.physics.wheel.step` on (N,) arrays, the
+  surface under each wheel looked up per physics step, as the single world does);
+* the same sensors: the in-tire accelerometer through
+  :func:`~tire_env.sensors.intelligent_tire.liner_acceleration` on (N, samples) arrays, its
+  band-limit filter, ADC and the encoder, the chassis accelerometer and torque sensor;
+  every wheel's noise comes from its own generators, spawned exactly as the single env
+  spawns them, and is drawn ahead in blocks (a generator gives the same numbers however
+  its draws are cut);
+* the same estimators, batched (:class:`estimators.batch.BatchEstimatorPipeline`): the
+  sensor-fault screening, the steady-state Kalman filter advancing all windows in one
+  product (the full filter for wheels with distrusted samples), the contact patch tracked
+  per revolution of each wheel
+  (:class:`estimators.batch.BatchPatchTracker`: wheels at different speeds complete
+  revolutions at different steps), the load network maps all completed revolutions at
+  once;
+* the same reward, termination, ``info`` and observation.
+
+So env i of a batch reset with ``seed=[s_0, ..., s_{N-1}]`` (or ``seed=s``: s + i, as
+:class:`~gymnasium.vector.SyncVectorEnv`) follows the trajectory of a single env reset
+with ``seed=s_i`` to round-off (``tests/test_vector.py`` holds them within 1e-9 relative,
+estimated observations included).
+
+Autoreset: ``AutoresetMode.NEXT_STEP`` by default, as Gymnasium's vector envs — the step
+after an episode ends resets that env (its action is ignored, its reward is 0, its
+observation and info are the reset ones). ``autoreset_mode="SameStep"`` resets in the
+ending step and returns the last observation and info in ``info["final_obs"]`` /
+``info["final_info"]``; ``"Disabled"`` leaves resets to you
+(``reset(options={"reset_mask": mask})``). ``info`` follows Gymnasium's vector
+convention: every key holds an array of N values (a nested dict for ``"true"``,
+``"estimated"`` and ``"episode_metrics"``), with a boolean mask ``"_key"`` saying which
+envs hold it (``episode_metrics`` only the envs whose episode terminated in this step).
+
+Beyond Gymnasium's API: ``reset(options=[dict | None] * N)`` gives each env its own
+reset options (e.g. its own road), ``reset_envs(indices, options)`` resets some envs and
+returns the observations (for drivers that reset themselves, ``"Disabled"`` mode: the
+SB3 adapter :mod:`agents.sb3_vec` does), ``np_randoms`` / ``np_random_seeds`` are each
+env's generator and seed. While stepping, numpy's BLAS runs on one thread (the products
+here are small; threads only cost), restored afterwards.
+
+Not supported here (ValueError): ``world="multibody"`` (pymunk steps one body at a
+time), ``gnss=True`` (the full filter runs sample by sample), ``faults=`` (the fault
+injector is per env; the batched estimators do screen faults as the single env's do),
+``render_mode``; use ``vectorization_mode="sync"`` for those. ``reward_fn`` receives the
+vector ``info`` (dict of arrays) and must return N rewards — a function written with
+numpy operations serves both envs.
+
+Memory: besides the per-env generators and state, the noise drawn ahead (at most
+``_NOISE_BYTES``) and the sample buffers of the revolution tracking, which hold each
+wheel's samples since its last revolution window (up to 10 s of samples for a wheel that
+does not turn: as the single env's tracker).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from estimators.batch import BatchEstimatorPipeline
+from tire_env.envs import options as opt
+from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv
+from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
+from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
+from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv
+from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch_time, ideal_stop
+from tire_env.physics.tire import contact_geometry
+from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
+from tire_env.sensors.encoder import Encoder
+from tire_env.sensors.intelligent_tire import _SMALL_N, IntelligentTire, liner_acceleration
+from tire_env.surfaces import Road
+
+__all__ = ["ABSVectorEnv", "TractionVectorEnv", "WheelVectorEnv"]
+
+_COMMON_KEYWORDS = frozenset({
+    "vehicle", "surface", "road", "initial_speed", "observation", "action_type", "noise",
+    "randomize", "sensor_rate_hz", "control_rate_hz", "physics_rate_hz", "world",
+    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode"})
+
+_TRUE_KEYS = ("speed", "wheel_speed", "slip", "normal_load", "friction_force", "mu",
+              "contact_length", "distance", "rolling_radius")
+_EST_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", "slip",
+             "contact_length", "wheel_accel", "torque", "nis", "valid_speed", "valid_friction",
+             "valid_load", "valid", "revolutions", "standstill", "gnss_fix")
+_FRICTION = _FrictionArrays._fields
+_NOISE_BLOCK = 16  # control steps of noise drawn ahead per refill (at most)
+_NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
+_CHUNK = 512  # envs per chunk of the accelerometer emulation (keeps temporaries in cache)
+
+
+class _OneBlasThread:
+    """Run numpy's BLAS on one thread inside ``with`` (restored on exit).
+
+    The batch's matrix products are small (at most N × 80 by 80 × 10); OpenBLAS's threads
+    only cost there, and on a machine with fewer free cores than BLAS threads they cost a
+    lot (2× on the whole step of N = 4096 on the 2-core test machine). The thread-local
+    ``openblas_set_num_threads_local`` (OpenBLAS >= 0.3.27) changes nothing outside the
+    calling thread; without it (another BLAS) this does nothing.
+    """
+
+    _fn: Any = None
+    _searched = False
+
+    @classmethod
+    def _find(cls) -> Any:
+        if not cls._searched:
+            cls._searched = True
+            import ctypes
+            import glob
+            import os
+
+            libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
+            for path in sorted(glob.glob(os.path.join(libs, "*openblas*"))):
+                try:
+                    fn = ctypes.CDLL(path).openblas_set_num_threads_local
+                except (OSError, AttributeError):
+                    continue
+                fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+                cls._fn = fn
+                break
+        return cls._fn
+
+    def __enter__(self) -> None:
+        fn = self._find()
+        self._prev = fn(1) if fn is not None else None
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._prev is not None:
+            self._fn(self._prev)
+
+
+_BLAS1 = _OneBlasThread()
+
+
+def _check_num_envs(num_envs: Any) -> int:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    return int(num_envs)
+
+
+def _accumulated(step_: float, n: int) -> np.ndarray:
+    """t_k = t_{k−1} + step for k = 0..n, t_0 = 0 — the sums the single env's clocks make."""
+    out = np.empty(n + 1)
+    out[0] = 0.0
+    out[1:] = step_
+    return np.cumsum(out)  # sequential, as repeated +=
+
+
+# --- the sensor schedule ---------------------------------------------------------------
+
+
+class _Group(NamedTuple):
+    """Matrices and sizes that a set of control-step indices share."""
+
+    n_int: int
+    first_out: int
+    n_out: int
+    h_phi: np.ndarray
+    h_w: np.ndarray
+    lin: np.ndarray
+    dif: np.ndarray
+    mat_t: np.ndarray
+    decay_out: np.ndarray
+    last_row: np.ndarray
+    zoh: np.ndarray
+
+
+class _Schedule:
+    """What the single env's sensors do at control step n of an episode, for every n.
+
+    Sample clock, interpolation and filter matrices and the zero-order hold depend only
+    on the step index since reset (the times are sums of the physics step), not on the
+    state; a template :class:`IntelligentTire` replays the single env's clock and caches
+    once, so each step index gets the very matrices the single env would use.
+    """
+
+    def __init__(self, vehicle: Any, spec: Any, substeps: int, dt: float, rate: float):
+        enc = Encoder(ENCODER_COUNTS, sample_rate_hz=rate, omega_window=1.0 / rate)
+        self._tire = IntelligentTire(vehicle, spec, encoder=enc, rng=0)
+        self.m = self._tire._m
+        self.k = substeps
+        self.dt = dt
+        self.rate_int = self._tire.clock.rate_hz
+        self._t = _accumulated(dt, 0)
+        self.groups: list[_Group] = []
+        self._keys: dict[tuple, int] = {}
+        self.group_of = np.zeros(0, dtype=np.int64)
+        self.out_j = np.zeros((0, 1), dtype=np.int64)
+        self._extend(2)
+
+    def _times(self, n: int) -> np.ndarray:
+        need = n * self.k + self.k + 1
+        if len(self._t) < need:
+            self._t = _accumulated(self.dt, max(need, 2 * len(self._t)))
+        return self._t[n * self.k:n * self.k + self.k + 1]
+
+    def _extend(self, n_to: int) -> None:
+        n0 = len(self.group_of)
+        gids, outs = list(self.group_of), [row for row in self.out_j]
+        tire = self._tire
+        for n in range(n0, n_to):
+            ts = self._times(n)
+            j = tire.clock.take(float(ts[0]), float(ts[-1]))
+            n_int = len(j)
+            if n_int == 0 or n_int > _SMALL_N:
+                raise ValueError(
+                    f"the vector env needs 1 to {_SMALL_N} internal accelerometer samples per "
+                    f"control step, got {n_int}: lower sensor_rate_hz or raise control_rate_hz")
+            d = ts[1:] - ts[:-1]
+            (h_phi, h_w), lin, dif = tire._interp(ts, j, float(d.min()), float(d.max()))
+            first_out = int(-j[0] % self.m)
+            out_j = j[first_out::self.m]
+            n_out = len(out_j)
+            tire._filter(np.zeros((3, n_int)), first_out, n_out)
+            mats = tire._mats.get((n_int, first_out))
+            if mats is None:  # pragma: no cover - the single env's cache holds 64 keys
+                raise RuntimeError("sensor filter cache overflow")
+            t_out = tire.clock.times(out_j)
+            zoh = np.clip(np.ceil((t_out - ts[0]) / self.dt - 1e-9).astype(int), 1, self.k)
+            key = (n_int, first_out, n_out, id(h_phi), id(mats[0]), zoh.tobytes())
+            gid = self._keys.get(key)
+            if gid is None:
+                gid = len(self.groups)
+                self._keys[key] = gid
+                self.groups.append(_Group(n_int, first_out, n_out, h_phi, h_w, lin, dif,
+                                          mats[0], mats[1], mats[2], zoh))
+            gids.append(gid)
+            outs.append(out_j)
+        width = max(len(o) for o in outs)
+        table = np.zeros((len(outs), width), dtype=np.int64)
+        for i, o in enumerate(outs):
+            table[i, :len(o)] = o
+        self.group_of = np.asarray(gids, dtype=np.int64)
+        self.out_j = table
+
+    def lookup(self, n: np.ndarray) -> np.ndarray:
+        """Group index of each step index."""
+        top = int(n.max()) + 1
+        if top > len(self.group_of):
+            self._extend(max(top, 2 * len(self.group_of)))
+        return self.group_of[n]
+
+    def max_samples(self) -> tuple[int, int]:
+        """(largest internal, largest output) sample count per step seen so far."""
+        return (max(g.n_int for g in self.groups), max(g.n_out for g in self.groups))
+
+
+# --- per-env noise drawn ahead -----------------------------------------------------------
+
+
+class _Stream:
+    """Standard normals of N generators, drawn ahead in blocks (``per`` values per draw
+    unit: 3 for the triaxial accelerometer, of which ``keep`` is stored)."""
+
+    def __init__(self, n: int, capacity: int, per: int = 1, keep: int = 0):
+        self.buf = np.zeros((n, capacity))
+        self.ptr = np.zeros(n, dtype=np.int64)
+        self.fill = np.zeros(n, dtype=np.int64)
+        self.per, self.keep = per, keep
+        self.gens: list[np.random.Generator | None] = [None] * n
+
+    def reset(self, i: int, gen: np.random.Generator | None) -> None:
+        self.gens[i] = gen
+        self.ptr[i] = 0
+        self.fill[i] = 0
+
+    def take(self, rows: np.ndarray, count: int) -> np.ndarray:
+        """The next ``count`` values of each row's generator (R, count)."""
+        short = rows[self.ptr[rows] + count > self.fill[rows]]
+        if short.size:
+            self._refill(short, count)
+        ptr = self.ptr[rows]
+        p0 = int(ptr[0])
+        if rows.size == self.buf.shape[0] and np.all(ptr == p0):  # all in step: a slice
+            out = self.buf[:, p0:p0 + count].copy()
+        else:
+            out = self.buf[rows[:, None], ptr[:, None] + np.arange(count)[None, :]]
+        self.ptr[rows] += count
+        return out
+
+    def _refill(self, rows: np.ndarray, count: int) -> None:
+        cap = self.buf.shape[1]
+        if count > cap:
+            grown = np.zeros((self.buf.shape[0], count * 4))
+            grown[:, :cap] = self.buf
+            self.buf = grown
+            cap = self.buf.shape[1]
+        buf = self.buf
+        for i in rows.tolist():
+            p, f = int(self.ptr[i]), int(self.fill[i])
+            left = f - p
+            if left:
+                buf[i, :left] = buf[i, p:f]
+            gen = self.gens[i]
+            assert gen is not None
+            m = cap - left
+            if self.per == 1:
+                buf[i, left:] = gen.standard_normal(m)
+            else:
+                buf[i, left:] = gen.standard_normal((m, self.per))[:, self.keep]
+            self.ptr[i] = 0
+            self.fill[i] = cap
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.buf.nbytes)
+
+
+# --- the surface under each wheel --------------------------------------------------------
+
+
+class _Roads:
+    """Each env's road as padded arrays: segment starts, friction, peak-table rows."""
+
+    def __init__(self, n: int, tire: Any, braking: bool):
+        self.n = n
+        self.tire = tire
+        self.braking = braking
+        self.starts = np.full((n, 1), np.inf)
+        self.starts[:, 0] = 0.0
+        self.fric = np.ones((n, 1, len(_FRICTION)))
+        self.table_row = np.zeros((n, 1), dtype=np.int64)
+        self.surface_id = np.zeros((n, 1), dtype=np.int64)
+        self.names: list[str] = []
+        self._name_ids: dict[str, int] = {}
+        self._rows: dict[tuple, int] = {}
+        self._refs: list[int] = []
+        self._keys: list[tuple | None] = []
+        self.mu_tab = np.zeros((0, len(SPEED_GRID)))
+        self.k_tab = np.zeros((0, len(SPEED_GRID)))
+        self._free: list[int] = []
+        self._has = np.zeros(n, dtype=bool)
+        self.uniform = True
+
+    def _row(self, surface: Any, fz: float) -> int:
+        key = (surface, fz)
+        row = self._rows.get(key)
+        if row is None:
+            mu_pk, k_pk = _peak_table(surface, self.tire, fz, self.braking)
+            if self._free:
+                row = self._free.pop()
+                self._refs[row] = 0
+                self._keys[row] = key
+            else:
+                row = len(self._refs)
+                self._refs.append(0)
+                self._keys.append(key)
+                if row >= len(self.mu_tab):
+                    size = max(8, 2 * len(self.mu_tab))
+                    for name in ("mu_tab", "k_tab"):
+                        old = getattr(self, name)
+                        new = np.zeros((size, len(SPEED_GRID)))
+                        new[:len(old)] = old
+                        setattr(self, name, new)
+            self.mu_tab[row] = mu_pk
+            self.k_tab[row] = k_pk
+            self._rows[key] = row
+        self._refs[row] += 1
+        return row
+
+    def _release(self, i: int) -> None:
+        for row in self.table_row[i][np.isfinite(self.starts[i])].tolist():
+            self._refs[row] -= 1
+            if self._refs[row] == 0:
+                key = self._keys[row]
+                del self._rows[key]
+                self._keys[row] = None
+                self._free.append(row)
+
+    def _name(self, name: str) -> int:
+        i = self._name_ids.get(name)
+        if i is None:
+            i = self._name_ids[name] = len(self.names)
+            self.names.append(name)
+        return i
+
+    def set(self, i: int, road: Road, fz: float) -> None:
+        if self._has[i]:
+            self._release(i)
+        self._has[i] = True
+        segs = road.segments
+        if len(segs) > self.starts.shape[1]:
+            extra = len(segs) - self.starts.shape[1]
+            self.starts = np.pad(self.starts, ((0, 0), (0, extra)), constant_values=np.inf)
+            self.fric = np.pad(self.fric, ((0, 0), (0, extra), (0, 0)), constant_values=1.0)
+            self.table_row = np.pad(self.table_row, ((0, 0), (0, extra)))
+            self.surface_id = np.pad(self.surface_id, ((0, 0), (0, extra)))
+        self.starts[i] = np.inf
+        for s, (start, surf) in enumerate(segs):
+            self.starts[i, s] = start
+            self.fric[i, s] = [getattr(surf, f) for f in _FRICTION]
+            self.table_row[i, s] = self._row(surf, fz)
+            self.surface_id[i, s] = self._name(surf.name)
+        self.uniform = self.starts.shape[1] == 1
+
+    def segment(self, x: np.ndarray) -> np.ndarray:
+        """Segment index at travelled distance x (Road.index_at, per env)."""
+        if self.uniform:
+            return np.zeros(self.n, dtype=np.int64)
+        return np.maximum(np.sum(self.starts <= x[:, None], axis=1) - 1, 0)
+
+    def friction(self, seg: np.ndarray) -> _FrictionArrays:
+        f = self.fric[np.arange(self.n), seg]
+        return _FrictionArrays(*(np.ascontiguousarray(f[:, k]) for k in range(len(_FRICTION))))
+
+    def peak(self, seg: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(|μ| at the peak, slip at the peak) at each env's speed, as
+        :func:`tire_env.metrics.peak_at` (np.interp on the same table)."""
+        rows = self.table_row[np.arange(self.n), seg]
+        v = np.minimum(np.maximum(speed, 0.0), SPEED_GRID[-1])
+        grid = SPEED_GRID
+        j = np.minimum(np.searchsorted(grid, v, side="right") - 1, len(grid) - 2)
+        x0, x1 = grid[j], grid[j + 1]
+        out = []
+        for tab in (self.mu_tab, self.k_tab):
+            y0, y1 = tab[rows, j], tab[rows, j + 1]
+            slope = (y1 - y0) / (x1 - x0)
+            val = slope * (v - x0) + y0
+            val = np.where(v == x0, y0, val)
+            val = np.where(v >= grid[-1], tab[rows, -1], val)
+            out.append(val)
+        return out[0], out[1]
+
+    def surface_names(self, seg: np.ndarray) -> np.ndarray:
+        names = np.array(self.names, dtype=object)
+        return names[self.surface_id[np.arange(self.n), seg]]
+
+
+# --- the env -------------------------------------------------------------------------------
+
+
+class WheelVectorEnv(VectorEnv):
+    """N single-wheel envs stepped as one batch (module docstring). Subclasses:
+    :class:`ABSVectorEnv`, :class:`TractionVectorEnv`.
+
+    Args:
+        num_envs: number of envs N (>= 1).
+        max_episode_steps: truncation after this many steps (the registered 6000 when
+            made through ``gym.make_vec``; None: no time limit).
+        autoreset_mode: ``AutoresetMode`` (or its value): NEXT_STEP (default), SAME_STEP
+            or DISABLED.
+        **kwargs: the single env's keywords (``tire_env/ABS-v0`` docstring).
+    """
+
+    metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    single_env_class: type[WheelEnv] = WheelEnv
+    task = "abs"
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
+        self.num_envs = n = _check_num_envs(num_envs)
+        if max_episode_steps is not None and (
+                isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
+                or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps must be None or a positive integer, got "
+                             f"{max_episode_steps!r}")
+        self.max_episode_steps = max_episode_steps
+        try:
+            self.autoreset_mode = autoreset_mode if isinstance(autoreset_mode, AutoresetMode) \
+                else AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(f"autoreset_mode={autoreset_mode!r} is not valid; choose one of "
+                             f"{[m.value for m in AutoresetMode]}") from None
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        allowed = _COMMON_KEYWORDS | self._task_keywords()
+        unknown = sorted(set(kwargs) - allowed)
+        if unknown:
+            raise ValueError(f"unknown or unsupported keyword(s) {unknown} for "
+                             f"{type(self).__name__}; it takes {sorted(allowed)} and num_envs, "
+                             f"max_episode_steps, autoreset_mode")
+        for name, bad, why in (("world", "multibody", "the pymunk world steps one body at a "
+                                "time"), ("gnss", True, "GNSS aiding runs the full filter "
+                                          "sample by sample")):
+            if name in kwargs and kwargs[name] == bad:
+                raise ValueError(f"{name}={bad!r} is not supported by the vector env ({why}); "
+                                 f"use gym.make_vec(..., vectorization_mode='sync')")
+        if kwargs.get("render_mode") is not None:
+            raise ValueError("render_mode is not supported by the vector env; use "
+                             "gym.make_vec(..., vectorization_mode='sync') to render")
+        # the single env validates every keyword and derives the settings
+        self._tmpl = tmpl = self.single_env_class(**kwargs)
+        self.vehicle = tmpl.vehicle
+        self.observation_mode = tmpl.observation_mode
+        self.action_type = tmpl.action_type
+        self.substeps = tmpl.substeps
+        self.dt = tmpl.dt
+        self.control_dt = tmpl.control_dt
+        self.reward_fn = tmpl.reward_fn
+        self.estimate = self.observation_mode != "true"
+        self.single_observation_space = tmpl.observation_space
+        self.single_action_space = tmpl.action_space
+        self.observation_space = batch_space(self.single_observation_space, n)
+        self.action_space = batch_space(self.single_action_space, n)
+        self.observation_fields = tmpl.observation_fields
+        self._obs_low = tmpl._obs_low
+        self._obs_high = tmpl._obs_high
+        self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=tmpl.load_transfer,
+                                             normal_load=np.full(n, self.vehicle.normal_load))
+        self._ctrl_time = _accumulated(self.control_dt, 0)
+        self._roads = _Roads(n, self.vehicle.tire, braking=self.task == "abs")
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._seeds: list[int | None] = [None] * n
+        self.scenarios: list[opt.Scenario | None] = [None] * n
+        self._init_state()
+        if self.estimate:
+            self._init_sensing()
+        self._started = False
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._cache: dict[str, Any] = {}
+
+    # ---- construction ------------------------------------------------------------------
+    def _task_keywords(self) -> frozenset[str]:
+        import inspect
+
+        return frozenset(inspect.signature(self.single_env_class._configure_task).parameters
+                         ) - {"self"}
+
+    def _init_state(self) -> None:
+        n = self.num_envs
+        z = np.zeros(n)
+        self.state = WheelState(*(z.copy() for _ in WheelState._fields))
+        self._out = {k: z.copy() for k in ("fz", "fx", "mu", "slip", "half_length",
+                                           "wheel_torque", "rolling_radius")}
+        self.n_step = np.zeros(n, dtype=np.int64)
+        self.level = z.copy()
+        self.last_action = np.full(n, -1.0)
+        self.wheel_accel = z.copy()
+        self.initial_speed = z.copy()
+        self.normal_load = np.full(n, self.vehicle.normal_load)
+        self._fric = self._roads.friction(np.zeros(n, dtype=np.int64))
+        self._task_init()
+
+    def _init_sensing(self) -> None:
+        n = self.num_envs
+        sens = self._tmpl.sensing
+        self.tire_spec = spec = sens.tire_spec
+        self._sched = _Schedule(self.vehicle, spec, self.substeps, self.dt,
+                                self._tmpl.sensor_rate_hz)
+        tire = self._sched._tire
+        self._edge = tire.edge_length
+        self._a = tire._a
+        self._sigma_int = tire._sigma_int
+        self._mount = spec.mounting_angle
+        if spec.dropout_probability > 0.0:  # pragma: no cover - no env keyword sets it
+            raise ValueError("accelerometer dropouts are not supported by the vector env")
+        self._liner = self.vehicle.tire.liner_radius
+        enc = tire.encoder  # the single env's encoder settings
+        self._res = enc.resolution
+        self._enc_w = enc.window
+        self._enc_rate = enc.sample_rate_hz
+        self._enc_timer = enc.timer_resolution
+        n_int, n_out = self._sched.max_samples()
+        # steps drawn ahead: fewer calls per step with more, memory grows with N × block
+        block = int(min(_NOISE_BLOCK, max(4, _NOISE_BYTES // (8 * n * (n_int + 2 * n_out)))))
+        self._tire_noise = _Stream(n, block * n_int, per=3, keep=1)
+        self._accel_noise = _Stream(n, block * n_out)
+        self._torque_noise = _Stream(n, block * n_out)
+        self._accel_params = sens.accel_params
+        self._torque_params = sens.torque_params
+        self._noise_scale = sens.noise
+        self._bias = np.zeros(n)
+        self._filt_y = np.zeros(n)
+        self._hist_c = np.zeros((n, self._enc_w))
+        self._hist_e = np.zeros((n, self._enc_w))
+        k1 = self.substeps + 1
+        self._rec = {k: np.zeros((n, k1)) for k in ("angle", "omega", "half", "ax", "torque")}
+        self.pipeline = BatchEstimatorPipeline(n, sens.pipeline.config, sens.load_net)
+
+    # ---- seeding and reset ---------------------------------------------------------------
+    def _seed_list(self, seed: Any) -> list[int | None]:
+        n = self.num_envs
+        if seed is None:
+            return [None] * n
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(n)]
+        if isinstance(seed, list | tuple | np.ndarray):
+            if len(seed) != n:
+                raise ValueError(f"seed must be None, an int or a list of num_envs={n} seeds, "
+                                 f"got a list of {len(seed)}")
+            return [None if s is None else int(s) for s in seed]
+        raise ValueError(f"seed must be None, an int or a list of {n} ints, got "
+                         f"{type(seed).__name__}")
+
+    def reset(self, *, seed: int | list[int | None] | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all envs (or those of ``options["reset_mask"]``).
+
+        Args:
+            seed: None (keep each env's generator; a random one the first time), an int
+                (env i gets seed + i) or a list of N ints/None.
+            options: the single env's reset options (applied to every env reset), plus
+                ``"reset_mask"``: a bool array (N,) selecting the envs to reset.
+        """
+        with _BLAS1:
+            return self._reset(seed, options)
+
+    def _reset(self, seed: Any, options: Any) -> tuple[np.ndarray, dict[str, Any]]:
+        seeds = self._seed_list(seed)
+        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        opts = None
+        mask = np.ones(self.num_envs, dtype=bool)
+        if isinstance(options, list | tuple):
+            # one dict (or None) per env: an extension for drivers with per-env scenarios
+            if len(options) != self.num_envs:
+                raise ValueError(f"options as a list must hold num_envs={self.num_envs} dicts, "
+                                 f"got {len(options)}")
+            for i, s in enumerate(seeds):
+                if s is not None:
+                    self._rngs[i], self._seeds[i] = seeding.np_random(s)
+            groups: dict[int, list[int]] = {}
+            for i, o in enumerate(options):
+                if o is not None and not isinstance(o, dict):
+                    raise ValueError(f"options[{i}] must be a dict or None, got "
+                                     f"{type(o).__name__}")
+                groups.setdefault(id(o), []).append(i)
+            for js in groups.values():
+                self._reset_envs(np.array(js), options[js[0]])
+            self._started = True
+            self._autoreset[:] = False
+            return self._observation(), self._info(None)
+        if options is not None:
+            if not isinstance(options, dict):
+                raise ValueError(f"options must be a dict, got {type(options).__name__}")
+            opts = dict(options)
+            if "reset_mask" in opts:
+                mask = np.asarray(opts.pop("reset_mask"))
+                if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                    raise ValueError(f"options['reset_mask'] must be a bool array of shape "
+                                     f"({self.num_envs},), got {mask.dtype} {mask.shape}")
+                if not mask.any():
+                    raise ValueError("options['reset_mask'] must select at least one env")
+                if not self._started and not mask.all():
+                    raise ValueError("the first reset must reset every env")
+        idx = np.flatnonzero(mask)
+        for i in idx.tolist():
+            if seeds[i] is not None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        self._reset_envs(idx, opts)
+        self._autoreset[idx] = False
+        self._started = True
+        info = self._info(idx)
+        return self._observation(), info
+
+    def reset_envs(self, indices: Any, options: dict[str, Any] | list[Any] | None = None
+                   ) -> np.ndarray:
+        """Reset some envs now and return the observations of all (no vector info).
+
+        For drivers that reset envs themselves (``autoreset_mode="Disabled"``): each env
+        continues its own generator, as a single env's ``reset()`` without a seed.
+
+        Args:
+            indices: the envs to reset (ints or a bool mask).
+            options: the single env's reset options, one dict for all the envs or a list
+                with one dict (or None) per index.
+        """
+        if not self._started:
+            raise RuntimeError("call reset() before reset_envs()")
+        with _BLAS1:
+            return self._reset_some(indices, options)
+
+    def _reset_some(self, indices: Any, options: Any) -> np.ndarray:
+        idx = np.arange(self.num_envs)[np.asarray(indices)].reshape(-1)
+        if isinstance(options, list | tuple):
+            if len(options) != idx.size:
+                raise ValueError(f"options must hold one dict per index ({idx.size}), got "
+                                 f"{len(options)}")
+            for o in options:
+                if o is not None and not isinstance(o, dict):
+                    raise ValueError(f"options must be dicts or None, got {type(o).__name__}")
+            groups: dict[int, list[int]] = {}
+            for j, o in enumerate(options):
+                groups.setdefault(id(o), []).append(j)
+            for js in groups.values():
+                self._reset_envs(idx[js], options[js[0]])
+        else:
+            if options is not None and not isinstance(options, dict):
+                raise ValueError(f"options must be a dict, got {type(options).__name__}")
+            self._reset_envs(idx, options)
+        self._autoreset[idx] = False
+        return self._observation()
+
+    def observe(self) -> np.ndarray:
+        """The current observations (N, obs) without stepping."""
+        return self._observation()
+
+    def _reset_envs(self, idx: np.ndarray, options: dict[str, Any] | None) -> None:
+        """Reset the envs ``idx`` as the single env's reset() does."""
+        if idx.size == 0:
+            return
+        self._cache.clear()
+        tmpl = self._tmpl
+        speeds = np.empty(idx.size)
+        loads = np.empty(idx.size)
+        gens = []
+        for j, i in enumerate(idx.tolist()):
+            rng = self._rngs[i]
+            if rng is None:
+                rng, self._seeds[i] = seeding.np_random()
+                self._rngs[i] = rng
+            sc = opt.draw_scenario(rng, road=tmpl._road, speed_range=tmpl.speed_range,
+                                   vehicle=self.vehicle, randomize=tmpl.randomize)
+            if options:
+                sc = opt.scenario_from_options(options, sc, self.vehicle, tmpl.speed_limits, rng)
+            self.scenarios[i] = sc
+            speeds[j], loads[j] = sc.initial_speed, sc.normal_load
+            self._roads.set(i, sc.road, sc.normal_load)
+            if self.estimate:
+                seeds = rng.integers(0, 2**63 - 1, size=4)
+                gens.append([np.random.default_rng(int(s)) for s in seeds])
+        # the world: free rolling at the initial speed (QuasiStaticWorld.reset)
+        self.normal_load[idx] = loads
+        self.model.normal_load[idx] = loads
+        sub = self.model._replace(normal_load=loads)
+        s0 = initial_state(speeds, sub)
+        for name, val in zip(WheelState._fields, s0, strict=True):
+            getattr(self.state, name)[idx] = val
+        a, r_e = contact_geometry(loads, s0.v, self.vehicle.tire)
+        out = self._out
+        out["fz"][idx] = loads
+        out["fx"][idx] = 0.0
+        out["mu"][idx] = 0.0
+        out["slip"][idx] = 0.0
+        out["half_length"][idx] = a
+        out["wheel_torque"][idx] = 0.0
+        out["rolling_radius"][idx] = r_e
+        self.initial_speed[idx] = speeds
+        self.n_step[idx] = 0
+        self.level[idx] = 0.0
+        self.last_action[idx] = -1.0
+        self.wheel_accel[idx] = 0.0
+        seg = self._roads.segment(self.state.x)
+        self._fric = self._roads.friction(seg)
+        if self.estimate:
+            self._reset_sensing(idx, gens)
+        self._task_reset(idx)
+
+    def _reset_sensing(self, idx: np.ndarray, gens: list[list[np.random.Generator]]) -> None:
+        ap = self._accel_params
+        sc = self._noise_scale
+        for j, i in enumerate(idx.tolist()):
+            g = gens[j]
+            noise_rng, _drop_rng = g[0].spawn(2)  # IntelligentTire._set_rng
+            self._tire_noise.reset(i, noise_rng)
+            # ChassisAccelerometer.reset draws its bias first
+            self._bias[i] = float(g[1].normal(0.0, ap.bias_std * sc)) \
+                if ap.bias_std * sc > 0 else 0.0
+            self._accel_noise.reset(i, g[1])
+            self._torque_noise.reset(i, g[2])
+        s = self.state
+        rec = self._rec
+        rec["angle"][idx, -1] = s.angle[idx]
+        rec["omega"][idx, -1] = s.omega[idx]
+        rec["half"][idx, -1] = self._out["half_length"][idx]
+        rec["ax"][idx, -1] = s.ax[idx]
+        rec["torque"][idx, -1] = self._out["wheel_torque"][idx]
+        self.pipeline.reset(idx, s.omega[idx])
+
+    # ---- stepping -----------------------------------------------------------------------------
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        n = self.num_envs
+        if self.action_type == "continuous":
+            a = np.asarray(actions, dtype=np.float64)
+            if a.shape not in ((n, 1), (n,)):
+                raise ValueError(f"actions must have shape ({n}, 1) (one value per env), got "
+                                 f"{np.shape(actions)}")
+            a = a.reshape(n)
+            bad = ~np.isfinite(a)
+            if bad.any():
+                raise ValueError(f"actions must be finite; envs {np.flatnonzero(bad)[:10].tolist()}"
+                                 f" got {a[bad][:10].tolist()}")
+            return a
+        a = np.asarray(actions)
+        if a.shape not in ((n,), (n, 1)) or not np.issubdtype(a.dtype, np.integer):
+            if a.shape in ((n,), (n, 1)) and np.issubdtype(a.dtype, np.floating) and np.all(
+                    np.isfinite(a)) and np.all(a == np.round(a)):
+                a = a.astype(np.int64)
+            else:
+                raise ValueError(f"actions must be {n} integers 0 (dump), 1 (hold) or 2 (build), "
+                                 f"got shape {a.shape} dtype {a.dtype}")
+        a = a.reshape(n)
+        bad = (a < 0) | (a > 2)
+        if bad.any():
+            raise ValueError(f"actions must be 0 (dump), 1 (hold) or 2 (build); envs "
+                             f"{np.flatnonzero(bad)[:10].tolist()} got {a[bad][:10].tolist()}")
+        return a
+
+    def _apply_actions(self, a: np.ndarray, live: np.ndarray) -> None:
+        if self.action_type == "continuous":
+            x = np.minimum(np.maximum(a, -1.0), 1.0)
+            self.last_action = np.where(live, x, self.last_action)
+            self.level = np.where(live, 0.5 * (x + 1.0), self.level)
+        else:
+            rate = np.array([-self._tmpl.dump_rate, 0.0, self._tmpl.build_rate])[a]
+            lv = np.minimum(np.maximum(self.level + rate * self.control_dt, 0.0), 1.0)
+            self.level = np.where(live, lv, self.level)
+            self.last_action = np.where(live, 2.0 * self.level - 1.0, self.last_action)
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                          dict[str, Any]]:
+        """Step every env (Gymnasium's vector API; the module docstring for autoreset)."""
+        with _BLAS1:
+            return self._step(actions)
+
+    def _step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                                           dict[str, Any]]:
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_actions(actions)
+        n = self.num_envs
+        mode = self.autoreset_mode
+        resetting = self._autoreset.copy() if mode == AutoresetMode.NEXT_STEP else \
+            np.zeros(n, dtype=bool)
+        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise RuntimeError(f"envs {np.flatnonzero(self._autoreset)[:10].tolist()} ended; "
+                               "reset them with reset(options={'reset_mask': mask}) before "
+                               "stepping (autoreset_mode=DISABLED)")
+        live = ~resetting
+        self._cache.clear()
+        self._apply_actions(a, live)
+        brake_cmd, drive_cmd = self._commands(self.level)
+        s = self.state
+        prev = {"speed": s.v.copy(), "distance": s.x.copy(), "slip": self._out["slip"].copy()}
+        w0 = s.omega.copy()
+        self._physics(brake_cmd, drive_cmd)
+        self.n_step += 1
+        self._cache.clear()
+        s = self.state
+        self.wheel_accel = (s.omega - w0) / self.control_dt
+        if self.estimate:
+            self._sense()
+        reward, terminated = self._task_step(prev)
+        truncated = np.zeros(n, dtype=bool) if self.max_episode_steps is None else \
+            self.n_step >= self.max_episode_steps
+        info = None
+        if self.reward_fn is not None:
+            info = self._info(None)
+            reward = np.asarray(self.reward_fn(info), dtype=np.float64)
+            if reward.shape != (n,) or not np.all(np.isfinite(reward)):
+                raise ValueError(f"reward_fn must return {n} finite rewards, got shape "
+                                 f"{reward.shape}")
+        reward = np.where(resetting, 0.0, reward)
+        terminated = terminated & live
+        truncated = truncated & live
+        metrics = self._episode_metrics(np.flatnonzero(terminated)) if terminated.any() else None
+        done = terminated | truncated
+        final = None
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            final_info = info if info is not None else self._info(None)
+            if metrics is not None:
+                final_info["episode_metrics"], final_info["_episode_metrics"] = metrics
+            final = (self._observation(), final_info)
+        if resetting.any():
+            self._reset_envs(np.flatnonzero(resetting), None)
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            self._reset_envs(np.flatnonzero(done), None)
+        obs = self._observation()
+        if info is None or resetting.any() or final is not None:
+            info = self._info(None)
+        if metrics is not None:
+            info["episode_metrics"], info["_episode_metrics"] = metrics
+        if final is not None:
+            fobs = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(done).tolist():
+                fobs[i] = final[0][i]
+            finfo = _select_info(final[1], done)
+            info["final_obs"], info["_final_obs"] = fobs, done.copy()
+            info["final_info"], info["_final_info"] = finfo, done.copy()
+        self._autoreset = done if mode != AutoresetMode.SAME_STEP else np.zeros(n, dtype=bool)
+        return obs, reward.astype(np.float64), terminated, truncated, info
+
+    @property
+    def time(self) -> np.ndarray:
+        """Each env's time since its reset [s] (the single env's accumulated ``time``)."""
+        return self._control_time(self.n_step)
+
+    def _control_time(self, n_step: np.ndarray) -> np.ndarray:
+        top = int(n_step.max())
+        if top >= len(self._ctrl_time):
+            self._ctrl_time = _accumulated(self.control_dt, max(top + 1, 2 * len(self._ctrl_time)))
+        return self._ctrl_time[n_step]
+
+    def _physics(self, brake_cmd: Any, drive_cmd: Any) -> None:
+        """The substeps of one control step (QuasiStaticWorld.step), recording the states
+        the sensors need."""
+        s = self.state
+        rec = self._rec if self.estimate else None
+        if rec is not None:
+            for arr in rec.values():
+                arr[:, 0] = arr[:, -1]
+        roads = self._roads
+        out = None
+        for k in range(self.substeps):
+            fric = self._fric if roads.uniform else roads.friction(roads.segment(s.x))
+            s, out = step(s, brake_cmd, drive_cmd, self.model, fric, self.dt)
+            if rec is not None:
+                rec["angle"][:, k + 1] = s.angle
+                rec["omega"][:, k + 1] = s.omega
+                rec["half"][:, k + 1] = out.half_length
+                rec["ax"][:, k + 1] = s.ax
+                rec["torque"][:, k + 1] = out.wheel_torque
+        assert out is not None
+        self.state = s
+        o = self._out
+        o["fz"] = np.broadcast_to(out.fz, (self.num_envs,)).astype(float)
+        o["fx"], o["mu"], o["slip"] = out.fx, out.mu, out.slip
+        o["half_length"], o["wheel_torque"] = out.half_length, out.wheel_torque
+        o["rolling_radius"] = out.rolling_radius
+
+    # ---- sensors ------------------------------------------------------------------------
+    def _sense(self) -> None:
+        """Sensing.end_step of every env: sensor samples of the step → estimates.
+
+        Envs at different step indices can use different sample patterns (a fresh
+        episode's first step holds one sample more); each pattern is a group. The
+        accelerometer emulation is elementwise, so it runs on chunks that mix groups
+        (padded to the longest), the rest per group.
+        """
+        n_prev = self.n_step - 1
+        gids = self._sched.lookup(n_prev)
+        uniq = np.unique(gids)
+        groups = [(self._sched.groups[g], np.flatnonzero(gids == g) if uniq.size > 1
+                   else np.arange(self.num_envs)) for g in uniq.tolist()]
+        rec = self._rec
+        m = self._sched.m
+        interp = []
+        for g, rows in groups:
+            phi, w = rec["angle"][rows], rec["omega"][rows]
+            interp.append({"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,
+                           "alpha": w @ g.dif, "a_len": rec["half"][rows] @ g.lin,
+                           "hx": rec["ax"][rows] @ g.lin})
+        circ = self._liner_all(groups, interp)
+        for (g, rows), d, c in zip(groups, interp, circ, strict=True):
+            self._sense_group(rows, g, n_prev[rows], d, c, m)
+
+    def _liner_all(self, groups: list, interp: list[dict[str, np.ndarray]]) -> list[np.ndarray]:
+        """liner_acceleration (circumferential) of every group, in chunks of <= _CHUNK rows
+        that may span groups."""
+        out = [np.empty((rows.size, g.n_int)) for g, rows in groups]
+        pieces = [(k, c0, min(c0 + _CHUNK, rows.size)) for k, (_, rows) in enumerate(groups)
+                  for c0 in range(0, rows.size, _CHUNK)]
+        spec = self.tire_spec
+        i = 0
+        while i < len(pieces):
+            batch, rows_in = [], 0
+            while i < len(pieces) and (not batch or rows_in + pieces[i][2] - pieces[i][1]
+                                       <= _CHUNK):
+                batch.append(pieces[i])
+                rows_in += pieces[i][2] - pieces[i][1]
+                i += 1
+            width = max(groups[k][0].n_int for k, _, _ in batch)
+
+            def cat(key: str, batch: list = batch, width: int = width) -> np.ndarray:
+                parts = []
+                for k, c0, c1 in batch:
+                    a = interp[k][key][c0:c1]
+                    if a.shape[1] < width:
+                        a = np.pad(a, ((0, 0), (0, width - a.shape[1])), mode="edge")
+                    parts.append(a)
+                return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+            _rad, circ = liner_acceleration(
+                cat("ang") + self._mount, cat("om"), cat("alpha"), cat("a_len"), self._liner,
+                tire_radius=self.vehicle.tire.radius, edge_length=self._edge,
+                grade=np.asarray(0.0), hub_accel_x=cat("hx"), hub_accel_z=0.0,
+                gravity=spec.gravity)
+            r0 = 0
+            for k, c0, c1 in batch:
+                n_int = groups[k][0].n_int
+                out[k][c0:c1] = circ[r0:r0 + c1 - c0, :n_int]
+                r0 += c1 - c0
+        return out
+
+    def _sense_group(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray,
+                     d: dict[str, np.ndarray], circ: np.ndarray, m: int) -> None:
+        n_out = g.n_out
+        t_out = self._sched.out_j[n_prev, :n_out] / self._sched.rate_int
+        x1 = circ if self._sigma_int <= 0.0 else \
+            self._tire_noise.take(rows, g.n_int) * self._sigma_int + circ
+        first = n_prev == 0
+        y0 = self._filt_y[rows]
+        if first.any():
+            y0 = np.where(first, x1[:, 0], y0)
+        y = x1 @ g.mat_t + y0[:, None] * g.decay_out
+        self._filt_y[rows] = y0 * self._a ** g.n_int + x1 @ g.last_row
+        sel = slice(g.first_out, None, m)
+        enc_ang, enc_om = self._encoder(rows, t_out, d["ang"][:, sel], d["om"][:, sel], first)
+        rec = self._rec
+        zoh = g.zoh
+        accel = self._chassis(rows, rec["ax"][rows][:, zoh], n_out)
+        tau = self._torque(rows, rec["torque"][rows][:, zoh], n_out)
+        self.pipeline.update(rows, t_out, self._adc(y), enc_ang, enc_om, accel, tau)
+
+    def _adc(self, y: np.ndarray) -> np.ndarray:
+        spec = self.tire_spec
+        fsc = spec.full_scale
+        if spec.adc_bits:
+            lsb = spec.lsb
+            return np.minimum(np.maximum(np.round(y * (1.0 / lsb)) * lsb, -fsc), fsc - lsb)
+        return np.minimum(np.maximum(y, -fsc), fsc)
+
+    def _encoder(self, rows: np.ndarray, t: np.ndarray, ang: np.ndarray, om: np.ndarray,
+                 first: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Encoder.read per env (own sample times, own history; back-filled at reset)."""
+        res = self._res
+        c = np.floor(ang * (1.0 / res))
+        boundary = np.where(om >= 0.0, c, c + 1.0) * res
+        small = np.abs(om) < 1e-9
+        edge = t - np.where(small, 0.0, (ang - boundary) / np.where(small, 1.0, om))
+        tr = self._enc_timer
+        edge = np.round(edge * (1.0 / tr)) * tr
+        w = self._enc_w
+        hc, he = self._hist_c[rows], self._hist_e[rows]
+        if first.any():
+            back = np.arange(-w, 0) / self._enc_rate
+            om0 = om[:, :1]
+            past = ang[:, :1] + om0 * back
+            pc = np.floor(past * (1.0 / res))
+            pb = np.where(om0 >= 0.0, pc, pc + 1.0) * res
+            sm0 = np.abs(om0) < 1e-9
+            pe = t[:, :1] + back - np.where(sm0, 0.0, (past - pb) / np.where(sm0, 1.0, om0))
+            f = first[:, None]
+            hc = np.where(f, pc, hc)
+            he = np.where(f, pe, he)
+        all_c = np.concatenate((hc, c), axis=1)
+        all_e = np.concatenate((he, edge), axis=1)
+        dc = all_c[:, w:] - all_c[:, :-w]
+        de = all_e[:, w:] - all_e[:, :-w]
+        ok = (dc != 0.0) & (de > 0.0)
+        omega = np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
+        self._hist_c[rows] = all_c[:, -w:]
+        self._hist_e[rows] = all_e[:, -w:]
+        return c * res, omega
+
+    def _chassis(self, rows: np.ndarray, ax: np.ndarray, k: int) -> np.ndarray:
+        """ChassisAccelerometer.measure per env."""
+        p = self._accel_params
+        z = ax + self._bias[rows, None] + 0.0
+        std = p.noise_std * self._noise_scale
+        if std > 0:
+            z = z + (0.0 + std * self._accel_noise.take(rows, k))
+        z = np.clip(z, -p.range, p.range)
+        return np.round(z / p.resolution) * p.resolution if p.resolution > 0.0 else z
+
+    def _torque(self, rows: np.ndarray, tau: np.ndarray, k: int) -> np.ndarray:
+        """TorqueSensor.measure per env."""
+        p = self._torque_params
+        tau = tau * (1.0 + p.relative_error)
+        std = p.noise_std * self._noise_scale
+        if std > 0:
+            tau = tau + (0.0 + std * self._torque_noise.take(rows, k))
+        tau = np.clip(tau, -p.range, p.range)
+        return np.round(tau / p.resolution) * p.resolution if p.resolution > 0.0 else tau
+
+    # ---- what is known ----------------------------------------------------------------------
+    def _estimates(self) -> dict[str, np.ndarray]:
+        if not self.estimate:
+            n = self.num_envs
+            out = {}
+            for k, v in OFF_ESTIMATE.items():
+                if isinstance(v, tuple | str):
+                    arr = np.empty(n, dtype=object)
+                    arr[:] = [v] * n
+                    out[k] = arr
+                else:
+                    out[k] = np.full(n, v)
+            return out
+        return {k: v.copy() for k, v in self._est()._asdict().items()}
+
+    def _truth(self) -> dict[str, np.ndarray]:
+        s, o = self.state, self._out
+        return {"speed": s.v, "wheel_speed": s.omega, "slip": o["slip"],
+                "normal_load": o["fz"], "friction_force": o["fx"], "mu": o["mu"],
+                "contact_length": 2.0 * o["half_length"], "distance": s.x,
+                "rolling_radius": o["rolling_radius"]}
+
+    def _peak_now(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        hit = self._cache.get("peak")
+        if hit is None:
+            seg = self._roads.segment(self.state.x)
+            mu_pk, k_pk = self._roads.peak(seg, self.state.v)
+            hit = self._cache["peak"] = (mu_pk, k_pk, seg)
+        return hit
+
+    def _est(self) -> Any:
+        hit = self._cache.get("est")
+        if hit is None:
+            hit = self._cache["est"] = self.pipeline.estimates()
+        return hit
+
+    def _info(self, idx: np.ndarray | None) -> dict[str, Any]:
+        """The vector info (Gymnasium convention); masks True for ``idx`` (None: all)."""
+        n = self.num_envs
+        if idx is None:
+            mask_of = lambda: np.ones(n, dtype=bool)  # noqa: E731
+        else:
+            base = np.zeros(n, dtype=bool)
+            base[idx] = True
+            mask_of = base.copy
+        mu_pk, k_pk, seg = self._peak_now()
+        true = {k: np.array(v, dtype=float) for k, v in self._truth().items()}
+        true.update(mu_peak=mu_pk, slip_peak=k_pk, surface=self._roads.surface_names(seg))
+        est = self._estimates()
+        info: dict[str, Any] = {"true": _with_masks(true, mask_of),
+                                "estimated": _with_masks(est, mask_of),
+                                "distance": self.state.x.copy(),
+                                "time": self.time.copy(),
+                                "brake_torque": self.state.brake.copy(),
+                                "drive_torque": self.state.drive.copy()}
+        for key in list(info):
+            info[f"_{key}"] = mask_of()
+        return info
+
+    def _observation(self) -> np.ndarray:
+        cols = []
+        v = self.vehicle
+        if self.observation_mode in ("estimated", "both"):
+            e = self._est()
+            r = v.rolling_radius
+            cols += [e.speed / SPEED_SCALE, e.slip, e.mu, e.normal_load / v.normal_load,
+                     r * e.wheel_speed / SPEED_SCALE, r * e.wheel_accel / WHEEL_ACCEL_SCALE,
+                     e.torque / v.brake.max_torque, self.last_action,
+                     np.where(e.valid, 1.0, 0.0)]
+        if self.observation_mode in ("true", "both"):
+            s, o = self.state, self._out
+            mu_pk, k_pk, _ = self._peak_now()
+            act = s.brake / v.brake.max_torque if self.task == "abs" else \
+                s.drive / v.motor.max_torque
+            cols += [s.v / SPEED_SCALE, o["slip"], o["mu"], o["fz"] / v.normal_load,
+                     o["rolling_radius"] * s.omega / SPEED_SCALE,
+                     o["rolling_radius"] * self.wheel_accel / WHEEL_ACCEL_SCALE,
+                     act, self.last_action, mu_pk, k_pk]
+        obs = np.stack(cols, axis=1)
+        obs = np.nan_to_num(obs, nan=0.0)
+        return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
+
+    # ---- task hooks (subclasses) --------------------------------------------------------------
+    def _task_init(self) -> None:
+        raise NotImplementedError
+
+    def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
+        raise NotImplementedError
+
+    def _task_reset(self, idx: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _task_step(self, prev: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def _episode_metrics(self, idx: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
+        raise NotImplementedError
+
+    # ---- misc -------------------------------------------------------------------------------
+    @property
+    def np_randoms(self) -> tuple[np.random.Generator | None, ...]:
+        """Each env's generator (what ``np_random`` is in a single env)."""
+        return tuple(self._rngs)
+
+    @property
+    def np_random_seeds(self) -> tuple[int | None, ...]:
+        """The seed each env's generator was made from (None before its first reset)."""
+        return tuple(self._seeds)
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Gymnasium's vector ``call``: an attribute (or method result) per env."""
+        attr = getattr(self, name)
+        value = attr(*args, **kwargs) if callable(attr) else attr
+        if isinstance(value, np.ndarray) and value.shape[:1] == (self.num_envs,):
+            return tuple(value)
+        return (value,) * self.num_envs
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        return self.call(name)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        self._tmpl.close()
+
+    def memory_bytes(self) -> int:
+        """Bytes held by the batch's big buffers (noise drawn ahead, sample pool)."""
+        total = 0
+        if self.estimate:
+            total += sum(s.nbytes for s in (self._tire_noise, self._accel_noise,
+                                            self._torque_noise))
+            total += self.pipeline.tracker._pool.nbytes
+        return total
+
+
+def _with_masks(d: dict[str, Any], mask_of: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out[k] = v
+        out[f"_{k}"] = mask_of()
+    return out
+
+
+def _select_info(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
+    """A copy of a vector info whose masks are restricted to ``mask``."""
+    out: dict[str, Any] = {}
+    for k, v in info.items():
+        if isinstance(v, dict):
+            out[k] = _select_info(v, mask)
+        elif k.startswith("_") and isinstance(v, np.ndarray) and v.dtype == np.bool_:
+            out[k] = v & mask
+        else:
+            out[k] = v.copy() if isinstance(v, np.ndarray) else v
+    return out
+
+
+# --- the tasks ------------------------------------------------------------------------------
+
+
+class ABSVectorEnv(WheelVectorEnv):
+    """N ``tire_env/ABS-v0`` envs as one vector env (module docstring; the single env's
+    docstring for observation, action, reward and episode end)."""
+
+    single_env_class = ABSEnv
+    task = "abs"
+
+    def _task_init(self) -> None:
+        n = self.num_envs
+        self.ideal_distance = np.ones(n)
+        self.ideal_time = np.ones(n)
+        self._acc = {k: np.zeros(n) for k in (
+            "lock_time", "lock_run", "lock_max", "slip_sq", "slip_n", "v_sq", "mu_sq",
+            "load_abs", "est_n", "win_t0", "win_t1", "win_amax", "win_n", "win_v0",
+            "win_v1")}
+
+    def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
+        return level * self.vehicle.brake.max_torque, 0.0
+
+    def _task_reset(self, idx: np.ndarray) -> None:
+        for i in idx.tolist():
+            sc = self.scenarios[i]
+            assert sc is not None
+            self.ideal_distance[i], self.ideal_time[i] = ideal_stop(
+                sc.initial_speed, sc.road, self.vehicle, sc.normal_load)
+        for k, arr in self._acc.items():
+            arr[idx] = math.nan if k in ("win_t0", "win_t1") else 0.0
+
+    def _task_step(self, prev: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        s, o = self.state, self._out
+        dt = self.control_dt
+        v0, v = prev["speed"], s.v
+        fz = self.normal_load
+        tmpl = self._tmpl
+        # decel_limit at the surface under the wheel before the step
+        mu_prev, _ = self._roads.peak(self._roads.segment(prev["distance"]), v0)
+        a_max = (mu_prev + self.vehicle.tire.rolling_resistance) * fz / self.vehicle.mass
+        decel = (v0 - v) / dt
+        locked = (o["slip"] < LOCK_SLIP) & (v > tmpl.stop_speed)
+        reward = (decel / a_max) * dt / self.ideal_time \
+            - (s.x - prev["distance"]) / self.ideal_distance \
+            - tmpl.lock_penalty * locked * dt / self.ideal_time
+        self._accumulate(v0, v, o["slip"], a_max)
+        return reward, v <= tmpl.stop_speed
+
+    def _accumulate(self, v0: np.ndarray, v: np.ndarray, slip: np.ndarray, a_max: np.ndarray
+                    ) -> None:
+        acc, dt = self._acc, self.control_dt
+        locked = (slip < LOCK_SLIP) & (v > LOCK_MIN_SPEED)
+        acc["lock_time"] += dt * locked
+        acc["lock_run"] = np.where(locked, acc["lock_run"] + dt, 0.0)
+        acc["lock_max"] = np.maximum(acc["lock_max"], acc["lock_run"])
+        fast = v > 2.0
+        if fast.any():
+            _, k_pk, _ = self._peak_now()
+            acc["slip_sq"] = np.where(fast, acc["slip_sq"] + (slip - k_pk) ** 2, acc["slip_sq"])
+            acc["slip_n"] += fast
+        vi = self.initial_speed
+        start = (v0 <= 0.8 * vi) & np.isnan(acc["win_t0"])
+        acc["win_t0"] = np.where(start, self.time - self.control_dt, acc["win_t0"])
+        acc["win_v0"] = np.where(start, v0, acc["win_v0"])
+        inwin = ~np.isnan(acc["win_t0"]) & np.isnan(acc["win_t1"])
+        acc["win_amax"] = np.where(inwin, acc["win_amax"] + a_max, acc["win_amax"])
+        acc["win_n"] += inwin
+        end = inwin & (v <= 0.2 * vi)
+        acc["win_t1"] = np.where(end, self.time, acc["win_t1"])
+        acc["win_v1"] = np.where(end, v, acc["win_v1"])
+        if self.estimate:
+            e = self._est()
+            ok = e.valid_speed
+            if ok.any():
+                t_fz = self._out["fz"]
+                acc["v_sq"] = np.where(ok, acc["v_sq"] + (e.speed - self.state.v) ** 2,
+                                       acc["v_sq"])
+                acc["mu_sq"] = np.where(ok, acc["mu_sq"] + (e.mu - self._out["mu"]) ** 2,
+                                        acc["mu_sq"])
+                acc["load_abs"] = np.where(ok, acc["load_abs"] + np.abs(
+                    e.normal_load / t_fz - 1.0), acc["load_abs"])
+                acc["est_n"] += ok
+
+    def _episode_metrics(self, idx: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
+        n = self.num_envs
+        acc = self._acc
+        d = self.state.x
+        with np.errstate(invalid="ignore", divide="ignore"):
+            have = ~np.isnan(acc["win_t1"]) & (acc["win_n"] > 0)
+            mean_decel = (acc["win_v0"] - acc["win_v1"]) / (acc["win_t1"] - acc["win_t0"])
+            eps = np.where(have, mean_decel / (acc["win_amax"] / acc["win_n"]), np.nan)
+            k = np.maximum(acc["est_n"], 1)
+            est = acc["est_n"] > 0
+            out = {
+                "stopping_distance": d, "ideal_distance": self.ideal_distance,
+                "efficiency": np.where(d > 0, self.ideal_distance / d, 0.0),
+                "stopping_time": self.time, "ideal_time": self.ideal_time,
+                "adhesion_utilization": eps, "lock_time": acc["lock_time"],
+                "max_lock_duration": acc["lock_max"],
+                "slip_rmse": np.sqrt(acc["slip_sq"] / np.maximum(acc["slip_n"], 1)),
+                "speed_rmse": np.where(est, np.sqrt(acc["v_sq"] / k), np.nan),
+                "mu_rmse": np.where(est, np.sqrt(acc["mu_sq"] / k), np.nan),
+                "load_error_pct": np.where(est, 100 * acc["load_abs"] / k, np.nan),
+                "initial_speed": self.initial_speed,
+            }
+        mask = np.zeros(n, dtype=bool)
+        mask[idx] = True
+        res: dict[str, Any] = {}
+        for key, val in out.items():
+            arr = np.zeros(n)
+            vals = np.asarray(val, dtype=float)[idx]
+            arr[idx] = np.where(np.isfinite(vals), vals, -1.0)
+            res[key] = arr
+            res[f"_{key}"] = mask.copy()
+        return res, mask
+
+
+class TractionVectorEnv(WheelVectorEnv):
+    """N ``tire_env/Traction-v0`` envs as one vector env (module docstring; the single
+    env's docstring for the task)."""
+
+    single_env_class = TractionEnv
+    task = "traction"
+
+    def _task_init(self) -> None:
+        n = self.num_envs
+        self.ideal_time = np.ones(n)
+        self._acc = {k: np.zeros(n) for k in ("spin_time", "slip_sq", "slip_n")}
+
+    def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
+        return 0.0, level * self.vehicle.motor.max_torque
+
+    def _task_reset(self, idx: np.ndarray) -> None:
+        tmpl = self._tmpl
+        for i in idx.tolist():
+            sc = self.scenarios[i]
+            assert sc is not None
+            surf = sc.road.surface_at(0.0)
+            self.ideal_time[i] = max(ideal_launch_time(sc.initial_speed, tmpl.target_speed, surf,
+                                                       self.vehicle, sc.normal_load),
+                                     self.control_dt)
+        for arr in self._acc.values():
+            arr[idx] = 0.0
+
+    def _task_step(self, prev: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        s, o = self.state, self._out
+        dt = self.control_dt
+        v0, v = prev["speed"], s.v
+        fz = self.normal_load
+        tmpl = self._tmpl
+        mu_pk, k_pk = self._roads.peak(self._roads.segment(prev["distance"]), v0)
+        a_max = np.maximum((mu_pk - self.vehicle.tire.rolling_resistance) * fz
+                           / self.vehicle.mass, 1e-3)
+        spinning = o["slip"] > SPIN_SLIP
+        reward = ((v - v0) / dt / a_max - 1.0 - tmpl.spin_penalty * spinning) \
+            * dt / self.ideal_time
+        acc = self._acc
+        acc["spin_time"] += dt * spinning
+        acc["slip_sq"] += (o["slip"] - k_pk) ** 2
+        acc["slip_n"] += 1
+        return reward, v >= tmpl.target_speed
+
+    def _episode_metrics(self, idx: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
+        n = self.num_envs
+        acc = self._acc
+        with np.errstate(invalid="ignore", divide="ignore"):
+            out = {"launch_time": self.time, "ideal_time": self.ideal_time,
+                   "efficiency": np.where(self.time > 0, self.ideal_time / self.time, 0.0),
+                   "spin_time": acc["spin_time"],
+                   "slip_rmse": np.sqrt(acc["slip_sq"] / np.maximum(acc["slip_n"], 1)),
+                   "distance": self.state.x, "initial_speed": self.initial_speed}
+        mask = np.zeros(n, dtype=bool)
+        mask[idx] = True
+        res: dict[str, Any] = {}
+        for key, val in out.items():
+            arr = np.zeros(n)
+            arr[idx] = np.asarray(val, dtype=float)[idx]
+            res[key] = arr
+            res[f"_{key}"] = mask.copy()
+        return res, mask
+
+
+def make_vector_env(env_id: str, num_envs: int, **kwargs: Any) -> WheelVectorEnv:
+    """The native vector env of a registered id (``gym.make_vec`` does the same)."""
+    classes = {"tire_env/ABS-v0": ABSVectorEnv, "tire_env/Traction-v0": TractionVectorEnv}
+    if env_id not in classes:
+        raise ValueError(f"env_id {env_id!r} has no native vector env; choose one of "
+                         f"{sorted(classes)}")
+    spec = gym.spec(env_id)
+    kwargs.setdefault("max_episode_steps", spec.max_episode_steps)
+    return classes[env_id](num_envs, **kwargs)
