@@ -33,13 +33,19 @@ def _curves(args: argparse.Namespace) -> int:
     return 0
 
 
+def _default_controllers() -> list[str]:
+    from agents.rl import DEFAULT_POLICY
+
+    names = ["full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle"]
+    return names + ["ppo"] if DEFAULT_POLICY.is_file() else names
+
+
 def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
 
-    p.add_argument("--controllers", nargs="+", metavar="NAME",
-                   default=["full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle",
-                            "ppo"],
-                   help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo")
+    p.add_argument("--controllers", nargs="+", metavar="NAME", default=_default_controllers(),
+                   help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo "
+                        "(default: all; ppo when its policy is shipped in agents/data/)")
     p.add_argument("--surfaces", nargs="+", metavar="NAME", default=list(DEFAULT_SURFACES),
                    help="surface names or FROM->TO μ-jumps (at 20 m)")
     p.add_argument("--speeds", nargs="+", type=float, metavar="KMH",
@@ -58,12 +64,19 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
 
 def _compare(args: argparse.Namespace) -> int:
     from agents.evaluate import parse_surface, run_compare
+    from agents.rl import DEFAULT_POLICY
+
+    if "ppo" not in args.controllers and not DEFAULT_POLICY.is_file() and args.policy is None:
+        print(f"(no PPO policy at {DEFAULT_POLICY}; comparing the classical controllers)")
 
     for s in args.surfaces:
         parse_surface(s)
     if args.episodes < 1:
         raise ValueError(f"--episodes={args.episodes} must be >= 1")
-    return run_compare(args)
+    rc = run_compare(args)
+    if args.plots:
+        print(f"plots of every scenario are in {args.plots}/")
+    return rc
 
 
 def _robot(args: argparse.Namespace) -> int:
