@@ -236,3 +236,22 @@ def test_custom_reward_fn() -> None:
     env.reset(seed=0)
     _, r, *_ = env.step(np.array([0.0], dtype=np.float32))
     assert r < -20
+
+
+def test_multibody_world_through_the_env() -> None:
+    from tire_env.physics.road_profile import Bump, RoadProfile
+
+    profile = RoadProfile(bumps=(Bump(position=10.0, height=0.03, length=0.5),))
+    env = gym.make("tire_env/ABS-v0", world="multibody", road_profile=profile,
+                   render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=False)
+    _, infos = run(env, np.array([0.05], dtype=np.float32))
+    loads = np.array([i["true"]["normal_load"] for i in infos])
+    assert loads.max() > 1.05 * loads[1]  # load transfer and the bump move Fz
+    assert infos[-1]["episode_metrics"]["stopping_distance"] > 0
+    with pytest.raises(ValueError, match="road_profile"):
+        gym.make("tire_env/ABS-v0", road_profile=profile)
+    with pytest.raises(ValueError, match="road_profile"):
+        gym.make("tire_env/ABS-v0", world="multibody", road_profile="bumpy")

@@ -99,6 +99,7 @@ class ABSEnv(WheelEnv):
     | control_rate_hz | 100 | agent steps per second |
     | physics_rate_hz | 1000 | physics steps per second, a whole multiple of the control rate |
     | world | "quasi_static" | "quasi_static" or "multibody" (pymunk half car) |
+    | road_profile | None | a RoadProfile (grade, bumps, ISO 8608 roughness); multibody only |
     | load_transfer | False | quasi-static front-wheel load transfer |
     | gnss | False | GNSS speed (10 Hz, 0.1 s latency) as a third Kalman measurement |
     | faults | None | sensor faults to inject (see tire_env.envs.sensing) |

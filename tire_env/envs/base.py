@@ -74,7 +74,7 @@ class WheelEnv(gym.Env):
                  action_type: str = "continuous", noise: float = 1.0, randomize: bool = False,
                  sensor_rate_hz: float = 1000.0, control_rate_hz: float = 100.0,
                  physics_rate_hz: float = 1000.0, world: str = "quasi_static",
-                 load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
+                 road_profile: Any = None, load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
                  faults: Any = None, reward_fn: RewardFn | None = None,
                  render_mode: str | None = None, **task_kwargs: Any):
         self.vehicle = opt.check_vehicle_kw(vehicle)
@@ -98,6 +98,16 @@ class WheelEnv(gym.Env):
         self.dt = 1.0 / self.physics_rate_hz
         self.control_dt = 1.0 / self.control_rate_hz
         self.world_kind = opt.check_choice_kw("world", world, opt.WORLDS)
+        if road_profile is not None:
+            from tire_env.physics.road_profile import RoadProfile
+
+            if not isinstance(road_profile, RoadProfile):
+                raise ValueError(f"road_profile must be a tire_env.physics.road_profile."
+                                 f"RoadProfile or None, got {type(road_profile).__name__}")
+            if self.world_kind != "multibody":
+                raise ValueError("road_profile (grade, bumps, roughness) needs "
+                                 "world='multibody'; the quasi-static world is flat")
+        self.road_profile = road_profile
         if not isinstance(load_transfer, bool):
             raise ValueError(f"load_transfer must be True or False, got {load_transfer!r}")
         self.load_transfer = load_transfer
@@ -165,7 +175,7 @@ class WheelEnv(gym.Env):
         if self.world_kind == "multibody":
             from tire_env.physics.multibody import MultibodyWorld
 
-            return MultibodyWorld(self.vehicle, self._road, dt=self.dt)
+            return MultibodyWorld(self.vehicle, self._road, self.road_profile, dt=self.dt)
         return QuasiStaticWorld(self.vehicle, self._road, dt=self.dt,
                                 load_transfer=self.load_transfer)
 
