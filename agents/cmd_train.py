@@ -104,6 +104,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--surface-alpha", type=float, default=0.5, metavar="A",
                    help="surface draw probabilities ∝ μ_peak^A (0: equal episodes per "
                         "surface, 1: equal env steps; default 0.5)")
+    p.add_argument("--action-rate-penalty", type=float, default=None, metavar="C",
+                   help="reward penalty C·(a_t − a_{t−1})² against chattering (default 0.05; "
+                        "0 for dqn)")
     p.add_argument("--hp", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
                    help="algorithm hyper-parameter override, repeatable (e.g. n_steps=256)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -123,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
                           progress_bar=not args.no_progress,
                           tensorboard=not args.no_tensorboard, hyperparams=dict(args.hp),
                           mu_jump_prob=args.mu_jump_prob, surface_alpha=args.surface_alpha,
+                          action_rate_penalty=args.action_rate_penalty,
                           eval_scenarios=args.eval_scenarios)
     except (ValueError, TypeError, FileNotFoundError) as err:
         print(f"{prog}: error: {err}", file=sys.stderr)

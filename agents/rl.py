@@ -160,7 +160,7 @@ def default_env_kwargs(env_id: str, algo: str = "ppo") -> dict[str, Any]:
 def default_hyperparams(algo: str, n_envs: int = 1) -> dict[str, Any]:
     """Algorithm keywords for this short-horizon control task.
 
-    PPO: rollouts of ~512 steps in all (``n_steps`` per env), minibatches of 128,
+    PPO: rollouts of ~1024 steps in all (``n_steps`` per env), minibatches of 256,
     γ = 0.97 (a 0.33 s horizon: the slip dynamics settle in a few control steps, and the
     reward already credits each step's deceleration), lr 1e-3 decaying linearly to 2e-5
     (a constant 1e-3 learns fastest but drifts off after ~200 k steps), a [64, 64] tanh MLP with
@@ -170,7 +170,7 @@ def default_hyperparams(algo: str, n_envs: int = 1) -> dict[str, Any]:
     net = {"net_arch": [64, 64]}
     algo = check_algo(algo)
     if algo == "ppo":
-        return {"n_steps": max(64, 512 // max(int(n_envs), 1)), "batch_size": 128,
+        return {"n_steps": max(64, 1024 // max(int(n_envs), 1)), "batch_size": 256,
                 "n_epochs": 10, "gamma": 0.97, "gae_lambda": 0.95,
                 "learning_rate": "linear:1e-3",
                 "clip_range": 0.2, "ent_coef": 0.0,
@@ -272,6 +272,28 @@ class LogAction(gym.ActionWrapper):
         return log_action(action, self.floor)
 
 
+class ActionRatePenalty(gym.Wrapper):
+    """Subtract ``coef·(a_t − a_{t−1})²`` (the agent's own action, before any mapping)
+    from the reward: discourages bang-bang chattering of the brake command."""
+
+    def __init__(self, env: gym.Env, coef: float):
+        super().__init__(env)
+        self.coef = float(coef)
+        self._prev: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        self._prev = None
+        return self.env.reset(**kwargs)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if self._prev is not None:
+            reward = float(reward) - self.coef * float(np.sum((a - self._prev) ** 2))
+        self._prev = a
+        return obs, reward, terminated, truncated, info
+
+
 class PerStepReward(gym.Wrapper):
     """Scale the reward by T*/Δt (ideal stop or launch time over the control step).
 
@@ -327,7 +349,8 @@ class StepErrorGuard(gym.Wrapper):
 
 def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, mu_jump_prob: float = 0.25,
              surface_alpha: float = 0.5, per_step_reward: bool = True,
-             action_mode: str = "direct", monitor: bool = True, guard: bool = True) -> gym.Env:
+             action_mode: str = "direct", action_rate_penalty: float = 0.0,
+             monitor: bool = True, guard: bool = True) -> gym.Env:
     """One training env: ``gym.make(env_id, **env_kwargs)`` with the training wrappers."""
     check_env_id(env_id)
     env = gym.make(env_id, **(env_kwargs or {}))
@@ -339,6 +362,8 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, mu_jump_p
         env = PerStepReward(env)
     if action_mode == "log":
         env = LogAction(env)
+    if action_rate_penalty > 0:
+        env = ActionRatePenalty(env, action_rate_penalty)
     if monitor:
         from stable_baselines3.common.monitor import Monitor
 
@@ -359,11 +384,13 @@ class TrainEnv:
     surface_alpha: float = 0.5
     per_step_reward: bool = True
     action_mode: str = "direct"
+    action_rate_penalty: float = 0.0
 
     def __call__(self) -> gym.Env:
         return make_env(self.env_id, self.env_kwargs, mu_jump_prob=self.mu_jump_prob,
                         surface_alpha=self.surface_alpha, per_step_reward=self.per_step_reward,
-                        action_mode=self.action_mode)
+                        action_mode=self.action_mode,
+                        action_rate_penalty=self.action_rate_penalty)
 
     def settings(self) -> dict[str, Any]:
         """The training-env settings as plain JSON values (for metadata and resume)."""
@@ -371,7 +398,8 @@ class TrainEnv:
                                       "mu_jump_prob": self.mu_jump_prob,
                                       "surface_alpha": self.surface_alpha,
                                       "per_step_reward": self.per_step_reward,
-                                      "action_mode": self.action_mode},
+                                      "action_mode": self.action_mode,
+                                      "action_rate_penalty": self.action_rate_penalty},
                                      default=_jsonable, sort_keys=True))
 
 
@@ -1024,7 +1052,8 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
           progress_bar: bool = True, tensorboard: bool = True,
           hyperparams: dict[str, Any] | None = None, mu_jump_prob: float = 0.25,
           surface_alpha: float = 0.5, per_step_reward: bool = True,
-          action_mode: str | None = None, eval_scenarios: Sequence[str] | None = None,
+          action_mode: str | None = None, action_rate_penalty: float | None = None,
+          eval_scenarios: Sequence[str] | None = None,
           torch_threads: int | None = 1, verbose: int = 1) -> TrainResult:
     """Train ``algo`` on ``env_id`` for ``timesteps`` env steps, writing into ``out_dir``.
 
@@ -1055,6 +1084,10 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
         action_mode: "log" (the action sets the command on a log scale,
             :class:`LogAction`) or "direct" (the env's linear action); None: log for the
             continuous algos, direct for DQN.
+        action_rate_penalty: weight of the (a_t − a_{t−1})² penalty on the agent's action
+            (:class:`ActionRatePenalty`; 0: none). None: 0.05 for the continuous algos —
+            it stops the bang-bang chattering PPO otherwise learns (held-out mean 0.952
+            vs 0.935 at 300 k steps) — and 0 for DQN.
         eval_scenarios: labels of the held-out scenarios to evaluate on (None: all of
             :data:`EVAL_SCENARIOS` for the env id).
         torch_threads: torch intra-op threads (None: torch's default).
@@ -1108,8 +1141,14 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     if action_mode == "log" and algo in DISCRETE_ALGOS:
         raise ValueError(f"algo {algo!r} acts on the discrete valve; action_mode must be "
                          f"'direct'")
+    if action_rate_penalty is None:
+        action_rate_penalty = 0.0 if algo in DISCRETE_ALGOS else 0.05
+    if isinstance(action_rate_penalty, bool) or not isinstance(action_rate_penalty, int | float) \
+            or not 0.0 <= action_rate_penalty < math.inf:
+        raise ValueError(f"action_rate_penalty must be a number >= 0, got "
+                         f"{action_rate_penalty!r}")
     spec = TrainEnv(env_id, kw, float(mu_jump_prob), float(surface_alpha),
-                    bool(per_step_reward), action_mode)
+                    bool(per_step_reward), action_mode, float(action_rate_penalty))
     run = _Run(algo, spec, out, seed, hp, scenarios, verbose)
     if ckpt is not None:
         ident = run.identity()
@@ -1140,8 +1179,9 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     if torch_threads is not None:
         torch.set_num_threads(torch_threads)
     set_random_seed(seed)
-    # "auto" is in-process: on the 2-core reference machine SubprocVecEnv(8) ran no faster
-    # (1.50 k vs 1.48 k steps/s), the PPO update and inference being serial anyway.
+    # "auto" is in-process: on the 2-core reference machine PPO ran at 1.66 k steps/s with
+    # DummyVecEnv(8) against 1.56 k with SubprocVecEnv(8) and 1.07 k with one env — the
+    # update and the inference are serial, and the pipes cost what the second core gives.
     use_subproc = vec_env == "subproc"
     venv = SubprocVecEnv([spec] * n_envs) if use_subproc else DummyVecEnv([spec] * n_envs)
     tb = str(out / "tb") if tensorboard else None

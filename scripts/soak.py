@@ -154,8 +154,9 @@ def _bad_numbers(x: Any, where: str, out: list[str]) -> None:
 
 
 def check_step(space: Any, obs: np.ndarray, reward: float, info: dict, *, multibody: bool,
-               abs_task: bool) -> list[str]:
-    """The invariants broken by one step of one env (names)."""
+               abs_task: bool, worst: dict[str, float] | None = None) -> list[str]:
+    """The invariants broken by one step of one env (names); ``worst`` keeps the lowest
+    speed and (under braking) wheel speed seen."""
     bad: list[str] = []
     if not np.all(np.isfinite(obs)):
         bad.append("obs_not_finite")
@@ -167,6 +168,11 @@ def check_step(space: Any, obs: np.ndarray, reward: float, info: dict, *, multib
     _bad_numbers(info, "info", nums)
     bad += [f"not_finite:{n}" for n in nums[:3]]
     t = info["true"]
+    if worst is not None:
+        worst["speed"] = min(worst.get("speed", math.inf), float(t["speed"]))
+        if abs_task:
+            worst["wheel_speed"] = min(worst.get("wheel_speed", math.inf),
+                                       float(t["wheel_speed"]))
     if t["speed"] < (MULTIBODY_SPEED_FLOOR if multibody else 0.0):
         bad.append("negative_speed")
     if abs_task and t["wheel_speed"] < (MULTIBODY_OMEGA_FLOOR if multibody else 0.0):
@@ -220,17 +226,18 @@ def _single_episode(sc: dict[str, Any], seed: int, rng: np.random.Generator,
         drv = Driver(sc["driver"], env, rng)
         obs, info = env.reset(seed=seed)
         drv.reset()
+        worst: dict[str, float] = {}
         bad = check_step(env.observation_space, obs, 0.0, info, multibody=multibody,
-                         abs_task=abs_task)
+                         abs_task=abs_task, worst=worst)
         n = 0
         while n < budget:
             obs, r, term, trunc, info = env.step(drv.act(obs, info))
             n += 1
             bad += check_step(env.observation_space, obs, r, info, multibody=multibody,
-                              abs_task=abs_task)
+                              abs_task=abs_task, worst=worst)
             if term or trunc:
                 break
-        return n, sorted(set(bad))
+        return n, sorted(set(bad)) + ([f"worst:{worst}"] if bad else [])
     finally:
         env.close()
 
@@ -247,6 +254,7 @@ def _vector_episode(sc: dict[str, Any], seed: int, rng: np.random.Generator, bud
         discrete = sc["kwargs"]["action_type"] == "discrete"
         obs, info = envs.reset(seed=seed)
         bad: list[str] = []
+        worst: dict[str, float] = {}
         steps = 0
         x = rng.uniform(-1, 1, n_envs)
         while steps + n_envs <= budget:
@@ -262,8 +270,8 @@ def _vector_episode(sc: dict[str, Any], seed: int, rng: np.random.Generator, bud
                     one["episode_metrics"] = {k: v[i] for k, v in
                                               info["episode_metrics"].items()}
                 bad += check_step(space, obs[i], r[i], one, multibody=False,
-                                  abs_task=abs_task)
-        return steps, sorted(set(bad))
+                                  abs_task=abs_task, worst=worst)
+        return steps, sorted(set(bad)) + ([f"worst:{worst}"] if bad else [])
     finally:
         envs.close()
 
@@ -336,6 +344,8 @@ def run(steps: int, seed: int, report: int, vector_share: float, label: str = ""
             if bad:
                 violations.append({**where, "broken": bad})
         for b in bad:
+            if b.startswith("worst:"):
+                continue
             key = b.split(":")[0] if b.startswith("exception") else b
             counts[key] = counts.get(key, 0) + 1
         kind = "vector" if vector else f"single_{sc['kwargs']['world']}"
@@ -422,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
                           for k in results[0]["steps_by_kind"]},
         "vector_env": results[0]["vector_env"],
         "violation_count": len(violations), "violation_counts": counts,
-        "violations": violations[:50],
+        "violations": violations[:500],
         "rss_growth_mb": [r["rss_growth_mb"] for r in results],
         "rss_mb": [r["rss_mb"] for r in results],
         "peak_rss_mb": [r["peak_rss_mb"] for r in results],

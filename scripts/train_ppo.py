@@ -12,6 +12,11 @@ their place, beside rule_based, pid_slip, adaptive_slip and the oracle, and writ
 ``DIR/report.md`` and ``DIR/report.json``. ``--ship`` copies the best model and its
 metadata to ``agents/data/`` (the policy the demo uses). A killed run continues with
 ``--resume``.
+
+Measured on the 2-core reference machine (seed 0, the defaults): 500 736 steps in 330 s of
+training (6 min with the report); the best model (301 056 steps) has a held-out mean
+efficiency of 0.952 on estimated observations — see DIR/report.md. The same seed gives
+the same figures.
 """
 
 from __future__ import annotations
@@ -28,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 ENV_ID = "tire_env/ABS-v0"
-TIMESTEPS = 1_000_000
+TIMESTEPS = 500_000
 N_ENVS = 8
 CONTROLLERS = ("rule_based", "pid_slip", "adaptive_slip", "oracle")
 
@@ -96,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-envs", type=int, default=N_ENVS)
     ap.add_argument("--vec-env", choices=("auto", "dummy", "subproc"), default="auto")
-    ap.add_argument("--eval-freq", type=int, default=200_000)
+    ap.add_argument("--eval-freq", type=int, default=100_000)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--ship", action="store_true",
                     help="copy the best model to agents/data/ (the shipped policy)")

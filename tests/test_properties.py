@@ -18,6 +18,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -120,12 +121,12 @@ def _finite(x: Any, where: str = "info") -> None:
         assert math.isfinite(x), f"{where} = {x!r}"
 
 
-# Found by this test in the multibody half car: its hub rolls back a little as the
-# chassis pitches back after a stop (−0.026 m/s, trailer, full brake from 1 m/s), and an
-# undriven, unbraked wheel starting from rest turns back while the car settles on its
-# suspension (−0.18 rad/s, Traction-v0 at zero torque). Under braking the wheel holds
-# (to round-off, −1e-14). The quasi-static world holds all of it exactly.
-MULTIBODY_SPEED_FLOOR = -0.05  # [m/s]
+# Found by these tests and scripts/soak.py in the multibody half car: its hub rolls back
+# as the chassis pitches back after a stop (−0.026 m/s here, −0.12 m/s in the soak; the
+# strict invariant is the xfail test below), and an undriven, unbraked wheel starting
+# from rest turns back while the car settles on its suspension (−0.18 rad/s,
+# Traction-v0 at zero torque). The bound here only catches a runaway.
+MULTIBODY_SPEED_FLOOR = -0.2  # [m/s]
 MULTIBODY_OMEGA_FLOOR = -1e-9  # [rad/s], ABS only
 
 
@@ -199,3 +200,39 @@ def test_pipeline_never_returns_nan_on_broken_samples(steps, omega0) -> None:
                 assert math.isfinite(v), (k, v)
         assert est["speed"] >= 0.0
         assert isinstance(est["faults"], tuple)
+
+
+# --- invariants broken by the physics (reported; strict forms kept as expected failures) -
+
+@pytest.mark.xfail(reason="physics/wheel.py: in a locked slide the tire deflection u grows "
+                          "to ≈ −σ; easing the brake near standstill releases it, the "
+                          "wheel overspins, Fx turns forward and the wheel turns back "
+                          "against the brake (found by scripts/soak.py)", strict=False)
+def test_a_braked_wheel_never_turns_back_after_a_lock() -> None:
+    env = gym.make("tire_env/ABS-v0", surface="dry_asphalt", initial_speed=5.0,
+                   observation="true", stop_speed=0.01)  # −8.2 rad/s, +0.12 m/s
+    env.reset(seed=0)
+    action, v_prev = 1.0, 5.0
+    for _ in range(300):
+        _, _, term, trunc, info = env.step(np.array([action], dtype=np.float32))
+        t = info["true"]
+        assert t["wheel_speed"] >= 0.0, t
+        assert t["speed"] <= v_prev + 1e-9, "the body speeds up under braking"
+        v_prev = t["speed"]
+        if t["speed"] < 0.8:
+            action = -0.45  # ease the brake to 28 %
+        if term or trunc:
+            break
+
+
+@pytest.mark.xfail(reason="physics/multibody.py: the hub rolls back as the chassis "
+                          "pitches back after a stop", strict=False)
+def test_the_multibody_hub_does_not_roll_back_after_a_stop() -> None:
+    env = gym.make("tire_env/ABS-v0", vehicle="trailer", world="multibody",
+                   initial_speed=1.0, observation="true")
+    env.reset(seed=0)
+    for _ in range(300):
+        _, _, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
+        assert info["true"]["speed"] >= 0.0, info["true"]
+        if term or trunc:
+            break

@@ -376,12 +376,20 @@ def test_shipped_policy_loads_for_estimated_observations() -> None:
 
 @pytest.mark.slow
 def test_shipped_policy_figures() -> None:
+    """The shipped policy reproduces the held-out figures recorded in its metadata and stops
+    shorter than rule_based on every target scenario."""
     if not rl.DEFAULT_POLICY.is_file():
         pytest.skip("no shipped policy yet")
+    from agents.classical import make_controller
+
     env = make_or_skip()
     policy = rl.load_policy(None, env=env)
-    res = rl.run_scenarios(policy, env, rl.EVAL_SCENARIOS[ABS])
+    scenarios = rl.EVAL_SCENARIOS[ABS]
+    res = rl.run_scenarios(policy, env, scenarios)
+    rule = rl.run_scenarios(make_controller("rule_based", env), env, scenarios)
+    recorded = policy.metadata["eval_results"]
     for label, m in res.items():
-        if label.startswith(("ice@", "cobblestone")):
-            continue
-        assert m["efficiency"] >= (0.95 if label.endswith("@100") else 0.93), label
+        assert m["efficiency"] == pytest.approx(recorded[label]["efficiency"], abs=0.005), label
+        if not label.startswith(("ice@", "cobblestone")):
+            assert m["stopping_distance"] < rule[label]["stopping_distance"], label
+    assert rl.mean_efficiency(res) >= 0.95
