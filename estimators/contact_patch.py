@@ -401,7 +401,9 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
     ps = psi[js:je]
     full = coef.dot(basis[:, js:je])
     step = full - (coef[0] + coef[2])  # gravity that freezes where the sensor stops turning
-    width = int(cfg.smoothing * n) | 1  # odd, so the moving average does not shift
+    # odd, so the moving average does not shift, and no longer than the slice (a longer
+    # box would make np.convolve(mode="same") return the box's length)
+    width = min(int(cfg.smoothing * n) | 1, (je - js - 1) | 1)
     box = _box(width) if width >= 3 else None
     r0 = x[js:je] - full
     if box is not None:

@@ -313,3 +313,23 @@ def test_steady_braking_uses_the_speed_at_the_patch():
     assert np.allclose(out.speed[ok], 15.0 - 3.0 * mid[ok], atol=0.02)
     true = np.interp(mid[ok], smp.t, smp.true_contact_length)
     assert np.allclose(out.length[ok], true, rtol=0.02)
+
+
+def test_a_revolution_that_races_through_the_patch_does_not_break_the_smoothing():
+    # Found by scripts/soak.py (random brake actions): a wheel nearly locked for most of a
+    # revolution, then spinning through the patch, gives a long revolution (2600 samples,
+    # smoothing box 27) with only 20 samples near the patch; the box used to be longer
+    # than that slice and np.convolve(mode="same") returned the box's length (IndexError).
+    from estimators.contact_patch import estimate_revolution
+
+    rng = np.random.default_rng(1)
+    slow = np.linspace(-math.pi, -0.8, 2000, endpoint=False)
+    fast = np.linspace(-0.8, 0.8, 20, endpoint=False)
+    rest = np.linspace(0.8, math.pi, 600, endpoint=False)
+    psi = np.concatenate([slow, fast, rest])
+    t = np.arange(len(psi)) / 1000.0
+    x = 50.0 * np.exp(-((psi + 0.1) / 0.05) ** 2) - 50.0 * np.exp(-((psi - 0.1) / 0.05) ** 2)
+    x += rng.normal(0.0, 1.0, len(psi))
+    est = estimate_revolution(t, x, psi, np.full(len(psi), 5.0), sample_rate_hz=1000.0)
+    assert isinstance(est, RevolutionEstimate)
+    assert all(math.isfinite(float(v)) for v in est if isinstance(v, float))

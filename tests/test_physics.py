@@ -221,3 +221,28 @@ def test_ideal_distance_through_a_mu_jump() -> None:
     # every simulated stop is longer than the bound
     r = simulate("passenger_car", "wet_asphalt", 25.0, _moderate)
     assert r["distance"][-1] > ideal_stopping_distance(25.0, "wet_asphalt", "passenger_car")
+
+
+@pytest.mark.parametrize("kappa", [-1.0, -0.5, 0.5, 1.0])
+def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -> None:
+    # A locked (or spinning) wheel slides over the whole patch: the brush force no longer
+    # depends on u, so u is held at the full-slide deflection instead of winding up to
+    # κ·σ_κ (several times what the carcass can hold) — and the force is the same.
+    from tire_env.physics.wheel import tire_forces
+
+    surf = Surface("dry", 1.2, 1.0, 0.7, 15.0, 1.0)
+    model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15)
+    v = 20.0
+    re = T.effective_radius(CAR.normal_load, v, CAR.tire)
+    s = initial_state(v, model)
+    for _ in range(1000):
+        s = s._replace(v=v, omega=(1 + kappa) * v / re, x=0.0)
+        s, out = step(s, 0.0, 0.0, model, surf, 1e-3)
+    tf = tire_forces(v, s.omega, s.u, CAR.normal_load, CAR.tire, surf)
+    limit = tf.slide_braking if kappa < 0 else tf.slide_driving
+    assert s.u == pytest.approx(limit, rel=1e-12)
+    assert abs(limit) < 0.4 * abs(kappa) * tf.relaxation
+    unbounded = tire_forces(v, s.omega, kappa * tf.relaxation, CAR.normal_load, CAR.tire, surf)
+    assert tf.fx == pytest.approx(unbounded.fx, rel=1e-12)
+    expected = T.mu_slip_curve(surf, kappa, normal_load=CAR.normal_load, speed=v)
+    assert out.mu == pytest.approx(float(expected), rel=1e-3)

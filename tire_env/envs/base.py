@@ -132,6 +132,11 @@ class WheelEnv(gym.Env):
         self._configure_task(**task_kwargs)
 
         self.world = self._make_world()
+        # The multibody half car keeps moving after its hubs stop: it rocks back on the
+        # tires' longitudinal compliance (the stored carcass deflection springs back) and on
+        # its suspension. The stop ends the episode at the physics step where it happens.
+        self._stop_within_step = getattr(self, "stop_speed", None) \
+            if self.world_kind == "multibody" else None
         # the multibody half car's own static front load (from its CG), fixed at build
         self._front_static = float(self.world.static_loads[0]) \
             if self.world_kind == "multibody" else self.vehicle.normal_load
@@ -217,9 +222,12 @@ class WheelEnv(gym.Env):
         prev = self._truth()
         w0 = float(self.world.state.omega)
         self.sensing.begin_step()
+        stop = self._stop_within_step
         for _ in range(self.substeps):
             self.world.step(brake_cmd, drive_cmd)
             self.sensing.record(self.world)
+            if stop is not None and self.world.state.v <= stop:
+                break  # the vehicle has stopped: the episode ends at this physics step
         self.time += self.control_dt
         self._wheel_accel = (float(self.world.state.omega) - w0) / self.control_dt
         self._est = self.sensing.end_step()

@@ -512,7 +512,8 @@ class MultibodyWorld:
                  kin[6][0])):
             v_new = (vx + s * vz) / n
             r_e = tf.rolling_radius
-            w.u = deflection_update(w.u, v_new, w_new, r_e, tf.relaxation, dt)
+            w.u = deflection_update(w.u, v_new, w_new, r_e, tf.relaxation, dt,
+                                    tf.slide_braking, tf.slide_driving)
             w.angle += 0.5 * dt * (w.omega + w_new)
             w.omega = w_new
             w.state = WheelState(v=v_new, omega=w_new, u=w.u, brake=w.brake, drive=w.drive,

@@ -164,6 +164,10 @@ class TireForces(NamedTuple):
     """R_e [m]"""
     relaxation: Any
     """relaxation length σ_κ [m]"""
+    slide_braking: Any
+    """deflection at which the whole patch slides, braking: −σ_κ/(1 + θ) [m] (< 0)"""
+    slide_driving: Any
+    """the same, driving: σ_κ/(θ − 1) [m] (> 0; very large when θ ≤ 1)"""
 
 
 def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction) -> TireForces:
@@ -173,7 +177,11 @@ def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction) -> 
     cx = slip_stiffness(a, tire, f.stiffness_factor)
     sigma = relaxation_length(cx, tire)
     mu = brush_mu(u / sigma, fz, cx, r_e * omega - v, f)
-    return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma)
+    xp = ops_for(fz)
+    theta = xp.maximum(cx, _TINY) / (3.0 * f.mu_static * xp.maximum(fz, _TINY))
+    return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma,
+                      slide_braking=-sigma / (1.0 + theta),
+                      slide_driving=sigma / xp.maximum(theta - 1.0, _TINY))
 
 
 def spin_update(omega: Any, drive: Any, brake: Any, fx: Any, r_e: Any, inertia: Any,
@@ -190,11 +198,21 @@ def spin_update(omega: Any, drive: Any, brake: Any, fx: Any, r_e: Any, inertia: 
     return w_new, inertia * (w_new - omega) / dt + r_e * fx
 
 
-def deflection_update(u: Any, v: Any, omega: Any, r_e: Any, sigma: Any, dt: float) -> Any:
+def deflection_update(u: Any, v: Any, omega: Any, r_e: Any, sigma: Any, dt: float,
+                      lower: Any, upper: Any) -> Any:
     """Tire deflection after one step, u̇ = V_s − max(|v|, v_ε)·u/σ_κ, with the new speeds
-    and the relaxation term implicit (stable at any speed)."""
+    and the relaxation term implicit (stable at any speed), kept within [lower, upper], the
+    deflections at which the whole patch slides (:class:`TireForces`).
+
+    Beyond those the brush force no longer depends on u (the patch slides at μ_k), so the
+    bound leaves every force unchanged; what it removes is deflection the real carcass
+    cannot hold: without it a locked slide winds u up to −σ_κ, several times the elastic
+    deflection at full sliding, and that stored energy spins a wheel released near
+    standstill forward past rolling and then backwards against its brake.
+    """
     xp = ops_for(u)
-    return (u + dt * (r_e * omega - v)) / (1.0 + dt * xp.maximum(abs(v), SPEED_EPS) / sigma)
+    u_new = (u + dt * (r_e * omega - v)) / (1.0 + dt * xp.maximum(abs(v), SPEED_EPS) / sigma)
+    return xp.clip(u_new, lower, upper)
 
 
 def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Friction,
@@ -237,7 +255,8 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
     dx = xp.where(v_raw < 0.0, v * v / (2.0 * xp.maximum(-ax, 1e-12)), 0.5 * dt * (v + v_new))
 
     w_new, torque = spin_update(w, drive, brake, tf.fx, r_e, model.inertia, dt)
-    u_new = deflection_update(s.u, v_new, w_new, r_e, tf.relaxation, dt)
+    u_new = deflection_update(s.u, v_new, w_new, r_e, tf.relaxation, dt, tf.slide_braking,
+                              tf.slide_driving)
 
     slip = (r_e * w_new - v_new) / xp.maximum(v_new, SPEED_EPS)
     state = WheelState(v=v_new, omega=w_new, u=u_new, brake=brake, drive=drive, x=s.x + dx,
@@ -398,6 +417,10 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
     av = abs(v_new)
     vs = r_e * w_new - v_new
     u_new = (u + dt * vs) / (1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
+    u_lo = -sigma / (1.0 + theta)
+    tm1 = theta - 1.0
+    u_hi = sigma / (tm1 if tm1 > _TINY else _TINY)
+    u_new = u_lo if u_new < u_lo else (u_hi if u_new > u_hi else u_new)
     slip = vs / (v_new if v_new > SPEED_EPS else SPEED_EPS)
     return (_new(WheelState, (v_new, w_new, u_new, brake_new, drive_new, x + dx,
                               (v_new - v) / dt, angle + half_dt * (w + w_new))),
