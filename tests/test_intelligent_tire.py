@@ -285,3 +285,24 @@ def test_small_tires_get_a_small_range_sensor():
     car = default_accelerometer("passenger_car")
     assert robot.range_g < car.range_g
     assert robot.noise_density < car.noise_density
+
+
+def test_encoder_speed_stays_within_the_true_speeds_through_a_lock():
+    # The edge times are interpolated between the samples that bracket each crossing.
+    # Latching them from the speed at the sample (as before) put an edge of a wheel that
+    # was stopping far back in time and read 6.8 rad/s where the wheel turned at < 1.1
+    # (found by the robot experiment's lock-up, NIS 7·10⁴).
+    enc = Encoder(16384, sample_rate_hz=1000.0, omega_window=1e-3)
+    t = np.arange(0, 0.03, 1e-3)
+    w = np.maximum(3.2 - 330.0 * np.maximum(t - 0.01, 0.0), 0.0)  # locks at t ≈ 0.0197
+    ang = np.concatenate([[0.0], np.cumsum(0.5 * (w[1:] + w[:-1]) * 1e-3)])
+    r = enc.read(t, ang, true_omega=w)
+    w_max = np.maximum(w, np.concatenate([[w[0]], w[:-1]]))  # fastest in each interval
+    assert np.all(r.omega <= w_max * 1.01 + 1e-9), np.c_[r.omega, w_max]
+    assert np.all(r.omega >= 0.0)
+    assert np.all(r.omega[t > 0.021] == 0.0)
+    # the same samples read in chunks give the same speeds (history carried)
+    enc2 = Encoder(16384, sample_rate_hz=1000.0, omega_window=1e-3)
+    parts = [enc2.read(t[k:k + 7], ang[k:k + 7], true_omega=w[k:k + 7]).omega
+             for k in range(0, len(t), 7)]
+    assert np.array_equal(np.concatenate(parts), r.omega)

@@ -130,10 +130,11 @@ def test_stable_from_60_mps_to_standstill() -> None:
         assert np.all(np.abs(r["mu"]) <= 1.3)
 
 
-def test_steady_state_of_the_transient_equals_the_curve() -> None:
+@pytest.mark.parametrize("v", [20.0, 2.0])  # 2 m/s: the low-speed carcass damping is on
+def test_steady_state_of_the_transient_equals_the_curve(v) -> None:
     # Hold the wheel at a fixed slip (prescribed ω, a wheel of huge inertia) until u relaxes.
     model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15)
-    v, kappa = 20.0, -0.08
+    kappa = -0.08
     s = initial_state(v, model)
     re = T.effective_radius(CAR.normal_load, v, CAR.tire)
     for _ in range(2000):

@@ -31,10 +31,11 @@ def test_robot_experiment_meets_the_goals(robot_runs: dict, surface: str) -> Non
 
 def test_robot_filter_consistency(robot_runs: dict) -> None:
     # Mean NIS of the moving run against the 95 % chi-square band for 2 measurements over
-    # its samples (≈ 220–265 control steps: [1.76, 2.24] for 265). Measured: dry 2.05 and
-    # snow 1.78 inside it; wet 3.86, where the one control step at which the wheel locks
-    # (ω jumps to 0 within a step) has NIS ≈ 535 — without it 1.44. The goal is not met
-    # on every run; this guards what is reached (README).
+    # its samples (≈ 220–265 control steps: [1.74, 2.26] for 221). Measured: dry 1.93 and
+    # snow 1.79 inside it; wet 2.45, where the one control step at which the wheel locks
+    # (ω falls to 0 within a sample) has NIS ≈ 221 — the filter's ω row does not model
+    # the brake's Coulomb stop. The goal is not met on every run; this guards what is
+    # reached (README).
     from scipy.stats import chi2
 
     for surface in ("dry_asphalt", "snow"):
@@ -42,7 +43,7 @@ def test_robot_filter_consistency(robot_runs: dict) -> None:
         n = f["nis_samples"]
         low, high = chi2.ppf([0.025, 0.975], 2 * n) / n
         assert low <= f["nis_mean"] <= high, (surface, f["nis_mean"], low, high)
-    assert robot_runs["wet_asphalt"]["nis_mean"] <= 4.0, robot_runs["wet_asphalt"]
+    assert robot_runs["wet_asphalt"]["nis_mean"] <= 3.0, robot_runs["wet_asphalt"]
 
 
 def _stop(gnss: bool, seed: int = 0) -> tuple[float, float]:

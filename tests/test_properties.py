@@ -207,16 +207,16 @@ def test_a_braked_wheel_never_turns_back_after_a_lock() -> None:
     env = gym.make("tire_env/ABS-v0", surface="dry_asphalt", initial_speed=5.0,
                    observation="true", stop_speed=0.01)
     # Found by scripts/soak.py: a locked slide used to wind the deflection up to −σ_κ and
-    # easing the brake at 0.8 m/s released it (−8.2 rad/s, the body +0.12 m/s). Bounded at
-    # the full-slide deflection, only the carcass's elastic energy is left: the wheel
-    # re-adheres without turning back and nudges the body forward by ≈ 0.03 m/s.
+    # easing the brake at 0.8 m/s released it (−8.2 rad/s, the body +0.12 m/s). Now the
+    # deflection is bounded at full sliding and the carcass is damped at low speed
+    # (physics/wheel.py contact_damping): the wheel re-adheres without ringing.
     env.reset(seed=0)
     action, v_prev = 1.0, 5.0
     for _ in range(300):
         _, _, term, trunc, info = env.step(np.array([action], dtype=np.float32))
         t = info["true"]
         assert t["wheel_speed"] >= 0.0, t
-        assert t["speed"] <= v_prev + 0.05, "the body speeds up under braking"
+        assert t["speed"] <= v_prev + 1e-9, "the body speeds up under braking"
         v_prev = t["speed"]
         if t["speed"] < 0.8:
             action = -0.45  # ease the brake to 28 %

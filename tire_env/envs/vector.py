@@ -78,7 +78,7 @@ from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv
 from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch_time, ideal_stop
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
-from tire_env.sensors.encoder import Encoder
+from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
 from tire_env.sensors.intelligent_tire import _SMALL_N, IntelligentTire, liner_acceleration
 from tire_env.surfaces import Road
 
@@ -575,6 +575,8 @@ class WheelVectorEnv(VectorEnv):
         self._filt_y = np.zeros(n)
         self._hist_c = np.zeros((n, self._enc_w))
         self._hist_e = np.zeros((n, self._enc_w))
+        self._last_a = np.zeros((n, 1))
+        self._last_t = np.zeros((n, 1))
         k1 = self.substeps + 1
         self._rec = {k: np.zeros((n, k1)) for k in ("angle", "omega", "half", "ax", "torque")}
         self.pipeline = BatchEstimatorPipeline(n, sens.pipeline.config, sens.load_net)
@@ -1017,32 +1019,17 @@ class WheelVectorEnv(VectorEnv):
         """Encoder.read per env (own sample times, own history; back-filled at reset)."""
         res = self._res
         c = np.floor(ang * (1.0 / res))
-        boundary = np.where(om >= 0.0, c, c + 1.0) * res
-        small = np.abs(om) < 1e-9
-        edge = t - np.where(small, 0.0, (ang - boundary) / np.where(small, 1.0, om))
-        tr = self._enc_timer
-        edge = np.round(edge * (1.0 / tr)) * tr
         w = self._enc_w
         hc, he = self._hist_c[rows], self._hist_e[rows]
+        la, lt = self._last_a[rows], self._last_t[rows]
         if first.any():
-            back = np.arange(-w, 0) / self._enc_rate
-            om0 = om[:, :1]
-            past = ang[:, :1] + om0 * back
-            pc = np.floor(past * (1.0 / res))
-            pb = np.where(om0 >= 0.0, pc, pc + 1.0) * res
-            sm0 = np.abs(om0) < 1e-9
-            pe = t[:, :1] + back - np.where(sm0, 0.0, (past - pb) / np.where(sm0, 1.0, om0))
+            pc, pe, pa, pt = back_fill(t[:, :1], ang[:, :1], om[:, :1], w, self._enc_rate, res)
             f = first[:, None]
-            hc = np.where(f, pc, hc)
-            he = np.where(f, pe, he)
-        all_c = np.concatenate((hc, c), axis=1)
-        all_e = np.concatenate((he, edge), axis=1)
-        dc = all_c[:, w:] - all_c[:, :-w]
-        de = all_e[:, w:] - all_e[:, :-w]
-        ok = (dc != 0.0) & (de > 0.0)
-        omega = np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
-        self._hist_c[rows] = all_c[:, -w:]
-        self._hist_e[rows] = all_e[:, -w:]
+            hc, he = np.where(f, pc, hc), np.where(f, pe, he)
+            la, lt = np.where(f, pa, la), np.where(f, pt, lt)
+        omega, hc, he = mt_speed(t, ang, c, lt, la, hc, he, res, self._enc_timer)
+        self._hist_c[rows], self._hist_e[rows] = hc, he
+        self._last_a[rows], self._last_t[rows] = ang[:, -1:], t[:, -1:]
         return c * res, omega
 
     def _chassis(self, rows: np.ndarray, ax: np.ndarray, k: int) -> np.ndarray:

@@ -97,6 +97,7 @@ from tire_env.physics.wheel import (
     _check_command,
     _torque_fn,
     actuators,
+    contact_damping,
     deflection_update,
     spin_update,
     tire_forces,
@@ -251,10 +252,11 @@ class _Wheel:
     """Mutable state and constants of one wheel of the half car (internal)."""
 
     __slots__ = ("model", "x_axle", "omega", "u", "brake", "drive", "angle", "state",
-                 "outputs", "delta", "road_h")
+                 "outputs", "delta", "road_h", "damping")
 
-    def __init__(self, model: WheelModel, x_axle: float):
+    def __init__(self, model: WheelModel, x_axle: float, dt: float):
         self.model = model
+        self.damping = float(contact_damping(model, dt))
         self.x_axle = x_axle
         self.omega = self.u = self.brake = self.drive = self.angle = 0.0
         self.delta = self.road_h = 0.0
@@ -381,8 +383,8 @@ class MultibodyWorld:
         front_model, rear_model = self._models()
         self._ratios = self.rear_ratios
         L, g = p.wheelbase, GRAVITY
-        self._front = _Wheel(front_model, 0.0)
-        self._rear = _Wheel(rear_model, -L)
+        self._front = _Wheel(front_model, 0.0, self.dt)
+        self._rear = _Wheel(rear_model, -L, self.dt)
         self._kz0, self._kzv = tire.pressure_stiffness, tire.speed_stiffening
         self._c_t = p.suspension.tire_damping
         self._aero = 0.5 * p.air_density * p.drag_area / (p.wheels // 2)
@@ -471,7 +473,7 @@ class MultibodyWorld:
             delta, fz = 0.0, 0.0
         w.delta, w.road_h = delta, h
         brake, drive = actuators(w.brake, w.drive, brake_cmd, drive_cmd, w.omega, m, dt)
-        tf = tire_forces(vt, w.omega, w.u, fz, tire, self._surface_fn(x))
+        tf = tire_forces(vt, w.omega, w.u, fz, tire, self._surface_fn(x), w.damping)
         r_e = tf.rolling_radius
         rolling = min(max(r_e * w.omega / max(vt, SPEED_EPS), 0.0), 1.0)
         f_long = tf.fx - tire.rolling_resistance * fz * rolling

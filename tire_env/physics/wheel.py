@@ -170,14 +170,47 @@ class TireForces(NamedTuple):
     """the same, driving: σ_κ/(θ − 1) [m] (> 0; very large when θ ≤ 1)"""
 
 
-def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction) -> TireForces:
-    """Fx from the transient slip κ' = u/σ_κ; one contact half-length sets stiffness,
-    relaxation length and the patch the sensor sees."""
+LOW_SPEED = 5.0
+"""[m/s]: the contact damping of :func:`contact_damping` fades out between 0 and this speed."""
+
+
+def contact_damping(model: WheelModel, dt: float) -> Any:
+    """τ_c [s], the low-speed damping of the tire–wheel mode.
+
+    The carcass (stiffness k_x) between the rim and a patch that adheres is a spring on
+    the wheel's inertia and the body's mass, Ω² = k_x (R²/J + 1/m) (≈ 215 rad/s for the
+    car); its only damping in the relaxation model is |v|/σ_κ, which vanishes toward
+    standstill. There a wheel released from a slide rings past rolling and back, and a
+    braked wheel turns backwards. The carcass's own damping c_x = τ_c·k_x (Pacejka 2012,
+    §7.2, the force k_x·u + c_x·u̇) is added at low speed: the force sees the slip
+    (u + τ_c·w(v)·u̇)/σ_κ, u̇ = V_s − max(|v|, v_ε)·u/σ_κ, with w = 1 − 3s² + 2s³,
+    s = min(|v|/LOW_SPEED, 1). It damps only the transient (u̇ = 0 in steady state, so
+    the μ–slip curve is unchanged): critically at rest (τ_c = 2/Ω), not at all above
+    LOW_SPEED, and capped at 0.5/(Ω² dt) so that the explicit force stays stable at
+    coarse physics steps.
+    """
+    xp = ops_for(model.mass)
+    tire = model.tire
+    omega2 = tire.carcass_stiffness * (tire.radius * tire.radius / model.inertia
+                                       + 1.0 / model.mass)
+    return xp.minimum(2.0 / xp.sqrt(omega2), 0.5 / (omega2 * dt))
+
+
+def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction,
+                damping: Any = 0.0) -> TireForces:
+    """Fx from the transient slip κ' = u/σ_κ (damped at low speed by ``damping`` τ_c, see
+    :func:`contact_damping`); one contact half-length sets stiffness, relaxation length
+    and the patch the sensor sees."""
+    xp = ops_for(fz)
     a, r_e = contact_geometry(fz, v, tire)
     cx = slip_stiffness(a, tire, f.stiffness_factor)
     sigma = relaxation_length(cx, tire)
-    mu = brush_mu(u / sigma, fz, cx, r_e * omega - v, f)
-    xp = ops_for(fz)
+    vs = r_e * omega - v
+    av = abs(v)
+    sp = xp.minimum(av / LOW_SPEED, 1.0)
+    win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
+    u_rate = vs - xp.maximum(av, SPEED_EPS) * u / sigma
+    mu = brush_mu((u + damping * win * u_rate) / sigma, fz, cx, vs, f)
     theta = xp.maximum(cx, _TINY) / (3.0 * f.mu_static * xp.maximum(fz, _TINY))
     return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma,
                       slide_braking=-sigma / (1.0 + theta),
@@ -243,7 +276,7 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
         fz = normal_load
 
     brake, drive = actuators(s.brake, s.drive, brake_cmd, drive_cmd, w, model, dt)
-    tf = tire_forces(v, w, s.u, fz, tire, f)
+    tf = tire_forces(v, w, s.u, fz, tire, f, contact_damping(model, dt))
     r_e = tf.rolling_radius
 
     # Body: traction minus rolling-resistance drag (while rolling) and aero.
@@ -297,6 +330,7 @@ class _FloatConstants(NamedTuple):
     mass: Any
     inertia: float
     half_dt: float
+    damping: float  # τ_c, contact_damping(model, dt)
 
 
 def _lag_factor(time_constant: float, dt: float) -> float:
@@ -321,7 +355,8 @@ def float_constants(model: WheelModel, dt: float) -> _FloatConstants:
         d_max=0.9 * tire.radius, two_r=2.0 * tire.radius, radius=tire.radius,
         shape=tire.contact_shape_factor, two_cp=2.0 * tire.tread_stiffness,
         carcass=tire.carcass_stiffness, rolling_resistance=tire.rolling_resistance,
-        drag_coef=model.drag_coef, mass=model.mass, inertia=model.inertia, half_dt=0.5 * dt)
+        drag_coef=model.drag_coef, mass=model.mass, inertia=model.inertia, half_dt=0.5 * dt,
+        damping=contact_damping(model, dt))
     if len(_CONSTANTS) >= 64:
         _CONSTANTS.clear()
     _CONSTANTS[(id(model), dt)] = (model, c)
@@ -353,7 +388,7 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
         c = float_constants(model, dt)
     (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag, kz0,
      speed_stiff, d_max, two_r, radius, shape, two_cp, carcass, f_r, drag, mass, inertia,
-     half_dt) = c
+     half_dt, tau_c) = c
     sf, mu_s, three_mu_s, mu_inf, mu_dk, v_st = friction_constants(f) if fc is None else fc
     v, w, u, brake, drive, x, s_ax, angle = s
     if normal_load is None:
@@ -383,14 +418,20 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
     sigma = cx / carcass
     if not sigma > 1e-4:
         sigma = 1e-4
-    slip_t = u / sigma
+    vs0 = r_e * w - v
+    av0 = abs(v)
+    sp = av0 / LOW_SPEED
+    sp = 1.0 if sp > 1.0 else sp
+    win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
+    u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
+    slip_t = (u + tau_c * win * u_rate) / sigma
     theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
     t_abs = theta * abs(slip_t)
     den = 1.0 + slip_t
     t_floor = t_abs if t_abs > _TINY else _TINY
     sz = t_abs / (den if den > t_floor else t_floor)
     lam = 1.0 - sz
-    mu_k = mu_inf + mu_dk * _exp(-abs(r_e * w - v) / v_st)
+    mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
     mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
     fx = mu * fz
 

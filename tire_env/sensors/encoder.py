@@ -18,8 +18,6 @@ import numpy as np
 
 from tire_env._validation import check_real
 
-_min = np.minimum.reduce
-
 
 class EncoderReading(NamedTuple):
     """What the encoder reports at each sample (arrays of shape (..., n))."""
@@ -60,6 +58,8 @@ class Encoder:
         """Forget the history (the next read starts a new record)."""
         self._hist_c: np.ndarray | None = None  # counts of the last `window` samples
         self._hist_e: np.ndarray | None = None  # their latched edge times
+        self._last_a: np.ndarray | None = None  # angle and time of the last sample
+        self._last_t: Any = None
 
     def counts(self, angle: Any) -> np.ndarray:
         """Count at true wheel angle(s) [rad]."""
@@ -69,11 +69,12 @@ class Encoder:
              ) -> EncoderReading:
         """Encoder output at sample times ``t`` (n,) for true angles (..., n).
 
-        The latched time of the last edge is the time the true angle crossed the current
-        count's boundary, from the true speed at the sample (``true_omega``; default a
-        finite difference of the angles). On the first read after :meth:`reset` the
-        history is back-filled as if the wheel had turned at that speed before, so the
-        speed estimate is valid from the first sample.
+        The latched time of the last edge is when the true angle crossed the boundary of
+        the current count, interpolated linearly between the samples that bracket the
+        crossing (a sample with no new count keeps the last edge). On the first read
+        after :meth:`reset` the history is back-filled as if the wheel had turned at the
+        true speed of the first sample (``true_omega``; default a finite difference of
+        the angles), so the speed estimate is valid from the first sample.
         """
         t = np.asarray(t, dtype=float)
         ang = np.asarray(true_angle, dtype=float)
@@ -83,42 +84,66 @@ class Encoder:
         if n == 0:
             empty = np.zeros(ang.shape)
             return EncoderReading(c.astype(np.int64), empty, empty)
-        if true_omega is None:
-            om = np.gradient(ang, t, axis=-1) if n > 1 else np.zeros(ang.shape)
-        elif type(true_omega) is np.ndarray and true_omega.shape == ang.shape \
-                and true_omega.dtype == np.float64:
-            om = true_omega
-        else:
-            om = np.broadcast_to(np.asarray(true_omega, dtype=float), ang.shape)
-        # time the angle crossed the boundary of the current count (forward or backward)
-        quantized = None
-        if float(_min(om, axis=None)) >= 1e-9:  # turning forward at every sample
-            quantized = c * res
-            edge = t - (ang - quantized) / om
-        else:
-            boundary = np.where(om >= 0.0, c, c + 1.0) * res
-            small = np.abs(om) < 1e-9
-            edge = t - np.where(small, 0.0, (ang - boundary) / np.where(small, 1.0, om))
-        if self.timer_resolution > 0.0:
-            edge = np.rint(edge * (1.0 / self.timer_resolution)) * self.timer_resolution
         w = self.window
         if self._hist_c is None:
-            back = np.arange(-w, 0) / self.sample_rate_hz
-            om0 = om[..., :1]
-            past = ang[..., :1] + om0 * back
-            pc = np.floor(past * (1.0 / res))
-            pb = np.where(om0 >= 0.0, pc, pc + 1.0) * res
-            sm0 = np.abs(om0) < 1e-9
-            self._hist_c = pc
-            self._hist_e = t[0] + back - np.where(sm0, 0.0, (past - pb) / np.where(sm0, 1.0, om0))
-        all_c = np.concatenate((self._hist_c, c), axis=-1)
-        all_e = np.concatenate((self._hist_e, edge), axis=-1)
-        dc = all_c[..., w:] - all_c[..., :-w]
-        de = all_e[..., w:] - all_e[..., :-w]
-        ok = (dc != 0.0) & (de > 0.0)
-        omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0),
-                                                         0.0)
-        self._hist_c = all_c[..., -w:]
-        self._hist_e = all_e[..., -w:]
-        return EncoderReading(c.astype(np.int64), c * res if quantized is None else quantized,
-                              omega)
+            if true_omega is None:
+                om0 = np.gradient(ang, t, axis=-1)[..., :1] if n > 1 else np.zeros(
+                    ang.shape[:-1] + (1,))
+            else:
+                om0 = np.broadcast_to(np.asarray(true_omega, dtype=float), ang.shape)[..., :1]
+            self._hist_c, self._hist_e, self._last_a, self._last_t = back_fill(
+                t[..., :1], ang[..., :1], om0, w, self.sample_rate_hz, res)
+        omega, hist_c, hist_e = mt_speed(t, ang, c, self._last_t, self._last_a, self._hist_c,
+                                         self._hist_e, res, self.timer_resolution)
+        self._hist_c, self._hist_e = hist_c, hist_e
+        self._last_a, self._last_t = ang[..., -1:], t[..., -1:]
+        return EncoderReading(c.astype(np.int64), c * res, omega)
+
+
+def back_fill(t0: np.ndarray, a0: np.ndarray, om0: np.ndarray, window: int, rate: float,
+              res: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """History before the first sample (time t0, angle a0) as if the wheel had turned at
+    om0: (counts and latched edge times of the ``window`` samples before it, angle and
+    time of the sample just before it)."""
+    back = np.arange(-window, 0) / rate
+    past = a0 + om0 * back
+    pc = np.floor(past * (1.0 / res))
+    pb = np.where(om0 >= 0.0, pc, pc + 1.0) * res
+    sm0 = np.abs(om0) < 1e-9
+    pe = t0 + back - np.where(sm0, 0.0, (past - pb) / np.where(sm0, 1.0, om0))
+    return pc, pe, past[..., -1:], t0 + back[-1]
+
+
+def mt_speed(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: Any, last_a: np.ndarray,
+             hist_c: np.ndarray, hist_e: np.ndarray, res: float, timer: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M/T speed of samples (..., n) given the last sample before them and the history
+    of the last ``window`` counts and edge times; returns (ω, new history counts, new
+    history edge times). Shared by :class:`Encoder` and the batched env."""
+    n = ang.shape[-1]
+    w = hist_c.shape[-1]
+    prev_c = np.concatenate((hist_c[..., -1:], c[..., :-1]), axis=-1)
+    prev_a = np.concatenate((last_a, ang[..., :-1]), axis=-1)
+    tt = np.broadcast_to(t, ang.shape)
+    prev_t = np.concatenate((np.broadcast_to(last_t, ang.shape[:-1] + (1,)), tt[..., :-1]),
+                            axis=-1)
+    cross = c != prev_c
+    boundary = np.where(c > prev_c, c, c + 1.0) * res
+    step = np.where(cross, ang - prev_a, 1.0)
+    e_new = tt - (ang - boundary) * (tt - prev_t) / step
+    if timer > 0.0:
+        e_new = np.rint(e_new * (1.0 / timer)) * timer
+    if cross.all():
+        edge = e_new
+    else:  # a sample without a new count keeps the last edge
+        idx = np.where(cross, np.arange(n), -1)
+        last = np.maximum.accumulate(idx, axis=-1)
+        edge = np.where(last >= 0, np.take_along_axis(e_new, np.maximum(last, 0), axis=-1),
+                        hist_e[..., -1:])
+    all_c = np.concatenate((hist_c, c), axis=-1)
+    all_e = np.concatenate((hist_e, edge), axis=-1)
+    dc = all_c[..., w:] - all_c[..., :-w]
+    de = all_e[..., w:] - all_e[..., :-w]
+    ok = (dc != 0.0) & (de > 0.0)
+    omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
+    return omega, all_c[..., -w:], all_e[..., -w:]
