@@ -99,8 +99,14 @@ class RuleBased(Controller):
     to a share of the command at which the wheel became unstable, then in small steps
     until −a is passed again. Like the hydraulic unit remembering the lock pressure, the
     dump and step rates are fractions of that lock command per second, so one tuning
-    serves ice and dry asphalt alike. Below ``cutout_speed`` the ABS switches off and
-    the brake is applied fully, as production systems do near standstill.
+    serves ice and dry asphalt alike. (6) While stepping, a tire that stays in its
+    linear range — |μ̂|/|κ̂| above ``linear_slope``, far below the peak, for
+    ``fast_after`` s — says the road has got better (a low-to-high μ jump): the lock
+    level is forgotten and the brake builds fast again (the slip-slope idea of Gustafsson
+    1997, "Slip-based tire-road friction estimation"; the car's tire has
+    |μ|/|κ| ≈ C_κ/Fz ≈ 26 at small slip, 2–5 near the peak of ice or snow). Below
+    ``cutout_speed`` the ABS switches off and the brake is applied fully, as production
+    systems do near standstill.
     """
 
     name = "rule_based"
@@ -108,9 +114,12 @@ class RuleBased(Controller):
     def __init__(self, env: Any, *, decel_threshold: float = 1.4 * GRAVITY,
                  accel_threshold: float = 0.9 * GRAVITY, slip_threshold: float = 0.14,
                  build_rate: float = 8.0, rebuild_share: float = 0.93, step_rate: float = 0.6,
-                 dump_rate: float = 12.0, cutout_speed: float = 2.5):
+                 dump_rate: float = 12.0, cutout_speed: float = 2.5,
+                 linear_slope: float = 12.0, fast_after: float = 0.05):
         super().__init__(env)
         self.cutout_speed = cutout_speed
+        self.linear_slope = linear_slope
+        self.fast_after = fast_after
         self.a_minus = -decel_threshold / WHEEL_ACCEL_SCALE
         self.a_plus = accel_threshold / WHEEL_ACCEL_SCALE
         self.slip_thr = slip_threshold
@@ -126,6 +135,7 @@ class RuleBased(Controller):
         self.lock_level: float | None = None  # command at which the wheel last became unstable
         self.dump_from = 1.0  # command when the current dump began
         self.step_time = 0.0
+        self.linear_time = 0.0  # how long the tire has stayed in its linear range
 
     def _friction_level(self, obs: np.ndarray) -> float:
         """The estimated friction torque R·|μ̂|·F̂z as a command level."""
@@ -145,6 +155,14 @@ class RuleBased(Controller):
         if speed < self.cutout_speed:
             # ABS cut-out at walking pace: lock-up costs nothing any more
             return self.encode(1.0)
+        mu = self.field(obs, "mu_est" if "mu_est" in self.fields else "mu")
+        if self.phase == "step" and self.lock_level is not None \
+                and abs(mu) > self.linear_slope * max(abs(slip), 0.002):
+            self.linear_time += self.dt
+            if self.linear_time > self.fast_after:  # the road got better: build fast
+                self.lock_level = None
+        else:
+            self.linear_time = 0.0
         ph, level = self.phase, self.level
         if ph != "dump" and slip < -self.slip_thr and acc < self.a_plus:
             # past the slip threshold and not recovering: whatever the phase, dump; the

@@ -47,6 +47,17 @@ def test_only_full_brake_locks(suite: dict) -> None:
             assert r["max_lock_duration_s"] <= 0.1, (c, s, v)
 
 
+def test_rule_based_rebuilds_fast_when_the_road_gets_better() -> None:
+    # ice -> dry asphalt from 100 km/h: the lock level learnt on ice would keep the brake
+    # low for ~0.5 s on the dry road; the slip-slope rule sees the tire back in its
+    # linear range and builds fast (0.740 before it, 0.906 with it).
+    rows, _ = compare(["full_brake", "rule_based"], ["ice->dry_asphalt"], (100.0,))
+    r = {row["controller"]: row for row in rows}
+    assert r["rule_based"]["stopping_distance_m"] < r["full_brake"]["stopping_distance_m"]
+    assert r["rule_based"]["efficiency"] >= 0.88, r["rule_based"]
+    assert r["rule_based"]["adhesion_utilization"] >= 0.80, r["rule_based"]
+
+
 def test_same_seed_same_table() -> None:
     a, _ = compare(["pid_slip", "rule_based"], ["wet_asphalt"], (50.0,), ("estimated",), seed=7)
     b, _ = compare(["pid_slip", "rule_based"], ["wet_asphalt"], (50.0,), ("estimated",), seed=7)
