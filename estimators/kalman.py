@@ -14,7 +14,24 @@ Model (continuous time, this project's signs, DESIGN §2)::
     F̈x  = w_j                     white jerk noise, PSD ``jerk_psd`` [N^2/s^3]
     z   = [a_x, ω, v_gnss] = H x + offset + noise,  a_x = (Fx − F_res)/m
 
-plus small white model-error accelerations on v̇ and ω̇. The continuous matrix ``A`` is
+plus small white model-error accelerations on v̇ and ω̇.
+
+Vehicle form (``KalmanParams.accel_input``). The paper's a_x row holds on its quarter-car
+trailer, where this wheel's force alone moves the body. On a vehicle whose other wheels
+brake too (the multibody half car, any car) the chassis accelerometer measures the whole
+vehicle's deceleration, ΣFx/M, not this wheel's Fx/m: read as a measurement of Fx it
+pulls F̂x to m·a_x (≈60 % of the front wheel's force under braking) and, through the
+ω row, drags v̂ down with it. In the vehicle form a_x is instead the known input of the
+kinematic speed equation, and Fx is observed through the wheel's torque balance alone::
+
+    v̇ = a_x + w_a                 w_a: accelerometer white noise, PSD σ_a²·dt
+    ω̇ = (τ − T_res − R·Fx) / J,   z = [ω, v_gnss]
+
+(the body's drag is in a_x already, so F_res does not enter). The input rides in the
+same argument as the a_x measurement does in the paper's form; the a_x row is never
+used. v stays unobservable without GNSS: v̂ = v₀ + ∫a_x.
+
+The continuous matrix ``A`` is
 nilpotent (A³ = 0), so the zero-order-hold discretization is exact in closed form:
 ``F = I + A dt + A² dt²/2``; ``A·B = 0`` so ``B_d = B dt``; ``Q_d = ∫₀^dt e^{As} Q_c e^{Aᵀs} ds``
 is a polynomial in dt (see :func:`discretize`, checked against Van Loan's method in the
@@ -71,6 +88,7 @@ __all__ = [
     "SteadyStateGain",
     "SteadyStateKF",
     "WindowResult",
+    "accel_input_column",
     "continuous_model",
     "discretize",
     "discretize_van_loan",
@@ -190,6 +208,9 @@ class KalmanParams:
         omega_lag: The wheel-speed sample is ω at t − omega_lag [s] (an encoder's M/T
             speed over one sample is the mean over it: lag ≈ dt/2). The ω row of H then
             carries R·lag/J on Fx, and the caller adds lag·τ/J to each ω sample.
+        accel_input: The vehicle form (module docstring): a_x drives v̇ as a known input
+            (the vehicle's acceleration, to which other wheels contribute) instead of
+            measuring this wheel's Fx/m; ``resistive_force`` is then not used.
     """
 
     mass: float
@@ -205,6 +226,7 @@ class KalmanParams:
     v_model_psd: float = 1e-4
     omega_model_psd: float = 1e-2
     omega_lag: float = 0.0
+    accel_input: bool = False
 
     def __post_init__(self) -> None:
         positive = ("mass", "radius", "inertia", "dt",
@@ -222,6 +244,8 @@ class KalmanParams:
                 _check_real(f.name, value, low=0.0, low_open=False)
             elif f.name in finite:
                 _check_real(f.name, value, low=-math.inf, low_open=False)
+            elif f.name == "accel_input" and not isinstance(value, bool):
+                raise ValueError(f"accel_input={value!r} must be True or False")
         if self.jerk_psd is None:
             object.__setattr__(self, "jerk_psd", (self.mass * GRAVITY) ** 2 * MU_JERK_PSD)
 
@@ -265,14 +289,27 @@ def continuous_model(params: KalmanParams) -> ContinuousModel:
     #   eqs. (10)–(11) random walk: d(Fx)/dt = Ḟx, d(Ḟx)/dt = w_j    A[2, 3] = 1
     #   eq. (12) B = (0, 1/J_w, 0, 0)ᵀ, τ = τ_drive − τ_brake: unchanged.
     A = np.zeros((N_STATE, N_STATE))
-    A[0, 2] = 1.0 / m
     A[1, 2] = -r / j
     A[2, 3] = 1.0
     B = np.zeros((N_STATE, 1))
     B[1, 0] = 1.0 / j
-    c = np.array([-params.resistive_force / m, -params.resistive_torque / j, 0.0, 0.0])
-    Qc = np.diag([params.v_model_psd, params.omega_model_psd, 0.0, params.q_jerk])
+    if params.accel_input:
+        # vehicle form: v̇ = a_x (an input, see accel_input_column), its white noise held
+        # over a sample integrates to σ_a² dt² per sample, i.e. PSD σ_a²·dt
+        c = np.array([0.0, -params.resistive_torque / j, 0.0, 0.0])
+        q_v = params.v_model_psd + params.accel_noise_std**2 * params.dt
+    else:
+        A[0, 2] = 1.0 / m
+        c = np.array([-params.resistive_force / m, -params.resistive_torque / j, 0.0, 0.0])
+        q_v = params.v_model_psd
+    Qc = np.diag([q_v, params.omega_model_psd, 0.0, params.q_jerk])
     return ContinuousModel(A, B, c, Qc)
+
+
+def accel_input_column(params: KalmanParams) -> FloatArray:
+    """Discrete input column (4,) of a_x in the vehicle form, ``[dt, 0, 0, 0]``
+    (A times it is 0, so the zero-order hold is exact); zeros in the paper's form."""
+    return np.array([params.dt if params.accel_input else 0.0, 0.0, 0.0, 0.0])
 
 
 def discretize(params: KalmanParams) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -363,11 +400,13 @@ def measurement_model(
     # A wheel speed read ``omega_lag`` late: ω(t − L) ≈ ω − L·ω̇ = ω + (R L/J)·Fx
     # − L(τ − T_res)/J; the caller adds L·τ/J to its ω sample, the rest is H and offset.
     lag_j = params.omega_lag / params.inertia
-    H = np.array([[0.0, 0.0, 1.0 / params.mass, 0.0],
+    # the vehicle form's a_x is an input, not a measurement: its row is zero and unused
+    h_a = 0.0 if params.accel_input else 1.0 / params.mass
+    H = np.array([[0.0, 0.0, h_a, 0.0],
                   [0.0, 1.0, params.radius * lag_j, 0.0],
                   [1.0, 0.0, 0.0, 0.0]])
     stds = np.array([params.accel_noise_std, params.omega_noise_std, params.gnss_noise_std])
-    offset = np.array([-params.resistive_force / params.mass,
+    offset = np.array([0.0 if params.accel_input else -params.resistive_force / params.mass,
                        lag_j * params.resistive_torque, 0.0])
     m = 3 if gnss else 2
     return H[:m].copy(), np.diag(stds[:m] ** 2), offset[:m].copy()
@@ -699,9 +738,13 @@ def _initial(
 
 
 def _augmented_B(params: KalmanParams) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """F, [B | c], Q: the known drift c rides on a constant second input u₂ = 1."""
+    """F, [B | c], Q: the known drift c rides on a constant second input u₂ = 1; the
+    vehicle form appends the a_x column, u₃ = a_x."""
     F, B, Q = discretize(params)
-    return F, np.hstack([B, process_offset(params)[:, None]]), Q
+    cols = [B, process_offset(params)[:, None]]
+    if params.accel_input:
+        cols.append(accel_input_column(params)[:, None])
+    return F, np.hstack(cols), Q
 
 
 def make_filterpy_filter(
@@ -716,7 +759,8 @@ def make_filterpy_filter(
     """A ``filterpy.kalman.KalmanFilter`` configured on this model (the reference form).
 
     filterpy has no affine terms, so: the input is ``u = [[τ], [1]]`` with
-    ``kf.B = [B | c]`` (c from :func:`process_offset`), and the measurement offset of
+    ``kf.B = [B | c]`` (c from :func:`process_offset`; the vehicle form appends a_x to u
+    and its column to B), and the measurement offset of
     :func:`measurement_model` must be subtracted from z before ``kf.update`` (as
     :class:`SpeedFrictionKF` does).
 
@@ -733,7 +777,7 @@ def make_filterpy_filter(
     """
     x0, P = _initial(params, v0, omega0, torque0, P0)
     H, R, _ = measurement_model(params, gnss)
-    kf = KalmanFilter(dim_x=N_STATE, dim_z=H.shape[0], dim_u=2)
+    kf = KalmanFilter(dim_x=N_STATE, dim_z=H.shape[0], dim_u=3 if params.accel_input else 2)
     kf.F, kf.B, kf.Q = _augmented_B(params)
     kf.H, kf.R = H, R
     kf.x = x0[:, None].copy()
@@ -760,15 +804,18 @@ class _FilterBase:
                                   np.array([bits >> i & 1 for i in range(3)], dtype=bool)))
         self._last_torque = float(torque0)
         self._torque_before = self._last_torque
+        self._last_accel = self._accel_before = 0.0
 
     def _reject(self) -> None:
-        """Forget the torque of a step whose result was rejected as non-finite."""
+        """Forget the torque (and a_x input) of a step whose result was rejected."""
         self._last_torque = self._torque_before
+        self._last_accel = self._accel_before
 
     def _inputs(
         self, torque: object, accel: object, omega: object, gnss_speed: object
     ) -> tuple[FloatArray, FloatArray, int, bool, bool]:
-        """u (2,), z − offset (3,), present-row bit pattern, valid, torque_valid."""
+        """u (2,) (vehicle form: (3,)), z − offset (3,), present-row bit pattern, valid,
+        torque_valid."""
         tau = _scalar_input("torque", torque)
         a = _scalar_input("accel", accel)
         w = _scalar_input("omega", omega)
@@ -781,8 +828,17 @@ class _FilterBase:
         # None, and a NaN GNSS sample, mean "no sample"; any other non-finite value is invalid
         valid = (torque_valid and (ok_a or accel is None) and (ok_w or omega is None)
                  and (ok_g or math.isnan(g)))
-        bits = ok_a | ok_w << 1 | ok_g << 2
         o = self._offset
+        if self.params.accel_input:
+            # a_x is an input: a missing sample holds the last good one, like the torque
+            self._accel_before = self._last_accel
+            if ok_a:
+                self._last_accel = a
+            bits = ok_w << 1 | ok_g << 2
+            z = np.array([0.0, w - o[1], g - o[2]])
+            return (np.array([self._last_torque, 1.0, self._last_accel]), z, bits, valid,
+                    torque_valid)
+        bits = ok_a | ok_w << 1 | ok_g << 2
         z = np.array([a - o[0], w - o[1], g - o[2]])
         return np.array([self._last_torque, 1.0]), z, bits, valid, torque_valid
 
@@ -991,6 +1047,9 @@ class BatchKF:
         if plist is not None and len(plist) != n:
             raise ValueError(f"params has {len(plist)} entries but omega0 has {n}")
         self._plist = plist
+        if any(p.accel_input for p in (plist or [params])):  # type: ignore[union-attr]
+            raise ValueError("BatchKF runs the paper's form only (accel_input=False); use "
+                             "NumpyKF or SteadyStateKF for the vehicle form")
         if plist is None:
             assert isinstance(params, KalmanParams)
             self._shared = params
@@ -1109,10 +1168,10 @@ class BatchKF:
 
 
 class SteadyStateGain(NamedTuple):
-    """Steady-state gain of the [a_x, ω] filter."""
+    """Steady-state gain of the [a_x, ω] filter (vehicle form: [ω])."""
 
-    K: FloatArray  # (4, 2)
-    S: FloatArray  # (2, 2) innovation covariance
+    K: FloatArray  # (4, 2); vehicle form (4, 1)
+    S: FloatArray  # (2, 2) innovation covariance; vehicle form (1, 1)
     iterations: int  # Riccati iterations used (0 for the DARE solution)
 
 
@@ -1123,7 +1182,8 @@ def steady_state_gain(
     tol: float = 1e-14,
     max_iter: int = 1_000_000,
 ) -> SteadyStateGain:
-    """Constant gain K of the filter with measurements [a_x, ω] (no GNSS).
+    """Constant gain K of the filter with measurements [a_x, ω] (no GNSS); in the vehicle
+    form (``accel_input``) with ω alone (v is then decoupled: K_v = 0).
 
     v is unobservable (module docstring), so the full 4-state DARE has no stabilizing
     solution and P[0, 0] grows forever — but K does converge, because K depends on P only
@@ -1145,14 +1205,15 @@ def steady_state_gain(
         ``SteadyStateGain(K, S, iterations)``.
     """
     F, _, Q = discretize(params)
-    H, R, _ = measurement_model(params, gnss=False)
+    H, R, _ = _steady_measurements(params)
+    nz = H.shape[0]
     if method == "iterate":
         P = initial_covariance(params, 0.0)
-        K_old = np.zeros((N_STATE, 2))
+        K_old = np.zeros((N_STATE, nz))
         zeros = np.zeros(N_STATE)
         for it in range(1, max_iter + 1):
             P = F @ P @ F.T + Q
-            _, P_post, _, S = kf_update(zeros, P, np.zeros(2), H, R)
+            _, P_post, _, S = kf_update(zeros, P, np.zeros(nz), H, R)
             K = P @ H.T @ np.linalg.inv(S)
             P = P_post
             if np.max(np.abs(K - K_old) / np.maximum(np.abs(K), 1e-300)) < tol:
@@ -1173,6 +1234,14 @@ def steady_state_gain(
     p = np.linalg.solve((np.eye(3) - M).T, f @ Po_post @ Fo.T + q)
     Kv = p @ Ho.T @ np.linalg.inv(S)
     return SteadyStateGain(np.vstack([Kv, Ko]), (S + S.T) / 2.0, 0)
+
+
+def _steady_measurements(params: KalmanParams) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """H, R, offset of the steady-state filter: [a_x, ω], or [ω] in the vehicle form."""
+    H, R, offset = measurement_model(params, gnss=False)
+    if params.accel_input:
+        return H[1:], R[1:, 1:], offset[1:]
+    return H, R, offset
 
 
 class WindowResult(NamedTuple):
@@ -1196,10 +1265,11 @@ class WindowResult(NamedTuple):
 def _steady_model(params: KalmanParams, method: Literal["dare", "iterate"]) -> tuple[
         FloatArray, ...]:
     F, B, Q = discretize(params)
-    H, _, offset = measurement_model(params, gnss=False)
+    H, _, offset = _steady_measurements(params)
     K, S, _ = steady_state_gain(params, method)
     Linv = np.linalg.inv(np.linalg.cholesky(S))
-    return F, B[:, 0], process_offset(params), H, offset, K, S, Linv
+    return (F, B[:, 0], process_offset(params), H, offset, K, S, Linv,
+            accel_input_column(params))
 
 
 class SteadyStateKF:
@@ -1225,6 +1295,9 @@ class SteadyStateKF:
     full filter (test braking run): same force RMSE from the start, the force differs by
     < 0.01 N after 0.3 s, and v̂ by a constant ≈2 mm/s picked up in the first 20 ms.
 
+    The vehicle form (``accel_input``) has the same window interface: a_x enters as the
+    input x⁻ += b_a·a_x and the gain has the ω column only.
+
     Args:
         params: One KalmanParams, or a sequence of N (per-env gains; batch inputs only).
         method: How to compute K, see :func:`steady_state_gain`.
@@ -1241,10 +1314,17 @@ class SteadyStateKF:
         if plist is None:
             assert isinstance(params, KalmanParams)
             mats = _steady_model(params, method)
+            self.vehicle_form = params.accel_input
         else:
+            forms = {p.accel_input for p in plist}
+            if len(forms) > 1:
+                raise ValueError("params mix the paper's form and the vehicle form "
+                                 "(accel_input); their gains differ in shape")
+            self.vehicle_form = forms.pop()
             mats = _stack_per_env(plist, lambda p: _steady_model(p, method))
         (self._F, self._B, self._c, self._H, self._offset, self._K, self._S,
-         self._Linv) = mats
+         self._Linv, self._b_a) = mats
+        self._nz = 1 if self.vehicle_form else 2
         self._final: dict[int, tuple[FloatArray, FloatArray]] = {}
         self._all: dict[int, tuple[FloatArray, FloatArray, FloatArray, FloatArray]] = {}
 
@@ -1263,6 +1343,7 @@ class SteadyStateKF:
     def _build(self, k: int, keep_all: bool) -> None:
         F, B, c, H, o, K, Linv = (self._F, self._B, self._c, self._H, self._offset, self._K,
                                   self._Linv)
+        vehicle, b_a = self.vehicle_form, self._b_a
         lead = F.shape[:-2]
         C = N_STATE + 3 * k
         M = np.zeros(lead + (N_STATE, C))
@@ -1273,11 +1354,16 @@ class SteadyStateKF:
             # x⁻ = F x + B τ + c
             Mp = F @ M
             Mp[..., :, N_STATE + i] += B
+            if vehicle:  # x⁻ += b_a a_x (the vehicle form's input)
+                Mp[..., :, N_STATE + k + i] += b_a
             gp = (F @ g[..., None])[..., 0] + c
             # y = z − offset − H x⁻
             Y = -(H @ Mp)
-            Y[..., 0, N_STATE + k + i] += 1.0
-            Y[..., 1, N_STATE + 2 * k + i] += 1.0
+            if vehicle:
+                Y[..., 0, N_STATE + 2 * k + i] += 1.0
+            else:
+                Y[..., 0, N_STATE + k + i] += 1.0
+                Y[..., 1, N_STATE + 2 * k + i] += 1.0
             gy = -o - (H @ gp[..., None])[..., 0]
             # x = x⁻ + K y
             M = Mp + K @ Y
@@ -1395,9 +1481,10 @@ class SteadyStateKF:
             if k not in self._all:
                 self._build(k, keep_all=True)
             Ms, gs, Ys, gys = self._all[k]
+            nz = self._nz
             if Ms.ndim == 3:
                 states = (X @ Ms.reshape(k * N_STATE, -1).T).reshape(n, k, N_STATE) + gs
-                e = (X @ Ys.reshape(2 * k, -1).T).reshape(n, k, 2) + gys
+                e = (X @ Ys.reshape(nz * k, -1).T).reshape(n, k, nz) + gys
             else:
                 states = np.einsum("nkic,nc->nki", Ms, X) + gs
                 e = np.einsum("nkic,nc->nki", Ys, X) + gys
@@ -1428,8 +1515,9 @@ class SteadyStateKF:
         """The same steady-state filter, sample by sample (the reference for run_window).
 
         Handles non-finite inputs: a missing a_x or ω zeroes its gain column and its NIS
-        term; a non-finite torque is replaced by the last good one. Returns states and NIS
-        of every sample.
+        term; a non-finite torque is replaced by the last good one (in the vehicle form
+        a missing a_x input too, the window's first good one before any). Returns states
+        and NIS of every sample.
 
         Args:
             x: State before the window (4,) or (N, 4).
@@ -1464,12 +1552,22 @@ class SteadyStateKF:
         eps = np.empty((n, k))
         finite = np.isfinite(T) & np.isfinite(A) & np.isfinite(W)
         xj = x0
-        eye2 = np.eye(2)
+        vehicle = self.vehicle_form
+        eye2 = np.eye(self._nz)
+        if vehicle:
+            b_a = pick(self._b_a)
+            ok = np.isfinite(A)
+            a_last = np.where(ok.any(axis=1), A[np.arange(n), np.argmax(ok, axis=1)], 0.0)
         for j in range(k):
             last = np.where(np.isfinite(T[:, j]), T[:, j], last)
             # x⁻ = F x + B τ + c
             xp = (F @ xj[..., None])[..., 0] + B * last[:, None] + c
-            z = np.stack([A[:, j], W[:, j]], axis=-1)
+            if vehicle:
+                a_last = np.where(np.isfinite(A[:, j]), A[:, j], a_last)
+                xp = xp + b_a * a_last[:, None]
+                z = W[:, j, None]
+            else:
+                z = np.stack([A[:, j], W[:, j]], axis=-1)
             mask = np.isfinite(z)
             # y = z − offset − H x⁻ (0 where missing)
             y = np.where(mask, np.where(mask, z, 0.0) - o - (H @ xp[..., None])[..., 0], 0.0)

@@ -166,6 +166,11 @@ class PipelineConfig:
             errors of the residual are added to it).
         bias_window: blocks (of at least 10 samples) in the median of the a_x residual.
         gnss_timeout: time without a fix after which GNSS is flagged out [s].
+        load_transfer_gain: M·h/(L·n_front) of the vehicle [N/(m/s^2)]: between
+            revolutions the load moves with the chassis deceleration,
+            F̂z = F̂z(last revolution) − gain·(a_x − a_x(last revolution)), and before the
+            first one F̂z = nominal − gain·a_x (the rigid-body load transfer; 0: held, as
+            for the single wheel, whose load does not move).
     """
 
     kalman: KalmanParams
@@ -185,6 +190,7 @@ class PipelineConfig:
     bias_threshold: float = 0.2
     bias_window: int = 10
     gnss_timeout: float = 0.5
+    load_transfer_gain: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.kalman, KalmanParams):
@@ -208,6 +214,15 @@ class PipelineConfig:
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PipelineConfig.{name} must be True or False, got "
                                  f"{getattr(self, name)!r}")
+        g = self.load_transfer_gain
+        if isinstance(g, bool) or not (isinstance(g, int | float) and math.isfinite(g)
+                                       and g >= 0):
+            raise ValueError(f"PipelineConfig.load_transfer_gain={g!r} must be a finite "
+                             "number >= 0 [N/(m/s^2)]")
+        if self.consistency_checks and self.kalman.accel_input:
+            raise ValueError("PipelineConfig.consistency_checks needs the paper's filter "
+                             "form: with kalman.accel_input the chassis a_x is the "
+                             "vehicle's, not this wheel's")
         w = self.bias_window
         if isinstance(w, bool) or not isinstance(w, int) or not 3 <= w <= 1000:
             raise ValueError(f"PipelineConfig.bias_window={w!r} is not valid; allowed an "
@@ -288,6 +303,9 @@ class EstimatorPipeline:
             maxlen=int(self.tracker.max_revolution_time * self.config.sample_rate_hz) + 1)
         self.load = self.config.nominal_load
         self.load_valid = False
+        self._a_step = 0.0  # mean chassis a_x of the last step (load transfer)
+        self._a_ref = 0.0  # ... at the load's last revolution (0: free rolling)
+        self._a_hist: deque[tuple[float, float]] = deque(maxlen=self._speed_hist.maxlen)
         self.contact_length = 0.0
         self.revolutions = 0
         self._omega_prev = float(self.x[1])
@@ -314,11 +332,15 @@ class EstimatorPipeline:
         v, w, fx = (float(self.x[0]), float(self.x[1]), float(self.x[2]))
         v_pos = max(v, 0.0)
         slip = (self.radius * w - v_pos) / max(v_pos, SPEED_EPS)
+        load = self.load
+        if self.config.load_transfer_gain:
+            load = max(load - self.config.load_transfer_gain * (self._a_step - self._a_ref),
+                       0.0)
         valid_load = self.load_valid and not self._load_stale and not (
             det and any(d.startswith("tire_accel") for d in det))
         return {
             "speed": v_pos, "wheel_speed": w, "friction_force": fx,
-            "normal_load": self.load, "mu": fx / max(self.load, 1e-9), "slip": slip,
+            "normal_load": load, "mu": fx / max(load, 1e-9), "slip": slip,
             "contact_length": self.contact_length, "wheel_accel": wheel_accel,
             "torque": torque, "nis": nis,
             "valid_speed": valid_kf, "valid_friction": valid_kf and valid_torque,
@@ -387,7 +409,9 @@ class EstimatorPipeline:
                 finite_in = False
                 self._choose_filter(False, len(s.t))
         kp = self.config.kalman
-        accel = np.asarray(s.accel, dtype=float) + f_res / kp.mass
+        # the vehicle form takes a_x as the speed's input: the drag is in it already
+        accel = np.asarray(s.accel, dtype=float) if kp.accel_input else \
+            np.asarray(s.accel, dtype=float) + f_res / kp.mass
         # the encoder's ω is late by omega_lag: its known torque term (kalman.py)
         tau_in = np.asarray(s.torque, dtype=float)
         if not finite_in:
@@ -401,7 +425,8 @@ class EstimatorPipeline:
                                           return_nis=self.config.track_nis)
             valid_kf = bool(res.valid.all())
             x_new = res.x.copy()
-            x_new[0] -= float(np.sum(f_res)) * self.config.kalman.dt / self.config.kalman.mass
+            if not kp.accel_input:
+                x_new[0] -= float(np.sum(f_res)) * kp.dt / kp.mass
             self._last_torque = float(res.last_torque)
             if res.nis is not None:
                 nis = float(np.mean(res.nis))
@@ -582,8 +607,11 @@ class EstimatorPipeline:
         f_res = self._resistive_force(s)  # drag while rolling, none on a locked wheel
         with np.errstate(invalid="ignore", over="ignore"):  # missing ω or a_x: no value
             dw = np.diff(ww, prepend=w_before) / kp.dt
-            virt = kp.inertia * dw + kp.radius * (kp.mass * np.asarray(s.accel, dtype=float)
-                                                  + f_res)
+            if kp.accel_input:  # a_x is the vehicle's: the wheel's force is F̂x
+                virt = kp.inertia * dw + kp.radius * float(self.x[2])
+            else:
+                virt = kp.inertia * dw + kp.radius * (
+                    kp.mass * np.asarray(s.accel, dtype=float) + f_res)
         use = miss & np.isfinite(virt)
         tau[use] = virt[use]
         return tau
@@ -690,7 +718,8 @@ class EstimatorPipeline:
             if s.gnss is not None and math.isfinite(s.gnss[j]):
                 # z(t − L) ≈ v(t) − (v̂(t) − v̂(t − L)): move the late fix to now
                 g = float(s.gnss[j]) + (float(kf.x[0]) - self._v_hist[0])
-            kf.x = kf.x - np.array([float(f_res[j]) * kp.dt / kp.mass, 0.0, 0.0, 0.0])
+            if not kp.accel_input:
+                kf.x = kf.x - np.array([float(f_res[j]) * kp.dt / kp.mass, 0.0, 0.0, 0.0])
             step = kf.step(float(s.torque[j]), float(accel[j]), float(omega[j]),
                            gnss_speed=g)
             valid &= bool(step.valid)
@@ -701,6 +730,13 @@ class EstimatorPipeline:
         return kf.x.copy(), valid, nis_sum / max(nis_n, 1)
 
     def _update_load(self, s: StepSamples) -> None:
+        gain = self.config.load_transfer_gain
+        if gain:
+            a = np.asarray(s.accel, dtype=float)
+            ok = np.isfinite(a)
+            if ok.any():
+                self._a_step = float(a[ok].mean())
+                self._a_hist.append((float(s.t[-1]), self._a_step))
         speed = self.radius * np.asarray(s.encoder_omega, dtype=float)
         self._speed_hist.extend(zip(np.asarray(s.t, dtype=float).tolist(), speed.tolist(),
                                     strict=True))
@@ -720,3 +756,6 @@ class EstimatorPipeline:
             if math.isfinite(load) and load > 0.0:
                 self.load = load
                 self.load_valid = in_range
+                if gain:  # the deceleration the revolution's load goes with
+                    acc = [ai for ti, ai in self._a_hist if rev.t_start <= ti <= rev.t_end]
+                    self._a_ref = sum(acc) / len(acc) if acc else self._a_step

@@ -145,7 +145,8 @@ class WheelEnv(gym.Env):
                                samples_per_step=self.samples_per_step, noise=self.noise,
                                gnss=self.gnss, estimate=self.observation_mode != "true",
                                load_network=_load_network(load_network),
-                               faults=self.faults, world=self.world_kind)
+                               faults=self.faults, world=self.world_kind,
+                               nominal_load=self._front_static)
         self.action_space = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
                              if self.action_type == "continuous" else spaces.Discrete(3))
         fields = {"estimated": ESTIMATED_FIELDS, "true": TRUE_FIELDS,

@@ -34,6 +34,7 @@ from tire_env.sensors.vehicle import (
     GnssSpeed,
     TorqueSensor,
     TorqueSensorParams,
+    level_acceleration,
 )
 
 ENCODER_COUNTS = 16384
@@ -44,6 +45,15 @@ OMEGA_NOISE_STD = 0.004
 M/T speed over one sample is the mean over it, i.e. ω half a sample late — modelled in
 the filter (``omega_lag``); what remains is the edge-timer jitter and the curvature of
 ω within a sample."""
+
+MULTIBODY_SPEED_CHANGE = 0.5
+"""Largest relative change of the wheel speed over a revolution whose contact patch is
+used for the load in the multibody world (the quasi-static world keeps the pipeline's
+0.1: its load does not move). The revolution window is centred on the patch, so V̄ is the
+speed at the patch under a steady deceleration; measured on ABS stops of the half car
+(dry, wet, snow from 100 and 50 km/h) the per-revolution load error is 2.5 % RMS for
+Δv/v < 0.05, 2.5–4.4 % for 0.1–0.5 and 16–24 % beyond 0.5 (the last revolutions below
+≈3 m/s, where the patch lobes sink into the gravity ramp)."""
 
 OFF_ESTIMATE = {"speed": 0.0, "wheel_speed": 0.0, "friction_force": 0.0, "normal_load": 0.0,
                 "mu": 0.0, "slip": 0.0, "contact_length": 0.0, "wheel_accel": 0.0,
@@ -69,7 +79,8 @@ class Sensing:
     def __init__(self, vehicle: VehicleParams, *, physics_dt: float, sensor_rate_hz: float,
                  samples_per_step: int, noise: float, gnss: bool, estimate: bool,
                  load_network: LoadNetwork | None = None, track_nis: bool = False,
-                 faults: FaultSpec = (), world: str = "quasi_static"):
+                 faults: FaultSpec = (), world: str = "quasi_static",
+                 nominal_load: float | None = None):
         self.vehicle = vehicle
         self.dt = physics_dt
         self.rate = sensor_rate_hz
@@ -77,6 +88,7 @@ class Sensing:
         self.noise = noise
         self.use_gnss = gnss
         self.estimate = estimate
+        self.multibody = world == "multibody"
         self._states: list[tuple[float, ...]] = []
         self.injector: FaultInjector | None = None
         if not estimate:
@@ -99,9 +111,14 @@ class Sensing:
             omega_noise_std=OMEGA_NOISE_STD, omega_lag=0.5 / sensor_rate_hz,
             omega_model_psd=max(1e-2, (self.torque_params.noise_std * noise) ** 2
                                 / sensor_rate_hz / vehicle.wheel.inertia**2),
+            # the half car's chassis a_x is both axles' deceleration, not this wheel's
+            # Fx/m: the filter's vehicle form takes it as the speed's input (kalman.py)
+            accel_input=world == "multibody",
         )
         self.pipeline = EstimatorPipeline(
-            PipelineConfig(kalman=kp, nominal_load=vehicle.normal_load,
+            PipelineConfig(kalman=kp,
+                           nominal_load=vehicle.normal_load if nominal_load is None
+                           else nominal_load,
                            sample_rate_hz=sensor_rate_hz,
                            patch_angle=(-spec.mounting_angle) % (2.0 * math.pi),
                            full_scale=spec.full_scale,
@@ -110,7 +127,13 @@ class Sensing:
                            encoder_resolution=2.0 * math.pi / ENCODER_COUNTS,
                            # the consistency checks of a_x against the wheel need the
                            # single-wheel model; the half car's chassis does not follow it
-                           consistency_checks=world == "quasi_static"),
+                           consistency_checks=world == "quasi_static",
+                           # the half car's load moves while it brakes: revolutions of a
+                           # steady deceleration are used (MULTIBODY_SPEED_CHANGE)
+                           # and its load moves with the deceleration between them
+                           **({"max_speed_change": MULTIBODY_SPEED_CHANGE,
+                               "load_transfer_gain": vehicle.load_transfer_gain}
+                              if self.multibody else {})),
             self.load_net)
         if faults:
             self.injector = FaultInjector(faults, sample_rate_hz=sensor_rate_hz,
@@ -136,6 +159,8 @@ class Sensing:
         s, o = world.state, world.outputs
         self._last = (world.time, float(s.angle), float(s.omega), float(o.half_length),
                       float(s.ax), float(o.wheel_torque), float(s.v), float(o.fz))
+        if self.multibody:
+            self._last += world.chassis_accelerometer()
         self.pipeline.reset(float(s.omega))
 
     def initial_estimate(self) -> dict[str, Any]:
@@ -150,9 +175,11 @@ class Sensing:
         """Store the state after one physics step."""
         if self.estimate:
             s, o = world.state, world.outputs
-            self._states.append((world.time, float(s.angle), float(s.omega),
-                                 float(o.half_length), float(s.ax), float(o.wheel_torque),
-                                 float(s.v), float(o.fz)))
+            row = (world.time, float(s.angle), float(s.omega), float(o.half_length),
+                   float(s.ax), float(o.wheel_torque), float(s.v), float(o.fz))
+            if self.multibody:
+                row += world.chassis_accelerometer()
+            self._states.append(row)
 
     def end_step(self) -> dict[str, Any]:
         """Samples of the control step → estimates."""
@@ -160,11 +187,17 @@ class Sensing:
             return dict(OFF_ESTIMATE)
         st = np.array(self._states)
         self._last = tuple(st[-1])
-        t, angle, omega, half, ax, torque, v, fz = st.T
+        t, angle, omega, half, ax, torque, v, fz = st.T[:8]
         samples = self.tire.step(t, angle, omega, half, hub_accel_x=ax, normal_load=fz)
         # zero-order hold: a sample at time t_j reads the physics step that contains it
         idx = np.clip(np.ceil((samples.t - t[0]) / self.dt - 1e-9).astype(int), 1, len(t) - 1)
-        accel = self.chassis.measure(ax[idx])
+        if self.multibody:
+            # the half car's accelerometer is on the chassis: it reads the specific force
+            # along its tilted axis, levelled with the ride-height pitch (level_acceleration)
+            f_body, pitch = st.T[8:]
+            accel = level_acceleration(self.chassis.measure(f_body[idx]), pitch[idx])
+        else:
+            accel = self.chassis.measure(ax[idx])
         tau = self.torque.measure(torque[idx])
         gnss = self.gnss.measure(samples.t, np.interp(samples.t, t, v)) if self.gnss else None
         step = StepSamples(

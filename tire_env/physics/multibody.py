@@ -429,6 +429,10 @@ class MultibodyWorld:
             re = w.outputs.rolling_radius
             w.outputs = w.outputs._replace(slip=(re * w.omega - v0) / max(v0, SPEED_EPS))
         self._v_prev, self._chassis_cache = v0, None
+        self._vz_prev = 0.0
+        # the chassis accelerometer is mounted level, and the ride heights zeroed, at rest
+        self._angle0 = float(self._chassis.angle)
+        self._ride0 = self._compressions()
         return self.state
 
     def _rest_outputs(self, fz: float, v: float) -> WheelOutputs:
@@ -489,7 +493,7 @@ class MultibodyWorld:
             (state, outputs) of the instrumented front wheel, as the single-wheel world's.
         """
         dt = self.dt
-        _, (cvx, _), _, _, (fpx, fpz), (fvx, fvz), (rpx, rpz), (rvx, rvz) = self._kin
+        _, (cvx, cvz), _, _, (fpx, fpz), (fvx, fvz), (rpx, rpz), (rvx, rvz) = self._kin
         rb, rd = self._ratios
         f, r = self._front, self._rear
         tq_f, tf_f, fz_f, wf_new, torque_f, s_f, n_f = self._wheel(
@@ -522,8 +526,39 @@ class MultibodyWorld:
                 fz=fz, fx=tf.fx, mu=tf.mu if fz > 0.0 else 0.0,
                 slip=(r_e * w_new - v_new) / max(v_new, SPEED_EPS),
                 half_length=tf.half_length, wheel_torque=torque, rolling_radius=r_e)
-        self._v_prev, self._chassis_cache = cvx, None
+        self._v_prev, self._vz_prev, self._chassis_cache = cvx, cvz, None
         return f.state, f.outputs
+
+    def _compressions(self) -> tuple[float, float]:
+        """Front and rear hub heights in the chassis frame from the design position [m]."""
+        (cpx, cpz), _, ang, _, pf, _, pr, _ = self._kin
+        c, s = math.cos(ang), math.sin(ang)
+        (fx, fz), (rx, rz) = pf, pr
+        (_, gzf), (_, gzr) = self._grooves
+        return (-s * (fx - cpx) + c * (fz - cpz) - gzf, -s * (rx - cpx) + c * (rz - cpz) - gzr)
+
+    def chassis_accelerometer(self) -> tuple[float, float]:
+        """What the chassis' longitudinal accelerometer and its ride-height sensors read
+        after the last step.
+
+        Returns:
+            (f, pitch): the specific force a − g along the chassis' longitudinal axis at
+            its centre of gravity over the last step [m/s^2] (a strapdown accelerometer
+            mounted level at standstill: braking dive tilts it and it reads −g·sin θ of
+            gravity on top of the deceleration; on a grade it reads g·sin(grade) too), and
+            the pitch the front and rear ride-height sensors give, (Δs_r − Δs_f)/L, nose
+            up positive like the accelerometer's tilt [rad] (the suspension only: the
+            tires' own deflection is not seen).
+        """
+        _, (cvx, cvz), ang, _, _, _, _, _ = self._kin
+        dt = self.dt
+        gx, gz = self._space.gravity
+        a = ang - self._angle0
+        f = ((cvx - self._v_prev) / dt - gx) * math.cos(a) + \
+            ((cvz - self._vz_prev) / dt - gz) * math.sin(a)
+        cf, cr = self._compressions()
+        pitch = ((cr - self._ride0[1]) - (cf - self._ride0[0])) / self.vehicle.wheelbase
+        return f, pitch
 
     @property
     def chassis(self) -> ChassisState:
@@ -533,13 +568,9 @@ class MultibodyWorld:
         return self._chassis_cache
 
     def _chassis_state(self, v_old: float) -> ChassisState:
-        (cpx, cpz), (cvx, cvz), ang, w, pf, _, pr, _ = self._kin
+        (cpx, cpz), (cvx, cvz), ang, w, _, _, _, _ = self._kin
         geo = self._geometry
-        c, s = math.cos(ang), math.sin(ang)
-        comp = []
-        for (px, pz), (_, gz) in zip((pf, pr), self._grooves, strict=True):
-            dx, dz = px - cpx, pz - cpz
-            comp.append(-s * dx + c * dz - gz)  # hub height in the chassis frame
+        comp = self._compressions()
         return ChassisState(v=cvx, vz=cvz, ax=(cvx - v_old) / self.dt, pitch=-ang,
                             pitch_rate=-w, heave=cpz - geo.chassis_z,
                             suspension_front=comp[0], suspension_rear=comp[1],
@@ -626,6 +657,7 @@ class MultibodyWorld:
                             "outputs": tuple(w.outputs)}
         kin = tuple(tuple(k) if isinstance(k, tuple) else k for k in self._kin)
         return {"time": self.time, "kinematics": kin, "wheels": wheels, "v_prev": self._v_prev,
+                "vz_prev": self._vz_prev, "angle0": self._angle0, "ride0": self._ride0,
                 "chassis": tuple(self.chassis), "front_load": self._front_load,
                 "state": tuple(self.state), "outputs": tuple(self.outputs)}
 
@@ -649,6 +681,8 @@ class MultibodyWorld:
             wheel.state, wheel.outputs = WheelState(*s["state"]), WheelOutputs(*s["outputs"])
         self._read_bodies()
         self._v_prev, self._chassis_cache = d["v_prev"], ChassisState(*d["chassis"])
+        self._vz_prev, self._angle0 = d["vz_prev"], d["angle0"]
+        self._ride0 = tuple(d["ride0"])
 
     def __getstate__(self) -> dict[str, Any]:
         return {"vehicle": self.vehicle, "road": self.road, "profile": self.profile,

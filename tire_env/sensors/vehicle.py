@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from tire_env._validation import bounded, check_real, validate_fields
+from tire_env.params import GRAVITY
 
 
 def _quantise(x: np.ndarray, step: float) -> np.ndarray:
@@ -73,6 +74,26 @@ class ChassisAccelerometer:
             z = z + self.rng.normal(0.0, std, size=ax.shape)
         p = self.params
         return _quantise(_clip(z, -p.range, p.range), p.resolution)
+
+
+def level_acceleration(specific_force: np.ndarray, pitch: np.ndarray,
+                       gravity: float = GRAVITY) -> np.ndarray:
+    """Longitudinal acceleration from a strapdown accelerometer tilted by ``pitch``.
+
+    A chassis accelerometer reads the specific force a − g along its own axis; pitched
+    by θ (nose up positive) on a level road that is f = a_x cos θ + (a_z + g) sin θ, so
+    1° of braking dive reads as 0.17 m/s² of extra deceleration, which the speed
+    integral accumulates. With θ from ride-height sensors and a_z ≈ 0,
+    a_x = (f − g sin θ)/cos θ. A road grade is not seen by ride heights: g·sin(grade)
+    stays in the result (the accelerometer cannot tell it from acceleration).
+
+    Args:
+        specific_force: accelerometer samples [m/s^2].
+        pitch: chassis pitch relative to the road at the samples, nose up positive [rad].
+        gravity: g [m/s^2].
+    """
+    th = np.asarray(pitch, dtype=float)
+    return (np.asarray(specific_force, dtype=float) - gravity * np.sin(th)) / np.cos(th)
 
 
 @dataclass(frozen=True)
