@@ -308,6 +308,8 @@ class EstimatorPipeline:
         self._a_hist: deque[tuple[float, float]] = deque(maxlen=self._speed_hist.maxlen)
         self.contact_length = 0.0
         self.revolutions = 0
+        self.last_revolution: tuple[float, float, float] | None = None
+        """(t_start, t_end, load) of the last revolution used for the load [s, s, N]"""
         self._omega_prev = float(self.x[1])
         # fault screening state
         w0 = float(self.x[1])
@@ -756,6 +758,7 @@ class EstimatorPipeline:
             if math.isfinite(load) and load > 0.0:
                 self.load = load
                 self.load_valid = in_range
+                self.last_revolution = (float(rev.t_start), float(rev.t_end), load)
                 if gain:  # the deceleration the revolution's load goes with
                     acc = [ai for ti, ai in self._a_hist if rev.t_start <= ti <= rev.t_end]
                     self._a_ref = sum(acc) / len(acc) if acc else self._a_step
