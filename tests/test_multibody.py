@@ -31,7 +31,7 @@ from tire_env.physics.road_profile import (
     iso8608_psd,
 )
 from tire_env.physics.tire import contact_half_length
-from tire_env.physics.wheel import TRACE_KEYS, simulate
+from tire_env.physics.wheel import TRACE_KEYS, WheelModel, simulate
 from tire_env.surfaces import Road, Surface
 
 CAR = get_vehicle("passenger_car")
@@ -438,3 +438,31 @@ def test_quick_brake_without_lag_locks_at_once() -> None:
                                           rate_limit=1e9))
     r = simulate_multibody(ideal, FLAT, 20.0, 5000.0, initial_omega=0.0)
     assert r["distance"][-1] == pytest.approx(20.0**2 / (2 * GRAVITY * MU), rel=0.01)
+
+
+def test_fused_wheel_step_equals_the_single_wheel_functions() -> None:
+    """The multibody step inlines actuators, tire_forces and spin_update on floats; the
+    numbers must be the unfused functions' bit for bit (here on a rough road, braking)."""
+    from tire_env.physics.wheel import actuators, spin_update, tire_forces
+
+    prof = RoadProfile(rough=(RoughRoad.iso8608("B", np.random.default_rng(3), length=100.0),))
+    world = MultibodyWorld(CAR, "wet_asphalt", prof)
+    world.reset(20.0)
+    model = WheelModel.from_vehicle(CAR)
+    tire = CAR.tire
+    for k in range(400):
+        w, dt = world._front, world.dt
+        omega, u, brake, drive = w.omega, w.u, w.brake, w.drive
+        _, _, _, _, (px, pz), (vx, vz), _, _ = world._kin
+        x = px + vx * dt
+        h, s = world._height_slope(x)
+        n = math.sqrt(1.0 + s * s) if s != 0.0 else 1.0
+        vt = (vx + s * vz) / n
+        cmd = 800.0 + 600.0 * math.sin(0.05 * k)
+        b, d = actuators(brake, drive, cmd, 0.0, omega, model, dt)
+        state, out = world.step(cmd)
+        tf = tire_forces(vt, omega, u, out.fz, tire, world.road.surface_at(x))
+        w_new, torque = spin_update(omega, d, b, tf.fx, tf.rolling_radius, model.inertia, dt)
+        assert (state.brake, state.drive, state.omega, out.wheel_torque) == (b, d, w_new, torque)
+        assert (out.fx, out.half_length, out.rolling_radius) == (
+            tf.fx, tf.half_length, tf.rolling_radius)

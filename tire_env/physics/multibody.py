@@ -87,7 +87,7 @@ import pymunk
 from tire_env._validation import bounded, check_real, validate_fields
 from tire_env.params import GRAVITY, VehicleParams, get_vehicle
 from tire_env.physics.road_profile import RoadProfile, as_profile
-from tire_env.physics.tire import SPEED_EPS, contact_half_length, effective_radius
+from tire_env.physics.tire import _TINY, SPEED_EPS, contact_half_length, effective_radius
 from tire_env.physics.wheel import (
     TRACE_KEYS,
     Torque,
@@ -96,12 +96,25 @@ from tire_env.physics.wheel import (
     WheelState,
     _check_command,
     _torque_fn,
-    actuators,
-    deflection_update,
-    spin_update,
-    tire_forces,
+    float_constants,
+    friction_constants,
 )
 from tire_env.surfaces import Road, Surface, as_road
+
+# pymunk's C calls, without its Python properties (Vec2d objects, assertions): the same
+# numbers, a third of the step's cost
+_lib = pymunk._chipmunk_cffi.lib
+_set_force = _lib.cpBodySetForce
+_set_torque = _lib.cpBodySetTorque
+_space_step = _lib.cpSpaceStep
+_get_pos = _lib.cpBodyGetPosition
+_get_vel = _lib.cpBodyGetVelocity
+_get_angle = _lib.cpBodyGetAngle
+_get_omega = _lib.cpBodyGetAngularVelocity
+_new = tuple.__new__
+_sqrt = math.sqrt
+_exp = math.exp
+_copysign = math.copysign
 
 __all__ = [
     "ChassisState",
@@ -250,11 +263,12 @@ def _geometry(p: VehicleParams, mp: MultibodyParams, front_load: float | None) -
 class _Wheel:
     """Mutable state and constants of one wheel of the half car (internal)."""
 
-    __slots__ = ("model", "x_axle", "omega", "u", "brake", "drive", "angle", "state",
-                 "outputs", "delta", "road_h")
+    __slots__ = ("model", "consts", "x_axle", "omega", "u", "brake", "drive", "angle",
+                 "state", "outputs", "delta", "road_h")
 
-    def __init__(self, model: WheelModel, x_axle: float):
+    def __init__(self, model: WheelModel, x_axle: float, dt: float):
         self.model = model
+        self.consts = float_constants(model, dt)
         self.x_axle = x_axle
         self.omega = self.u = self.brake = self.drive = self.angle = 0.0
         self.delta = self.road_h = 0.0
@@ -346,6 +360,9 @@ class MultibodyWorld:
             hubs.append(hub)
         self._space, self._chassis = space, chassis
         self._hub_f, self._hub_r = hubs
+        self._cp_space = space._space
+        self._gravity = tuple(space.gravity)
+        self._ptrs = (chassis._body, hubs[0]._body, hubs[1]._body)
         self._grooves = ((0.0 - geo.chassis_x, geo.hub_z_front - geo.chassis_z),
                          (-L - geo.chassis_x, geo.hub_z_rear - geo.chassis_z))
 
@@ -381,8 +398,10 @@ class MultibodyWorld:
         front_model, rear_model = self._models()
         self._ratios = self.rear_ratios
         L, g = p.wheelbase, GRAVITY
-        self._front = _Wheel(front_model, 0.0)
-        self._rear = _Wheel(rear_model, -L)
+        self._front = _Wheel(front_model, 0.0, self.dt)
+        self._rear = _Wheel(rear_model, -L, self.dt)
+        self._fc_surface: Any = None
+        self._fc: tuple = ()
         self._kz0, self._kzv = tire.pressure_stiffness, tire.speed_stiffening
         self._c_t = p.suspension.tire_damping
         self._aero = 0.5 * p.air_density * p.drag_area / (p.wheels // 2)
@@ -441,11 +460,17 @@ class MultibodyWorld:
                             half_length=contact_half_length(fz, v, tire), wheel_torque=0.0,
                             rolling_radius=effective_radius(fz, v, tire))
 
+    def _read_kin(self) -> tuple:
+        """(chassis position, velocity, angle, angular velocity, front hub position,
+        velocity, rear hub position, velocity) as floats and float pairs."""
+        ch, hf, hr = self._ptrs
+        p, v = _get_pos(ch), _get_vel(ch)
+        pf, vf, pr, vr = _get_pos(hf), _get_vel(hf), _get_pos(hr), _get_vel(hr)
+        return ((p.x, p.y), (v.x, v.y), _get_angle(ch), _get_omega(ch), (pf.x, pf.y),
+                (vf.x, vf.y), (pr.x, pr.y), (vr.x, vr.y))
+
     def _read_bodies(self) -> None:
-        ch = self._chassis
-        self._kin = (ch.position, ch.velocity, ch.angle, ch.angular_velocity,
-                     self._hub_f.position, self._hub_f.velocity,
-                     self._hub_r.position, self._hub_r.velocity)
+        self._kin = self._read_kin()
         for w, i in ((self._front, 4), (self._rear, 6)):
             px, pz = self._kin[i]
             h, s = self._height_slope(px)
@@ -455,18 +480,27 @@ class MultibodyWorld:
 
     # ---- stepping ----------------------------------------------------------------------------
     def _wheel(self, w: _Wheel, px: float, pz: float, vx: float, vz: float,
-               brake_cmd: float, drive_cmd: float, body: pymunk.Body
-               ) -> tuple[float, Any, float, float, float, float, float]:
+               brake_cmd: float, drive_cmd: float, body_ptr: Any
+               ) -> tuple[float, float, float, float, float, float, float, float, float,
+                          float, float, float, float]:
         """Contact, tire and spin of one wheel; applies the hub force. Returns the chassis
-        torque share and what the post-step update needs."""
-        dt, tire, m = self.dt, self.vehicle.tire, w.model
+        torque share and what the post-step update needs.
+
+        The single-wheel world's :func:`~tire_env.physics.wheel.actuators`,
+        :func:`~tire_env.physics.wheel.tire_forces` and
+        :func:`~tire_env.physics.wheel.spin_update` on floats, fused like
+        :func:`~tire_env.physics.wheel.step_float`: the same operations in the same order,
+        so the numbers are bit-identical (tests/test_multibody.py holds them to the
+        unfused functions); the per-call overhead of the generic functions was most of
+        the step's time."""
+        dt, c = self.dt, w.consts
         # Where pymunk will evaluate: it moves positions with the old velocity first.
         x, z = px + vx * dt, pz + vz * dt
         h, s = self._height_slope(x)
-        n = math.sqrt(1.0 + s * s) if s != 0.0 else 1.0
+        n = _sqrt(1.0 + s * s) if s != 0.0 else 1.0
         loaded = (z - h) / n
         vt = (vx + s * vz) / n  # along the road tangent t = (1, s)/n
-        delta = tire.radius - loaded
+        delta = c.radius - loaded
         if delta > 0.0:
             # Fz = k_z(v)·δ + c_t·δ̇, δ̇ = −(normal hub speed)
             fz = self._kz0 * (1.0 + self._kzv * abs(vt)) * delta - self._c_t * (vz - s * vx) / n
@@ -474,17 +508,61 @@ class MultibodyWorld:
         else:
             delta, fz = 0.0, 0.0
         w.delta, w.road_h = delta, h
-        brake, drive = actuators(w.brake, w.drive, brake_cmd, drive_cmd, w.omega, m, dt)
-        tf = tire_forces(vt, w.omega, w.u, fz, tire, self._surface_fn(x))
-        r_e = tf.rolling_radius
-        rolling = min(max(r_e * w.omega / max(vt, SPEED_EPS), 0.0), 1.0)
-        f_long = tf.fx - tire.rolling_resistance * fz * rolling
-        body.force = ((f_long - fz * s) / n, (f_long * s + fz) / n)
-        w_new, torque = spin_update(w.omega, drive, brake, tf.fx, r_e, m.inertia, dt)
+        omega, u, brake, drive = w.omega, w.u, w.brake, w.drive
+
+        # actuators: lags (exact), brake rate limit, commands clipped to the limits
+        brake_max, rate = c.brake_max, c.brake_rate
+        b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
+        b_step = (b_cmd if c.brake_lag < 0.0 else brake + (b_cmd - brake) * c.brake_lag) - brake
+        brake = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
+        aw = abs(omega)
+        d_cap = c.motor_power / (aw if aw > 1e-3 else 1e-3)
+        d_lim = c.motor_max if c.motor_max < d_cap else d_cap
+        d_cmd = -d_lim if drive_cmd < -d_lim else (d_lim if drive_cmd > d_lim else drive_cmd)
+        drive = d_cmd if c.motor_lag < 0.0 else drive + (d_cmd - drive) * c.motor_lag
+
+        # tire forces: contact geometry, brush model at the transient slip u/σ_κ
+        surface = self._surface_fn(x)
+        if surface is not self._fc_surface:
+            self._fc_surface, self._fc = surface, friction_constants(surface)
+        sf, _, three_mu_s, mu_inf, mu_dk, v_st = self._fc
+        d = fz / (c.stiffness * (1.0 + c.speed_stiffening * abs(vt)))
+        d = 0.0 if d < 0.0 else (c.d_max if d > c.d_max else d)
+        chord = d * (c.two_r - d)
+        a = c.shape * _sqrt(chord if chord > 0.0 else 0.0)
+        r_e = c.radius - d / 3.0
+        cx = c.two_cp * sf * a * a
+        sigma = cx / c.carcass
+        if not sigma > 1e-4:
+            sigma = 1e-4
+        slip_t = u / sigma
+        theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
+        t_abs = theta * abs(slip_t)
+        den = 1.0 + slip_t
+        t_floor = t_abs if t_abs > _TINY else _TINY
+        sz = t_abs / (den if den > t_floor else t_floor)
+        lam = 1.0 - sz
+        mu_k = mu_inf + mu_dk * _exp(-abs(r_e * omega - vt) / v_st)
+        mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+        fx = mu * fz
+        tm1 = theta - 1.0
+
+        rolling = min(max(r_e * omega / max(vt, SPEED_EPS), 0.0), 1.0)
+        f_long = fx - c.rolling_resistance * fz * rolling
+        _set_force(body_ptr, ((f_long - fz * s) / n, (f_long * s + fz) / n))
+        # wheel spin, the brake as Coulomb friction resolved within the step
+        inertia = c.inertia
+        rfx = r_e * fx
+        w_free = omega + dt * (drive - rfx) / inertia
+        w_cap = dt * brake / inertia
+        w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
+        torque = inertia * (w_new - omega) / dt + rfx
         w.brake, w.drive = brake, drive
         # Chassis share of the contact moment (docstring): the reaction τ plus
         # (R_l − R_e)·Fx, and R_l times the rolling resistance, which also acts at the road.
-        return torque + loaded * f_long - r_e * tf.fx, tf, fz, w_new, torque, s, n
+        return (torque + loaded * f_long - r_e * fx, fx, mu, a, r_e, sigma,
+                -sigma / (1.0 + theta), sigma / (tm1 if tm1 > _TINY else _TINY),
+                fz, w_new, torque, s, n)
 
     def step(self, brake_cmd: float, drive_cmd: float = 0.0) -> tuple[WheelState, WheelOutputs]:
         """One physics step with the brake and drive torque commands of the front wheel [N m].
@@ -496,36 +574,33 @@ class MultibodyWorld:
         _, (cvx, cvz), _, _, (fpx, fpz), (fvx, fvz), (rpx, rpz), (rvx, rvz) = self._kin
         rb, rd = self._ratios
         f, r = self._front, self._rear
-        tq_f, tf_f, fz_f, wf_new, torque_f, s_f, n_f = self._wheel(
-            f, fpx, fpz, fvx, fvz, brake_cmd, drive_cmd, self._hub_f)
-        tq_r, tf_r, fz_r, wr_new, torque_r, s_r, n_r = self._wheel(
-            r, rpx, rpz, rvx, rvz, brake_cmd * rb, drive_cmd * rd, self._hub_r)
-        ch = self._chassis
-        ch.torque = tq_f + tq_r
+        ch, hf, hr = self._ptrs
+        out_f = self._wheel(f, fpx, fpz, fvx, fvz, brake_cmd, drive_cmd, hf)
+        out_r = self._wheel(r, rpx, rpz, rvx, rvz, brake_cmd * rb, drive_cmd * rd, hr)
+        _set_torque(ch, out_f[0] + out_r[0])
         if self._aero > 0.0:
-            ch.force = (-self._aero * cvx * abs(cvx), 0.0)
-        self._space.step(dt)
+            _set_force(ch, (-self._aero * cvx * abs(cvx), 0.0))
+        _space_step(self._cp_space, dt)
         self.time += dt
-        self._kin = kin = (ch.position, ch.velocity, ch.angle, ch.angular_velocity,
-                           self._hub_f.position, self._hub_f.velocity,
-                           self._hub_r.position, self._hub_r.velocity)
-        for w, tf, fz, w_new, torque, s, n, v_old, (vx, vz), px in (
-                (f, tf_f, fz_f, wf_new, torque_f, s_f, n_f, (fvx + s_f * fvz) / n_f, kin[5],
-                 kin[4][0]),
-                (r, tf_r, fz_r, wr_new, torque_r, s_r, n_r, (rvx + s_r * rvz) / n_r, kin[7],
-                 kin[6][0])):
+        self._kin = kin = self._read_kin()
+        for w, (_, fx, mu, a, r_e, sigma, lo, hi, fz, w_new, torque, s, n), v_old, \
+                (vx, vz), px in (
+                (f, out_f, (fvx + out_f[11] * fvz) / out_f[12], kin[5], kin[4][0]),
+                (r, out_r, (rvx + out_r[11] * rvz) / out_r[12], kin[7], kin[6][0])):
             v_new = (vx + s * vz) / n
-            r_e = tf.rolling_radius
-            w.u = deflection_update(w.u, v_new, w_new, r_e, tf.relaxation, dt,
-                                    tf.slide_braking, tf.slide_driving)
+            # deflection, relaxation implicit (wheel.deflection_update, fused)
+            av = abs(v_new)
+            u_new = (w.u + dt * (r_e * w_new - v_new)) / (
+                1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
+            w.u = u_new = lo if u_new < lo else (hi if u_new > hi else u_new)
             w.angle += 0.5 * dt * (w.omega + w_new)
             w.omega = w_new
-            w.state = WheelState(v=v_new, omega=w_new, u=w.u, brake=w.brake, drive=w.drive,
-                                 x=px, ax=(v_new - v_old) / dt, angle=w.angle)
-            w.outputs = WheelOutputs(
-                fz=fz, fx=tf.fx, mu=tf.mu if fz > 0.0 else 0.0,
-                slip=(r_e * w_new - v_new) / max(v_new, SPEED_EPS),
-                half_length=tf.half_length, wheel_torque=torque, rolling_radius=r_e)
+            w.state = _new(WheelState, (v_new, w_new, u_new, w.brake, w.drive, px,
+                                        (v_new - v_old) / dt, w.angle))
+            w.outputs = _new(WheelOutputs, (
+                fz, fx, mu if fz > 0.0 else 0.0,
+                (r_e * w_new - v_new) / max(v_new, SPEED_EPS),
+                a, torque, r_e))
         self._v_prev, self._vz_prev, self._chassis_cache = cvx, cvz, None
         return f.state, f.outputs
 
@@ -550,13 +625,16 @@ class MultibodyWorld:
             up positive like the accelerometer's tilt [rad] (the suspension only: the
             tires' own deflection is not seen).
         """
-        _, (cvx, cvz), ang, _, _, _, _, _ = self._kin
+        (cpx, cpz), (cvx, cvz), ang, _, (fx, fz), _, (rx, rz), _ = self._kin
         dt = self.dt
-        gx, gz = self._space.gravity
+        gx, gz = self._gravity
         a = ang - self._angle0
         f = ((cvx - self._v_prev) / dt - gx) * math.cos(a) + \
             ((cvz - self._vz_prev) / dt - gz) * math.sin(a)
-        cf, cr = self._compressions()
+        c, s = math.cos(ang), math.sin(ang)
+        (_, gzf), (_, gzr) = self._grooves
+        cf = -s * (fx - cpx) + c * (fz - cpz) - gzf  # as _compressions
+        cr = -s * (rx - cpx) + c * (rz - cpz) - gzr
         pitch = ((cr - self._ride0[1]) - (cf - self._ride0[0])) / self.vehicle.wheelbase
         return f, pitch
 
