@@ -285,3 +285,46 @@ def test_small_tires_get_a_small_range_sensor():
     car = default_accelerometer("passenger_car")
     assert robot.range_g < car.range_g
     assert robot.noise_density < car.noise_density
+
+
+def test_output_noise_has_the_statistics_of_the_oversampled_noise():
+    """noise_draw="output" (an AR(1) process at the output rate) has the variance and the
+    lag-1 and lag-2 correlation of noise_draw="grid" (white noise on the internal grid
+    through the lag, read every m-th sample) and of that simulated the long way."""
+    from scipy.signal import lfilter
+
+    spec = AccelerometerSpec(sample_rate_hz=1000.0, adc_bits=0)
+    sensor = IntelligentTire(TRAILER, spec, rng=5, noise_draw="output")
+    m, a, sigma = sensor._m, sensor._a, sensor._sigma_int
+    n_steps, k = 400, 50  # 20 000 output samples in intervals of 50
+    t = np.linspace(0.0, n_steps * k / 1000.0, n_steps * k // 10 + 1)
+    zero = np.zeros_like(t)
+    lat = sensor.step(t, zero, zero, np.full_like(t, 0.05)).lateral
+    grid = IntelligentTire(TRAILER, spec, rng=5).step(t, zero, zero,
+                                                      np.full_like(t, 0.05)).lateral
+    rng = np.random.default_rng(6)
+    x = sigma * rng.standard_normal(lat.size * m)
+    long_way = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])[0][::m]
+    stationary = (1.0 - a) / (1.0 + a) * sigma**2  # var of the lag's output
+    for e in (lat[50:], grid[50:], long_way[50:]):
+        assert np.var(e) == pytest.approx(stationary, rel=0.04)
+        for lag in (1, 2):
+            r = np.corrcoef(e[:-lag], e[lag:])[0, 1]
+            assert r == pytest.approx(a ** (m * lag), abs=0.03)
+    assert sensor._ar.rho == pytest.approx(a**m)
+    # the first output holds the start value's full σ, as the oversampled lag's does
+    assert sensor._ar.first(0) == pytest.approx(sigma)
+
+
+def test_output_noise_draws_the_same_however_the_run_is_cut():
+    t, ang, w, a, _ = _states(speed=15.0, duration=0.3)
+    spec = AccelerometerSpec(sample_rate_hz=1000.0)
+    whole = IntelligentTire(TRAILER, spec, rng=9, noise_draw="output").step(t, ang, w, a)
+    cut = IntelligentTire(TRAILER, spec, rng=9, noise_draw="output")
+    parts = [cut.step(t[i:i + 11], ang[i:i + 11], w[i:i + 11], a[i:i + 11])
+             for i in range(0, len(t) - 1, 10)]
+    for field in ("radial", "circumferential", "lateral"):
+        joined = np.concatenate([getattr(p, field) for p in parts])
+        assert np.allclose(joined, getattr(whole, field), rtol=0.0, atol=1e-9)
+    with pytest.raises(ValueError, match="noise_draw"):
+        IntelligentTire(TRAILER, spec, noise_draw="fast")

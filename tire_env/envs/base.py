@@ -154,6 +154,8 @@ class WheelEnv(gym.Env):
         self._obs_low = np.array([f[1] for f in fields], dtype=np.float32)
         self._obs_high = np.array([f[2] for f in fields], dtype=np.float32)
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
+        self._obs_bounds = (self._obs_low.astype(float).tolist(),
+                            self._obs_high.astype(float).tolist())
 
         self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
         self._renderer: Any = None
@@ -309,9 +311,11 @@ class WheelEnv(gym.Env):
                       t["rolling_radius"] * t["wheel_speed"] / SPEED_SCALE,
                       t["rolling_radius"] * self._wheel_accel / WHEEL_ACCEL_SCALE,
                       act, self.last_action, mu_pk, k_pk]
-        obs = np.asarray(parts, dtype=np.float64)
-        obs = np.nan_to_num(obs, nan=0.0)
-        return np.clip(obs, self._obs_low, self._obs_high).astype(np.float32)
+        # NaN → 0, then clipped to the bounds (float math: ~10 values, no numpy calls)
+        return np.array([min(max(x if x == x else 0.0, lo), hi)
+                         for x, lo, hi in zip(map(float, parts), self._obs_bounds[0],
+                                              self._obs_bounds[1], strict=True)],
+                        dtype=np.float32)
 
     # ---- rendering --------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

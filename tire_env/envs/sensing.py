@@ -127,7 +127,8 @@ class Sensing:
         if self.injector is not None:  # drawn after the sensors': same noise as without
             self.injector.reset(np.random.default_rng(int(rng.integers(0, 2**63 - 1))))
         enc = Encoder(ENCODER_COUNTS, sample_rate_hz=self.rate, omega_window=1.0 / self.rate)
-        self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc, rng=gens[0])
+        self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc, rng=gens[0],
+                                    noise_draw="output")
         self.chassis = ChassisAccelerometer(self.accel_params, rng=gens[1], scale=self.noise)
         self.chassis.reset()
         self.torque = TorqueSensor(self.torque_params, rng=gens[2], scale=self.noise)

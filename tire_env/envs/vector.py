@@ -13,7 +13,8 @@ validates them). The batch runs what N single envs run, on arrays:
   band-limit filter, ADC and the encoder, the chassis accelerometer and torque sensor;
   every wheel's noise comes from its own generators, spawned exactly as the single env
   spawns them, and is drawn ahead in blocks (a generator gives the same numbers however
-  its draws are cut);
+  its draws are cut); of the in-tire accelerometer only the circumferential axis is
+  simulated (the estimators use no other), whose noise has its own generator;
 * the same estimators, batched (:class:`estimators.batch.BatchEstimatorPipeline`): the
   sensor-fault screening, the steady-state Kalman filter advancing all windows in one
   product (the full filter for wheels with distrusted samples), the contact patch tracked
@@ -95,7 +96,7 @@ _EST_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", "sli
              "contact_length", "wheel_accel", "torque", "nis", "valid_speed", "valid_friction",
              "valid_load", "valid", "revolutions", "standstill", "gnss_fix")
 _FRICTION = _FrictionArrays._fields
-_NOISE_BLOCK = 16  # control steps of noise drawn ahead per refill (at most)
+_NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
 _CHUNK = 512  # envs per chunk of the accelerometer emulation (keeps temporaries in cache)
 
@@ -198,6 +199,8 @@ class _Schedule:
         self._keys: dict[tuple, int] = {}
         self.group_of = np.zeros(0, dtype=np.int64)
         self.out_j = np.zeros((0, 1), dtype=np.int64)
+        self.first_lag: int | None = None  # internal samples from the start to output 0
+        self._j0 = 0
         self._extend(2)
 
     def _times(self, n: int) -> np.ndarray:
@@ -223,6 +226,10 @@ class _Schedule:
             first_out = int(-j[0] % self.m)
             out_j = j[first_out::self.m]
             n_out = len(out_j)
+            if n == 0:
+                self._j0 = int(j[0])
+            if self.first_lag is None and n_out:
+                self.first_lag = int(out_j[0]) - self._j0
             tire._filter(np.zeros((3, n_int)), first_out, n_out)
             mats = tire._mats.get((n_int, first_out))
             if mats is None:  # pragma: no cover - the single env's cache holds 64 keys
@@ -261,14 +268,12 @@ class _Schedule:
 
 
 class _Stream:
-    """Standard normals of N generators, drawn ahead in blocks (``per`` values per draw
-    unit: 3 for the triaxial accelerometer, of which ``keep`` is stored)."""
+    """Standard normals of N generators, drawn ahead in blocks."""
 
-    def __init__(self, n: int, capacity: int, per: int = 1, keep: int = 0):
+    def __init__(self, n: int, capacity: int):
         self.buf = np.zeros((n, capacity))
         self.ptr = np.zeros(n, dtype=np.int64)
         self.fill = np.zeros(n, dtype=np.int64)
-        self.per, self.keep = per, keep
         self.gens: list[np.random.Generator | None] = [None] * n
 
     def reset(self, i: int, gen: np.random.Generator | None) -> None:
@@ -306,10 +311,7 @@ class _Stream:
             gen = self.gens[i]
             assert gen is not None
             m = cap - left
-            if self.per == 1:
-                buf[i, left:] = gen.standard_normal(m)
-            else:
-                buf[i, left:] = gen.standard_normal((m, self.per))[:, self.keep]
+            buf[i, left:] = gen.standard_normal(m)
             self.ptr[i] = 0
             self.fill[i] = cap
 
@@ -553,6 +555,8 @@ class WheelVectorEnv(VectorEnv):
         self._edge = tire.edge_length
         self._a = tire._a
         self._sigma_int = tire._sigma_int
+        self._ar = tire._ar
+        self._ar_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._mount = spec.mounting_angle
         if spec.dropout_probability > 0.0:  # pragma: no cover - no env keyword sets it
             raise ValueError("accelerometer dropouts are not supported by the vector env")
@@ -564,8 +568,10 @@ class WheelVectorEnv(VectorEnv):
         self._enc_timer = enc.timer_resolution
         n_int, n_out = self._sched.max_samples()
         # steps drawn ahead: fewer calls per step with more, memory grows with N × block
-        block = int(min(_NOISE_BLOCK, max(4, _NOISE_BYTES // (8 * n * (n_int + 2 * n_out)))))
-        self._tire_noise = _Stream(n, block * n_int, per=3, keep=1)
+        block = int(min(_NOISE_BLOCK, max(4, _NOISE_BYTES // (8 * n * 3 * n_out))))
+        self._tire_noise = _Stream(n, block * n_out)
+        self._noise_e = np.zeros(n)  # circumferential noise at the last output sample
+        self._noise_fresh = np.ones(n, dtype=bool)  # no output sample yet
         self._accel_noise = _Stream(n, block * n_out)
         self._torque_noise = _Stream(n, block * n_out)
         self._accel_params = sens.accel_params
@@ -753,8 +759,9 @@ class WheelVectorEnv(VectorEnv):
         sc = self._noise_scale
         for j, i in enumerate(idx.tolist()):
             g = gens[j]
-            noise_rng, _drop_rng = g[0].spawn(2)  # IntelligentTire._set_rng
-            self._tire_noise.reset(i, noise_rng)
+            _noise_rng, _drop_rng, circ_rng = g[0].spawn(3)  # IntelligentTire._set_rng
+            self._tire_noise.reset(i, circ_rng)
+            self._noise_fresh[i] = True
             # ChassisAccelerometer.reset draws its bias first
             self._bias[i] = float(g[1].normal(0.0, ap.bias_std * sc)) \
                 if ap.bias_std * sc > 0 else 0.0
@@ -976,7 +983,7 @@ class WheelVectorEnv(VectorEnv):
                 cat("ang") + self._mount, cat("om"), cat("alpha"), cat("a_len"), self._liner,
                 tire_radius=self.vehicle.tire.radius, edge_length=self._edge,
                 grade=np.asarray(0.0), hub_accel_x=cat("hx"), hub_accel_z=0.0,
-                gravity=spec.gravity)
+                gravity=spec.gravity, radial=False)
             r0 = 0
             for k, c0, c1 in batch:
                 n_int = groups[k][0].n_int
@@ -988,14 +995,14 @@ class WheelVectorEnv(VectorEnv):
                      d: dict[str, np.ndarray], circ: np.ndarray, m: int) -> None:
         n_out = g.n_out
         t_out = self._sched.out_j[n_prev, :n_out] / self._sched.rate_int
-        x1 = circ if self._sigma_int <= 0.0 else \
-            self._tire_noise.take(rows, g.n_int) * self._sigma_int + circ
         first = n_prev == 0
         y0 = self._filt_y[rows]
         if first.any():
-            y0 = np.where(first, x1[:, 0], y0)
-        y = x1 @ g.mat_t + y0[:, None] * g.decay_out
-        self._filt_y[rows] = y0 * self._a ** g.n_int + x1 @ g.last_row
+            y0 = np.where(first, circ[:, 0], y0)
+        y = circ @ g.mat_t + y0[:, None] * g.decay_out
+        self._filt_y[rows] = y0 * self._a ** g.n_int + circ @ g.last_row
+        if self._sigma_int > 0.0 and n_out:
+            y = y + self._output_noise(rows, n_out)
         sel = slice(g.first_out, None, m)
         enc_ang, enc_om = self._encoder(rows, t_out, d["ang"][:, sel], d["om"][:, sel], first)
         rec = self._rec
@@ -1003,6 +1010,26 @@ class WheelVectorEnv(VectorEnv):
         accel = self._chassis(rows, rec["ax"][rows][:, zoh], n_out)
         tau = self._torque(rows, rec["torque"][rows][:, zoh], n_out)
         self.pipeline.update(rows, t_out, self._adc(y), enc_ang, enc_om, accel, tau)
+
+    def _output_noise(self, rows: np.ndarray, n_out: int) -> np.ndarray:
+        """IntelligentTire._output_noise of the circumferential axis, per env."""
+        rho, s_out = self._ar.rho, self._ar.sigma_out
+        z = self._tire_noise.take(rows, n_out) * s_out
+        fresh = self._noise_fresh[rows]
+        e_prev = self._noise_e[rows]
+        if fresh.any():
+            z[:, 0] = np.where(fresh, z[:, 0] * (self._ar.first(self._sched.first_lag) / s_out),
+                               z[:, 0])
+            e_prev = np.where(fresh, 0.0, e_prev)
+            self._noise_fresh[rows] = False
+        mats = self._ar_mats.get(n_out)
+        if mats is None:
+            from tire_env.sensors.intelligent_tire import ar_matrices
+
+            mats = self._ar_mats[n_out] = ar_matrices(rho, n_out)
+        e = z @ mats[0] + e_prev[:, None] * mats[1]
+        self._noise_e[rows] = e[:, -1]
+        return e
 
     def _adc(self, y: np.ndarray) -> np.ndarray:
         spec = self.tire_spec

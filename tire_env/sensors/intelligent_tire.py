@@ -37,6 +37,18 @@ The emulator then adds the sensor: white noise of a given density, a first-order
 bandwidth (continuous, integrated on an internal grid ``oversampling`` times finer than
 the output so that the sampled signal aliases as a real one does), range saturation
 and ADC quantization, on a sample clock that is independent of the physics step.
+
+The noise is white on the internal grid (σ² = ρ²·f_int/2). Two ways of drawing it give
+the same process (``noise_draw``): ``"grid"`` (the default, the reference) draws it on
+the internal grid and filters it with the signal; ``"output"`` uses that the filter is
+linear, so signal and noise pass it separately, and that the lag makes the noise, read
+every m-th internal sample, an exact AR(1) process at the output rate:
+e_k = a^m·e_{k−1} + σ_m·n_k with σ_m² = (1 − a)²σ²(1 − a^{2m})/(1 − a²) (the m
+innovations between two outputs), the first output from the filter's start value
+(a^{2L}σ² + σ_L² for its lag L). That is the same distribution, aliasing included, from
+one normal per output sample and axis instead of m; the envs draw so (the circumferential
+axis from its own generator, radial and lateral sample-major from another), and the
+vector env then simulates the circumferential axis only.
 """
 
 from __future__ import annotations
@@ -63,6 +75,7 @@ EDGE_FRACTION = 0.15
 _THETA_MIN = 1e-4  # [rad] a patch narrower than this is treated as this wide
 _THETA_MAX = 1.2  # [rad] a patch wider than this is treated as this wide
 _SMALL_N = 512  # up to this many internal samples the filter is one matrix product
+_AR_MATRIX_N = 64  # up to this many output samples the output noise is one matrix product
 
 
 # --- the pure core ---------------------------------------------------------------------
@@ -78,7 +91,8 @@ def patch_half_angle(half_length: Any, tire_radius: float) -> Any:
 def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length: Any,
                        liner_radius: float, *, tire_radius: float, edge_length: float,
                        grade: Any = 0.0, hub_accel_x: Any = 0.0, hub_accel_z: Any = 0.0,
-                       gravity: float = GRAVITY) -> tuple[np.ndarray, np.ndarray]:
+                       gravity: float = GRAVITY, radial: bool = True
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """Specific force on the inner liner in the sensor axes, noise-free (module docstring).
 
     Every argument broadcasts (a leading batch axis of N wheels, a trailing axis of
@@ -98,14 +112,58 @@ def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length:
         hub_accel_x: hub acceleration along the road, forward positive [m/s^2].
         hub_accel_z: hub acceleration normal to the road, up positive [m/s^2].
         gravity: g [m/s^2] (0 removes gravity).
+        radial: False skips the radial axis (returned as None).
 
     Returns:
         (radial, circumferential) [m/s^2]. Radial is positive toward the wheel centre
         (ω²R_l on the undeformed part at constant speed, plus g·cos(ψ − β) from
         gravity); circumferential is positive in the direction of the sensor's motion.
     """
-    psi = np.remainder(np.asarray(position_angle, dtype=float) + math.pi, 2.0 * math.pi) - math.pi
-    hl = np.asarray(half_length, dtype=float)
+    # gravity and hub acceleration: f = a_hub − g_vec, g_vec = −g(sin β, cos β) in the
+    # road frame
+    fx = hub_accel_x + gravity * np.sin(grade)
+    fz = hub_accel_z + gravity * np.cos(grade)
+    return _liner(np.asarray(position_angle, dtype=float), omega, alpha,
+                  np.asarray(half_length, dtype=float), liner_radius, tire_radius,
+                  edge_length, fx, fz, radial)  # type: ignore[return-value]
+
+
+def _liner(angle: np.ndarray, omega: Any, alpha: Any, half_length: np.ndarray,
+           liner_radius: float, tire_radius: float, edge_length: float, fx: Any, fz: Any,
+           radial: bool) -> tuple[np.ndarray | None, np.ndarray]:
+    """:func:`liner_acceleration` from the unwrapped angle and the specific force of
+    gravity and hub in the road frame (fx, fz); ``radial=False`` computes the
+    circumferential axis only (radial None).
+
+    Away from the patch and its edge zones (|ψ| ≥ θ + ε) the contour is the circle:
+    s = R_l, ds/dψ = 0, b = 1 and the tangent turns with ψ, so there the accelerations
+    are ω²R_l and α·R_l plus gravity and hub. The contour terms are evaluated only at
+    the samples within θ + ε of the widest patch of the call (at most a tenth of a
+    revolution at car loads), where the exact terms say how near each one is."""
+    cb, sb = np.cos(angle), np.sin(angle)
+    circ = alpha * liner_radius + (fz * sb - fx * cb)
+    rad = omega * omega * liner_radius + (fx * sb + fz * cb) if radial else None
+    widest = float(_max(half_length, axis=None)) if half_length.ndim else float(half_length)
+    theta_max = max(math.asin(min(max(widest / tire_radius, 0.0), math.sin(_THETA_MAX))),
+                    _THETA_MIN)
+    reach = theta_max + min(0.5 * edge_length / liner_radius, 0.5 * theta_max)
+    near = cb > math.cos(reach)  # |ψ| < θ + ε of the widest patch
+    if not near.any():
+        return rad, circ
+    shape = circ.shape
+    if rad is not None and rad.shape != shape:
+        shape = np.broadcast_shapes(shape, rad.shape)
+        rad = np.broadcast_to(rad, shape).copy()
+    if circ.shape != shape:
+        circ = np.broadcast_to(circ, shape).copy()
+    sel = np.flatnonzero(np.broadcast_to(near, shape))
+
+    def at(v: Any) -> Any:
+        a = np.asarray(v, dtype=float)
+        return a if a.ndim == 0 else np.broadcast_to(a, shape).reshape(-1)[sel]
+
+    psi = np.remainder(at(angle) + math.pi, 2.0 * math.pi) - math.pi
+    hl = at(half_length)
     if hl.ndim == 0:  # one patch for all samples: its constants as floats
         theta = max(math.asin(min(max(float(hl) / tire_radius, 0.0), math.sin(_THETA_MAX))),
                     _THETA_MIN)
@@ -113,11 +171,12 @@ def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length:
         d_s = liner_radius * (math.sin(theta) / theta - 1.0)
     else:
         theta, eps, d_s = _patch_terms(hl, tire_radius, liner_radius, edge_length)
-    # gravity and hub acceleration: f = a_hub − g_vec, g_vec = −g(sin β, cos β) in the
-    # road frame
-    fx = hub_accel_x + gravity * np.sin(grade)
-    fz = hub_accel_z + gravity * np.cos(grade)
-    return _liner_core(psi, omega, alpha, theta, eps, d_s, liner_radius, fx, fz)
+    r_near, c_near = _liner_near(psi, at(omega), at(alpha), theta, eps, d_s, liner_radius,
+                                 at(fx), at(fz), radial)
+    circ.reshape(-1)[sel] = c_near
+    if rad is not None:
+        rad.reshape(-1)[sel] = r_near
+    return rad, circ
 
 
 def _patch_terms(half_length: np.ndarray, tire_radius: float, liner_radius: float,
@@ -130,10 +189,11 @@ def _patch_terms(half_length: np.ndarray, tire_radius: float, liner_radius: floa
     return theta, eps, d_s
 
 
-def _liner_core(psi: np.ndarray, omega: Any, alpha: Any, theta: Any, eps: Any, d_s: Any,
-                liner_radius: float, fx: Any, fz: Any) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`liner_acceleration` from the wrapped angle ψ, the patch terms and the
-    specific force of gravity and hub in the road frame (fx, fz)."""
+def _liner_near(psi: np.ndarray, omega: Any, alpha: Any, theta: Any, eps: Any, d_s: Any,
+                liner_radius: float, fx: Any, fz: Any, radial: bool
+                ) -> tuple[np.ndarray | None, np.ndarray]:
+    """:func:`_liner` at samples in or near the patch (the contour terms), from the
+    wrapped angle ψ and the patch terms."""
     x = np.abs(psi)
     sg = np.sign(psi)
     # u: 0 on the circle side of an edge zone, 1 on the chord side
@@ -145,8 +205,6 @@ def _liner_core(psi: np.ndarray, omega: Any, alpha: Any, theta: Any, eps: Any, d
     # speed factor s(ψ) = R_l + w·(s_chord − R_l) and ds/dψ (slows at entry, speeds at exit)
     s = liner_radius + w * d_s
     ds = (sg * dw) * (-d_s)
-    # bending rate b(ψ) = −dγ/dψ: 1 − w on the circle/flat, plus the edge kink θ·|dw/dψ|
-    b = (1.0 - w) + theta * dw
     # tangent direction γ = π − sgn(ψ)·B(|ψ|), B = ∫₀^|ψ| b = |ψ| − W + θ(1 − w), with
     # W = ∫₀^|ψ| w = θ − 2ε·Σ(u) in and inside the zone (Σ = ∫S = u⁶ − 3u⁵ + 2.5u⁴),
     # W = θ outside it (Σ(0) = 0)
@@ -154,11 +212,15 @@ def _liner_core(psi: np.ndarray, omega: Any, alpha: Any, theta: Any, eps: Any, d
     big_w = np.where(u >= 1.0, x, theta - (2.0 * eps) * sig)
     turn = sg * ((x - big_w) + theta * (1.0 - w))
     om2 = omega * omega
-    radial = om2 * (s * b)
     circ = om2 * ds + alpha * s
     # projected on T = (−cos B, sin B) and the inward normal N = (sin B, cos B)
     cb, sb = np.cos(turn), np.sin(turn)
-    return radial + (fx * sb + fz * cb), circ + (fz * sb - fx * cb)
+    if not radial:
+        return None, circ + (fz * sb - fx * cb)
+    # bending rate b(ψ) = −dγ/dψ: 1 − w on the circle/flat, plus the edge kink θ·|dw/dψ|
+    b = (1.0 - w) + theta * dw
+    radial_acc = om2 * (s * b)
+    return radial_acc + (fx * sb + fz * cb), circ + (fz * sb - fx * cb)
 
 
 _sum = np.add.reduce
@@ -392,11 +454,18 @@ class IntelligentTire:
         encoder: wheel encoder (default 2048 counts per revolution at the same rate).
         rng: generator for the noise and the dropouts (or an int seed).
         clock_offset: time of sample 0 [s].
+        noise_draw: ``"grid"`` or ``"output"``: how the noise is drawn (module docstring;
+            the same process, different numbers for one seed).
     """
 
     def __init__(self, vehicle: str | VehicleParams | TireParams = "passenger_car",
                  spec: AccelerometerSpec | None = None, *, encoder: Encoder | None = None,
-                 rng: np.random.Generator | int = 0, clock_offset: float = 0.0) -> None:
+                 rng: np.random.Generator | int = 0, clock_offset: float = 0.0,
+                 noise_draw: str = "grid") -> None:
+        if noise_draw not in ("grid", "output"):
+            raise ValueError(f"noise_draw={noise_draw!r} is not valid; choose 'grid' or "
+                             f"'output'")
+        self.noise_draw = noise_draw
         self.tire = vehicle if isinstance(vehicle, TireParams) else get_vehicle(vehicle).tire
         self.spec = default_accelerometer(self.tire) if spec is None else spec
         if not isinstance(self.spec, AccelerometerSpec):
@@ -413,7 +482,11 @@ class IntelligentTire:
         self._a = math.exp(-2.0 * math.pi * self.spec.bandwidth / (fs * self._m))
         # white noise of one-sided density ρ on the internal grid: σ² = ρ²·f_int/2
         self._sigma_int = self.spec.noise_density * math.sqrt(0.5 * fs * self._m)
-        self._y: np.ndarray | None = None  # filter state, shape (..., 3)
+        self._ar = OutputNoise.of(self._a, self._m, self._sigma_int)
+        self._y: np.ndarray | None = None  # filter state of the signal, shape (..., 3)
+        self._e: np.ndarray | None = None  # noise at the last output sample, (..., 3)
+        self._j0 = 0  # internal index of the filter's start
+        self._ar_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._mats: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._imats: dict[tuple[int, ...], Any] = {}
         self._patterns: dict[tuple[int, ...], tuple] = {}  # for _step_one
@@ -435,6 +508,7 @@ class IntelligentTire:
     def reset(self, rng: np.random.Generator | int | None = None) -> None:
         """Clear the filter state, the clock and the encoder; optionally a new generator."""
         self._y = None
+        self._e = None
         self.clock.reset()
         self.encoder.reset()
         if rng is not None:
@@ -442,7 +516,38 @@ class IntelligentTire:
 
     def _set_rng(self, rng: np.random.Generator | int) -> None:
         self.rng = _as_generator(rng)
-        self._noise_rng, self._drop_rng = self.rng.spawn(2)
+        # noise (radial and lateral with noise_draw="output"), dropouts, circumferential
+        # noise with noise_draw="output"
+        self._noise_rng, self._drop_rng, self._circ_rng = self.rng.spawn(3)
+
+    def _output_noise(self, batch: tuple[int, ...], out_first: int, n_out: int
+                      ) -> np.ndarray:
+        """The band-limited noise at the next ``n_out`` output samples (..., 3, n_out), the
+        first at internal index ``out_first`` (module docstring: AR(1) at the output rate)."""
+        zc = self._circ_rng.standard_normal(batch + (n_out,))
+        zo = self._noise_rng.standard_normal(batch + (n_out, 2))
+        rho, s_out = self._ar.rho, self._ar.sigma_out
+        z = np.empty(batch + (3, n_out))
+        z[..., 0, :] = zo[..., 0]
+        z[..., 1, :] = zc
+        z[..., 2, :] = zo[..., 1]
+        z *= s_out
+        if self._e is None:
+            z[..., 0] *= self._ar.first(out_first - self._j0) / s_out
+            e_prev = np.zeros(batch + (3,))
+        else:
+            e_prev = self._e
+        if n_out <= _AR_MATRIX_N:
+            mats = self._ar_mats.get(n_out)
+            if mats is None:
+                mats = self._ar_mats[n_out] = ar_matrices(rho, n_out)
+            e = z @ mats[0] + e_prev[..., None] * mats[1]
+        else:
+            from scipy.signal import lfilter
+
+            e, _zf = lfilter([1.0], [1.0, -rho], z, axis=-1, zi=(rho * e_prev)[..., None])
+        self._e = e[..., -1].copy()
+        return e
 
     def noise_free(self, t: np.ndarray, angle: Any, omega: Any, half_length: Any, *,
                    alpha: Any = None, hub_accel_x: Any = 0.0, hub_accel_z: Any = 0.0,
@@ -550,7 +655,8 @@ class IntelligentTire:
                                        self.tire.liner_radius, tire_radius=self.tire.radius,
                                        edge_length=self._edge, grade=g, hub_accel_x=hx,
                                        hub_accel_z=hz, gravity=self.spec.gravity)
-        if self._sigma_int > 0.0:
+        grid = self.noise_draw == "grid"
+        if self._sigma_int > 0.0 and grid:
             # drawn sample-major, so a run cut into intervals draws the same noise
             x = np.swapaxes(self._noise_rng.standard_normal(batch + (n_int, 3)), -1, -2)
             x = x * self._sigma_int
@@ -560,7 +666,11 @@ class IntelligentTire:
             x = np.zeros(batch + (3, n_int))
             x[..., 0, :] = rad
             x[..., 1, :] = circ
+        if self._y is None:
+            self._j0 = int(j[0])
         y = self._filter(x, first_out, n_out)  # (..., 3, n_out)
+        if self._sigma_int > 0.0 and not grid and n_out:
+            y = y + self._output_noise(batch, int(out_j[0]), n_out)
         fsc = self.spec.full_scale
         if self.spec.adc_bits:
             lsb = self.spec.lsb
@@ -622,11 +732,10 @@ class IntelligentTire:
                                 self.spec.gravity * np.cos(grade))
         tire = self.tire
         liner_radius = tire.liner_radius
-        psi = np.remainder(ang + self.spec.mounting_angle + math.pi, 2.0 * math.pi) - math.pi
-        theta, eps, d_s = _patch_terms(a_len, tire.radius, liner_radius, self._edge)
-        rad, circ = _liner_core(psi, om, alpha, theta, eps, d_s, liner_radius, hx + c[1],
-                                hub_accel_z + c[2])
-        if self._sigma_int > 0.0:
+        rad, circ = _liner(ang + self.spec.mounting_angle, om, alpha, a_len, liner_radius,
+                           tire.radius, self._edge, hx + c[1], hub_accel_z + c[2], True)
+        grid = self.noise_draw == "grid"
+        if self._sigma_int > 0.0 and grid:
             x = np.swapaxes(self._noise_rng.standard_normal((n_int, 3)), -1, -2)
             x = x * self._sigma_int
             x[0] += rad
@@ -638,9 +747,12 @@ class IntelligentTire:
         # first-order lag, read at the output samples (see _filter)
         if self._y is None:
             self._y = x[..., 0].copy()
+            self._j0 = first
         yf = self._y
         y = x @ mat_t + yf[..., None] * decay_out
         self._y = yf * decay_n + x @ last_row
+        if self._sigma_int > 0.0 and not grid and n_out:
+            y = y + self._output_noise((), out_first, n_out)
         adc = self._adc
         if adc is not None:
             y = _minimum(_maximum(_rint(y * adc[0]) * adc[1], adc[2]), adc[3])
@@ -747,6 +859,42 @@ class IntelligentTire:
         full, _zf = lfilter([1.0 - a], [1.0, -a], x, axis=-1, zi=(a * self._y)[..., None])
         self._y = full[..., -1].copy()
         return full[..., idx]
+
+
+class OutputNoise(NamedTuple):
+    """The first-order lag (pole ``a``) driven by white noise ``sigma`` on the internal
+    grid, read every m-th sample: an AR(1) process (module docstring)."""
+
+    rho: float
+    """AR(1) factor a^m between two output samples"""
+    sigma_out: float
+    """innovation σ_m between two output samples"""
+    a: float
+    sigma: float
+
+    @classmethod
+    def of(cls, a: float, m: int, sigma: float) -> OutputNoise:
+        return cls(a**m, math.sqrt(_lag_var(a, sigma, m)), a, sigma)
+
+    def first(self, lag: int) -> float:
+        """σ of the first output sample, ``lag`` internal samples after the filter's start
+        value x₀ (which holds the full σ)."""
+        return math.sqrt(self.a ** (2 * lag) * self.sigma**2 + _lag_var(self.a, self.sigma, lag))
+
+
+def _lag_var(a: float, sigma: float, k: int) -> float:
+    """Variance the lag accumulates from k white-noise innovations."""
+    return (1.0 - a) ** 2 * sigma**2 * (1.0 - a ** (2 * k)) / (1.0 - a * a) if a < 1.0 \
+        else 0.0
+
+
+def ar_matrices(rho: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """e = innovations @ lt + e_prev·pw for e_k = ρ·e_{k−1} + innovation_k, k < n:
+    lt[i, k] = ρ^(k−i) for k ≥ i (else 0), pw[k] = ρ^(k+1)."""
+    k = np.arange(n)
+    lag = k[None, :] - k[:, None]
+    lt = np.where(lag >= 0, rho ** np.maximum(lag, 0), 0.0)
+    return lt, rho ** (k + 1.0)
 
 
 def _as_generator(rng: Any) -> np.random.Generator:
