@@ -51,7 +51,9 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--speeds", nargs="+", type=float, metavar="KMH",
                    default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h]")
     p.add_argument("--observations", nargs="+", choices=["estimated", "true", "both"],
-                   default=["estimated"], help="observation modes")
+                   default=["estimated"],
+                   help="observation modes (with 'true', ppo — trained on estimates — is fed "
+                        "the true states in their place)")
     p.add_argument("--policy", metavar="PATH", default=None,
                    help="PPO policy zip (default: the shipped one)")
     p.add_argument("--episodes", type=int, default=1, help="episodes per scenario")

@@ -93,15 +93,22 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
 
 
 def make_actor(name: str, env: gym.Env, policy_path: str | None = None) -> Any:
-    """A classical controller by name, or ``ppo`` (the shipped or given RL policy)."""
+    """A classical controller by name, or ``ppo`` (the shipped or given RL policy).
+
+    The policy is bound to ``env`` (:meth:`agents.rl.Policy.bind`): an
+    estimated-observation policy in an env that observes ``"true"`` is fed the true
+    states in place of the estimates (a perfect estimator: its "true" rows show the cost
+    of estimation); with ``"both"`` it reads the estimated fields, as in training.
+    """
     if name in CONTROLLERS:
         return make_controller(name, env)
     if name == "ppo":
         from agents.rl import load_policy
 
         policy = load_policy(policy_path)
-        policy.check_env(env)
-        return policy
+        true_inputs = (policy.metadata["observation"] == "estimated"
+                       and env.unwrapped.observation_mode == "true")
+        return policy.bind(env, true_inputs=true_inputs)
     raise ValueError(f"controller {name!r} is not valid; choose from "
                      f"{sorted(CONTROLLERS) + ['ppo']}")
 

@@ -374,6 +374,29 @@ def test_shipped_policy_loads_for_estimated_observations() -> None:
         policy.check_env(gym.make(ABS, observation="true"))
 
 
+def test_compare_feeds_the_estimated_policy_true_states(capsys) -> None:
+    """`tire-env compare --controllers ppo --observations estimated true`: the true rows are
+    the same policy with the true states in place of the estimates."""
+    if not rl.DEFAULT_POLICY.is_file():
+        pytest.skip("no shipped policy yet")
+    make_or_skip()
+    from agents import cli
+    from agents.evaluate import compare, parse_surface, run_episode
+
+    rows, _ = compare(["ppo"], ["dry_asphalt"], [50.0], ["estimated", "true"])
+    by_obs = {r["observation"]: r for r in rows}
+    true_env = gym.make(ABS, observation="true")
+    policy = rl.load_policy(None, env=true_env, true_inputs=True)
+    ref = run_episode(true_env, policy, seed=0, options={
+        "road": parse_surface("dry_asphalt", 50 / 3.6), "initial_speed": 50 / 3.6}).row
+    assert by_obs["true"]["stopping_distance_m"] == ref["stopping_distance_m"]
+    assert by_obs["true"]["efficiency"] > 0.85 and by_obs["estimated"]["efficiency"] > 0.85
+    assert by_obs["true"]["stopping_distance_m"] != by_obs["estimated"]["stopping_distance_m"]
+    rc = cli.main(["compare", "--controllers", "ppo", "--observations", "true",
+                   "--surfaces", "dry_asphalt", "--speeds", "50"])
+    assert rc == 0 and "| ppo | dry_asphalt | 50 | true |" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_shipped_policy_figures() -> None:
     """The shipped policy reproduces the held-out figures recorded in its metadata and stops
