@@ -2,6 +2,7 @@
 
     tire-env train --algo ppo --env tire_env/ABS-v0 --timesteps 300000 --out runs/ppo
     tire-env train ... --resume          # continue a killed run from its last checkpoint
+    tire-env train ... --num-envs 64     # N envs in one native batched env (~10x faster)
 
 A bad flag value prints one line naming it and exits with code 2. Also runnable alone:
 ``python -m agents.cmd_train --algo ppo ...``.
@@ -85,11 +86,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="seed of torch, numpy, envs and evaluation (default 0)")
     p.add_argument("--observation", choices=OBSERVATIONS, default="estimated",
                    help="what the agent observes (default: estimated, as a real car)")
-    p.add_argument("--n-envs", type=_int_at_least(1), default=8, metavar="N",
-                   help="parallel training envs (default 8)")
-    p.add_argument("--vec-env", choices=("auto", "dummy", "subproc"), default="auto",
-                   help="in-process or one process per env (auto: in-process, the faster "
-                        "on 2 cores)")
+    p.add_argument("--n-envs", type=_int_at_least(1), default=None, metavar="N",
+                   help="parallel single training envs (default 8)")
+    p.add_argument("--vec-env", choices=("auto", "dummy", "subproc", "native"), default=None,
+                   help="in-process or one process per env (auto, the default: in-process, "
+                        "the faster on 2 cores); native: the native batched env")
+    p.add_argument("--num-envs", type=_int_at_least(1), default=None, metavar="N",
+                   help="train on N envs in one native batched env (agents/sb3_vec.py, the "
+                        "same training problem at ~10x the env steps/s); instead of "
+                        "--n-envs/--vec-env")
     p.add_argument("--eval-freq", type=_int_at_least(0), default=50_000, metavar="N",
                    help="env steps between held-out evaluations (0: only at the end)")
     p.add_argument("--checkpoint-freq", type=_int_at_least(0), default=20_000, metavar="N",
@@ -116,12 +121,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Handler of ``train``: returns the exit code (2 for a bad value, one line)."""
     prog = getattr(args, "prog", "tire-env train")
+    n_envs, vec_env = args.n_envs or 8, args.vec_env or "auto"
+    if args.num_envs is not None:
+        if args.n_envs is not None or args.vec_env not in (None, "native"):
+            print(f"{prog}: error: --num-envs (the native batched env) excludes --n-envs and "
+                  f"--vec-env", file=sys.stderr)
+            return 2
+        n_envs, vec_env = args.num_envs, "native"
     try:
         from agents import rl
 
         result = rl.train(args.algo, args.env, args.timesteps, args.out, seed=args.seed,
-                          env_kwargs={"observation": args.observation}, n_envs=args.n_envs,
-                          vec_env=args.vec_env, eval_freq=args.eval_freq,
+                          env_kwargs={"observation": args.observation}, n_envs=n_envs,
+                          vec_env=vec_env, eval_freq=args.eval_freq,
                           checkpoint_freq=args.checkpoint_freq, resume=args.resume,
                           progress_bar=not args.no_progress,
                           tensorboard=not args.no_tensorboard, hyperparams=dict(args.hp),

@@ -75,7 +75,7 @@ CHECKPOINT_FORMAT_VERSION = 1
 ALGOS = ("ppo", "sac", "td3", "dqn")
 DISCRETE_ALGOS = ("dqn",)
 OFF_POLICY_ALGOS = ("sac", "td3", "dqn")
-VEC_ENVS = ("auto", "dummy", "subproc")
+VEC_ENVS = ("auto", "dummy", "subproc", "native")
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_POLICY = DATA_DIR / "ppo_abs_estimated.zip"
@@ -157,7 +157,7 @@ def default_env_kwargs(env_id: str, algo: str = "ppo") -> dict[str, Any]:
             "action_type": "discrete" if check_algo(algo) in DISCRETE_ALGOS else "continuous"}
 
 
-def default_hyperparams(algo: str, n_envs: int = 1) -> dict[str, Any]:
+def default_hyperparams(algo: str, n_envs: int = 1, *, native: bool = False) -> dict[str, Any]:
     """Algorithm keywords for this short-horizon control task.
 
     PPO: rollouts of ~1024 steps in all (``n_steps`` per env), minibatches of 256,
@@ -169,8 +169,13 @@ def default_hyperparams(algo: str, n_envs: int = 1) -> dict[str, Any]:
     """
     net = {"net_arch": [64, 64]}
     algo = check_algo(algo)
+    n_envs = max(int(n_envs), 1)
+    if algo == "ppo" and native:
+        n_steps = max(32, NATIVE_ROLLOUT // n_envs)
+        return {**default_hyperparams("ppo"), "n_steps": n_steps,
+                "batch_size": max(256, n_steps * n_envs // NATIVE_MINIBATCHES)}
     if algo == "ppo":
-        return {"n_steps": max(64, 1024 // max(int(n_envs), 1)), "batch_size": 256,
+        return {"n_steps": max(64, 1024 // n_envs), "batch_size": 256,
                 "n_epochs": 10, "gamma": 0.97, "gae_lambda": 0.95,
                 "learning_rate": "linear:1e-3",
                 "clip_range": 0.2, "ent_coef": 0.0,
@@ -185,6 +190,10 @@ def default_hyperparams(algo: str, n_envs: int = 1) -> dict[str, Any]:
     return {"buffer_size": 200_000, "learning_starts": 2000, "batch_size": 128, "gamma": 0.97,
             "learning_rate": 1e-3, "train_freq": 4, "target_update_interval": 2000,
             "exploration_fraction": 0.2, "exploration_final_eps": 0.02, "policy_kwargs": net}
+
+
+NATIVE_ROLLOUT = 4096
+NATIVE_MINIBATCHES = 4
 
 
 # ---- wrappers used in training ---------------------------------------------------------------
@@ -202,19 +211,43 @@ def surface_weights(alpha: float, vehicle: str = "passenger_car") -> np.ndarray:
     return w / w.sum()
 
 
+SCENARIO_SALT = 0x6A75
+"""Mixed into the reset seed for the road draws: ``default_rng([seed, SCENARIO_SALT])``."""
+JUMP_AT = (5.0, 60.0)
+"""Range of the distance of a training μ-jump [m]."""
+
+
+def scenario_rng(seed: int) -> np.random.Generator:
+    """The generator of the road draws of an env reset with ``seed`` (own stream, so the
+    env's own draws are the same with or without the randomisation)."""
+    return np.random.default_rng([int(seed), SCENARIO_SALT])
+
+
+def draw_road(rng: np.random.Generator, weights: np.ndarray, jump_prob: float,
+              jump_at: tuple[float, float] = JUMP_AT) -> dict[str, Any]:
+    """One training road as reset options: with probability ``jump_prob`` a μ-jump
+    between two distinct :data:`RANDOM_SURFACES` (uniform) at a distance uniform in
+    ``jump_at`` [m], else a uniform surface drawn with probabilities ``weights``."""
+    if rng.random() < jump_prob:
+        i, j = rng.choice(len(RANDOM_SURFACES), size=2, replace=False)
+        at = float(rng.uniform(*jump_at))
+        return {"road": Road.mu_jump(RANDOM_SURFACES[i], RANDOM_SURFACES[j], at)}
+    return {"surface": RANDOM_SURFACES[int(rng.choice(len(RANDOM_SURFACES), p=weights))]}
+
+
 class ScenarioRandomization(gym.Wrapper):
     """Domain randomisation of the road on top of the env's own (load, speed; ABS only).
 
-    Each reset draws the surface from :data:`RANDOM_SURFACES` with
-    :func:`surface_weights` (``alpha``), or with probability ``jump_prob`` a μ-jump
-    between two distinct surfaces (drawn uniformly) at a distance uniform in ``jump_at``
-    [m]. The draws use the wrapper's own generator, seeded from the first
-    ``reset(seed=...)``, so a seeded run is reproducible. Explicit
+    Each reset draws the road with :func:`draw_road`: the surface from
+    :data:`RANDOM_SURFACES` with :func:`surface_weights` (``alpha``), or with probability
+    ``jump_prob`` a μ-jump between two distinct surfaces at a distance uniform in
+    ``jump_at`` [m]. The draws use the wrapper's own generator (:func:`scenario_rng`),
+    seeded from each ``reset(seed=...)``, so a seeded run is reproducible. Explicit
     ``reset(options={"surface"|"road": ...})`` wins.
     """
 
     def __init__(self, env: gym.Env, *, alpha: float = 0.5, jump_prob: float = 0.25,
-                 jump_at: tuple[float, float] = (5.0, 60.0)):
+                 jump_at: tuple[float, float] = JUMP_AT):
         super().__init__(env)
         if not 0.0 <= jump_prob <= 1.0:
             raise ValueError(f"mu_jump_prob must be in [0, 1], got {jump_prob!r}")
@@ -226,17 +259,10 @@ class ScenarioRandomization(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[Any, dict[str, Any]]:
         if seed is not None:
-            self._rng = np.random.default_rng([seed, 0x6A75])
+            self._rng = scenario_rng(seed)
         options = dict(options or {})
         if "road" not in options and "surface" not in options:
-            rng = self._rng
-            if rng.random() < self.jump_prob:
-                i, j = rng.choice(len(RANDOM_SURFACES), size=2, replace=False)
-                at = float(rng.uniform(*self.jump_at))
-                options["road"] = Road.mu_jump(RANDOM_SURFACES[i], RANDOM_SURFACES[j], at)
-            else:
-                options["surface"] = RANDOM_SURFACES[int(rng.choice(len(RANDOM_SURFACES),
-                                                                    p=self.weights))]
+            options.update(draw_road(self._rng, self.weights, self.jump_prob, self.jump_at))
         return self.env.reset(seed=seed, options=options)
 
 
@@ -254,9 +280,21 @@ def log_action(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
     the same policy resolution serves every surface, and a relative torque change has
     the same effect on the slip dynamics everywhere (they scale with μ·Fz·R).
     """
-    x = float(np.clip(np.asarray(a, dtype=np.float64).reshape(-1)[0], -1.0, 1.0))
-    level = floor ** (0.5 * (1.0 - x))
-    return np.array([2.0 * level - 1.0], dtype=np.float32)
+    return log_actions(np.asarray(a, dtype=np.float64).reshape(-1)[:1], floor)[0]
+
+
+def log_actions(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
+    """:func:`log_action` for a batch: the first column of ``a`` (N, ...) → (N, 1) float32,
+    each row bit-identical to :func:`log_action` of that row.
+
+    The power is libm's, one row at a time: numpy's SIMD ``power`` differs from it by an
+    ulp on ~5 % of the inputs (and only on long arrays), which would make a batched run
+    drift from the single env's.
+    """
+    x = np.asarray(a, dtype=np.float64)
+    x = np.clip(x.reshape(x.shape[0], -1)[:, 0], -1.0, 1.0)
+    level = np.array([floor ** (0.5 * (1.0 - v)) for v in x.tolist()], dtype=np.float64)
+    return (2.0 * level - 1.0).astype(np.float32).reshape(-1, 1)
 
 
 class LogAction(gym.ActionWrapper):
@@ -391,6 +429,22 @@ class TrainEnv:
                         surface_alpha=self.surface_alpha, per_step_reward=self.per_step_reward,
                         action_mode=self.action_mode,
                         action_rate_penalty=self.action_rate_penalty)
+
+    def native(self, num_envs: int, *, monitor: bool = True) -> Any:
+        """The same training envs as ``num_envs`` of :meth:`__call__`, in one native batched
+        env behind SB3's ``VecEnv`` interface (:mod:`agents.sb3_vec`); env i gets what
+        ``DummyVecEnv`` env i gets from the same seed, except the :class:`StepErrorGuard`."""
+        from agents.sb3_vec import make_sb3_vec_env
+
+        randomize = (self.env_id == "tire_env/ABS-v0"
+                     and bool(self.env_kwargs.get("randomize", False)))
+        return make_sb3_vec_env(self.env_id, num_envs, seed=None,
+                                per_step_reward=self.per_step_reward,
+                                scenario_randomization=randomize,
+                                surface_alpha=self.surface_alpha, mu_jump_prob=self.mu_jump_prob,
+                                action_mode=self.action_mode,
+                                action_rate_penalty=self.action_rate_penalty, monitor=monitor,
+                                **self.env_kwargs)
 
     def settings(self) -> dict[str, Any]:
         """The training-env settings as plain JSON values (for metadata and resume)."""
@@ -871,6 +925,7 @@ def _sb3_callbacks() -> Any:
                      "num_timesteps": n, "model": model_p.name, "replay": replay,
                      "files": files, "best_efficiency": self.run.best_efficiency,
                      "last_eval": self.run.last_eval, "wall_time": self.run.elapsed(),
+                     "eval_time": self.run.eval_time, **self.run.vectorization,
                      **self.run.identity()}
             _atomic_json(ckdir / f"ckpt_{n}.json", state)
             self.last = n
@@ -911,6 +966,7 @@ def _sb3_callbacks() -> Any:
                 self.logger.record(f"eval/efficiency/{label}", m.get("efficiency", 0.0))
             self.logger.dump(n)
             line = {"num_timesteps": n, "mean_efficiency": mean, "wall_time": self.run.elapsed(),
+                    "eval_time": self.run.eval_time,
                     "efficiency": {k: m.get("efficiency", 0.0) for k, m in results.items()}}
             with open(self.run.out_dir / "eval.jsonl", "a") as f:
                 f.write(json.dumps(line) + "\n")
@@ -955,8 +1011,10 @@ class _Run:
 
     def __init__(self, algo: str, spec: TrainEnv, out_dir: Path, seed: int,
                  hyperparams: dict[str, Any], scenarios: tuple[EvalScenario, ...],
-                 verbose: int):
+                 verbose: int, vectorization: dict[str, Any] | None = None):
         self.algo, self.spec, self.out_dir, self.seed = algo, spec, out_dir, seed
+        self.vectorization = dict(vectorization or {})
+        self.eval_time = 0.0
         self.env_id, self.env_kwargs = spec.env_id, spec.env_kwargs
         self.hyperparams = hyperparams
         self.scenarios = scenarios
@@ -988,12 +1046,16 @@ class _Run:
                                num_timesteps=int(model.num_timesteps),
                                hyperparams=self.hyperparams, training=settings,
                                eval_scenarios=[sc.label for sc in self.scenarios],
+                               vectorization=self.vectorization,
                                wall_time=self.elapsed(), **extra)
 
     def evaluate(self, model: Any) -> dict[str, dict[str, float]]:
+        t0 = time.perf_counter()
         policy = Policy(model, self.metadata(model), self.out_dir / "live")
-        return run_scenarios(policy.bind(self.eval_env), self.eval_env, self.scenarios,
-                             seed=10_000 + self.seed)
+        out = run_scenarios(policy.bind(self.eval_env), self.eval_env, self.scenarios,
+                            seed=10_000 + self.seed)
+        self.eval_time += time.perf_counter() - t0
+        return out
 
     def save(self, model: Any, path: Path, **extra: Any) -> Path:
         return save_policy(model, path, self.metadata(model, **extra))
@@ -1066,8 +1128,11 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
         env_kwargs: ``gym.make`` keywords, merged over :func:`default_env_kwargs`
             (randomised surface/load, a speed range, estimated observations).
         n_envs: parallel training envs.
-        vec_env: "dummy" (in process), "subproc" (one process per env) or "auto"
-            (in process; measured as fast on 2 cores).
+        vec_env: "dummy" (in process), "subproc" (one process per env), "auto"
+            (in process; measured as fast on 2 cores) — each over ``n_envs`` single envs
+            with the training wrappers — or "native": the ``n_envs`` envs in one native
+            batched env (:meth:`TrainEnv.native`; the same training problem, env for
+            env, at ~10× the env steps per second).
         eval_freq: env steps between held-out evaluations (0: only at the end).
         checkpoint_freq: env steps between checkpoints (0: only at the end).
         resume: continue from the latest complete checkpoint in ``out_dir`` (its model,
@@ -1116,7 +1181,8 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     if kw["action_type"] != want_action:
         raise ValueError(f"algo {algo!r} needs action_type={want_action!r}, got "
                          f"{kw['action_type']!r}")
-    hp = {**default_hyperparams(algo, n_envs), **(hyperparams or {})}
+    hp = {**default_hyperparams(algo, n_envs, native=vec_env == "native"),
+          **(hyperparams or {})}
     scenarios = select_scenarios(env_id, eval_scenarios)
     out = Path(out_dir)
 
@@ -1149,7 +1215,8 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
                          f"{action_rate_penalty!r}")
     spec = TrainEnv(env_id, kw, float(mu_jump_prob), float(surface_alpha),
                     bool(per_step_reward), action_mode, float(action_rate_penalty))
-    run = _Run(algo, spec, out, seed, hp, scenarios, verbose)
+    run = _Run(algo, spec, out, seed, hp, scenarios, verbose,
+               vectorization={"vec_env": vec_env, "n_envs": n_envs})
     if ckpt is not None:
         ident = run.identity()
         for key, value in ident.items():
@@ -1167,6 +1234,7 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             pass
         run.last_eval = ckpt.state.get("last_eval")
         run.elapsed_before = float(ckpt.state.get("wall_time", 0.0))
+        run.eval_time = float(ckpt.state.get("eval_time", 0.0))
         for stale in (out / "checkpoints").glob(".*.tmp"):  # left by a killed write
             stale.unlink()
     out.mkdir(parents=True, exist_ok=True)
@@ -1182,8 +1250,12 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     # "auto" is in-process: on the 2-core reference machine PPO ran at 1.66 k steps/s with
     # DummyVecEnv(8) against 1.56 k with SubprocVecEnv(8) and 1.07 k with one env — the
     # update and the inference are serial, and the pipes cost what the second core gives.
-    use_subproc = vec_env == "subproc"
-    venv = SubprocVecEnv([spec] * n_envs) if use_subproc else DummyVecEnv([spec] * n_envs)
+    if vec_env == "native":
+        venv = spec.native(n_envs)
+    elif vec_env == "subproc":
+        venv = SubprocVecEnv([spec] * n_envs)
+    else:
+        venv = DummyVecEnv([spec] * n_envs)
     tb = str(out / "tb") if tensorboard else None
     try:
         if ckpt is not None:

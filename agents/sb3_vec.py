@@ -15,14 +15,25 @@ model's ``seed=``) makes the next reset give env i the seed s + i, as SB3's
 ``DummyVecEnv`` would; each env then draws its episodes from its own generator exactly as
 a single env does.
 
-Training options that the single-env pipeline applies as wrappers
-(:mod:`agents.rl`) are built in, with the same draws per env:
+The training transforms that the single-env pipeline applies as wrappers
+(:func:`agents.rl.make_env`) are built in, each with the same draws and arithmetic per
+env, so env i here gives what ``DummyVecEnv`` env i over :func:`~agents.rl.make_env` gives
+(``tests/test_rl.py`` compares them step by step):
 
+* ``scenario_randomization``: each ABS episode's road drawn by
+  :func:`agents.rl.draw_road` from env i's own generator, seeded by
+  :func:`agents.rl.scenario_rng` at each seeded reset
+  (:class:`agents.rl.ScenarioRandomization`: surfaces ∝ μ_peak^``surface_alpha``, a
+  μ-jump with probability ``mu_jump_prob``);
 * ``per_step_reward``: rewards scaled by T*/Δt of the env's episode
   (:class:`agents.rl.PerStepReward`);
-* ``mu_jump_prob``: probability that an ABS episode's road is a μ-jump between two
-  distinct randomisation surfaces at a distance drawn from ``mu_jump_at``
-  (:class:`agents.rl.MuJumpRandomization`, env i's draws seeded by [seed + i, 0x6A75]).
+* ``action_mode="log"``: the agent's action mapped by :func:`agents.rl.log_actions`
+  (:class:`agents.rl.LogAction`);
+* ``action_rate_penalty``: minus coef·(a_t − a_{t−1})² of the agent's own action, not on
+  an episode's first step (:class:`agents.rl.ActionRatePenalty`).
+
+Not built in: :class:`agents.rl.StepErrorGuard` (an exception inside the batched step
+cannot be pinned on one env; it ends the run).
 """
 
 from __future__ import annotations
@@ -34,13 +45,10 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvStepReturn
 
-from tire_env.envs.options import RANDOM_SURFACES
+from agents.rl import ACTION_MODES, JUMP_AT, draw_road, log_actions, scenario_rng, surface_weights
 from tire_env.envs.vector import WheelVectorEnv, make_vector_env
-from tire_env.surfaces import Road
 
 __all__ = ["NativeVecEnv", "make_sb3_vec_env"]
-
-_MU_JUMP_SALT = 0x6A75  # agents.rl.MuJumpRandomization's
 
 
 class NativeVecEnv(VecEnv):
@@ -50,68 +58,87 @@ class NativeVecEnv(VecEnv):
         venv: the native vector env (any autoreset mode: this adapter resets done envs
             itself, so it is switched to ``"Disabled"``).
         per_step_reward: scale each reward by T*/Δt of its episode.
-        mu_jump_prob: probability of a μ-jump road per ABS episode (0: the env's own road).
+        scenario_randomization: draw each ABS episode's road as
+            :class:`agents.rl.ScenarioRandomization` does.
+        surface_alpha: surface draw probabilities ∝ μ_peak^alpha.
+        mu_jump_prob: probability of a μ-jump road per randomised episode.
         mu_jump_at: range of the jump distance [m].
+        action_mode: "log" (:func:`agents.rl.log_actions`) or "direct".
+        action_rate_penalty: weight of the (a_t − a_{t−1})² penalty (0: none).
     """
 
     def __init__(self, venv: WheelVectorEnv, *, per_step_reward: bool = False,
-                 mu_jump_prob: float = 0.0, mu_jump_at: tuple[float, float] = (5.0, 60.0)
-                 ) -> None:
+                 scenario_randomization: bool = False, surface_alpha: float = 0.5,
+                 mu_jump_prob: float = 0.25, mu_jump_at: tuple[float, float] = JUMP_AT,
+                 action_mode: str = "direct", action_rate_penalty: float = 0.0) -> None:
         from gymnasium.vector import AutoresetMode
 
         if not isinstance(venv, WheelVectorEnv):
             raise ValueError(f"venv must be a tire_env WheelVectorEnv, got {type(venv).__name__}")
-        if not isinstance(per_step_reward, bool):
-            raise ValueError(f"per_step_reward must be True or False, got {per_step_reward!r}")
+        for name, flag in (("per_step_reward", per_step_reward),
+                           ("scenario_randomization", scenario_randomization)):
+            if not isinstance(flag, bool):
+                raise ValueError(f"{name} must be True or False, got {flag!r}")
         if isinstance(mu_jump_prob, bool) or not isinstance(mu_jump_prob, int | float) or not (
                 0.0 <= mu_jump_prob <= 1.0):
             raise ValueError(f"mu_jump_prob must be in [0, 1], got {mu_jump_prob!r}")
-        if mu_jump_prob > 0 and venv.task != "abs":
-            raise ValueError("mu_jump_prob applies to tire_env/ABS-v0 only")
+        if scenario_randomization and venv.task != "abs":
+            raise ValueError("scenario_randomization applies to tire_env/ABS-v0 only")
         lo, hi = (float(x) for x in mu_jump_at)
         if not 0.0 < lo <= hi:
             raise ValueError(f"mu_jump_at must be a (low, high) range of distances > 0, got "
                              f"{mu_jump_at!r}")
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode {action_mode!r} is not valid; choose one of "
+                             f"{list(ACTION_MODES)}")
+        if action_mode == "log" and venv.action_type != "continuous":
+            raise ValueError("the log action mode needs action_type='continuous'")
+        if isinstance(action_rate_penalty, bool) or not isinstance(
+                action_rate_penalty, int | float) or not 0.0 <= action_rate_penalty < np.inf:
+            raise ValueError(f"action_rate_penalty must be a number >= 0, got "
+                             f"{action_rate_penalty!r}")
         self.venv = venv
         venv.autoreset_mode = AutoresetMode.DISABLED
         venv.metadata = {**venv.metadata, "autoreset_mode": AutoresetMode.DISABLED}
+        n = venv.num_envs
         self.per_step_reward = per_step_reward
+        self.scenario_randomization = scenario_randomization
         self.mu_jump_prob = float(mu_jump_prob)
         self.mu_jump_at = (lo, hi)
-        self._jump_rngs = [np.random.default_rng() for _ in range(venv.num_envs)]
+        self.weights = surface_weights(surface_alpha, venv.vehicle) if scenario_randomization \
+            else None
+        self.action_mode = action_mode
+        self.action_rate_penalty = float(action_rate_penalty)
+        self._road_rngs = [np.random.default_rng() for _ in range(n)]
+        self._prev = np.zeros((n, 1))  # the agent's last action (clipped), for the penalty
+        self._has_prev = np.zeros(n, dtype=bool)
         self._actions: np.ndarray | None = None
-        super().__init__(venv.num_envs, venv.single_observation_space,
-                         venv.single_action_space)
+        super().__init__(n, venv.single_observation_space, venv.single_action_space)
 
-    # ---- μ-jump roads, drawn as MuJumpRandomization draws them -------------------------------
-    def _jump_options(self, indices: Sequence[int], given: Sequence[dict[str, Any]] | None = None
+    # ---- roads, drawn as ScenarioRandomization draws them ------------------------------------
+    def _road_options(self, indices: Sequence[int], given: Sequence[dict[str, Any]] | None = None
                       ) -> list[dict[str, Any] | None]:
         out: list[dict[str, Any] | None] = []
         for j, i in enumerate(indices):
-            rng = self._jump_rngs[i]
-            explicit = given is not None and ("road" in given[j] or "surface" in given[j])
-            if self.mu_jump_prob > 0 and not explicit and rng.random() < self.mu_jump_prob:
-                a, b = rng.choice(len(RANDOM_SURFACES), size=2, replace=False)
-                at = float(rng.uniform(*self.mu_jump_at))
-                out.append({"road": Road.mu_jump(RANDOM_SURFACES[a], RANDOM_SURFACES[b], at)})
-            else:
-                out.append(None)
+            opts = dict(given[j]) if given is not None and given[j] else {}
+            if self.scenario_randomization and "road" not in opts and "surface" not in opts:
+                opts.update(draw_road(self._road_rngs[i], self.weights, self.mu_jump_prob,
+                                      self.mu_jump_at))
+            out.append(opts or None)
         return out
 
     # ---- VecEnv API -------------------------------------------------------------------------
     def reset(self) -> np.ndarray:
         n = self.num_envs
         seeds = list(self._seeds)
-        if any(s is not None for s in seeds):
-            for i, s in enumerate(seeds):
-                if s is not None:
-                    self._jump_rngs[i] = np.random.default_rng([int(s), _MU_JUMP_SALT])
-        jump = self._jump_options(range(n), self._options) if self.mu_jump_prob > 0 \
-            else [None] * n
-        # explicit reset options win over a μ-jump road, as in MuJumpRandomization
-        merged = [dict(o) if o else j for o, j in zip(self._options, jump, strict=True)]
+        for i, s in enumerate(seeds):
+            if s is not None:
+                self._road_rngs[i] = scenario_rng(s)
+        # explicit reset options win over a drawn road, as in ScenarioRandomization
+        opts = self._road_options(range(n), self._options)
         obs, _ = self.venv.reset(seed=seeds if any(s is not None for s in seeds) else None,
-                                 options=merged if any(m for m in merged) else None)
+                                 options=opts if any(opts) else None)
+        self._has_prev[:] = False
         self.reset_infos = [{} for _ in range(n)]
         self._reset_seeds()
         self._reset_options()
@@ -126,12 +153,20 @@ class NativeVecEnv(VecEnv):
         venv = self.venv
         actions = self._actions
         self._actions = None
+        agent = np.clip(actions.astype(np.float64).reshape(self.num_envs, -1), -1.0, 1.0)
         if venv.action_type == "continuous":
             actions = actions.reshape(self.num_envs, -1)
+            if self.action_mode == "log":
+                actions = log_actions(actions)
         scale = venv.ideal_time / venv.control_dt if self.per_step_reward else None
         obs, reward, terminated, truncated, info = venv.step(actions)
         if scale is not None:
             reward = reward * scale
+        if self.action_rate_penalty > 0:
+            penalty = self.action_rate_penalty * np.sum((agent - self._prev) ** 2, axis=1)
+            reward = np.where(self._has_prev, reward - penalty, reward)
+            self._prev = agent
+            self._has_prev[:] = True
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
         if dones.any():
@@ -144,7 +179,8 @@ class NativeVecEnv(VecEnv):
                 if metrics is not None and terminated[i]:
                     d["episode_metrics"] = {k: float(v[i]) for k, v in metrics.items()
                                             if not k.startswith("_")}
-            opts = self._jump_options(idx.tolist()) if self.mu_jump_prob > 0 else None
+            self._has_prev[idx] = False
+            opts = self._road_options(idx.tolist()) if self.scenario_randomization else None
             obs = venv.reset_envs(idx, opts)
         return obs, reward.astype(np.float32), dones, infos
 
@@ -184,7 +220,9 @@ class NativeVecEnv(VecEnv):
 
 
 def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = 0, *,
-                     per_step_reward: bool = False, mu_jump_prob: float = 0.0,
+                     per_step_reward: bool = False, scenario_randomization: bool = False,
+                     surface_alpha: float = 0.5, mu_jump_prob: float = 0.25,
+                     action_mode: str = "direct", action_rate_penalty: float = 0.0,
                      monitor: bool = True, **env_kwargs: Any) -> VecEnv:
     """An SB3 ``VecEnv`` of ``num_envs`` native batched envs of ``env_id``.
 
@@ -193,8 +231,13 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = 0, *,
         num_envs: number of envs N.
         seed: env i's first episode is seeded with seed + i (None: random).
         per_step_reward: scale rewards by T*/Δt (as :class:`agents.rl.PerStepReward`).
-        mu_jump_prob: μ-jump road probability per ABS episode (as
-            :class:`agents.rl.MuJumpRandomization`).
+        scenario_randomization: draw each ABS episode's road (as
+            :class:`agents.rl.ScenarioRandomization`, with ``surface_alpha`` and
+            ``mu_jump_prob``).
+        surface_alpha: surface draw probabilities ∝ μ_peak^alpha.
+        mu_jump_prob: μ-jump road probability per randomised episode.
+        action_mode: "log" (as :class:`agents.rl.LogAction`) or "direct".
+        action_rate_penalty: as :class:`agents.rl.ActionRatePenalty` (0: none).
         monitor: wrap in SB3's ``VecMonitor`` (episode returns and lengths in
             ``infos[i]["episode"]``, what ``Monitor`` gives a single env).
         **env_kwargs: the env's keywords (``gym.make`` keywords of the single env).
@@ -202,10 +245,14 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = 0, *,
     Returns:
         The VecEnv (a ``VecMonitor`` around :class:`NativeVecEnv` by default).
     """
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)
+                             or seed < 0):
+        raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
     venv = make_vector_env(env_id, num_envs, **env_kwargs)
-    vec = NativeVecEnv(venv, per_step_reward=per_step_reward, mu_jump_prob=mu_jump_prob)
+    vec = NativeVecEnv(venv, per_step_reward=per_step_reward,
+                       scenario_randomization=scenario_randomization,
+                       surface_alpha=surface_alpha, mu_jump_prob=mu_jump_prob,
+                       action_mode=action_mode, action_rate_penalty=action_rate_penalty)
     if seed is not None:
-        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
         vec.seed(int(seed))
     return VecMonitor(vec) if monitor else vec

@@ -235,6 +235,83 @@ def test_resume_must_match_the_run(trained: rl.TrainResult) -> None:
 KILL_TOTAL = 8000  # long enough that the kill lands before the run ends, even when idle
 
 
+# ---- the native batched route -------------------------------------------------------------
+@pytest.mark.parametrize("observation", ["estimated", "true"])
+def test_native_adapter_is_the_single_env_training_problem(observation: str) -> None:
+    """4 envs in the native adapter and 4 single envs with the training wrappers
+    (ScenarioRandomization, PerStepReward, LogAction, ActionRatePenalty), same seeds and
+    actions: the same observations, rewards, episode ends and roads, step by step."""
+    make_or_skip()
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    kw = {**rl.default_env_kwargs(ABS), "observation": observation,
+          "initial_speed": (3.0, 8.0)}  # short stops: many resets in 400 steps
+    spec = rl.TrainEnv(ABS, kw, mu_jump_prob=0.4, surface_alpha=0.5, per_step_reward=True,
+                       action_mode="log", action_rate_penalty=0.05)
+    single = DummyVecEnv([spec] * 4)
+    native = spec.native(4)
+    single.seed(17)
+    native.seed(17)
+    o1, o2 = single.reset(), native.reset()
+    np.testing.assert_array_equal(o1, o2)
+    base = [e.unwrapped for e in single.envs]
+    rng = np.random.default_rng(3)
+    ends, worst, labels = 0, 0.0, set()
+    for t in range(400):
+        a = rng.uniform(-0.2, 1.3, size=(4, 1)).astype(np.float32)  # braking, clipped
+        o1, r1, d1, i1 = single.step(a)
+        o2, r2, d2, i2 = native.step(a)
+        np.testing.assert_array_equal(d1, d2, err_msg=f"step {t}")
+        worst = max(worst, float(np.max(np.abs(o1 - o2))), float(np.max(np.abs(r1 - r2))))
+        np.testing.assert_allclose(o2, o1, rtol=1e-9, atol=0, err_msg=f"step {t}")
+        np.testing.assert_allclose(r2, r1, rtol=1e-9, atol=0, err_msg=f"step {t}")
+        for i in np.flatnonzero(d1):
+            np.testing.assert_allclose(i2[i]["terminal_observation"],
+                                       i1[i]["terminal_observation"], rtol=1e-9, atol=0)
+            assert i2[i]["episode"]["l"] == i1[i]["episode"]["l"]
+            ends += 1
+        for i, env in enumerate(base):
+            sc = native.venv.venv.scenarios[i]
+            assert sc.road.label == env.scenario.road.label, (t, i)
+            labels.add(sc.road.label)
+    assert ends >= 8 and len(labels) >= 4
+    assert any("->" in label for label in labels)  # μ-jump roads were drawn
+    assert worst == 0.0  # bit-identical, not only within 1e-9
+    single.close()
+    native.close()
+
+
+def test_num_envs_trains_through_the_native_env_and_resumes(tmp_path: Path, capsys) -> None:
+    """`tire-env train --num-envs 4`: the native adapter, checkpoints, then --resume."""
+    out = tmp_path / "native"
+    argv = ["--algo", "ppo", "--env", ABS, "--observation", "true", "--num-envs", "4",
+            "--checkpoint-freq", "256", "--eval-freq", "0", "--eval-scenarios",
+            "dry_asphalt@50", "--no-progress", "--no-tensorboard", "--hp", "n_steps=64",
+            "--hp", "batch_size=128", "--hp", "n_epochs=1", "--out", str(out)]
+    assert cmd_train.main([*argv, "--timesteps", "512"]) == 0
+    ck = rl.latest_checkpoint(out)
+    assert ck.steps == 512 and ck.state["vec_env"] == "native" and ck.state["n_envs"] == 4
+    meta = json.loads((out / "model.json").read_text())
+    assert meta["vectorization"] == {"vec_env": "native", "n_envs": 4}
+    assert meta["hyperparams"]["n_steps"] == 64
+    capsys.readouterr()
+    assert cmd_train.main([*argv, "--timesteps", "1024", "--resume"]) == 0
+    assert "(512 steps)" in capsys.readouterr().out
+    assert [c.steps for c in rl.list_checkpoints(out)][-1] == 1024
+    assert rl.load_policy(out / "model.zip").metadata["num_timesteps"] == 1024
+    assert cmd_train.main([*argv, "--timesteps", "8", "--n-envs", "2"]) == 2
+    assert "--num-envs" in capsys.readouterr().err
+
+
+def test_native_ppo_defaults_keep_the_rollout_and_minibatch_count() -> None:
+    for n in (16, 64, 256):
+        hp = rl.default_hyperparams("ppo", n, native=True)
+        rollout = hp["n_steps"] * n
+        assert rollout >= rl.NATIVE_ROLLOUT
+        assert rollout // hp["batch_size"] == rl.NATIVE_MINIBATCHES
+    assert rl.default_hyperparams("ppo", 8) == rl.default_hyperparams("ppo", 8, native=False)
+
+
 def train_cmd(out: Path, *extra: str, total: int = 2000) -> list[str]:
     return [sys.executable, "-m", "agents.cmd_train", "--algo", "ppo", "--env", ABS,
             "--timesteps", str(total), "--checkpoint-freq", "500", "--observation", "true",

@@ -438,7 +438,9 @@ def test_sb3_adapter_trains_ppo_and_reports_episode_ends() -> None:
     from agents.sb3_vec import make_sb3_vec_env
 
     venv = make_sb3_vec_env("tire_env/ABS-v0", 4, seed=0, per_step_reward=True,
-                            mu_jump_prob=0.5, observation="true", initial_speed=(2.0, 8.0))
+                            scenario_randomization=True, mu_jump_prob=0.5, action_mode="log",
+                            action_rate_penalty=0.05, observation="true",
+                            initial_speed=(2.0, 8.0))
     model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0,
                 device="cpu", verbose=0)
     model.learn(320)
