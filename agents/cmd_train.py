@@ -2,7 +2,7 @@
 
     tire-env train --algo ppo --env tire_env/ABS-v0 --timesteps 300000 --out runs/ppo
     tire-env train ... --resume          # continue a killed run from its last checkpoint
-    tire-env train ... --num-envs 64     # N envs in one native batched env (~10x faster)
+    tire-env train ... --num-envs 64     # 64 envs in one native batched env
 
 A bad flag value prints one line naming it and exits with code 2. Also runnable alone:
 ``python -m agents.cmd_train --algo ppo ...``.
@@ -92,8 +92,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="in-process or one process per env (auto, the default: in-process, "
                         "the faster on 2 cores); native: the native batched env")
     p.add_argument("--num-envs", type=_int_at_least(1), default=None, metavar="N",
-                   help="train on N envs in one native batched env (agents/sb3_vec.py, the "
-                        "same training problem at ~10x the env steps/s); instead of "
+                   help="train on N envs in one native batched env (agents/sb3_vec.py: the "
+                        "same training problem, cheaper env steps); instead of "
                         "--n-envs/--vec-env")
     p.add_argument("--eval-freq", type=_int_at_least(0), default=50_000, metavar="N",
                    help="env steps between held-out evaluations (0: only at the end)")

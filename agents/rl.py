@@ -166,14 +166,19 @@ def default_hyperparams(algo: str, n_envs: int = 1, *, native: bool = False) -> 
     (a constant 1e-3 learns fastest but drifts off after ~200 k steps), a [64, 64] tanh MLP with
     the initial action std e^−1 (0.37; on the log action scale a factor ~2.3 in torque).
     The off-policy algos use the same γ and network.
+
+    ``native`` (PPO through the native batched env, :meth:`TrainEnv.native`): the same
+    rollout of ~1024 steps and minibatches of 256, spread over more envs (N = 64:
+    16 steps each; at least :data:`NATIVE_MIN_STEPS`). Measured at N = 64, 500 k steps,
+    seed 0: held-out mean 0.956 after 150 k steps, where 4096-step rollouts in
+    minibatches of 1024 (4 per rollout: a quarter of the gradient steps) reached 0.914
+    after 500 k — the update, not the env, is then the cost of a step.
     """
     net = {"net_arch": [64, 64]}
     algo = check_algo(algo)
     n_envs = max(int(n_envs), 1)
     if algo == "ppo" and native:
-        n_steps = max(32, NATIVE_ROLLOUT // n_envs)
-        return {**default_hyperparams("ppo"), "n_steps": n_steps,
-                "batch_size": max(256, n_steps * n_envs // NATIVE_MINIBATCHES)}
+        return {**default_hyperparams("ppo"), "n_steps": max(NATIVE_MIN_STEPS, 1024 // n_envs)}
     if algo == "ppo":
         return {"n_steps": max(64, 1024 // n_envs), "batch_size": 256,
                 "n_epochs": 10, "gamma": 0.97, "gae_lambda": 0.95,
@@ -192,8 +197,9 @@ def default_hyperparams(algo: str, n_envs: int = 1, *, native: bool = False) -> 
             "exploration_fraction": 0.2, "exploration_final_eps": 0.02, "policy_kwargs": net}
 
 
-NATIVE_ROLLOUT = 4096
-NATIVE_MINIBATCHES = 4
+NATIVE_MIN_STEPS = 16
+"""Shortest PPO rollout per env on the native route (γ = 0.97, λ = 0.95: the advantage
+looks ~13 steps ahead, so 16 steps before bootstrapping lose little)."""
 
 
 # ---- wrappers used in training ---------------------------------------------------------------
@@ -1132,7 +1138,7 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             (in process; measured as fast on 2 cores) — each over ``n_envs`` single envs
             with the training wrappers — or "native": the ``n_envs`` envs in one native
             batched env (:meth:`TrainEnv.native`; the same training problem, env for
-            env, at ~10× the env steps per second).
+            env; the env steps cost a fraction, so the PPO update dominates).
         eval_freq: env steps between held-out evaluations (0: only at the end).
         checkpoint_freq: env steps between checkpoints (0: only at the end).
         resume: continue from the latest complete checkpoint in ``out_dir`` (its model,

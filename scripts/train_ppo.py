@@ -3,6 +3,7 @@
     .venv/bin/python scripts/train_ppo.py                      # train, evaluate, report
     .venv/bin/python scripts/train_ppo.py --ship               # ... and ship the policy
     .venv/bin/python scripts/train_ppo.py --report-only PATH   # only the report of a policy
+    .venv/bin/python scripts/train_ppo.py --num-envs 64        # the native batched route
 
 It runs the same training as ``tire-env train --algo ppo --env tire_env/ABS-v0
 --timesteps N --out DIR --n-envs E`` (domain randomisation over surfaces, μ-jumps,
@@ -101,6 +102,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-envs", type=int, default=N_ENVS)
     ap.add_argument("--vec-env", choices=("auto", "dummy", "subproc"), default="auto")
+    ap.add_argument("--num-envs", type=int, default=None, metavar="N",
+                    help="train on N envs in one native batched env (instead of --n-envs)")
     ap.add_argument("--eval-freq", type=int, default=100_000)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--ship", action="store_true",
@@ -116,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         text, _ = report(args.report_only)
         print(text)
         return 0
+    if args.num_envs is not None:
+        args.n_envs, args.vec_env = args.num_envs, "native"
     result = rl.train("ppo", ENV_ID, args.timesteps, args.out, seed=args.seed,
                       n_envs=args.n_envs, vec_env=args.vec_env, eval_freq=args.eval_freq,
                       checkpoint_freq=50_000, resume=args.resume,
@@ -125,8 +130,9 @@ def main(argv: list[str] | None = None) -> int:
           f"({args.n_envs} envs, {args.vec_env}); best mean held-out efficiency "
           f"{result.best_efficiency:.3f}")
     text, results = report(best)
+    envs = f"--num-envs {args.n_envs}" if args.vec_env == "native" else f"--n-envs {args.n_envs}"
     text += (f"\n\nTraining: `scripts/train_ppo.py --timesteps {args.timesteps} --seed "
-             f"{args.seed} --n-envs {args.n_envs}`; wall time {result.wall_time:.0f} s "
+             f"{args.seed} {envs}`; wall time {result.wall_time:.0f} s "
              f"(this call) for {result.num_timesteps} steps.\n")
     (args.out / "report.md").write_text(text)
     (args.out / "report.json").write_text(json.dumps(results, indent=1))

@@ -303,12 +303,13 @@ def test_num_envs_trains_through_the_native_env_and_resumes(tmp_path: Path, caps
     assert "--num-envs" in capsys.readouterr().err
 
 
-def test_native_ppo_defaults_keep_the_rollout_and_minibatch_count() -> None:
-    for n in (16, 64, 256):
+def test_native_ppo_defaults_keep_the_rollout_and_minibatch_size() -> None:
+    single = rl.default_hyperparams("ppo", 8)
+    for n in (8, 64, 256):
         hp = rl.default_hyperparams("ppo", n, native=True)
-        rollout = hp["n_steps"] * n
-        assert rollout >= rl.NATIVE_ROLLOUT
-        assert rollout // hp["batch_size"] == rl.NATIVE_MINIBATCHES
+        assert hp["batch_size"] == single["batch_size"]
+        assert hp["n_steps"] * n >= single["n_steps"] * 8 and hp["n_steps"] >= 16
+    assert rl.default_hyperparams("ppo", 64, native=True)["n_steps"] == 16
     assert rl.default_hyperparams("ppo", 8) == rl.default_hyperparams("ppo", 8, native=False)
 
 
