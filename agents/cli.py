@@ -40,6 +40,20 @@ def _default_controllers() -> list[str]:
     return names + ["ppo"] if DEFAULT_POLICY.is_file() else names
 
 
+def _seed(text: str) -> int:
+    """argparse type of --seed: a non-negative integer (numpy's generators need one)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
+_seed.__name__ = "seed"
+
+
 def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
 
@@ -47,7 +61,7 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
                    help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo "
                         "(default: all; ppo when its policy is shipped in agents/data/)")
     p.add_argument("--surfaces", nargs="+", metavar="NAME", default=list(DEFAULT_SURFACES),
-                   help="surface names or FROM->TO μ-jumps (at 20 m)")
+                   help="surface names or FROM->TO μ-jumps (at min(20 m, 0.4·d* of FROM))")
     p.add_argument("--speeds", nargs="+", type=float, metavar="KMH",
                    default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h]")
     p.add_argument("--observations", nargs="+", choices=["estimated", "true", "both"],
@@ -57,7 +71,7 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--policy", metavar="PATH", default=None,
                    help="PPO policy zip (default: the shipped one)")
     p.add_argument("--episodes", type=int, default=1, help="episodes per scenario")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--json", metavar="PATH", default=f"{DEMO_DIR}/compare.json" if demo else None)
     p.add_argument("--csv", metavar="PATH", default=f"{DEMO_DIR}/compare.csv" if demo else None)
     p.add_argument("--plots", metavar="DIR", default=f"{DEMO_DIR}/plots" if demo else None)
@@ -123,7 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     rsub.required = True
     p = rsub.add_parser("robot", help="the robot braking experiment (Figs. 12-14)")
     p.add_argument("--surface", default="wet_asphalt")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--plots", metavar="DIR")
     p.set_defaults(handler=_robot)

@@ -95,6 +95,8 @@ def test_compare_command_writes_json_csv_and_plots(tmp_path, capsys) -> None:
     (["compare", "--episodes", "0"], "episodes"),
     (["compare", "--speeds", "-3"], "speed"),
     (["reproduce", "robot", "--surface", "mud"], "mud"),
+    (["reproduce", "robot", "--seed", "-5"], "--seed"),
+    (["compare", "--seed", "x"], "--seed"),
 ])
 def test_bad_flags_exit_2_with_one_line(argv: list[str], name: str, capsys) -> None:
     with pytest.raises(SystemExit) as err:

@@ -102,7 +102,7 @@ class ABSEnv(WheelEnv):
     | road_profile | None | a RoadProfile (grade, bumps, ISO 8608 roughness); multibody only |
     | load_transfer | False | quasi-static front-wheel load transfer |
     | gnss | False | GNSS speed (10 Hz, 0.1 s latency) as a third Kalman measurement |
-    | faults | None | sensor faults to inject (see tire_env.envs.sensing) |
+    | faults | None | sensor faults to inject (see tire_env.envs.faults) |
     | reward_fn | None | callable(info) -> float replacing the default reward |
     | lock_penalty | 0.1 | weight of the lock-up term of the default reward |
     | build_rate / dump_rate | 6.67 / 20 | discrete valve rates [full scale per s] |
