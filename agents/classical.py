@@ -106,7 +106,8 @@ class RuleBased(Controller):
     1997, "Slip-based tire-road friction estimation"; the car's tire has
     |μ|/|κ| ≈ C_κ/Fz ≈ 26 at small slip, 2–5 near the peak of ice or snow). Below
     ``cutout_speed`` the ABS switches off and the brake is applied fully, as production
-    systems do near standstill.
+    systems do near standstill. A wheel deeper in slip than ``deep_slip`` dumps
+    ``deep_dump_factor`` times faster (it is locking: a sudden low-μ patch).
     """
 
     name = "rule_based"
@@ -115,10 +116,13 @@ class RuleBased(Controller):
                  accel_threshold: float = 0.9 * GRAVITY, slip_threshold: float = 0.14,
                  build_rate: float = 8.0, rebuild_share: float = 0.93, step_rate: float = 0.6,
                  dump_rate: float = 12.0, cutout_speed: float = 2.5,
-                 linear_slope: float = 12.0, fast_after: float = 0.05):
+                 linear_slope: float = 12.0, fast_after: float = 0.05,
+                 deep_slip: float = 0.3, deep_dump_factor: float = 3.0):
         super().__init__(env)
         self.cutout_speed = cutout_speed
         self.linear_slope = linear_slope
+        self.deep_slip = deep_slip
+        self.deep_dump_factor = deep_dump_factor
         self.fast_after = fast_after
         self.a_minus = -decel_threshold / WHEEL_ACCEL_SCALE
         self.a_plus = accel_threshold / WHEEL_ACCEL_SCALE
@@ -190,7 +194,9 @@ class RuleBased(Controller):
             level += self.step_rate * self.lock_level * 2.0 ** (
                 self.step_time / STEP_DOUBLING) * self.dt
         elif ph == "dump":
-            level -= self.dump_rate * self.dump_from * self.dt
+            # a wheel deep in slip (locking, e.g. on a sudden patch of ice) dumps faster
+            fast = self.deep_dump_factor if slip < -self.deep_slip else 1.0
+            level -= fast * self.dump_rate * self.dump_from * self.dt
         return self.encode(level)
 
 

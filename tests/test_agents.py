@@ -58,6 +58,15 @@ def test_rule_based_rebuilds_fast_when_the_road_gets_better() -> None:
     assert r["rule_based"]["adhesion_utilization"] >= 0.80, r["rule_based"]
 
 
+def test_no_controller_but_full_brake_locks_through_the_mu_jumps() -> None:
+    # dry -> ice at 50 km/h: rule_based used to keep the wheel locked 0.14 s on the ice;
+    # it now dumps faster while the wheel is deep in slip (0.00 s).
+    ctrls = ["rule_based", "pid_slip", "adaptive_slip", "oracle"]
+    rows, _ = compare(ctrls, ["dry_asphalt->ice", "ice->dry_asphalt"], (50.0, 100.0))
+    for r in rows:
+        assert r["max_lock_duration_s"] <= 0.1, r
+
+
 def test_same_seed_same_table() -> None:
     a, _ = compare(["pid_slip", "rule_based"], ["wet_asphalt"], (50.0,), ("estimated",), seed=7)
     b, _ = compare(["pid_slip", "rule_based"], ["wet_asphalt"], (50.0,), ("estimated",), seed=7)
