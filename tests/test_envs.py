@@ -67,6 +67,26 @@ def test_render_gives_an_image() -> None:
     env.close()
 
 
+def test_multibody_render_shows_the_dive() -> None:
+    from tire_env.envs.rendering import EXAGGERATION, chassis_geometry
+
+    env = gym.make("tire_env/ABS-v0", world="multibody", render_mode="rgb_array")
+    env.reset(seed=1)
+    still = env.render()
+    pitch0, travel0 = chassis_geometry(env.unwrapped)
+    for _ in range(40):  # a hard stop: the nose dives, the front spring compresses
+        env.step(np.array([0.4], dtype=np.float32))
+    pitch, travel = chassis_geometry(env.unwrapped)
+    ch = env.unwrapped.world.chassis
+    assert pitch == pytest.approx(EXAGGERATION * ch.pitch) and pitch > pitch0 + 0.05
+    assert travel == pytest.approx(ch.suspension_front) and travel > travel0 + 0.01
+    diving = env.render()
+    assert diving.shape == still.shape == (480, 800, 3)
+    assert np.abs(diving[:300, :400].astype(int) - still[:300, :400]).sum() > 0
+    env.close()
+    assert chassis_geometry(gym.make("tire_env/ABS-v0").unwrapped) == (0.0, 0.0)
+
+
 @pytest.mark.parametrize("env_id", IDS)
 def test_same_seed_same_episode(env_id: str) -> None:
     rng = np.random.default_rng(5)

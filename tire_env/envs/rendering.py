@@ -25,6 +25,20 @@ _SURFACE_COLOURS = {
 }
 
 
+EXAGGERATION = 3.0
+"""The pitch is drawn this many times larger (a 1 g dive is ~50 mrad); the suspension
+travel (a few cm) to scale."""
+
+
+def chassis_geometry(env: Any) -> tuple[float, float]:
+    """(pitch [rad], front suspension compression [m]) as drawn: the multibody world's,
+    the pitch times :data:`EXAGGERATION`; zeros for the quasi-static world (no chassis)."""
+    chassis = getattr(env.world, "chassis", None)
+    if chassis is None:
+        return 0.0, 0.0
+    return EXAGGERATION * float(chassis.pitch), float(chassis.suspension_front)
+
+
 def _pygame() -> Any:
     try:
         import pygame
@@ -92,15 +106,16 @@ class Renderer:
         r = env.vehicle.tire.radius * scale
         colour = _SURFACE_COLOURS.get(t["surface"], (90, 90, 90))
         pg.draw.rect(c, colour, (0, road_y, 400, 30))
-        # chassis (pitch from the multibody world when it has one)
-        pitch = float(getattr(env.world, "pitch", 0.0))
+        # chassis: pitch and suspension travel of the multibody world, exaggerated
+        pitch, travel = chassis_geometry(env)
+        drop = travel * scale  # compression lowers the body toward the hub [px]
         body = [(-150, -r - 90), (150, -r - 90), (150, -r - 40), (-150, -r - 40)]
         pts = [(cx + x * math.cos(pitch) - y * math.sin(pitch),
-                road_y - r + 0.0 + x * math.sin(pitch) + y * math.cos(pitch) + r)
+                road_y - r + drop + x * math.sin(pitch) + y * math.cos(pitch) + r)
                for x, y in body]
         pg.draw.polygon(c, (120, 140, 170), pts)
-        hub = (cx, int(road_y - r + t["contact_length"] * 0.0))
-        pg.draw.line(c, (60, 60, 60), (cx, int(road_y - r - 40)), hub, 4)  # strut
+        hub = (cx, int(road_y - r))
+        top = road_y - r + drop - 90 * math.cos(pitch)  # strut top, in the body above the hub
         pg.draw.circle(c, (30, 30, 30), hub, int(r))
         pg.draw.circle(c, (160, 160, 160), hub, int(0.55 * r))
         ang = float(env.world.state.angle)
@@ -108,6 +123,10 @@ class Renderer:
             a = ang + 2 * math.pi * k / 5
             pg.draw.line(c, (90, 90, 90), hub,
                          (hub[0] + 0.55 * r * math.sin(a), hub[1] + 0.55 * r * math.cos(a)), 3)
+        # the suspension spring, over the rim: from the strut top to the hub
+        coils = [(cx + (12 if k % 2 else -12) * (0 < k < 9), top + (hub[1] - top) * k / 9)
+                 for k in range(10)]
+        pg.draw.lines(c, (230, 190, 40), False, coils, 3)
         half = 0.5 * t["contact_length"] * scale
         pg.draw.line(c, (220, 60, 40), (cx - half, road_y), (cx + half, road_y), 5)
         brake = info["brake_torque"] / env.vehicle.brake.max_torque
