@@ -76,7 +76,9 @@ class ABSEnv(WheelEnv):
     "normal_load"})`` overrides the scenario for one episode.
 
     ## Episode End
-    Terminated when the vehicle speed falls to ``stop_speed`` (default 0.1 m/s); then
+    Terminated when the vehicle speed falls to ``stop_speed`` (default 0.1 m/s) — in the
+    multibody world at the physics step where it does (the half car would otherwise rock
+    back on its tires within the rest of the control step); then
     ``info["episode_metrics"]`` holds the stopping distance, the ideal distance d*,
     efficiency d*/d, adhesion utilisation ε (mean deceleration over the mean of what the
     road could give between 0.8 v₀ and 0.2 v₀, ECE R13-H style), lock time above 5 m/s,
