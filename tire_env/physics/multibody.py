@@ -89,7 +89,6 @@ from tire_env.params import GRAVITY, VehicleParams, get_vehicle
 from tire_env.physics.road_profile import RoadProfile, as_profile
 from tire_env.physics.tire import _TINY, SPEED_EPS, contact_half_length, effective_radius
 from tire_env.physics.wheel import (
-    LOW_SPEED,
     TRACE_KEYS,
     Torque,
     WheelModel,
@@ -99,6 +98,7 @@ from tire_env.physics.wheel import (
     _torque_fn,
     float_constants,
     friction_constants,
+    tire_float,
 )
 from tire_env.surfaces import Road, Surface, as_road
 
@@ -114,7 +114,6 @@ _get_angle = _lib.cpBodyGetAngle
 _get_omega = _lib.cpBodyGetAngularVelocity
 _new = tuple.__new__
 _sqrt = math.sqrt
-_exp = math.exp
 _copysign = math.copysign
 
 __all__ = [
@@ -526,31 +525,7 @@ class MultibodyWorld:
         surface = self._surface_fn(x)
         if surface is not self._fc_surface:
             self._fc_surface, self._fc = surface, friction_constants(surface)
-        sf, _, three_mu_s, mu_inf, mu_dk, v_st = self._fc
-        d = fz / (c.stiffness * (1.0 + c.speed_stiffening * abs(vt)))
-        d = 0.0 if d < 0.0 else (c.d_max if d > c.d_max else d)
-        chord = d * (c.two_r - d)
-        a = c.shape * _sqrt(chord if chord > 0.0 else 0.0)
-        r_e = c.radius - d / 3.0
-        cx = c.two_cp * sf * a * a
-        sigma = cx / c.carcass
-        if not sigma > 1e-4:
-            sigma = 1e-4
-        vs0 = r_e * omega - vt
-        av0 = abs(vt)
-        sp = av0 / LOW_SPEED
-        sp = 1.0 if sp > 1.0 else sp
-        win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
-        u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
-        slip_t = (u + c.damping * win * u_rate) / sigma
-        theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
-        t_abs = theta * abs(slip_t)
-        den = 1.0 + slip_t
-        t_floor = t_abs if t_abs > _TINY else _TINY
-        sz = t_abs / (den if den > t_floor else t_floor)
-        lam = 1.0 - sz
-        mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
-        mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+        a, r_e, sigma, theta, mu = tire_float(fz, vt, omega, u, c, self._fc)
         fx = mu * fz
         tm1 = theta - 1.0
 

@@ -377,6 +377,40 @@ _exp = math.exp
 _copysign = math.copysign
 
 
+def tire_float(fz: float, v: float, w: float, u: float, c: _FloatConstants,
+               fc: tuple) -> tuple[float, float, float, float, float]:
+    """:func:`tire_forces` on floats, with the constants of :func:`float_constants` and
+    :func:`friction_constants` (the same operations in the same order: bit-identical).
+    Returns (half-length a, R_e, σ_κ, θ, μ); shared by :func:`step_float` and the
+    multibody world's fused step."""
+    sf, _, three_mu_s, mu_inf, mu_dk, v_st = fc
+    av0 = abs(v)
+    d = fz / (c.stiffness * (1.0 + c.speed_stiffening * av0))
+    d = 0.0 if d < 0.0 else (c.d_max if d > c.d_max else d)
+    chord = d * (c.two_r - d)
+    a = c.shape * _sqrt(chord if chord > 0.0 else 0.0)
+    r_e = c.radius - d / 3.0
+    cx = c.two_cp * sf * a * a
+    sigma = cx / c.carcass
+    if not sigma > 1e-4:
+        sigma = 1e-4
+    vs0 = r_e * w - v
+    sp = av0 / LOW_SPEED
+    sp = 1.0 if sp > 1.0 else sp
+    win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
+    u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
+    slip_t = (u + c.damping * win * u_rate) / sigma
+    theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
+    t_abs = theta * abs(slip_t)
+    den = 1.0 + slip_t
+    t_floor = t_abs if t_abs > _TINY else _TINY
+    sz = t_abs / (den if den > t_floor else t_floor)
+    lam = 1.0 - sz
+    mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
+    mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+    return a, r_e, sigma, theta, mu
+
+
 def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
                f: Friction, dt: float, normal_load: Any = None,
                c: _FloatConstants | None = None, fc: tuple | None = None
@@ -386,10 +420,10 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
     computed here when not given."""
     if c is None:
         c = float_constants(model, dt)
-    (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag, kz0,
-     speed_stiff, d_max, two_r, radius, shape, two_cp, carcass, f_r, drag, mass, inertia,
-     half_dt, tau_c) = c
-    sf, mu_s, three_mu_s, mu_inf, mu_dk, v_st = friction_constants(f) if fc is None else fc
+    (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag,
+     *_, f_r, drag, mass, inertia, half_dt, _) = c
+    if fc is None:
+        fc = friction_constants(f)
     v, w, u, brake, drive, x, s_ax, angle = s
     if normal_load is None:
         fz = fz0 - load_gain * s_ax
@@ -409,30 +443,7 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
     drive_new = d_cmd if motor_lag < 0.0 else drive + (d_cmd - drive) * motor_lag
 
     # tire forces: contact geometry, brush model at the transient slip u/σ_κ
-    d = fz / (kz0 * (1.0 + speed_stiff * abs(v)))
-    d = 0.0 if d < 0.0 else (d_max if d > d_max else d)
-    chord = d * (two_r - d)
-    a = shape * _sqrt(chord if chord > 0.0 else 0.0)
-    r_e = radius - d / 3.0
-    cx = two_cp * sf * a * a
-    sigma = cx / carcass
-    if not sigma > 1e-4:
-        sigma = 1e-4
-    vs0 = r_e * w - v
-    av0 = abs(v)
-    sp = av0 / LOW_SPEED
-    sp = 1.0 if sp > 1.0 else sp
-    win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
-    u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
-    slip_t = (u + tau_c * win * u_rate) / sigma
-    theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
-    t_abs = theta * abs(slip_t)
-    den = 1.0 + slip_t
-    t_floor = t_abs if t_abs > _TINY else _TINY
-    sz = t_abs / (den if den > t_floor else t_floor)
-    lam = 1.0 - sz
-    mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
-    mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+    a, r_e, sigma, theta, mu = tire_float(fz, v, w, u, c, fc)
     fx = mu * fz
 
     # body: traction minus rolling-resistance drag (while rolling) and aero; no reversing
