@@ -1020,8 +1020,9 @@ class WheelVectorEnv(VectorEnv):
         fresh = self._noise_fresh[rows]
         e_prev = self._noise_e[rows]
         if fresh.any():
-            z[:, 0] = np.where(fresh, z[:, 0] * (self._ar.first(self._sched.first_lag) / s_out),
-                               z[:, 0])
+            if s_out > 0.0:  # (noise off: all zero already)
+                first = self._ar.first(self._sched.first_lag) / s_out
+                z[:, 0] = np.where(fresh, z[:, 0] * first, z[:, 0])
             e_prev = np.where(fresh, 0.0, e_prev)
             self._noise_fresh[rows] = False
         mats = self._ar_mats.get(n_out)

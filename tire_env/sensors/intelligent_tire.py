@@ -533,7 +533,8 @@ class IntelligentTire:
         z[..., 2, :] = zo[..., 1]
         z *= s_out
         if self._e is None:
-            z[..., 0] *= self._ar.first(out_first - self._j0) / s_out
+            if s_out > 0.0:  # (noise off: all zero already)
+                z[..., 0] *= self._ar.first(out_first - self._j0) / s_out
             e_prev = np.zeros(batch + (3,))
         else:
             e_prev = self._e
