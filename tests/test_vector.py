@@ -113,11 +113,12 @@ def test_equivalence_with_randomisation_and_a_mu_jump_road() -> None:
                      observation="true", initial_speed=(6.0, 12.0))
 
 
-def test_equivalence_with_noiseless_sensors() -> None:
-    # noise=0: the output-rate AR(1) noise has σ = 0 (found by the property tests: it
-    # used to divide by it)
+@pytest.mark.parametrize("noise", [0.0, 2.2250738585e-313])
+def test_equivalence_with_noiseless_sensors(noise: float) -> None:
+    # a subnormal noise scale makes the output-rate AR(1) noise's σ underflow to 0 (found
+    # by the property tests: it used to divide by it)
     run_side_by_side("tire_env/ABS-v0", 3, 80, _braking, [2, 3, 4], observation="estimated",
-                     noise=0.0, initial_speed=(6.0, 12.0))
+                     noise=noise, initial_speed=(6.0, 12.0))
 
 
 def test_equivalence_traction_and_discrete_actions() -> None:
