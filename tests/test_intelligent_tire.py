@@ -308,6 +308,32 @@ def test_encoder_speed_stays_within_the_true_speeds_through_a_lock():
     assert np.array_equal(np.concatenate(parts), r.omega)
 
 
+@pytest.mark.parametrize(("cpr", "window", "timer"), [(16384, 1e-3, 1e-6), (1024, 3e-3, 0.0),
+                                                   (64, 1e-2, 1e-6)])
+def test_encoder_float_path_equals_the_array_path(cpr, window, timer):
+    # One wheel (1-D reads) goes through mt_speed_one on floats; a batch of one (2-D)
+    # through the array mt_speed the vector env uses: bit-identical, locks and reversals
+    # included, and a read with a NaN angle hands the history over to the array path.
+    rng = np.random.default_rng(cpr)
+    one = Encoder(cpr, sample_rate_hz=1000.0, omega_window=window, timer_resolution=timer)
+    batch = Encoder(cpr, sample_rate_hz=1000.0, omega_window=window, timer_resolution=timer)
+    t0, ang0, om0 = 0.0, 0.3, 40.0
+    for step in range(60):
+        t = t0 + np.arange(1, 11) * 1e-3
+        om = np.zeros(10) if step % 7 == 3 else om0 + np.cumsum(rng.normal(0.0, 4.0, 10))
+        ang = ang0 + np.cumsum(om) * 1e-3
+        if step == 45:
+            ang[4] = np.nan
+        with np.errstate(invalid="ignore"):  # the NaN angle's count casts to int64
+            a = one.read(t, ang, true_omega=om)
+            b = batch.read(t, ang[None, :], true_omega=om[None, :])
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y[0], equal_nan=x.dtype.kind == "f"), step
+        if step == 45:
+            ang[4] = 0.5 * (ang[3] + ang[5])
+        t0, ang0, om0 = t[-1], ang[-1], om[-1]
+
+
 def test_output_noise_has_the_statistics_of_the_oversampled_noise():
     """noise_draw="output" (an AR(1) process at the output rate) has the variance and the
     lag-1 and lag-2 correlation of noise_draw="grid" (white noise on the internal grid

@@ -82,3 +82,29 @@ def test_gnss_outage_gives_no_fix() -> None:
 def test_bad_sensor_parameters(make, field: str) -> None:
     with pytest.raises(ValueError, match=field):
         make()
+
+
+def test_noise_blocks_give_the_generators_numbers_however_cut_and_pickled():
+    # Drawn ahead in blocks, the normals are those of one call per take, in order;
+    # a pickled copy continues with the same numbers; the sensors' normal(0, σ) equals
+    # 0 + σ·z from the block (bias and noise from one stream, in draw order).
+    import pickle
+
+    from tire_env.sensors.noise import NormalBlocks
+
+    blocks, ref = NormalBlocks(np.random.default_rng(3), block=50), np.random.default_rng(3)
+    counts = np.random.default_rng(0).integers(0, 120, size=200)
+    for i, c in enumerate(counts.tolist()):
+        assert np.array_equal(blocks.take(c), ref.standard_normal(c))
+        if i == 100:
+            blocks = pickle.loads(pickle.dumps(blocks))
+    params = ChassisAccelerometerParams(bias_std=0.2)
+    acc = ChassisAccelerometer(params, rng=np.random.default_rng(9), scale=1.5)
+    acc.reset()
+    ref = np.random.default_rng(9)
+    assert acc.bias == float(ref.normal(0.0, params.bias_std * 1.5))
+    ax = np.linspace(-9.0, 3.0, 10)
+    for _ in range(3):
+        z = np.rint(np.clip(ax + acc.bias + ref.normal(0.0, acc.noise_std, 10), -params.range,
+                            params.range) / params.resolution) * params.resolution
+        assert np.array_equal(acc.measure(ax), z)

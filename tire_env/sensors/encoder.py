@@ -60,6 +60,8 @@ class Encoder:
         self._hist_e: np.ndarray | None = None  # their latched edge times
         self._last_a: np.ndarray | None = None  # angle and time of the last sample
         self._last_t: Any = None
+        # one wheel (1-D reads): the same history as floats (counts, edges, angle, time)
+        self._one: tuple[list[float], list[float], float, float] | None = None
 
     def counts(self, angle: Any) -> np.ndarray:
         """Count at true wheel angle(s) [rad]."""
@@ -85,6 +87,10 @@ class Encoder:
             empty = np.zeros(ang.shape)
             return EncoderReading(c.astype(np.int64), empty, empty)
         w = self.window
+        if ang.ndim == 1 and (self._one is not None or self._hist_c is None):
+            omega_one = self._read_one(t, ang, c, true_omega)
+            if omega_one is not None:
+                return EncoderReading(c.astype(np.int64), c * res, omega_one)
         if self._hist_c is None:
             if true_omega is None:
                 om0 = np.gradient(ang, t, axis=-1)[..., :1] if n > 1 else np.zeros(
@@ -98,6 +104,31 @@ class Encoder:
         self._hist_c, self._hist_e = hist_c, hist_e
         self._last_a, self._last_t = ang[..., -1:], t[..., -1:]
         return EncoderReading(c.astype(np.int64), c * res, omega)
+
+    def _read_one(self, t: np.ndarray, ang: np.ndarray, c: np.ndarray, true_omega: Any
+                  ) -> np.ndarray | None:
+        """:meth:`read` of one wheel in float math (:func:`mt_speed_one`); None when the
+        samples are not all finite (the array path then handles them)."""
+        tl, al, cl = t.tolist(), ang.tolist(), c.tolist()
+        if not math.isfinite(sum(tl) + sum(al)):
+            if self._one is not None:  # hand the history to the array path
+                hc, he, la, lt = self._one
+                self._hist_c, self._hist_e = np.array(hc), np.array(he)
+                self._last_a, self._last_t = np.array([la]), np.array([lt])
+                self._one = None
+            return None
+        if self._one is None:
+            om0 = np.gradient(ang, t)[:1] if true_omega is None and len(tl) > 1 else (
+                np.zeros(1) if true_omega is None
+                else np.broadcast_to(np.asarray(true_omega, dtype=float), ang.shape)[:1])
+            pc, pe, pa, pt = back_fill(t[:1], ang[:1], om0, self.window, self.sample_rate_hz,
+                                       self.resolution)
+            self._one = (pc.tolist(), pe.tolist(), float(pa[0]), float(pt[0]))
+        hist_c, hist_e, last_a, last_t = self._one
+        omega, hist_c, hist_e = mt_speed_one(tl, al, cl, last_t, last_a, hist_c, hist_e,
+                                             self.resolution, self.timer_resolution)
+        self._one = (hist_c, hist_e, al[-1], tl[-1])
+        return np.array(omega)
 
 
 def back_fill(t0: np.ndarray, a0: np.ndarray, om0: np.ndarray, window: int, rate: float,
@@ -147,3 +178,31 @@ def mt_speed(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: Any, last_a:
     ok = (dc != 0.0) & (de > 0.0)
     omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
     return omega, all_c[..., -w:], all_e[..., -w:]
+
+
+def mt_speed_one(t: list[float], ang: list[float], c: list[float], last_t: float,
+                 last_a: float, hist_c: list[float], hist_e: list[float], res: float,
+                 timer: float) -> tuple[list[float], list[float], list[float]]:
+    """:func:`mt_speed` of one wheel on Python floats (finite samples): the same
+    operations in the same order, so the same numbers, without ~30 numpy calls on
+    10-sample arrays."""
+    w = len(hist_c)
+    inv_timer = 1.0 / timer if timer > 0.0 else 0.0
+    pc, pa, pt, pe = hist_c[-1], last_a, last_t, hist_e[-1]
+    edges = []
+    for ti, ai, ci in zip(t, ang, c, strict=True):
+        if ci != pc:  # a new count: the time the angle crossed its boundary
+            boundary = (ci if ci > pc else ci + 1.0) * res
+            pe = ti - (ai - boundary) * (ti - pt) / (ai - pa)
+            if timer > 0.0:
+                pe = float(round(pe * inv_timer)) * timer  # np.rint: half to even
+        edges.append(pe)  # a sample without a new count keeps the last edge
+        pc, pa, pt = ci, ai, ti
+    all_c = hist_c + c
+    all_e = hist_e + edges
+    omega = []
+    for j in range(len(c)):
+        dc = all_c[j + w] - all_c[j]
+        de = all_e[j + w] - all_e[j]
+        omega.append(dc * res / de if dc != 0.0 and de > 0.0 else 0.0)
+    return omega, all_c[-w:], all_e[-w:]

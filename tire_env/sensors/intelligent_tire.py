@@ -63,6 +63,7 @@ import numpy as np
 from tire_env._validation import bounded, check_real, validate_fields
 from tire_env.params import GRAVITY, TireParams, VehicleParams, get_vehicle
 from tire_env.sensors.encoder import Encoder
+from tire_env.sensors.noise import NormalBlocks
 
 MIN_SAMPLE_RATE = 250.0
 """Lowest supported accelerometer sample rate [Hz]."""
@@ -76,6 +77,7 @@ _THETA_MIN = 1e-4  # [rad] a patch narrower than this is treated as this wide
 _THETA_MAX = 1.2  # [rad] a patch wider than this is treated as this wide
 _SMALL_N = 512  # up to this many internal samples the filter is one matrix product
 _AR_MATRIX_N = 64  # up to this many output samples the output noise is one matrix product
+_NOISE_BLOCK = 640  # output-rate normals per axis drawn at once (64 steps of 10 samples)
 
 
 # --- the pure core ---------------------------------------------------------------------
@@ -519,13 +521,17 @@ class IntelligentTire:
         # noise (radial and lateral with noise_draw="output"), dropouts, circumferential
         # noise with noise_draw="output"
         self._noise_rng, self._drop_rng, self._circ_rng = self.rng.spawn(3)
+        # noise_draw="output" takes all its normals through these, in blocks
+        self._noise_blocks = NormalBlocks(self._noise_rng, 2 * _NOISE_BLOCK)
+        self._circ_blocks = NormalBlocks(self._circ_rng, _NOISE_BLOCK)
 
     def _output_noise(self, batch: tuple[int, ...], out_first: int, n_out: int
                       ) -> np.ndarray:
         """The band-limited noise at the next ``n_out`` output samples (..., 3, n_out), the
         first at internal index ``out_first`` (module docstring: AR(1) at the output rate)."""
-        zc = self._circ_rng.standard_normal(batch + (n_out,))
-        zo = self._noise_rng.standard_normal(batch + (n_out, 2))
+        size = math.prod(batch) * n_out
+        zc = self._circ_blocks.take(size).reshape(batch + (n_out,))
+        zo = self._noise_blocks.take(2 * size).reshape(batch + (n_out, 2))
         rho, s_out = self._ar.rho, self._ar.sigma_out
         z = np.empty(batch + (3, n_out))
         z[..., 0, :] = zo[..., 0]

@@ -19,6 +19,7 @@ import numpy as np
 
 from tire_env._validation import bounded, check_real, validate_fields
 from tire_env.params import GRAVITY
+from tire_env.sensors.noise import NormalBlocks
 
 
 def _quantise(x: np.ndarray, step: float) -> np.ndarray:
@@ -51,6 +52,7 @@ class ChassisAccelerometer:
         self.params = params or ChassisAccelerometerParams()
         self.scale = check_real("noise scale", scale, 0.0, 100.0)
         self.rng = rng
+        self._normals = NormalBlocks(rng)  # every draw (bias, noise) in order, in blocks
         self.bias = 0.0
         self.extra_bias = 0.0  # a bias step injected by a fault
 
@@ -61,8 +63,9 @@ class ChassisAccelerometer:
 
     def reset(self) -> None:
         """Draw a new bias (σ = bias_std·scale)."""
-        self.bias = float(self.rng.normal(0.0, self.params.bias_std * self.scale)) \
-            if self.params.bias_std * self.scale > 0 else 0.0
+        std = self.params.bias_std * self.scale
+        # rng.normal(0, σ) is 0 + σ·z: the same number from the block
+        self.bias = float(0.0 + std * self._normals.take(1)[0]) if std > 0 else 0.0
         self.extra_bias = 0.0
 
     def measure(self, ax: np.ndarray) -> np.ndarray:
@@ -71,7 +74,7 @@ class ChassisAccelerometer:
         z = ax + self.bias + self.extra_bias
         std = self.noise_std
         if std > 0:
-            z = z + self.rng.normal(0.0, std, size=ax.shape)
+            z = z + (0.0 + std * self._normals.take(ax.size).reshape(ax.shape))
         p = self.params
         return _quantise(_clip(z, -p.range, p.range), p.resolution)
 
@@ -130,6 +133,7 @@ class TorqueSensor:
         self.params = params or TorqueSensorParams()
         self.scale = check_real("noise scale", scale, 0.0, 100.0)
         self.rng = rng
+        self._normals = NormalBlocks(rng)
 
     @property
     def noise_std(self) -> float:
@@ -142,7 +146,7 @@ class TorqueSensor:
         tau = np.asarray(torque, dtype=float) * (1.0 + p.relative_error)
         std = self.noise_std
         if std > 0:
-            tau = tau + self.rng.normal(0.0, std, size=tau.shape)
+            tau = tau + (0.0 + std * self._normals.take(tau.size).reshape(tau.shape))
         return _quantise(_clip(tau, -p.range, p.range), p.resolution)
 
 
