@@ -66,7 +66,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
-from typing import Literal, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -106,6 +106,8 @@ __all__ = [
 ]
 
 FloatArray = NDArray[np.float64]
+
+_add_reduce = np.add.reduce  # np.sum's kernel without its dispatch
 
 GRAVITY = 9.80665
 """Standard gravity [m/s^2], used only to scale default noises with the wheel load."""
@@ -1458,6 +1460,10 @@ class SteadyStateKF:
         Returns:
             The :class:`WindowResult`.
         """
+        if not (return_states or return_nis) and self.n is None:
+            fast = self._window_one(x, torques, accels, omegas)
+            if fast is not None:
+                return fast
         single, x0, T, A, W = self._inputs(x, torques, accels, omegas)
         n, k = T.shape
         X = np.concatenate((x0, T, A, W), axis=1)
@@ -1502,6 +1508,30 @@ class SteadyStateKF:
             last[rows] = sl.last_torque
         return self._finish(single, x0, x_new, states, eps, finite, last,
                             return_states, return_nis)
+
+    def _window_one(self, x: ArrayLike, torques: Any, accels: Any, omegas: Any
+                    ) -> WindowResult | None:
+        """:meth:`run_window` of one filter on finite float64 inputs of one length (what
+        the single env feeds it every control step) without the validation and the batch
+        bookkeeping: the same matrix product on the same (1, 4 + 3k) row, so the same
+        numbers. None for anything else (the general path then takes it)."""
+        arrays = (x, torques, accels, omegas)
+        if not all(type(a) is np.ndarray and a.ndim == 1 and a.dtype == np.float64
+                   for a in arrays):
+            return None
+        k = torques.shape[0]
+        if x.shape[0] != N_STATE or k == 0 or accels.shape[0] != k or omegas.shape[0] != k:
+            return None
+        X = np.concatenate(arrays)
+        if not math.isfinite(float(_add_reduce(X))):  # a NaN or inf anywhere (or overflow)
+            return None
+        Wk, gk = self._final[k] if k in self._final else self.window_matrix(k)
+        if Wk.ndim != 2:
+            return None
+        x_new = (X[None, :] @ Wk.T + gk)[0]
+        if not math.isfinite(float(_add_reduce(x_new))):
+            return None  # overflow from absurd finite inputs: the general path holds x
+        return WindowResult(x_new, None, None, np.ones(k, dtype=bool), torques[k - 1])
 
     def run_samples(
         self,

@@ -441,6 +441,27 @@ def test_batched_window_equals_single_windows(per_env: bool) -> None:
         np.testing.assert_allclose(res.nis[i], r.nis, rtol=1e-10)
 
 
+def test_single_window_fast_path_equals_the_batched_window() -> None:
+    # One filter on finite float64 windows takes the unvalidated path: bit-identical
+    # to the same window as a batch of one, and a non-finite input still goes the
+    # per-sample way (valid flags, last good torque).
+    ss = SteadyStateKF(car_params())
+    rng = np.random.default_rng(8)
+    x0 = np.array([25.0, 80.0, -2500.0, 1.0e4])
+    for k in (1, 10, 13):
+        T, A, W = (-900 + rng.normal(0, 50, k), -6 + rng.normal(0, 0.1, k),
+                   80 + rng.normal(0, 0.2, k))
+        one, batch = ss.run_window(x0, T, A, W), ss.run_window(x0[None], T[None], A[None],
+                                                               W[None])
+        assert np.array_equal(one.x, batch.x[0]) and one.x.shape == (4,)
+        assert one.valid.tolist() == [True] * k and one.last_torque == T[-1]
+        assert one.states is None and one.nis is None
+    A[2] = np.nan
+    res = ss.run_window(x0, T, A, W)
+    assert res.valid.tolist()[:4] == [True, True, False, True]
+    assert_close_scaled(res.x, ss.run_samples(x0, T, A, W).x, 1e-12)
+
+
 def test_window_with_missing_samples_falls_back_per_sample() -> None:
     p = car_params()
     ss = SteadyStateKF(p)
