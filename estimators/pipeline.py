@@ -97,6 +97,8 @@ from estimators.kalman import (
 )
 from estimators.load_net import LoadNetwork
 
+_add_reduce = np.add.reduce  # np.sum's kernel without its dispatch
+
 SPEED_EPS = 0.5
 """v_ε [m/s] of the slip definition κ = (R·ω − v)/max(v, v_ε)."""
 STANDSTILL_SPEED = 0.1
@@ -428,13 +430,13 @@ class EstimatorPipeline:
             valid_kf = bool(res.valid.all())
             x_new = res.x.copy()
             if not kp.accel_input:
-                x_new[0] -= float(np.sum(f_res)) * kp.dt / kp.mass
+                x_new[0] -= float(_add_reduce(f_res)) * kp.dt / kp.mass
             self._last_torque = float(res.last_torque)
             if res.nis is not None:
                 nis = float(np.mean(res.nis))
         else:
             x_new, valid_kf, nis = self._full_filter(s, accel, omega, f_res)
-        if np.all(np.isfinite(x_new)):
+        if all(map(math.isfinite, x_new.tolist())):
             self.x = np.asarray(x_new, dtype=float)
         else:  # pragma: no cover - the filters never return NaN; hold if they did
             valid_kf = False
@@ -442,7 +444,7 @@ class EstimatorPipeline:
         dt_step = float(s.t[-1] - s.t[0]) + self.config.kalman.dt
         wheel_accel = (float(self.x[1]) - omega0) / dt_step
         if finite_in:
-            torque = float(np.mean(s.torque))
+            torque = float(_add_reduce(s.torque)) / k  # np.mean's sum and division
         else:
             torque_ok = np.isfinite(s.torque)
             torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \

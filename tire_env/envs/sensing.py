@@ -176,8 +176,9 @@ class Sensing:
         """Store the state after one physics step."""
         if self.estimate:
             s, o = world.state, world.outputs
-            row = (world.time, float(s.angle), float(s.omega), float(o.half_length),
-                   float(s.ax), float(o.wheel_torque), float(s.v), float(o.fz))
+            # end_step makes one float64 array of the rows: no float() per value here
+            row = (world.time, s.angle, s.omega, o.half_length, s.ax, o.wheel_torque, s.v,
+                   o.fz)
             if self.multibody:
                 row += world.chassis_accelerometer()
             self._states.append(row)
@@ -186,12 +187,14 @@ class Sensing:
         """Samples of the control step → estimates."""
         if not self.estimate:
             return dict(OFF_ESTIMATE)
-        st = np.array(self._states)
+        st = np.array(self._states, dtype=float)
         self._last = tuple(st[-1])
         t, angle, omega, half, ax, torque, v, fz = st.T[:8]
         samples = self.tire.step(t, angle, omega, half, hub_accel_x=ax, normal_load=fz)
         # zero-order hold: a sample at time t_j reads the physics step that contains it
-        idx = np.clip(np.ceil((samples.t - t[0]) / self.dt - 1e-9).astype(int), 1, len(t) - 1)
+        # (np.clip's bounds as np.minimum/maximum: the same indices without its dispatch)
+        idx = np.minimum(np.maximum(np.ceil((samples.t - t[0]) / self.dt - 1e-9).astype(int),
+                                    1), len(t) - 1)
         if self.multibody:
             # the half car's accelerometer is on the chassis: it reads the specific force
             # along its tilted axis, levelled with the ride-height pitch (level_acceleration)
