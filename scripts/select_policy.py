@@ -1,0 +1,160 @@
+"""Pick the PPO checkpoint of a training run that meets most of issue 6's goals on the
+full default ``tire-env compare`` suite (estimated observations).
+
+    .venv/bin/python scripts/select_policy.py runs/A runs/A_keep       # score, pick
+    .venv/bin/python scripts/select_policy.py runs/A runs/A_keep --ship
+    .venv/bin/python scripts/select_policy.py runs/A runs/A_keep --steps 900000 --ship
+
+The training keeps only its last three checkpoints, so copy ``RUN/checkpoints/ckpt_*``
+elsewhere while it runs (``CKPT_DIR``; default ``RUN/checkpoints``). Each checkpoint is
+written as a policy (the run's metadata, ``CKPT_DIR/policies/``) and run on the default
+suite — the surfaces and μ-jumps of :mod:`agents.evaluate` at 50 and 100 km/h, seed 0,
+the rows ``tire-env compare --controllers ppo --policy PATH`` prints — beside rule_based.
+The goals: efficiency ≥ 0.95 from 100 km/h and ≥ 0.93 from 50 km/h on dry_asphalt,
+wet_asphalt, snow and both μ-jumps, and a shorter stop than rule_based in every scenario.
+
+A checkpoint qualifies if it stops shorter than rule_based everywhere and meets every
+goal the reference policy (default: the shipped one) meets; among those the most goals
+win, then the highest lowest margin to a goal, then the mean efficiency. ``--ship``
+writes the winner (with the held-out figures of :data:`agents.rl.EVAL_SCENARIOS` in its
+metadata, as the training's best model has) to ``agents/data/`` — only if it meets more
+goals than the reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+ENV_ID = "tire_env/ABS-v0"
+GOAL_SURFACES = ("dry_asphalt", "wet_asphalt", "snow", "dry_asphalt->ice", "ice->dry_asphalt")
+GOAL = {100.0: 0.95, 50.0: 0.93}
+CKPT_RE = re.compile(r"^ckpt_(\d+)\.zip$")
+
+
+def suite(controller: str, policy: Path | None = None) -> dict[tuple[str, float], dict]:
+    """The default compare suite, estimated observations: rows by (surface, speed)."""
+    from agents.evaluate import compare
+
+    rows, _ = compare([controller], policy_path=None if policy is None else str(policy))
+    return {(r["surface"], float(r["initial_speed"])): r for r in rows}
+
+
+def score(rows: dict, rule: dict) -> dict[str, Any]:
+    """Goals met, the lowest margin to a goal, whether every stop beats rule_based."""
+    met, margins = [], []
+    for s in GOAL_SURFACES:
+        for v, goal in GOAL.items():
+            margin = rows[(s, v)]["efficiency"] - goal
+            margins.append(margin)
+            if margin >= 0:
+                met.append(f"{s}@{v:.0f}")
+    longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items()
+              if r["stopping_distance_m"] >= rule[(s, v)]["stopping_distance_m"]]
+    effs = [r["efficiency"] for r in rows.values()]
+    return {"met": met, "min_margin": min(margins), "longer_than_rule_based": longer,
+            "mean_efficiency": sum(effs) / len(effs)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("run", type=Path, help="training output directory (its best_model.json "
+                                           "gives the metadata)")
+    ap.add_argument("ckpt_dir", type=Path, nargs="?", help="where the ckpt_N.zip files are")
+    ap.add_argument("--reference", type=Path, default=None,
+                    help="policy whose goals must be kept (default: the shipped one)")
+    ap.add_argument("--steps", type=int, default=None, help="only this checkpoint")
+    ap.add_argument("--ship", action="store_true", help="copy the winner to agents/data/")
+    args = ap.parse_args(argv)
+
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    from agents import rl
+
+    ckpt_dir = args.ckpt_dir or args.run / "checkpoints"
+    template = json.loads((args.run / "best_model.json").read_text())
+    for key in ("sha256", "size", "eval_results", "mean_efficiency"):
+        template.pop(key, None)
+    ckpts = sorted((int(m[1]), p) for p in ckpt_dir.glob("ckpt_*.zip")
+                   if (m := CKPT_RE.match(p.name)))
+    if args.steps is not None:
+        ckpts = [c for c in ckpts if c[0] == args.steps]
+    if not ckpts:
+        print(f"no checkpoints in {ckpt_dir}", file=sys.stderr)
+        return 2
+
+    rule = suite("rule_based")
+    ref = score(suite("ppo", args.reference), rule)
+    print(f"reference: {len(ref['met'])} goals, mean {ref['mean_efficiency']:.3f}, "
+          f"misses {sorted(set(f'{s}@{v:.0f}' for s in GOAL_SURFACES for v in GOAL) - set(ref['met']))}")
+    out_dir = ckpt_dir / "policies"
+    out_dir.mkdir(exist_ok=True)
+    table: list[tuple[int, Path, dict, dict]] = []
+    for n, path in ckpts:
+        model = PPO.load(path, device="cpu", custom_objects=rl._LOAD_OBJECTS)
+        state_p = path.with_suffix(".json")
+        state = json.loads(state_p.read_text()) if state_p.is_file() else {}
+        meta = dict(template, num_timesteps=n, wall_time=state.get("wall_time"))
+        pol = rl.save_policy(model, out_dir / path.name, meta)
+        rows = suite("ppo", pol)
+        sc = score(rows, rule)
+        table.append((n, pol, rows, sc))
+        ok = not sc["longer_than_rule_based"] and set(ref["met"]) <= set(sc["met"])
+        print(f"{n:8d}  goals {len(sc['met']):2d}  min margin {sc['min_margin']:+.3f}  "
+              f"mean {sc['mean_efficiency']:.3f}  {'qualifies' if ok else 'no'}  "
+              + " ".join(f"{rows[(s, v)]['efficiency']:.3f}" for s in GOAL_SURFACES
+                         for v in (100.0, 50.0))
+              + (f"  longer: {sc['longer_than_rule_based']}" if sc["longer_than_rule_based"]
+                 else ""), flush=True)
+    fit = [t for t in table if not t[3]["longer_than_rule_based"]
+           and set(ref["met"]) <= set(t[3]["met"])]
+    if not fit:
+        print("no checkpoint keeps the reference's goals and beats rule_based everywhere")
+        return 1
+    n, pol, rows, sc = max(fit, key=lambda t: (len(t[3]["met"]), t[3]["min_margin"],
+                                                 t[3]["mean_efficiency"]))
+    print(f"best: {n} steps, {len(sc['met'])} goals (reference {len(ref['met'])})")
+    for (s, v), r in rows.items():
+        print(f"  {s:18s} {v:5.0f}  ppo {r['efficiency']:.3f}  {r['stopping_distance_m']:7.1f} m"
+              f"  rule_based {rule[(s, v)]['efficiency']:.3f} "
+              f"{rule[(s, v)]['stopping_distance_m']:7.1f} m")
+    if args.ship:
+        if len(sc["met"]) <= len(ref["met"]):
+            print("not shipped: it meets no more goals than the reference")
+            return 1
+        env = gym.make(ENV_ID, observation="estimated")
+        policy = rl.load_policy(pol, env=env)
+        results = rl.run_scenarios(policy, env, rl.EVAL_SCENARIOS[ENV_ID],
+                                   seed=10_000 + int(template["seed"]))
+        run_steps = json.loads((args.run / "model.json").read_text())["num_timesteps"] \
+            if (args.run / "model.json").is_file() else None
+        meta = dict(policy.metadata, eval_results=results,
+                    mean_efficiency=rl.mean_efficiency(results),
+                    selection={"by": "scripts/select_policy.py", "checkpoint": n,
+                               "run_timesteps": run_steps, "goals_met": sc["met"]})
+        for key in ("sha256", "size"):
+            meta.pop(key)
+        final = rl.save_policy(policy.model, args.run / "selected.zip", meta)
+        dst = rl.DEFAULT_POLICY
+        for src, target in ((final, dst), (final.with_suffix(".json"),
+                                           dst.with_suffix(".json"))):
+            tmp = target.with_name(f".{target.name}.tmp")
+            shutil.copyfile(src, tmp)
+            tmp.replace(target)
+        rl.load_policy(dst)
+        print(f"shipped {dst} ({dst.stat().st_size / 1024:.0f} KiB), held-out mean "
+              f"{meta['mean_efficiency']:.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
