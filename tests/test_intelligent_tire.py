@@ -375,3 +375,68 @@ def test_output_noise_draws_the_same_however_the_run_is_cut():
         assert np.allclose(joined, getattr(whole, field), rtol=0.0, atol=1e-9)
     with pytest.raises(ValueError, match="noise_draw"):
         IntelligentTire(TRAILER, spec, noise_draw="fast")
+
+
+@pytest.mark.parametrize("dropout", [0.0, 0.05])
+def test_circumferential_axis_alone_has_the_numbers_of_all_three(dropout):
+    """axes="circumferential" (the envs' sensor) skips radial and lateral; its
+    circumferential samples and encoder readings are those of axes="all" to the last bit,
+    in the single-wheel control-step path (10 physics steps a call), in the general path
+    (a whole run in one call) and over a batch of wheels."""
+    t, ang, w, a, fz = _states(speed=20.0, duration=0.6, decel=25.0)
+    hub = np.gradient(20.0 - 25.0 * t)
+    spec = AccelerometerSpec(sample_rate_hz=1000.0, dropout_probability=dropout)
+
+    def pair():
+        return [IntelligentTire(TRAILER, spec, rng=4, noise_draw="output", axes=axes)
+                for axes in ("all", "circumferential")]
+
+    def same(full, circ):
+        assert circ.radial is None and circ.lateral is None
+        assert full.radial.shape == full.circumferential.shape
+        for field in ("t", "circumferential", "encoder_angle", "encoder_omega",
+                      "true_contact_length", "true_normal_load"):
+            assert getattr(full, field).tobytes() == getattr(circ, field).tobytes(), field
+
+    full, circ = pair()
+    for i in range(0, len(t) - 1, 10):
+        s = slice(i, i + 11)
+        same(full.step(t[s], ang[s], w[s], a[s], hub_accel_x=hub[s], normal_load=fz[s]),
+             circ.step(t[s], ang[s], w[s], a[s], hub_accel_x=hub[s], normal_load=fz[s]))
+    full, circ = pair()
+    same(full.step(t, ang, w, a, hub_accel_x=hub, normal_load=fz),
+         circ.step(t, ang, w, a, hub_accel_x=hub, normal_load=fz))
+    full, circ = pair()
+    batch = [np.stack([x, x]) for x in (ang, w, a)]
+    same(full.step(t, *batch, normal_load=np.stack([fz, fz])),
+         circ.step(t, *batch, normal_load=np.stack([fz, fz])))
+    with pytest.raises(ValueError, match="noise_draw='output'"):
+        IntelligentTire(TRAILER, spec, axes="circumferential")
+    with pytest.raises(ValueError, match="axes"):
+        IntelligentTire(TRAILER, spec, noise_draw="output", axes="radial")
+
+
+def test_env_sensing_emulates_all_axes_on_request():
+    """The env's sensing keeps the circumferential axis only; all_axes=True gives the
+    radial and lateral samples too, with the same estimates."""
+    import gymnasium as gym
+
+    import tire_env  # noqa: F401
+    from tire_env.envs.sensing import Sensing
+
+    envs = [gym.make("tire_env/ABS-v0").unwrapped for _ in range(2)]
+    s = envs[1].sensing
+    envs[1].sensing = Sensing(s.vehicle, physics_dt=s.dt, sensor_rate_hz=s.rate,
+                              samples_per_step=s.k, noise=s.noise, gnss=s.use_gnss,
+                              estimate=True, all_axes=True)
+    for env in envs:
+        env.reset(seed=2)
+    for _ in range(60):
+        out = [env.step(np.array([-0.8], dtype=np.float32)) for env in envs]  # light
+        assert out[0][0].tobytes() == out[1][0].tobytes()
+        assert out[0][4]["estimated"] == out[1][4]["estimated"]
+    smp = [env.sensing.last_samples for env in envs]
+    assert smp[0].radial is None and smp[0].lateral is None
+    assert smp[1].radial.shape == smp[1].lateral.shape == smp[1].circumferential.shape
+    assert np.median(smp[1].radial) > 50 * GRAVITY  # ω²R_l: the wheel rolls at ≈ 100 km/h
+    assert smp[0].circumferential.tobytes() == smp[1].circumferential.tobytes()

@@ -247,3 +247,45 @@ def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -
     assert tf.fx == pytest.approx(unbounded.fx, rel=1e-12)
     expected = T.mu_slip_curve(surf, kappa, normal_load=CAR.normal_load, speed=v)
     assert out.mu == pytest.approx(float(expected), rel=1e-3)
+
+
+@pytest.mark.parametrize("vehicle, load_transfer", [("passenger_car", False),
+                                                    ("passenger_car", True), ("robot", False),
+                                                    ("trailer", True)])
+def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer: bool) -> None:
+    """QuasiStaticWorld.advance (the fused loop of advance_float) gives the states, outputs,
+    time and sensing rows of as many QuasiStaticWorld.step calls, to the last bit: braking
+    to a lock and to rest, releasing, driving, on several surfaces."""
+    from tire_env.physics.world import QuasiStaticWorld
+
+    p = get_vehicle(vehicle)
+    rng = np.random.default_rng(7)
+    for surface in ("dry_asphalt", "wet_asphalt", "snow", "ice"):
+        fused = QuasiStaticWorld(p, surface, dt=1e-3, load_transfer=load_transfer)
+        stepped = QuasiStaticWorld(p, surface, dt=1e-3, load_transfer=load_transfer)
+        speed = 3.0 if vehicle == "robot" else 25.0
+        for w in (fused, stepped):
+            w.reset(speed)
+        slip_min = 0.0
+        for k in range(400):
+            brake = float(rng.uniform(0.0, 1.2)) * p.brake.max_torque * (k % 5 != 0)
+            drive = float(rng.uniform(-0.2, 1.0)) * p.motor.max_torque * (k % 7 == 3)
+            n = int(rng.integers(1, 13))
+            rows: list[tuple[float, ...]] = []
+            fused.advance(n, brake, drive, rows)
+            expect = []
+            for _ in range(n):
+                s, o = stepped.step(brake, drive)
+                slip_min = min(slip_min, o.slip)
+                expect.append((stepped.time, s.angle, s.omega, o.half_length, s.ax,
+                               o.wheel_torque, s.v, o.fz))
+            assert _bits(fused.state) == _bits(stepped.state)
+            assert _bits(fused.outputs) == _bits(stepped.outputs)
+            assert _bits((fused.time,)) == _bits((stepped.time,))
+            assert _bits(rows) == _bits(expect)
+        assert stepped.state.v < speed  # it braked
+        assert slip_min < -0.3  # the cases include hard braking past the peak slip
+
+
+def _bits(values: object) -> bytes:
+    return np.asarray(values, dtype=float).tobytes()

@@ -8,6 +8,7 @@ say what the action drives, what the reward is and when the episode ends.
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from typing import Any
@@ -54,6 +55,8 @@ TRUE_FIELDS = (
     ("mu_peak", 0.0, 2.0, "peak |μ| of the surface under the wheel at this speed"),
     ("slip_peak", -1.0, 1.0, "slip κ* at that peak"),
 )
+
+_FLOAT_ACTIONS = (np.dtype(np.float32), np.dtype(np.float64))
 
 RewardFn = Callable[[dict[str, Any]], float]
 
@@ -161,6 +164,8 @@ class WheelEnv(gym.Env):
         self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
         self._renderer: Any = None
         self._started = False
+        # (world state, scenario, surface, peak) of the last _surface_peak lookup
+        self._peak_memo: tuple[Any, ...] = (None, None, None, None)
 
     # ---- hooks for subclasses -------------------------------------------------------------
     def _configure_task(self) -> None:
@@ -224,13 +229,17 @@ class WheelEnv(gym.Env):
         brake_cmd, drive_cmd = self._commands(self.level)
         prev = self._truth()
         w0 = float(self.world.state.omega)
-        self.sensing.begin_step()
+        rows = self.sensing.begin_step()
         stop = self._stop_within_step
-        for _ in range(self.substeps):
-            self.world.step(brake_cmd, drive_cmd)
-            self.sensing.record(self.world)
-            if stop is not None and self.world.state.v <= stop:
-                break  # the vehicle has stopped: the episode ends at this physics step
+        if stop is None and self.world_kind == "quasi_static":
+            # the substeps in one loop, the sensing rows appended as they are made
+            self.world.advance(self.substeps, brake_cmd, drive_cmd, rows)
+        else:
+            for _ in range(self.substeps):
+                self.world.step(brake_cmd, drive_cmd)
+                self.sensing.record(self.world)
+                if stop is not None and self.world.state.v <= stop:
+                    break  # the vehicle has stopped: the episode ends at this physics step
         self.time += self.control_dt
         self._wheel_accel = (float(self.world.state.omega) - w0) / self.control_dt
         self._est = self.sensing.end_step()
@@ -248,12 +257,18 @@ class WheelEnv(gym.Env):
 
     def _apply_action(self, action: Any) -> None:
         if self.action_type == "continuous":
-            a = np.asarray(action, dtype=np.float64).reshape(-1)
-            if a.size != 1:
-                raise ValueError(f"action must hold one value, got shape {np.shape(action)}")
-            if not np.isfinite(a[0]):
-                raise ValueError(f"action must be finite, got {a[0]!r}")
-            x = min(max(float(a[0]), -1.0), 1.0)  # out-of-range actions are clipped
+            if type(action) is np.ndarray and action.shape == (1,) \
+                    and action.dtype in _FLOAT_ACTIONS:
+                x = float(action[0])  # what the float64 conversion below gives
+            else:
+                a = np.asarray(action, dtype=np.float64).reshape(-1)
+                if a.size != 1:
+                    raise ValueError(f"action must hold one value, got shape "
+                                     f"{np.shape(action)}")
+                x = float(a[0])
+            if not math.isfinite(x):
+                raise ValueError(f"action must be finite, got {x!r}")
+            x = min(max(x, -1.0), 1.0)  # out-of-range actions are clipped
             self.last_action = x
             self.level = 0.5 * (x + 1.0)
         else:
@@ -277,14 +292,25 @@ class WheelEnv(gym.Env):
                 "rolling_radius": float(o.rolling_radius)}
 
     def _peak(self) -> tuple[float, float]:
+        return self._surface_peak()[1]
+
+    def _surface_peak(self) -> tuple[Any, tuple[float, float]]:
+        """The surface under the wheel and its (peak |μ|, slip at the peak) now, looked up
+        once per world state (the reward, the info and the observation all ask)."""
         s = self.world.state
-        return peak_at(self.world.surface, self.vehicle, float(s.v), self.scenario.normal_load,
+        memo = self._peak_memo
+        if memo[0] is s and memo[1] is self.scenario:
+            return memo[2], memo[3]
+        surface = self.world.surface
+        peak = peak_at(surface, self.vehicle, float(s.v), self.scenario.normal_load,
                        braking=self.task == "abs")
+        self._peak_memo = (s, self.scenario, surface, peak)
+        return surface, peak
 
     def _info(self) -> dict[str, Any]:
         true = self._truth()
-        mu_pk, k_pk = self._peak()
-        true.update(mu_peak=mu_pk, slip_peak=k_pk, surface=self.world.surface.name)
+        surface, (mu_pk, k_pk) = self._surface_peak()
+        true.update(mu_peak=mu_pk, slip_peak=k_pk, surface=surface.name)
         est = dict(self._est)
         return {"true": true, "estimated": est, "distance": true["distance"],
                 "time": self.time, "brake_torque": float(self.world.state.brake),
@@ -303,20 +329,26 @@ class WheelEnv(gym.Env):
                       e["torque"] / self.vehicle.brake.max_torque, self.last_action,
                       1.0 if e["valid"] else 0.0]
         if self.observation_mode in ("true", "both"):
-            t = self._truth()
+            s, o = self.world.state, self.world.outputs  # what _truth() reports
             mu_pk, k_pk = self._peak()
-            act = self.world.state.brake / self.vehicle.brake.max_torque if self.task == "abs" \
-                else self.world.state.drive / self.vehicle.motor.max_torque
-            parts += [t["speed"] / SPEED_SCALE, t["slip"], t["mu"],
-                      t["normal_load"] / self.vehicle.normal_load,
-                      t["rolling_radius"] * t["wheel_speed"] / SPEED_SCALE,
-                      t["rolling_radius"] * self._wheel_accel / WHEEL_ACCEL_SCALE,
+            act = s.brake / self.vehicle.brake.max_torque if self.task == "abs" \
+                else s.drive / self.vehicle.motor.max_torque
+            r_e = float(o.rolling_radius)
+            parts += [float(s.v) / SPEED_SCALE, float(o.slip), float(o.mu),
+                      float(o.fz) / self.vehicle.normal_load,
+                      r_e * float(s.omega) / SPEED_SCALE,
+                      r_e * self._wheel_accel / WHEEL_ACCEL_SCALE,
                       act, self.last_action, mu_pk, k_pk]
-        # NaN → 0, then clipped to the bounds (float math: ~10 values, no numpy calls)
-        return np.array([min(max(x if x == x else 0.0, lo), hi)
-                         for x, lo, hi in zip(map(float, parts), self._obs_bounds[0],
-                                              self._obs_bounds[1], strict=True)],
-                        dtype=np.float32)
+        # NaN → 0, then clipped to the bounds: min(max(x, lo), hi) as the comparisons it
+        # makes (float math: ~10 values, no numpy calls)
+        out = []
+        for x, lo, hi in zip(parts, self._obs_bounds[0], self._obs_bounds[1], strict=True):
+            x = float(x)
+            if x != x:
+                x = 0.0
+            m = lo if lo > x else x
+            out.append(hi if hi < m else m)
+        return np.array(out, dtype=np.float32)
 
     # ---- rendering --------------------------------------------------------------------------
     def render(self) -> np.ndarray | None:

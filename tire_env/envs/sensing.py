@@ -74,13 +74,19 @@ def torque_sensor_params(vehicle: VehicleParams) -> TorqueSensorParams:
 
 
 class Sensing:
-    """Sensors and estimator pipeline of one env (see the module docstring)."""
+    """Sensors and estimator pipeline of one env (see the module docstring).
+
+    The in-tire accelerometer emulates its circumferential axis only, the one the
+    estimators use; ``all_axes=True`` emulates radial and lateral too, with the same
+    circumferential numbers (:class:`~tire_env.sensors.IntelligentTire`, ``axes``), for
+    the samples of :attr:`last_samples`.
+    """
 
     def __init__(self, vehicle: VehicleParams, *, physics_dt: float, sensor_rate_hz: float,
                  samples_per_step: int, noise: float, gnss: bool, estimate: bool,
                  load_network: LoadNetwork | None = None, track_nis: bool = False,
                  faults: FaultSpec = (), world: str = "quasi_static",
-                 nominal_load: float | None = None):
+                 nominal_load: float | None = None, all_axes: bool = False):
         self.vehicle = vehicle
         self.dt = physics_dt
         self.rate = sensor_rate_hz
@@ -89,6 +95,8 @@ class Sensing:
         self.use_gnss = gnss
         self.estimate = estimate
         self.multibody = world == "multibody"
+        self.all_axes = bool(all_axes)
+        self.last_samples: Any = None  # the in-tire samples of the last control step
         self._states: list[tuple[float, ...]] = []
         self.injector: FaultInjector | None = None
         if not estimate:
@@ -151,7 +159,8 @@ class Sensing:
             self.injector.reset(np.random.default_rng(int(rng.integers(0, 2**63 - 1))))
         enc = Encoder(ENCODER_COUNTS, sample_rate_hz=self.rate, omega_window=1.0 / self.rate)
         self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc, rng=gens[0],
-                                    noise_draw="output")
+                                    noise_draw="output",
+                                    axes="all" if self.all_axes else "circumferential")
         self.chassis = ChassisAccelerometer(self.accel_params, rng=gens[1], scale=self.noise)
         self.chassis.reset()
         self.torque = TorqueSensor(self.torque_params, rng=gens[2], scale=self.noise)
@@ -168,9 +177,13 @@ class Sensing:
         """Estimates before the first step."""
         return dict(self.pipeline.last) if self.estimate else dict(OFF_ESTIMATE)
 
-    def begin_step(self) -> None:
+    def begin_step(self) -> list[tuple[float, ...]] | None:
+        """Start the rows of a control step; returns the list the physics steps' rows go
+        to (what :meth:`record` appends), None without estimators."""
         if self.estimate:
             self._states = [self._last]
+            return self._states
+        return None
 
     def record(self, world: Any) -> None:
         """Store the state after one physics step."""

@@ -479,6 +479,99 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
             _new(WheelOutputs, (fz, fx, mu, slip, a, torque, r_e)))
 
 
+def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatConstants,
+                  fc: tuple, dt: float, n: int, time: float,
+                  rows: list[tuple[float, ...]] | None = None
+                  ) -> tuple[WheelState, WheelOutputs, float]:
+    """``n`` steps of :func:`step_float` (load from the state, commands held) in one loop:
+    the same operations in the same order, so the same floats, without the per-step
+    calls and tuples. ``time`` is advanced by ``dt`` per step; with ``rows`` each step
+    appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it (what
+    :class:`~tire_env.envs.sensing.Sensing` records). Returns (state, outputs, time)."""
+    if n < 1:
+        raise ValueError(f"n must be >= 1 steps, got {n!r}")
+    (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag,
+     stiffness, stiffening, d_max, two_r, radius, shape, two_cp, carcass, f_r, drag, mass,
+     inertia, half_dt, damping) = c
+    sf, _, three_mu_s, mu_inf, mu_dk, v_st = fc
+    v, w, u, brake, drive, x, s_ax, angle = s
+    b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
+    record = rows.append if rows is not None else None
+    for _ in range(n):
+        fz = fz0 - load_gain * s_ax
+        if not fz > 0.0:
+            fz = 0.0
+        # actuators (step_float)
+        b_step = (b_cmd if brake_lag < 0.0 else brake + (b_cmd - brake) * brake_lag) - brake
+        brake = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
+        aw = abs(w)
+        d_cap = motor_power / (aw if aw > 1e-3 else 1e-3)
+        d_lim = motor_max if motor_max < d_cap else d_cap
+        d_cmd = -d_lim if drive_cmd < -d_lim else (d_lim if drive_cmd > d_lim else drive_cmd)
+        drive = d_cmd if motor_lag < 0.0 else drive + (d_cmd - drive) * motor_lag
+        # tire forces (tire_float)
+        av0 = abs(v)
+        d = fz / (stiffness * (1.0 + stiffening * av0))
+        d = 0.0 if d < 0.0 else (d_max if d > d_max else d)
+        chord = d * (two_r - d)
+        a = shape * _sqrt(chord if chord > 0.0 else 0.0)
+        r_e = radius - d / 3.0
+        cx = two_cp * sf * a * a
+        sigma = cx / carcass
+        if not sigma > 1e-4:
+            sigma = 1e-4
+        vs0 = r_e * w - v
+        sp = av0 / LOW_SPEED
+        sp = 1.0 if sp > 1.0 else sp
+        win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
+        u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
+        slip_t = (u + damping * win * u_rate) / sigma
+        theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
+        t_abs = theta * abs(slip_t)
+        den = 1.0 + slip_t
+        t_floor = t_abs if t_abs > _TINY else _TINY
+        sz = t_abs / (den if den > t_floor else t_floor)
+        lam = 1.0 - sz
+        mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
+        mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+        fx = mu * fz
+        # body
+        rolling = r_e * w / (v if v > SPEED_EPS else SPEED_EPS)
+        rolling = 0.0 if rolling < 0.0 else (1.0 if rolling > 1.0 else rolling)
+        ax = (fx - f_r * fz * rolling - drag * v * v) / mass
+        v_raw = v + dt * ax
+        v_new = v_raw if v_raw > 0.0 else 0.0
+        if v_raw < 0.0:
+            neg = -ax
+            dx = v * v / (2.0 * (neg if neg > 1e-12 else 1e-12))
+        else:
+            dx = half_dt * (v + v_new)
+        # wheel spin
+        rfx = r_e * fx
+        w_free = w + dt * (drive - rfx) / inertia
+        w_cap = dt * brake / inertia
+        w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
+        torque = inertia * (w_new - w) / dt + rfx
+        # deflection
+        av = abs(v_new)
+        vs = r_e * w_new - v_new
+        u = (u + dt * vs) / (1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
+        u_lo = -sigma / (1.0 + theta)
+        tm1 = theta - 1.0
+        u_hi = sigma / (tm1 if tm1 > _TINY else _TINY)
+        u = u_lo if u < u_lo else (u_hi if u > u_hi else u)
+        s_ax = (v_new - v) / dt
+        angle = angle + half_dt * (w + w_new)
+        x = x + dx
+        v, w = v_new, w_new
+        time += dt
+        if record is not None:
+            record((time, angle, w, a, s_ax, torque, v, fz))
+    slip = vs / (v if v > SPEED_EPS else SPEED_EPS)
+    return (_new(WheelState, (v, w, u, brake, drive, x, s_ax, angle)),
+            _new(WheelOutputs, (fz, fx, mu, slip, a, torque, r_e)), time)
+
+
 # --- simulate ------------------------------------------------------------------------------
 
 Torque = float | Callable[[float, WheelState], float]

@@ -15,6 +15,7 @@ from tire_env.physics.wheel import (
     WheelModel,
     WheelOutputs,
     WheelState,
+    advance_float,
     float_constants,
     friction_constants,
     initial_state,
@@ -95,6 +96,35 @@ class QuasiStaticWorld:
             self.state, self.outputs = step(s, brake_cmd, drive_cmd, model,
                                             road.surface_at(s.x), dt)
         self.time += dt
+        return self.state, self.outputs
+
+    def advance(self, n: int, brake_cmd: float, drive_cmd: float = 0.0,
+                rows: list[tuple[float, ...]] | None = None
+                ) -> tuple[WheelState, WheelOutputs]:
+        """``n`` physics steps with the commands held: the same states as ``n`` calls of
+        :meth:`step`. On a one-surface road with float states they run in one loop
+        (:func:`~tire_env.physics.wheel.advance_float`). With ``rows`` each step appends
+        (time, angle, ω, a, a_x, wheel torque, v, Fz) after it."""
+        road, s = self.road, self.state
+        if type(s.v) is float and type(brake_cmd) is float and type(drive_cmd) is float \
+                and isinstance(road, Road) and len(road.segments) == 1:
+            self.step(brake_cmd, drive_cmd)  # sets the cached constants (self._fast)
+            if rows is not None:
+                s, o = self.state, self.outputs
+                rows.append((self.time, s.angle, s.omega, o.half_length, s.ax,
+                             o.wheel_torque, s.v, o.fz))
+            if n > 1:
+                fast = self._fast
+                self.state, self.outputs, self.time = advance_float(
+                    self.state, brake_cmd, drive_cmd, fast[3], fast[6], self.dt, n - 1,
+                    self.time, rows)
+            return self.state, self.outputs
+        for _ in range(n):
+            self.step(brake_cmd, drive_cmd)
+            if rows is not None:
+                s, o = self.state, self.outputs
+                rows.append((self.time, s.angle, s.omega, o.half_length, s.ax,
+                             o.wheel_torque, s.v, o.fz))
         return self.state, self.outputs
 
     def snapshot(self) -> dict[str, Any]:

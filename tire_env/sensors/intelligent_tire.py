@@ -47,8 +47,9 @@ e_k = a^m·e_{k−1} + σ_m·n_k with σ_m² = (1 − a)²σ²(1 − a^{2m})/(1 
 innovations between two outputs), the first output from the filter's start value
 (a^{2L}σ² + σ_L² for its lag L). That is the same distribution, aliasing included, from
 one normal per output sample and axis instead of m; the envs draw so (the circumferential
-axis from its own generator, radial and lateral sample-major from another), and the
-vector env then simulates the circumferential axis only.
+axis from its own generator, radial and lateral sample-major from another), and then
+simulate the circumferential axis only (``axes="circumferential"``; the vector env does
+it for all its wheels at once).
 """
 
 from __future__ import annotations
@@ -388,12 +389,14 @@ class TireSamples(NamedTuple):
 
     t: np.ndarray
     """sample times [s]"""
-    radial: np.ndarray
-    """radial specific force, toward the wheel centre [m/s^2]"""
+    radial: np.ndarray | None
+    """radial specific force, toward the wheel centre [m/s^2] (None with
+    ``axes="circumferential"``)"""
     circumferential: np.ndarray
     """circumferential specific force, in the direction of motion [m/s^2]"""
-    lateral: np.ndarray
-    """lateral specific force [m/s^2] (noise only: no lateral slip here)"""
+    lateral: np.ndarray | None
+    """lateral specific force [m/s^2] (noise only: no lateral slip here; None with
+    ``axes="circumferential"``)"""
     encoder_angle: np.ndarray
     """encoder angle, quantized to its counts [rad]"""
     encoder_omega: np.ndarray
@@ -458,16 +461,26 @@ class IntelligentTire:
         clock_offset: time of sample 0 [s].
         noise_draw: ``"grid"`` or ``"output"``: how the noise is drawn (module docstring;
             the same process, different numbers for one seed).
+        axes: ``"all"`` or ``"circumferential"``: the latter emulates only the
+            circumferential axis (what the estimators use); ``radial`` and ``lateral`` of
+            the samples are then None. Its numbers are those of ``"all"`` (its noise has
+            its own generator), so it needs ``noise_draw="output"``.
     """
 
     def __init__(self, vehicle: str | VehicleParams | TireParams = "passenger_car",
                  spec: AccelerometerSpec | None = None, *, encoder: Encoder | None = None,
                  rng: np.random.Generator | int = 0, clock_offset: float = 0.0,
-                 noise_draw: str = "grid") -> None:
+                 noise_draw: str = "grid", axes: str = "all") -> None:
         if noise_draw not in ("grid", "output"):
             raise ValueError(f"noise_draw={noise_draw!r} is not valid; choose 'grid' or "
                              f"'output'")
+        if axes not in ("all", "circumferential"):
+            raise ValueError(f"axes={axes!r} is not valid; choose 'all' or 'circumferential'")
+        if axes == "circumferential" and noise_draw != "output":
+            raise ValueError("axes='circumferential' needs noise_draw='output': the grid draw "
+                             "takes the three axes' noise from one stream")
         self.noise_draw = noise_draw
+        self.axes = axes
         self.tire = vehicle if isinstance(vehicle, TireParams) else get_vehicle(vehicle).tire
         self.spec = default_accelerometer(self.tire) if spec is None else spec
         if not isinstance(self.spec, AccelerometerSpec):
@@ -528,15 +541,21 @@ class IntelligentTire:
     def _output_noise(self, batch: tuple[int, ...], out_first: int, n_out: int
                       ) -> np.ndarray:
         """The band-limited noise at the next ``n_out`` output samples (..., 3, n_out), the
-        first at internal index ``out_first`` (module docstring: AR(1) at the output rate)."""
+        first at internal index ``out_first`` (module docstring: AR(1) at the output rate).
+        With ``axes="circumferential"`` the radial and lateral rows are zero (not drawn)."""
         size = math.prod(batch) * n_out
         zc = self._circ_blocks.take(size).reshape(batch + (n_out,))
-        zo = self._noise_blocks.take(2 * size).reshape(batch + (n_out, 2))
         rho, s_out = self._ar.rho, self._ar.sigma_out
-        z = np.empty(batch + (3, n_out))
-        z[..., 0, :] = zo[..., 0]
+        if self.axes == "all":
+            zo = self._noise_blocks.take(2 * size).reshape(batch + (n_out, 2))
+            z = np.empty(batch + (3, n_out))
+            z[..., 0, :] = zo[..., 0]
+            z[..., 2, :] = zo[..., 1]
+        else:
+            # three rows all the same: the products below take the same path (BLAS gemm
+            # for three rows, gemv for one), so the circumferential row keeps its numbers
+            z = np.zeros(batch + (3, n_out))
         z[..., 1, :] = zc
-        z[..., 2, :] = zo[..., 1]
         z *= s_out
         if self._e is None:
             if s_out > 0.0:  # (noise off: all zero already)
@@ -658,10 +677,12 @@ class IntelligentTire:
         g = np.asarray(grade, dtype=float)
         if g.ndim:
             g = g[..., None]
+        all_axes = self.axes == "all"
         rad, circ = liner_acceleration(ang + self.spec.mounting_angle, om, alpha, a_len,
                                        self.tire.liner_radius, tire_radius=self.tire.radius,
                                        edge_length=self._edge, grade=g, hub_accel_x=hx,
-                                       hub_accel_z=hz, gravity=self.spec.gravity)
+                                       hub_accel_z=hz, gravity=self.spec.gravity,
+                                       radial=all_axes)
         grid = self.noise_draw == "grid"
         if self._sigma_int > 0.0 and grid:
             # drawn sample-major, so a run cut into intervals draws the same noise
@@ -671,7 +692,8 @@ class IntelligentTire:
             x[..., 1, :] += circ
         else:
             x = np.zeros(batch + (3, n_int))
-            x[..., 0, :] = rad
+            if rad is not None:
+                x[..., 0, :] = rad
             x[..., 1, :] = circ
         if self._y is None:
             self._j0 = int(j[0])
@@ -701,7 +723,8 @@ class IntelligentTire:
             length = np.broadcast_to(length, ang.shape)
         length = length[..., sel]
         return TireSamples(
-            t=t_out, radial=y[..., 0, :], circumferential=y[..., 1, :], lateral=y[..., 2, :],
+            t=t_out, radial=y[..., 0, :] if all_axes else None,
+            circumferential=y[..., 1, :], lateral=y[..., 2, :] if all_axes else None,
             encoder_angle=enc.angle, encoder_omega=enc.omega, true_contact_length=length,
             true_angle=true_angle, true_omega=true_omega, true_normal_load=load)
 
@@ -739,8 +762,9 @@ class IntelligentTire:
                                 self.spec.gravity * np.cos(grade))
         tire = self.tire
         liner_radius = tire.liner_radius
+        all_axes = self.axes == "all"
         rad, circ = _liner(ang + self.spec.mounting_angle, om, alpha, a_len, liner_radius,
-                           tire.radius, self._edge, hx + c[1], hub_accel_z + c[2], True)
+                           tire.radius, self._edge, hx + c[1], hub_accel_z + c[2], all_axes)
         grid = self.noise_draw == "grid"
         if self._sigma_int > 0.0 and grid:
             x = np.swapaxes(self._noise_rng.standard_normal((n_int, 3)), -1, -2)
@@ -748,8 +772,11 @@ class IntelligentTire:
             x[0] += rad
             x[1] += circ
         else:
+            # (axes="circumferential": the radial row stays zero, the products keep three
+            # rows so that the circumferential one keeps its numbers; _output_noise)
             x = np.zeros((3, n_int))
-            x[0] = rad
+            if all_axes:
+                x[0] = rad
             x[1] = circ
         # first-order lag, read at the output samples (see _filter)
         if self._y is None:
@@ -760,6 +787,8 @@ class IntelligentTire:
         self._y = yf * decay_n + x @ last_row
         if self._sigma_int > 0.0 and not grid and n_out:
             y = y + self._output_noise((), out_first, n_out)
+        if not all_axes:
+            y = y[1]  # the ADC and the dropouts act on each sample alone
         adc = self._adc
         if adc is not None:
             y = _minimum(_maximum(_rint(y * adc[0]) * adc[1], adc[2]), adc[3])
@@ -768,7 +797,7 @@ class IntelligentTire:
             y = _minimum(_maximum(y, -fsc), fsc)
         if self.spec.dropout_probability > 0.0:
             lost = self._drop_rng.random((n_out,)) < self.spec.dropout_probability
-            y = np.where(lost[None, :], np.nan, y)
+            y = np.where(lost[None, :] if all_axes else lost, np.nan, y)
         sel = slice(first_out, None, m)
         true_angle = ang[sel]
         true_omega = om[sel]
@@ -782,8 +811,9 @@ class IntelligentTire:
                 load = _lin_m(normal_load, lin)
                 load = (load if np.shape(load) == ang.shape
                         else np.broadcast_to(load, ang.shape))[sel]
-        return _new(TireSamples, (t_out, y[0], y[1], y[2], enc.angle, enc.omega,
-                                  2.0 * a_len[sel], true_angle, true_omega, load))
+        rows = (y[0], y[1], y[2]) if all_axes else (None, y, None)
+        return _new(TireSamples, (t_out, *rows, enc.angle, enc.omega, 2.0 * a_len[sel],
+                                  true_angle, true_omega, load))
 
     def _pattern(self, ts: np.ndarray, first: int, last: int, dmin: float) -> tuple:
         j = np.arange(first, last + 1, dtype=np.int64)
