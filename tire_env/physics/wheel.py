@@ -415,77 +415,26 @@ def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
                f: Friction, dt: float, normal_load: Any = None,
                c: _FloatConstants | None = None, fc: tuple | None = None
                ) -> tuple[WheelState, WheelOutputs]:
-    """:func:`step` for one wheel of floats (bit-identical to it). ``c`` is
-    :func:`float_constants` of (model, dt) and ``fc`` :func:`friction_constants` of ``f``,
-    computed here when not given."""
+    """:func:`step` for one wheel of floats (bit-identical to it): one step of
+    :func:`advance_float`. ``c`` is :func:`float_constants` of (model, dt) and ``fc``
+    :func:`friction_constants` of ``f``, computed here when not given."""
     if c is None:
         c = float_constants(model, dt)
-    (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag,
-     *_, f_r, drag, mass, inertia, half_dt, _) = c
     if fc is None:
         fc = friction_constants(f)
-    v, w, u, brake, drive, x, s_ax, angle = s
-    if normal_load is None:
-        fz = fz0 - load_gain * s_ax
-        if not fz > 0.0:
-            fz = 0.0
-    else:
-        fz = normal_load
-
-    # actuators: lags (exact), brake rate limit, commands clipped to the actuator limits
-    b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
-    b_step = (b_cmd if brake_lag < 0.0 else brake + (b_cmd - brake) * brake_lag) - brake
-    brake_new = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
-    aw = abs(w)
-    d_cap = motor_power / (aw if aw > 1e-3 else 1e-3)
-    d_lim = motor_max if motor_max < d_cap else d_cap
-    d_cmd = -d_lim if drive_cmd < -d_lim else (d_lim if drive_cmd > d_lim else drive_cmd)
-    drive_new = d_cmd if motor_lag < 0.0 else drive + (d_cmd - drive) * motor_lag
-
-    # tire forces: contact geometry, brush model at the transient slip u/σ_κ
-    a, r_e, sigma, theta, mu = tire_float(fz, v, w, u, c, fc)
-    fx = mu * fz
-
-    # body: traction minus rolling-resistance drag (while rolling) and aero; no reversing
-    rolling = r_e * w / (v if v > SPEED_EPS else SPEED_EPS)
-    rolling = 0.0 if rolling < 0.0 else (1.0 if rolling > 1.0 else rolling)
-    ax = (fx - f_r * fz * rolling - drag * v * v) / mass
-    v_raw = v + dt * ax
-    v_new = v_raw if v_raw > 0.0 else 0.0
-    if v_raw < 0.0:
-        neg = -ax
-        dx = v * v / (2.0 * (neg if neg > 1e-12 else 1e-12))
-    else:
-        dx = half_dt * (v + v_new)
-
-    # wheel spin, the brake as Coulomb friction resolved within the step
-    rfx = r_e * fx
-    w_free = w + dt * (drive_new - rfx) / inertia
-    w_cap = dt * brake_new / inertia
-    w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
-    torque = inertia * (w_new - w) / dt + rfx
-
-    # deflection, relaxation implicit
-    av = abs(v_new)
-    vs = r_e * w_new - v_new
-    u_new = (u + dt * vs) / (1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
-    u_lo = -sigma / (1.0 + theta)
-    tm1 = theta - 1.0
-    u_hi = sigma / (tm1 if tm1 > _TINY else _TINY)
-    u_new = u_lo if u_new < u_lo else (u_hi if u_new > u_hi else u_new)
-    slip = vs / (v_new if v_new > SPEED_EPS else SPEED_EPS)
-    return (_new(WheelState, (v_new, w_new, u_new, brake_new, drive_new, x + dx,
-                              (v_new - v) / dt, angle + half_dt * (w + w_new))),
-            _new(WheelOutputs, (fz, fx, mu, slip, a, torque, r_e)))
+    state, out, _ = advance_float(s, brake_cmd, drive_cmd, c, fc, dt, 1, 0.0,
+                                  normal_load=normal_load)
+    return state, out
 
 
 def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatConstants,
                   fc: tuple, dt: float, n: int, time: float,
-                  rows: list[tuple[float, ...]] | None = None
+                  rows: list[tuple[float, ...]] | None = None, *, normal_load: Any = None
                   ) -> tuple[WheelState, WheelOutputs, float]:
-    """``n`` steps of :func:`step_float` (load from the state, commands held) in one loop:
-    the same operations in the same order, so the same floats, without the per-step
-    calls and tuples. ``time`` is advanced by ``dt`` per step; with ``rows`` each step
+    """``n`` steps of :func:`step` on floats (commands held; the load from the state, or
+    ``normal_load``) in one loop: the array path's operations in its order, so the same
+    floats, without per-step calls and tuples (:func:`tire_float` is inlined here for the
+    same reason). ``time`` is advanced by ``dt`` per step; with ``rows`` each step
     appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it (what
     :class:`~tire_env.envs.sensing.Sensing` records). Returns (state, outputs, time)."""
     if n < 1:
@@ -498,9 +447,12 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
     b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
     record = rows.append if rows is not None else None
     for _ in range(n):
-        fz = fz0 - load_gain * s_ax
-        if not fz > 0.0:
-            fz = 0.0
+        if normal_load is None:
+            fz = fz0 - load_gain * s_ax
+            if not fz > 0.0:
+                fz = 0.0
+        else:
+            fz = normal_load
         # actuators (step_float)
         b_step = (b_cmd if brake_lag < 0.0 else brake + (b_cmd - brake) * brake_lag) - brake
         brake = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
