@@ -158,8 +158,14 @@ class WheelEnv(gym.Env):
         self._obs_low = np.array([f[1] for f in fields], dtype=np.float32)
         self._obs_high = np.array([f[2] for f in fields], dtype=np.float32)
         self.observation_space = spaces.Box(self._obs_low, self._obs_high, dtype=np.float32)
-        self._obs_bounds = (self._obs_low.astype(float).tolist(),
-                            self._obs_high.astype(float).tolist())
+        self._obs_bounds = tuple(zip(self._obs_low.astype(float).tolist(),
+                                     self._obs_high.astype(float).tolist(), strict=True))
+        self._obs_estimated = self.observation_mode in ("estimated", "both")
+        self._obs_true = self.observation_mode in ("true", "both")
+        # the constants the observation divides by (the vehicle is frozen)
+        self._nominal_load = self.vehicle.normal_load
+        self._act_max = self.vehicle.brake.max_torque if self.task == "abs" \
+            else self.vehicle.motor.max_torque
 
         self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
         self._renderer: Any = None
@@ -227,8 +233,9 @@ class WheelEnv(gym.Env):
             raise RuntimeError("call reset() before step()")
         self._apply_action(action)
         brake_cmd, drive_cmd = self._commands(self.level)
-        prev = self._truth()
-        w0 = float(self.world.state.omega)
+        s0 = self.world.state
+        prev = {"speed": float(s0.v), "distance": float(s0.x)}  # what _task_step reads
+        w0 = float(s0.omega)
         rows = self.sensing.begin_step()
         stop = self._stop_within_step
         if stop is None and self.world_kind == "quasi_static":
@@ -319,35 +326,35 @@ class WheelEnv(gym.Env):
 
     def _observation(self) -> np.ndarray:
         parts = []
-        if self.observation_mode in ("estimated", "both"):
+        if self._obs_estimated:
             e = self._est
             r = self.vehicle.rolling_radius
             parts += [e["speed"] / SPEED_SCALE, e["slip"], e["mu"],
-                      e["normal_load"] / self.vehicle.normal_load,
+                      e["normal_load"] / self._nominal_load,
                       r * e["wheel_speed"] / SPEED_SCALE,
                       r * e["wheel_accel"] / WHEEL_ACCEL_SCALE,
                       e["torque"] / self.vehicle.brake.max_torque, self.last_action,
                       1.0 if e["valid"] else 0.0]
-        if self.observation_mode in ("true", "both"):
+        if self._obs_true:
             s, o = self.world.state, self.world.outputs  # what _truth() reports
-            mu_pk, k_pk = self._peak()
-            act = s.brake / self.vehicle.brake.max_torque if self.task == "abs" \
-                else s.drive / self.vehicle.motor.max_torque
+            _, (mu_pk, k_pk) = self._surface_peak()
+            act = (s.brake if self.task == "abs" else s.drive) / self._act_max
             r_e = float(o.rolling_radius)
             parts += [float(s.v) / SPEED_SCALE, float(o.slip), float(o.mu),
-                      float(o.fz) / self.vehicle.normal_load,
+                      float(o.fz) / self._nominal_load,
                       r_e * float(s.omega) / SPEED_SCALE,
                       r_e * self._wheel_accel / WHEEL_ACCEL_SCALE,
                       act, self.last_action, mu_pk, k_pk]
         # NaN → 0, then clipped to the bounds: min(max(x, lo), hi) as the comparisons it
         # makes (float math: ~10 values, no numpy calls)
         out = []
-        for x, lo, hi in zip(parts, self._obs_bounds[0], self._obs_bounds[1], strict=True):
+        append = out.append
+        for x, (lo, hi) in zip(parts, self._obs_bounds, strict=True):
             x = float(x)
             if x != x:
                 x = 0.0
             m = lo if lo > x else x
-            out.append(hi if hi < m else m)
+            append(hi if hi < m else m)
         return np.array(out, dtype=np.float32)
 
     # ---- rendering --------------------------------------------------------------------------

@@ -82,14 +82,8 @@ class QuasiStaticWorld:
         s = self.state
         if type(s.v) is float:
             # the fused float path with the (model, dt) constants held between steps
-            fast = self._fast
-            if fast is None or fast[0] is not model or fast[1] != dt or fast[2] is not road:
-                uniform = isinstance(road, Road) and len(road.segments) == 1
-                fast = self._fast = [model, dt, road, float_constants(model, dt),
-                                     road.segments[0][1] if uniform else None, None, None]
-            surface = fast[4] if fast[4] is not None else road.surface_at(s.x)
-            if surface is not fast[5]:
-                fast[5], fast[6] = surface, friction_constants(surface)
+            fast = self._constants(s)
+            surface = fast[5]
             self.state, self.outputs = step_float(s, brake_cmd, drive_cmd, model, surface, dt,
                                                   None, fast[3], fast[6])
         else:
@@ -97,6 +91,21 @@ class QuasiStaticWorld:
                                             road.surface_at(s.x), dt)
         self.time += dt
         return self.state, self.outputs
+
+    def _constants(self, s: WheelState) -> list:
+        """The float path's constants of (model, dt) and of the surface under the wheel,
+        held between steps: [model, dt, road, float constants, the road's one surface or
+        None, surface, its friction constants]."""
+        road, model, dt = self.road, self.model, self.dt
+        fast = self._fast
+        if fast is None or fast[0] is not model or fast[1] != dt or fast[2] is not road:
+            uniform = isinstance(road, Road) and len(road.segments) == 1
+            fast = self._fast = [model, dt, road, float_constants(model, dt),
+                                 road.segments[0][1] if uniform else None, None, None]
+        surface = fast[4] if fast[4] is not None else road.surface_at(s.x)
+        if surface is not fast[5]:
+            fast[5], fast[6] = surface, friction_constants(surface)
+        return fast
 
     def advance(self, n: int, brake_cmd: float, drive_cmd: float = 0.0,
                 rows: list[tuple[float, ...]] | None = None
@@ -108,16 +117,9 @@ class QuasiStaticWorld:
         road, s = self.road, self.state
         if type(s.v) is float and type(brake_cmd) is float and type(drive_cmd) is float \
                 and isinstance(road, Road) and len(road.segments) == 1:
-            self.step(brake_cmd, drive_cmd)  # sets the cached constants (self._fast)
-            if rows is not None:
-                s, o = self.state, self.outputs
-                rows.append((self.time, s.angle, s.omega, o.half_length, s.ax,
-                             o.wheel_torque, s.v, o.fz))
-            if n > 1:
-                fast = self._fast
-                self.state, self.outputs, self.time = advance_float(
-                    self.state, brake_cmd, drive_cmd, fast[3], fast[6], self.dt, n - 1,
-                    self.time, rows)
+            fast = self._constants(s)
+            self.state, self.outputs, self.time = advance_float(
+                s, brake_cmd, drive_cmd, fast[3], fast[6], self.dt, n, self.time, rows)
             return self.state, self.outputs
         for _ in range(n):
             self.step(brake_cmd, drive_cmd)
