@@ -205,9 +205,11 @@ class Sensing:
         t, angle, omega, half, ax, torque, v, fz = st.T[:8]
         samples = self.tire.step(t, angle, omega, half, hub_accel_x=ax, normal_load=fz)
         # zero-order hold: a sample at time t_j reads the physics step that contains it
-        # (np.clip's bounds as np.minimum/maximum: the same indices without its dispatch)
-        idx = np.minimum(np.maximum(np.ceil((samples.t - t[0]) / self.dt - 1e-9).astype(int),
-                                    1), len(t) - 1)
+        # (the ceil and the clip in float math on the ~10 sample times: the same indices
+        # as the array expression, without its six small numpy calls)
+        t0, dt, last = float(t[0]), self.dt, len(t) - 1
+        idx = np.array([min(max(math.ceil((tj - t0) / dt - 1e-9), 1), last)
+                        for tj in samples.t.tolist()], dtype=np.intp)
         if self.multibody:
             # the half car's accelerometer is on the chassis: it reads the specific force
             # along its tilted axis, levelled with the ride-height pitch (level_acceleration)
