@@ -17,6 +17,8 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 
+from agents._argtypes import seed
+
 Handler = Callable[[argparse.Namespace], int]
 
 DEMO_DIR = "demo_output"
@@ -40,20 +42,6 @@ def _default_controllers() -> list[str]:
     return names + ["ppo"] if DEFAULT_POLICY.is_file() else names
 
 
-def _seed(text: str) -> int:
-    """argparse type of --seed: a non-negative integer (numpy's generators need one)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
-
-
-_seed.__name__ = "seed"
-
-
 def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
 
@@ -71,7 +59,7 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--policy", metavar="PATH", default=None,
                    help="PPO policy zip (default: the shipped one)")
     p.add_argument("--episodes", type=int, default=1, help="episodes per scenario")
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--json", metavar="PATH", default=f"{DEMO_DIR}/compare.json" if demo else None)
     p.add_argument("--csv", metavar="PATH", default=f"{DEMO_DIR}/compare.csv" if demo else None)
     p.add_argument("--plots", metavar="DIR", default=f"{DEMO_DIR}/plots" if demo else None)
@@ -137,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     rsub.required = True
     p = rsub.add_parser("robot", help="the robot braking experiment (Figs. 12-14)")
     p.add_argument("--surface", default="wet_asphalt")
-    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--plots", metavar="DIR")
     p.set_defaults(handler=_robot)

@@ -20,6 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from agents._argtypes import seed
+
 MIN_RATE = 250.0
 MAX_RATE = 20000.0
 VEHICLE_NAMES = ("passenger_car", "robot", "trailer")
@@ -33,16 +35,6 @@ def _rate(text: str) -> float:
     if not (math.isfinite(value) and MIN_RATE <= value <= MAX_RATE):
         raise argparse.ArgumentTypeError(
             f"{text!r} is out of range; allowed {MIN_RATE:g} to {MAX_RATE:g} Hz")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if not 0 <= value < 2**63:
-        raise argparse.ArgumentTypeError(f"{text!r} is out of range; allowed 0 to 2^63-1")
     return value
 
 
@@ -79,7 +71,7 @@ def add_reproduce_trailer(reproduce_subparsers: Any) -> argparse.ArgumentParser:
                     "campaign and on unseen conditions; print the error table.")
     p.add_argument("--sample-rate", type=_rate, default=1000.0, metavar="HZ",
                    help="accelerometer sample rate, 250 to 20000 Hz (default 1000, the paper's)")
-    p.add_argument("--seed", type=_seed, default=None, metavar="N",
+    p.add_argument("--seed", type=seed, default=None, metavar="N",
                    help="seed of the campaigns and the training (default: the shipped one)")
     p.add_argument("--json", default=None, metavar="PATH", help="write the figures as JSON")
     p.add_argument("--plots", default=None, metavar="DIR",
@@ -130,7 +122,7 @@ def _add_retrain(subparsers: Any) -> argparse.ArgumentParser:
                    help="preset whose tire the network is for (default trailer)")
     p.add_argument("--sample-rate", type=_rate, default=1000.0, metavar="HZ",
                    help="accelerometer sample rate, 250 to 20000 Hz (default 1000)")
-    p.add_argument("--seed", type=_seed, default=None, metavar="N",
+    p.add_argument("--seed", type=seed, default=None, metavar="N",
                    help="seed (default: the shipped weights' seed)")
     p.add_argument("--out", default=None, metavar="PATH",
                    help="output .npz (default: estimators/data/load_net_<vehicle>_<rate>hz.npz)")

@@ -16,6 +16,8 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from agents._argtypes import seed
+
 ALGOS = ("ppo", "sac", "td3", "dqn")  # = agents.rl.ALGOS, kept here so --help stays light
 ENV_IDS = ("tire_env/ABS-v0", "tire_env/Traction-v0")
 OBSERVATIONS = ("estimated", "true", "both")
@@ -82,7 +84,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="total env steps (a resumed run continues up to this total)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory: model.zip/.json, best_model, checkpoints/, tb/")
-    p.add_argument("--seed", type=_int_at_least(0), default=0, metavar="N",
+    p.add_argument("--seed", type=seed, default=0, metavar="N",
                    help="seed of torch, numpy, envs and evaluation (default 0)")
     p.add_argument("--observation", choices=OBSERVATIONS, default="estimated",
                    help="what the agent observes (default: estimated, as a real car)")
