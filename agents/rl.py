@@ -892,13 +892,13 @@ def latest_checkpoint(out_dir: str | os.PathLike) -> Checkpoint | None:
 def _sb3_callbacks() -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
-    class AtomicCheckpoint(BaseCallback):
-        """Every ``freq`` steps (at a rollout boundary, after the update, so every counted
-        step is learnt from) write model [+ replay buffer] then the JSON, each atomically."""
+    class Periodic(BaseCallback):
+        """Calls :meth:`fire` every ``freq`` steps, at a rollout boundary (after the
+        update, so every counted step is learnt from); ``fire`` sets ``last``."""
 
-        def __init__(self, run: _Run, freq: int, keep: int = 3):
+        def __init__(self, run: _Run, freq: int):
             super().__init__()
-            self.run, self.freq, self.keep = run, freq, keep
+            self.run, self.freq = run, freq
             self.last = 0
 
         def _init_callback(self) -> None:
@@ -906,14 +906,28 @@ def _sb3_callbacks() -> Any:
 
         def _on_rollout_start(self) -> None:
             if self.model.num_timesteps - self.last >= self.freq:
-                self.save()
+                self.fire()
+
+        def _on_step(self) -> bool:
+            return True
+
+        def fire(self) -> None:
+            raise NotImplementedError
+
+    class AtomicCheckpoint(Periodic):
+        """Every ``freq`` steps (and at the end of training) write model [+ replay buffer]
+        then the JSON, each atomically."""
+
+        def __init__(self, run: _Run, freq: int, keep: int = 3):
+            super().__init__(run, freq)
+            self.keep = keep
 
         def _on_training_end(self) -> None:
             if self.model.num_timesteps > self.last:
                 self.save()
 
-        def _on_step(self) -> bool:
-            return True
+        def fire(self) -> None:
+            self.save()
 
         def save(self) -> None:
             n = self.model.num_timesteps
@@ -943,24 +957,12 @@ def _sb3_callbacks() -> Any:
                     if p is not None and p.exists():
                         p.unlink()
 
-    class ScenarioEval(BaseCallback):
+    class ScenarioEval(Periodic):
         """Every ``freq`` steps run the held-out scenarios deterministically, log the
         efficiencies to TensorBoard and eval.jsonl, and keep the best model."""
 
-        def __init__(self, run: _Run, freq: int):
-            super().__init__()
-            self.run, self.freq = run, freq
-            self.last = 0
-
-        def _init_callback(self) -> None:
-            self.last = self.model.num_timesteps
-
-        def _on_rollout_start(self) -> None:
-            if self.model.num_timesteps - self.last >= self.freq:
-                self.evaluate()
-
-        def _on_step(self) -> bool:
-            return True
+        def fire(self) -> None:
+            self.evaluate()
 
         def evaluate(self) -> float:
             n = self.model.num_timesteps
