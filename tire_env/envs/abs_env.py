@@ -126,6 +126,11 @@ class ABSEnv(WheelEnv):
         self.build_rate = check_real("build_rate", build_rate, 0.0, 1e3, low_open=True)
         self.dump_rate = check_real("dump_rate", dump_rate, 0.0, 1e3, low_open=True)
         self.stop_speed = check_real("stop_speed", stop_speed, 0.0, 1.0, low_open=True)
+        # The multibody half car keeps moving after its hubs stop: it rocks back on the
+        # tires' longitudinal compliance (the stored carcass deflection springs back) and
+        # on its suspension. The stop ends the episode at the physics step where it happens.
+        if self.world_kind == "multibody":
+            self._stop_within_step = self.stop_speed
 
     def _commands(self, level: float) -> tuple[float, float]:
         return level * self.vehicle.brake.max_torque, 0.0

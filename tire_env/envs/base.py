@@ -71,6 +71,9 @@ class WheelEnv(gym.Env):
     default_surface = "dry_asphalt"
     default_speed: Any = 100 / 3.6
     speed_limits = (0.0, 70.0)
+    #: speed [m/s] at which the world stops being stepped within a control step (the
+    #: episode ends there); None: every substep runs. Set by the task.
+    _stop_within_step: float | None = None
 
     def __init__(self, *, vehicle: Any = "passenger_car", surface: Any = None, road: Any = None,
                  initial_speed: Any = None, observation: str = "estimated",
@@ -135,11 +138,6 @@ class WheelEnv(gym.Env):
         self._configure_task(**task_kwargs)
 
         self.world = self._make_world()
-        # The multibody half car keeps moving after its hubs stop: it rocks back on the
-        # tires' longitudinal compliance (the stored carcass deflection springs back) and on
-        # its suspension. The stop ends the episode at the physics step where it happens.
-        self._stop_within_step = getattr(self, "stop_speed", None) \
-            if self.world_kind == "multibody" else None
         # the multibody half car's own static front load (from its CG), fixed at build
         self._front_static = float(self.world.static_loads[0]) \
             if self.world_kind == "multibody" else self.vehicle.normal_load
