@@ -121,9 +121,18 @@ def brush_mu(slip: Any, normal_load: Any, cx: Any, slide_speed: Any, f: Friction
         slide_speed: sliding speed |R_e ω − v| [m/s] for the kinetic friction.
         f: surface friction parameters.
     """
+    return brush_mu_at(slip, adhesion_parameter(cx, normal_load, f), slide_speed, f)
+
+
+def adhesion_parameter(cx: Any, normal_load: Any, f: Friction) -> Any:
+    """θ = C_κ/(3 μ_s Fz) of the brush model (floored away from 0/0)."""
+    xp = ops_for(normal_load)
+    return xp.maximum(cx, _TINY) / (3.0 * f.mu_static * xp.maximum(normal_load, _TINY))
+
+
+def brush_mu_at(slip: Any, theta: Any, slide_speed: Any, f: Friction) -> Any:
+    """:func:`brush_mu` given the adhesion parameter θ (:func:`adhesion_parameter`)."""
     xp = ops_for(slip)
-    fz = xp.maximum(normal_load, _TINY)
-    theta = xp.maximum(cx, _TINY) / (3.0 * f.mu_static * fz)
     t_abs = theta * abs(slip)
     # s = min(1, θ|κ|/(1+κ)) without dividing by zero at lock (κ = −1): when
     # 1 + κ <= θ|κ| the whole patch slides.

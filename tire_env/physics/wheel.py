@@ -39,7 +39,8 @@ from tire_env.physics.tire import (
     _TINY,
     SPEED_EPS,
     Friction,
-    brush_mu,
+    adhesion_parameter,
+    brush_mu_at,
     contact_geometry,
     contact_half_length,
     effective_radius,
@@ -210,8 +211,8 @@ def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction,
     sp = xp.minimum(av / LOW_SPEED, 1.0)
     win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
     u_rate = vs - xp.maximum(av, SPEED_EPS) * u / sigma
-    mu = brush_mu((u + damping * win * u_rate) / sigma, fz, cx, vs, f)
-    theta = xp.maximum(cx, _TINY) / (3.0 * f.mu_static * xp.maximum(fz, _TINY))
+    theta = adhesion_parameter(cx, fz, f)
+    mu = brush_mu_at((u + damping * win * u_rate) / sigma, theta, vs, f)
     return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma,
                       slide_braking=-sigma / (1.0 + theta),
                       slide_driving=sigma / xp.maximum(theta - 1.0, _TINY))
