@@ -59,6 +59,16 @@ def _writable_file(parser: argparse.ArgumentParser, flag: str, path: str | None)
         parser.error(f"{flag}: the parent of {path!r} is not a directory")
 
 
+REALISMS = ("paper", "ideal")
+
+
+def _add_realism(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--sensor-realism", default="paper", choices=REALISMS,
+                   help="in-tire sensor model: 'paper' (the error sources of a real sensor, "
+                        "the default) or 'ideal' (the kinematic sensor); "
+                        "docs/intelligent-tire.md")
+
+
 # --- reproduce trailer -----------------------------------------------------------------
 
 
@@ -78,6 +88,7 @@ def add_reproduce_trailer(reproduce_subparsers: Any) -> argparse.ArgumentParser:
                    help="write the Fig. 11/6/9-style plots and the error-vs-sample-rate study")
     p.add_argument("--revolutions", type=_positive_int, default=None, metavar="N",
                    help="evaluated revolutions per run (default 60)")
+    _add_realism(p)
     p.set_defaults(func=_run_reproduce_trailer, handler=_run_reproduce_trailer, _parser=p)
     return p
 
@@ -98,7 +109,8 @@ def _run_reproduce_trailer(args: argparse.Namespace) -> int:
     settings = None if args.revolutions is None else CampaignSettings(revolutions=args.revolutions)
     report = reproduce_trailer(sample_rate_hz=args.sample_rate,
                                seed=DEFAULT_SEED if args.seed is None else args.seed,
-                               plots_dir=args.plots, settings=settings)
+                               plots_dir=args.plots, settings=settings,
+                               realism=args.sensor_realism)
     print(format_report(report))
     if args.json:
         write_json(report, args.json)
@@ -124,10 +136,75 @@ def _add_retrain(subparsers: Any) -> argparse.ArgumentParser:
                    help="accelerometer sample rate, 250 to 20000 Hz (default 1000)")
     p.add_argument("--seed", type=seed, default=None, metavar="N",
                    help="seed (default: the shipped weights' seed)")
+    p.add_argument("--tire", action="append", default=[], metavar="FIELD=VALUE",
+                   help="change a field of the preset's tire (TireParams), e.g. "
+                        "--tire radius=0.33; repeat for more")
+    p.add_argument("--vehicle-file", default=None, metavar="PATH",
+                   help="a JSON or TOML file with the vehicle: {\"vehicle\": preset name, "
+                        "\"tire\": {field: value, ...}, other VehicleParams fields}")
     p.add_argument("--out", default=None, metavar="PATH",
-                   help="output .npz (default: estimators/data/load_net_<vehicle>_<rate>hz.npz)")
+                   help="output .npz (default: the per-user cache, where the envs find it: "
+                        "$TIRE_ENV_CACHE, $XDG_CACHE_HOME/tire-env or ~/.cache/tire-env)")
+    _add_realism(p)
     p.set_defaults(func=_run_retrain, handler=_run_retrain, _parser=p)
     return p
+
+
+def _read_vehicle(parser: argparse.ArgumentParser, args: argparse.Namespace) -> Any:
+    """The vehicle of --vehicle, --vehicle-file and --tire (errors name the flag)."""
+    import dataclasses
+
+    from tire_env.params import VehicleParams, get_vehicle
+
+    base: dict[str, Any] = {}
+    name = args.vehicle
+    if args.vehicle_file is not None:
+        path = Path(args.vehicle_file)
+        if not path.is_file():
+            parser.error(f"--vehicle-file: {args.vehicle_file!r} is not a file")
+        try:
+            if path.suffix.lower() == ".toml":
+                import tomllib
+
+                base = tomllib.loads(path.read_text())
+            else:
+                base = json.loads(path.read_text())
+        except (ValueError, UnicodeDecodeError) as err:
+            parser.error(f"--vehicle-file: {args.vehicle_file!r} is not valid JSON/TOML: {err}")
+        if not isinstance(base, dict):
+            parser.error(f"--vehicle-file: {args.vehicle_file!r} must hold a table/object")
+        base = dict(base)
+        name = base.pop("vehicle", name)
+        if name not in VEHICLE_NAMES:
+            parser.error(f"--vehicle-file: vehicle={name!r} is not a preset; choose one of "
+                         f"{list(VEHICLE_NAMES)}")
+    veh = get_vehicle(name)
+    tire_changes = dict(base.pop("tire", {}) or {})
+    if not isinstance(tire_changes, dict):
+        parser.error("--vehicle-file: 'tire' must be a table/object of TireParams fields")
+    for item in args.tire:
+        key, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--tire: {item!r} is not FIELD=VALUE")
+        try:
+            tire_changes[key.strip()] = float(value)
+        except ValueError:
+            parser.error(f"--tire: {item!r}: {value!r} is not a number")
+    tire_fields = {f.name for f in dataclasses.fields(veh.tire)}
+    veh_fields = {f.name for f in dataclasses.fields(VehicleParams)}
+    for key in tire_changes:
+        if key not in tire_fields:
+            parser.error(f"--tire: {key!r} is not a TireParams field; allowed "
+                         f"{sorted(tire_fields)}")
+    for key in base:
+        if key not in veh_fields or key in ("tire", "name"):
+            parser.error(f"--vehicle-file: {key!r} is not a VehicleParams field")
+    try:
+        tire = dataclasses.replace(veh.tire, **tire_changes)
+        return dataclasses.replace(veh, tire=tire, **base)
+    except (TypeError, ValueError) as err:
+        flag = "--tire" if tire_changes else "--vehicle-file"
+        parser.error(f"{flag}: {err}")
 
 
 def _run_retrain(args: argparse.Namespace) -> int:
@@ -135,12 +212,13 @@ def _run_retrain(args: argparse.Namespace) -> int:
     _writable_file(parser, "--out", args.out)
     if args.out is not None and not str(args.out).endswith(".npz"):
         parser.error(f"--out: {args.out!r} must end in .npz")
+    vehicle = _read_vehicle(parser, args)
     from tire_env.calibration import DEFAULT_SEED, retrain_load
 
-    net, study, path = retrain_load(args.vehicle, sample_rate_hz=args.sample_rate,
+    net, study, path = retrain_load(vehicle, sample_rate_hz=args.sample_rate,
                                     seed=DEFAULT_SEED if args.seed is None else args.seed,
-                                    out=args.out)
-    print(f"load network for {args.vehicle} at {args.sample_rate:g} Hz -> {path}")
+                                    out=args.out, realism=args.sensor_realism)
+    print(f"load network for {vehicle.name} at {args.sample_rate:g} Hz -> {path}")
     for kind, sc in study.scores.items():
         print(f"  {kind:15s} max {sc['max_error_pct']:6.2f} %  mean {sc['mean_error_pct']:6.2f} %"
               f"  p95/rev {sc['revolution_p95_error_pct']:6.2f} %  ({sc['tests']} tests)")

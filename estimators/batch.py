@@ -151,6 +151,17 @@ def _take(a: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return a[np.arange(a.shape[0])[:, None], cols]
 
 
+def _median_rows(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Median of the first count[r] values of each row (pipeline._median: the mean of
+    the middle two for an even count)."""
+    out = np.empty(buf.shape[0])
+    for c in np.unique(count).tolist():
+        sel = count == c
+        v = np.sort(buf[sel, :c], axis=1)
+        out[sel] = v[:, c // 2] if c % 2 else 0.5 * (v[:, c // 2 - 1] + v[:, c // 2])
+    return out
+
+
 def _at(a: np.ndarray, i: np.ndarray) -> np.ndarray:
     """a[r, i[r]] for each row r."""
     return a[np.arange(a.shape[0]), i]
@@ -482,7 +493,7 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
         return
     keep = np.flatnonzero(go)
     rows, nn, js, jc, lw = rows[keep], nn[keep], js[keep], jc[keep], lw[keep]
-    t, x, psi_v, x_v = t[keep], x[keep], psi_v[keep], x_v[keep]
+    t, x, psi_v, x_v, v = t[keep], x[keep], psi_v[keep], x_v[keep], v[keep]
     sn, cs, coef, noise, v_bar = sn[keep], cs[keep], coef[keep], noise[keep], v_bar[keep]
     r_n = rows.size
     w_n = int(lw.max())
@@ -575,6 +586,11 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
         p1, p2 = i1.astype(float), i2.astype(float)
     te = _time_at_batch(ts, p1, lw)
     tx = _time_at_batch(ts, p2, lw)
+    if cfg.patch_speed:  # estimate_revolution: the mean speed over the patch crossing
+        vw = np.where(wvalid, _take(v, wcols), 0.0)
+        cum = np.cumsum(vw, axis=1)
+        v_bar = (_at(cum, i2) - _at(cum, i1) + _at(vw, i1)) / (i2 - i1 + 1)
+        out["speed"][rows] = np.where(status == OK, v_bar, out["speed"][rows])
     length = (tx - te) * v_bar
     raw = (_at(ts, i2) - _at(ts, i1)) * v_bar
     status = np.where((status == OK) & ~((length > 0.0) & np.isfinite(length)), NO_PEAKS, status)
@@ -1014,6 +1030,7 @@ class BatchEstimates(NamedTuple):
     revolutions: np.ndarray
     standstill: np.ndarray
     gnss_fix: np.ndarray
+    load_speed_change: np.ndarray
 
 
 class _FullFilter:
@@ -1109,6 +1126,9 @@ class BatchEstimatorPipeline:
         self.load_valid = np.zeros(n, dtype=bool)
         self.contact_length = np.zeros(n)
         self.revolutions = np.zeros(n, dtype=np.int64)
+        self.load_speed_change = np.zeros(n)
+        self._loads = np.zeros((n, config.load_window))  # the last loads (ring buffer)
+        self._loads_n = np.zeros(n, dtype=np.int64)
         self._w_hist = np.zeros((n, 2))
         self._phi_prev = np.full(n, np.nan)
         self._accel_bad = np.zeros(n, dtype=bool)
@@ -1144,6 +1164,8 @@ class BatchEstimatorPipeline:
         self.load_valid[idx] = False
         self.contact_length[idx] = 0.0
         self.revolutions[idx] = 0
+        self.load_speed_change[idx] = 0.0
+        self._loads_n[idx] = 0
         self._w_hist[idx] = self.x[idx, 1:2]
         self._phi_prev[idx] = np.nan
         self._accel_bad[idx] = False
@@ -1187,7 +1209,8 @@ class BatchEstimatorPipeline:
             valid=valid_kf & valid_torque & valid_load & e["valid_wheel"],
             valid_wheel=e["valid_wheel"].copy(), valid_gnss=np.ones(n, dtype=bool),
             faults=faults, revolutions=self.revolutions.copy(),
-            standstill=e["standstill"].copy(), gnss_fix=np.zeros(n, dtype=bool))
+            standstill=e["standstill"].copy(), gnss_fix=np.zeros(n, dtype=bool),
+            load_speed_change=self.load_speed_change.copy())
 
     # ---- one control step ------------------------------------------------------------
     def update(self, rows: Any, t: np.ndarray, circumferential: np.ndarray,
@@ -1516,12 +1539,15 @@ class BatchEstimatorPipeline:
         if out.env.size == 0:
             return
         revs = out.revolutions
-        # _steady_revolution: the wheel speed varied by at most max_speed_change
+        # EstimatorPipeline._speed_change and _usable
         st = out.speed_stats
+        cfg = self.config
+        limit = cfg.max_transient_change if cfg.patch.patch_speed else cfg.max_speed_change
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = st[:, 0] / st[:, 1]
-            steady = (st[:, 1] > 0) & (mean > 0.0) & (
-                (st[:, 3] - st[:, 2]) / mean <= self.config.max_speed_change)
+            change = np.where((st[:, 1] > 0) & (mean > 0.0), (st[:, 3] - st[:, 2]) / mean,
+                              np.inf)
+            steady = change <= limit
         lost = ~revs.valid & np.isin(revs.reason_code, _LOST_CODES)
         for rnd in range(int(out.round.max()) + 1):
             here = out.round == rnd
@@ -1535,9 +1561,16 @@ class BatchEstimatorPipeline:
             length = revs.length[sel]
             self.revolutions[rows] += 1
             self.contact_length[rows] = length
+            self.load_speed_change[rows] = change[sel]
             if self.load_net is None:
                 continue
             load, inside = self.load_net.predict(length, revs.speed[sel])
             good = np.isfinite(load) & (load > 0.0)
-            self.load[rows[good]] = load[good]
-            self.load_valid[rows[good]] = inside[good]
+            g = rows[good]
+            # EstimatorPipeline: the median of the last load_window loads
+            buf = self._loads
+            pos = self._loads_n[g] % buf.shape[1]
+            buf[g, pos] = load[good]
+            self._loads_n[g] += 1
+            self.load[g] = _median_rows(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
+            self.load_valid[g] = inside[good]

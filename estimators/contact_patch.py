@@ -50,7 +50,9 @@ Per revolution (a window of one turn of the encoder centred on the contact patch
    The unrefined length is always returned as well (``length_unrefined``).
 5. V_average is the mean of the revolution's speed samples: the window is centred on the
    patch, so under a steady acceleration or deceleration this is the speed at the patch,
-   and it averages the speed sensor's noise over the whole turn.
+   and it averages the speed sensor's noise over the whole turn. With ``patch_speed`` it
+   is the mean over the patch crossing itself (entry to exit peak): under ABS braking the
+   wheel's speed swings within a turn, and the crossing is what the peak time measures.
 
 The contact centre's encoder angle (``patch_angle``) is the sensor's mounting angle; it
 is constant for a given installation. Give it if it is known, otherwise it is located
@@ -124,7 +126,15 @@ class PatchConfig:
     """moving-average width as a fraction of the samples per turn (applied from 3 samples
     on: low speeds and high rates, where a lobe spans many samples) [-]"""
 
+    patch_speed: bool = False
+    """the speed of eq. (1) is the mean speed over the patch crossing (the samples from
+    the entry to the exit peak) instead of the revolution's: under braking the wheel slows
+    within the turn, and the crossing is what the peak time measures"""
+
     def __post_init__(self) -> None:
+        if not isinstance(self.patch_speed, bool):
+            raise ValueError(f"PatchConfig.patch_speed={self.patch_speed!r} must be True or "
+                             "False")
         if self.entry_sign not in (-1, 0, 1) or isinstance(self.entry_sign, bool):
             raise ValueError(f"PatchConfig.entry_sign={self.entry_sign!r} is not valid; allowed "
                              f"-1, 0 or 1")
@@ -465,6 +475,8 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
     ts = t[js:je]
     te = _time_at(ts, p1)
     tx = _time_at(ts, p2)
+    if cfg.patch_speed:  # the speed while the sensor crosses the patch
+        v_bar = float(speed[js + i1:js + i2 + 1].sum()) / (i2 - i1 + 1)
     length = (tx - te) * v_bar
     raw = (float(ts[i2]) - float(ts[i1])) * v_bar
     if not (length > 0.0 and math.isfinite(length)):

@@ -43,9 +43,76 @@ _ARRAYS = ("w1", "b1", "w2", "b2", "x_mean", "x_scale", "y_mean", "y_scale", "in
            "input_high")
 
 
+SHIPPED_RATES = (250.0, 500.0, 1000.0, 5000.0)
+"""Sample rates of the shipped family [Hz]: a rate in 250 Hz–20 kHz uses the member
+nearest to it in log-rate (:func:`family_rate`). The length parameter's bias depends on
+the rate below ~1 kHz (few samples per patch crossing: 3.6 at 250 Hz and 50 km/h), little
+above it; the error of each rate with its member is in docs/intelligent-tire.md."""
+
+
+def family_rate(sample_rate_hz: float, rates: tuple[float, ...] = SHIPPED_RATES) -> float:
+    """The member of a family of rates nearest to ``sample_rate_hz`` in log-rate."""
+    fs = float(sample_rate_hz)
+    if not (math.isfinite(fs) and fs > 0.0):
+        raise ValueError(f"sample_rate_hz={sample_rate_hz!r} must be a positive number")
+    return min(rates, key=lambda r: (abs(math.log(fs / r)), r))
+
+
 def shipped_path(tire_name: str, sample_rate_hz: float) -> Path:
     """Path of the shipped weights for a tire (preset name) and sample rate."""
     return DATA_DIR / f"load_net_{tire_name}_{round(float(sample_rate_hz))}hz.npz"
+
+
+def cache_dir() -> Path:
+    """The per-user directory of retrained networks: ``$TIRE_ENV_CACHE``, else
+    ``$XDG_CACHE_HOME/tire-env``, else ``~/.cache/tire-env`` (never the package)."""
+    import os
+
+    env = os.environ.get("TIRE_ENV_CACHE")
+    if env:
+        return Path(env).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    base = Path(xdg).expanduser() if xdg else Path.home() / ".cache"
+    return base / "tire-env"
+
+
+def fingerprint_key(tire_fingerprint: Mapping[str, float]) -> str:
+    """A short stable name for a tire's constants (12 hex digits of their SHA-256)."""
+    import hashlib
+
+    text = json.dumps({k: float(v) for k, v in sorted(tire_fingerprint.items())},
+                      sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:12]
+
+
+def cached_path(tire_name: str, tire_fingerprint: Mapping[str, float],
+                sample_rate_hz: float) -> Path:
+    """Where ``tire-env retrain-load`` puts the network of a tire at a rate by default."""
+    return (cache_dir() / "load_nets" / f"load_net_{tire_name}_"
+            f"{fingerprint_key(tire_fingerprint)}_{round(float(sample_rate_hz))}hz.npz")
+
+
+def find_cached(tire_name: str, tire_fingerprint: Mapping[str, float],
+                sample_rate_hz: float) -> Path | None:
+    """The cached network of this tire at this rate, or at the cached rate nearest to it
+    in log-rate within the shipped family's spacing (×√2), or None."""
+    exact = cached_path(tire_name, tire_fingerprint, sample_rate_hz)
+    if exact.is_file():
+        return exact
+    folder = exact.parent
+    if not folder.is_dir():
+        return None
+    stem = f"load_net_{tire_name}_{fingerprint_key(tire_fingerprint)}_"
+    best: tuple[float, Path] | None = None
+    for f in folder.glob(stem + "*hz.npz"):
+        try:
+            rate = float(f.name[len(stem):-len("hz.npz")])
+        except ValueError:
+            continue
+        d = abs(math.log(float(sample_rate_hz) / rate)) if rate > 0 else math.inf
+        if d <= 0.5 * math.log(2.0) + 1e-9 and (best is None or d < best[0]):
+            best = (d, f)
+    return None if best is None else best[1]
 
 
 def _sigmoid(z: np.ndarray) -> np.ndarray:
@@ -289,21 +356,25 @@ class LoadNetwork:
 
 
 def load_shipped(tire_name: str, sample_rate_hz: float = 1000.0,
-                 tire_fingerprint: Mapping[str, float] | None = None) -> LoadNetwork:
-    """The shipped weights for a tire (preset name) and sample rate.
+                 tire_fingerprint: Mapping[str, float] | None = None, *,
+                 family: bool = True) -> LoadNetwork:
+    """The shipped weights for a tire (preset name) and sample rate: the member of the
+    family (:data:`SHIPPED_RATES`) nearest to the rate (``family=False``: that rate
+    exactly).
 
     Raises:
         ValueError: no weights ship for this tire and rate (the message lists those that
             do), or their metadata does not match.
     """
-    p = shipped_path(tire_name, sample_rate_hz)
+    rate = family_rate(sample_rate_hz) if family else float(sample_rate_hz)
+    p = shipped_path(tire_name, rate)
     if not p.is_file():
         have = sorted(f.name for f in DATA_DIR.glob("load_net_*.npz"))
         raise ValueError(f"no shipped load network for tire {tire_name!r} at "
                          f"{float(sample_rate_hz):g} Hz (shipped: {have}); train one with "
                          f"tire-env retrain-load --vehicle {tire_name} --sample-rate "
                          f"{float(sample_rate_hz):g}")
-    return LoadNetwork.load(p, tire_name=tire_name, sample_rate_hz=sample_rate_hz,
+    return LoadNetwork.load(p, tire_name=tire_name, sample_rate_hz=rate,
                             tire_fingerprint=tire_fingerprint)
 
 

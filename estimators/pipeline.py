@@ -120,6 +120,13 @@ REJOIN = 1000
 """Clean samples after a fault before the steady-state filter takes over again (its gain
 is within 1e-12 of the limit after ≈700 samples from a fresh covariance)."""
 
+def _median(values: Any) -> float:
+    """Median of a few floats (the mean of the middle two for an even count)."""
+    v = sorted(values)
+    k = len(v)
+    return v[k // 2] if k % 2 else 0.5 * (v[k // 2 - 1] + v[k // 2])
+
+
 @functools.lru_cache(maxsize=32)
 def _steady_covariance(kp: KalmanParams) -> np.ndarray:
     """Posterior covariance of the [a_x, ω] filter after 2000 samples from
@@ -156,7 +163,15 @@ class PipelineConfig:
             F_res = f_r·F̂z·clip(R·ω/v̂, 0, 1) (none on a locked, sliding tire); a known
             input of the filter, so ``kalman.resistive_force`` should be 0.
         max_speed_change: a revolution whose wheel speed varied by more than this
-            fraction of its mean is not used for the load (see ``_steady_revolution``).
+            fraction of its mean is *transient* (see ``_speed_change``): with
+            ``patch.patch_speed`` (the default: eq. (1) with the speed of the patch
+            crossing) it is used and flagged, without it it is not used.
+        load_window: the load is the median of the last this many revolutions' loads (a
+            revolution whose peak fell on the in-patch vibration is an outlier; 1: the last
+            revolution's alone).
+        max_transient_change: a transient revolution whose speed varied by more than this
+            is not used either (below ≈3 m/s at the end of a stop, where the lobes sink
+            into the gravity ramp).
         encoder_resolution: angle of one encoder count [rad] (for the stuck-encoder test).
         detect_faults: screen the samples for sensor faults (module docstring).
         consistency_checks: also test a_x against the wheel's torque balance (needs the
@@ -181,10 +196,12 @@ class PipelineConfig:
     patch_angle: float | None = 0.0
     full_scale: float | None = None
     gnss_latency: float = 0.1
-    patch: PatchConfig = field(default_factory=PatchConfig)
+    patch: PatchConfig = field(default_factory=lambda: PatchConfig(patch_speed=True))
     track_nis: bool = False
     rolling_resistance: float = 0.0
     max_speed_change: float = 0.1
+    max_transient_change: float = 0.5
+    load_window: int = 3
     encoder_resolution: float = 2.0 * math.pi / 2048
     detect_faults: bool = True
     consistency_checks: bool = False
@@ -207,7 +224,8 @@ class PipelineConfig:
         if not (math.isfinite(self.gnss_latency) and 0.0 <= self.gnss_latency <= 1.0):
             raise ValueError(f"PipelineConfig.gnss_latency={self.gnss_latency!r} must lie in "
                              "[0, 1] s")
-        for name in ("encoder_resolution", "omega_glitch", "bias_threshold", "gnss_timeout"):
+        for name in ("encoder_resolution", "omega_glitch", "bias_threshold", "gnss_timeout",
+                     "max_speed_change", "max_transient_change"):
             v = getattr(self, name)
             if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v)
                                            and v > 0):
@@ -225,6 +243,10 @@ class PipelineConfig:
             raise ValueError("PipelineConfig.consistency_checks needs the paper's filter "
                              "form: with kalman.accel_input the chassis a_x is the "
                              "vehicle's, not this wheel's")
+        lw = self.load_window
+        if isinstance(lw, bool) or not isinstance(lw, int) or not 1 <= lw <= 100:
+            raise ValueError(f"PipelineConfig.load_window={lw!r} is not valid; allowed an "
+                             "integer in [1, 100]")
         w = self.bias_window
         if isinstance(w, bool) or not isinstance(w, int) or not 3 <= w <= 1000:
             raise ValueError(f"PipelineConfig.bias_window={w!r} is not valid; allowed an "
@@ -304,11 +326,13 @@ class EstimatorPipeline:
         self._speed_hist: deque[tuple[float, float]] = deque(
             maxlen=int(self.tracker.max_revolution_time * self.config.sample_rate_hz) + 1)
         self.load = self.config.nominal_load
+        self._loads: deque[float] = deque(maxlen=self.config.load_window)
         self.load_valid = False
         self._a_step = 0.0  # mean chassis a_x of the last step (load transfer)
         self._a_ref = 0.0  # ... at the load's last revolution (0: free rolling)
         self._a_hist: deque[tuple[float, float]] = deque(maxlen=self._speed_hist.maxlen)
         self.contact_length = 0.0
+        self.load_speed_change = 0.0
         self.revolutions = 0
         self.last_revolution: tuple[float, float, float] | None = None
         """(t_start, t_end, load) of the last revolution used for the load [s, s, N]"""
@@ -353,6 +377,7 @@ class EstimatorPipeline:
                       and valid_gnss),
             "valid_wheel": valid_wheel, "valid_gnss": valid_gnss, "faults": det,
             "revolutions": self.revolutions, "standstill": False, "gnss_fix": False,
+            "load_speed_change": self.load_speed_change,
         }
 
     # ------------------------------------------------------------------------------------
@@ -483,16 +508,22 @@ class EstimatorPipeline:
             if self._clean >= REJOIN:
                 self._full = None
 
-    def _steady_revolution(self, t0: float, t1: float) -> bool:
-        """The wheel speed changed by at most ``max_speed_change`` over the revolution:
-        eq. (1) and the network assume a wheel turning at a steady speed (the paper's
-        trailer runs at constant speed); a revolution of hard acceleration or braking
-        skews the peak timing and is not used."""
+    def _speed_change(self, t0: float, t1: float) -> float:
+        """(max − min)/mean of the wheel speed over the revolution (inf without samples):
+        eq. (1) with the revolution's mean speed assumes a wheel turning steadily (the
+        paper's trailer runs at constant speed); with the speed of the patch crossing
+        (``patch.patch_speed``) a braked revolution measures its patch too, and this
+        says how transient it was."""
         v = [vi for ti, vi in self._speed_hist if t0 <= ti <= t1 and math.isfinite(vi)]
         if not v:
-            return False
+            return math.inf
         mean = sum(v) / len(v)
-        return mean > 0.0 and (max(v) - min(v)) / mean <= self.config.max_speed_change
+        return (max(v) - min(v)) / mean if mean > 0.0 else math.inf
+
+    def _usable(self, change: float) -> bool:
+        cfg = self.config
+        return change <= (cfg.max_transient_change if cfg.patch.patch_speed
+                          else cfg.max_speed_change)
 
     def _at_standstill(self, s: StepSamples) -> bool:
         if float(self.x[0]) >= STANDSTILL_SPEED:
@@ -747,8 +778,12 @@ class EstimatorPipeline:
         for rev in self.tracker.push(s.t, s.circumferential, s.encoder_angle, speed):
             if not rev.valid and rev.reason in _LOST:
                 self._load_stale = True  # lost to missing or clipped samples
-            if not rev.valid or not self._steady_revolution(rev.t_start, rev.t_end):
+            if not rev.valid:
                 continue
+            change = self._speed_change(rev.t_start, rev.t_end)
+            if not self._usable(change):
+                continue
+            self.load_speed_change = change
             self._load_stale = False
             # the repeat test needs a noisy sensor (a noiseless one repeats its peaks)
             self._tire_noisy = rev.noise_rms > 0.1
@@ -758,9 +793,12 @@ class EstimatorPipeline:
                 continue
             load, in_range = self.load_net.predict_one(float(rev.length), float(rev.speed))
             if math.isfinite(load) and load > 0.0:
-                self.load = load
                 self.load_valid = in_range
                 self.last_revolution = (float(rev.t_start), float(rev.t_end), load)
                 if gain:  # the deceleration the revolution's load goes with
                     acc = [ai for ti, ai in self._a_hist if rev.t_start <= ti <= rev.t_end]
                     self._a_ref = sum(acc) / len(acc) if acc else self._a_step
+                # the median of the last load_window revolutions, each referred to the
+                # static load (load + gain·a_ref) and brought back to this a_ref
+                self._loads.append(load + gain * self._a_ref)
+                self.load = _median(self._loads) - gain * self._a_ref

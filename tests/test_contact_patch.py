@@ -31,11 +31,14 @@ QUICK = CampaignSettings(revolutions=20, settle_revolutions=1)
 
 
 def _record(speed=11.2, load=3000.0, *, fs=1000.0, revolutions=20, seed=0, spec=None,
-            vehicle=TRAILER, mounting=0.7):
+            vehicle=TRAILER, mounting=0.7, realism="ideal"):
+    """A trailer run; the kinematic ("ideal") sensor unless told: these tests hold the
+    estimator to the geometry it measures (the "paper" sensor's errors are
+    tests/test_realism.py's and tests/test_calibration.py's)."""
     st = CampaignSettings(revolutions=revolutions, settle_revolutions=1)
     rec = simulate_run(vehicle, TestCondition(load, speed), 1, sample_rate_hz=fs,
                        rng=np.random.default_rng(seed), settings=st, spec=spec,
-                       mounting_angle=mounting, keep_samples=True)
+                       mounting_angle=mounting, keep_samples=True, realism=realism)
     smp, v_meas, est = rec.samples
     return rec, smp, v_meas, est
 

@@ -428,7 +428,7 @@ def test_env_sensing_emulates_all_axes_on_request():
     s = envs[1].sensing
     envs[1].sensing = Sensing(s.vehicle, physics_dt=s.dt, sensor_rate_hz=s.rate,
                               samples_per_step=s.k, noise=s.noise, gnss=s.use_gnss,
-                              estimate=True, all_axes=True)
+                              estimate=True, all_axes=True, realism=s.realism)
     for env in envs:
         env.reset(seed=2)
     for _ in range(60):

@@ -44,7 +44,7 @@ ENV_CASES = [
     ({"control_rate_hz": math.nan}, ValueError, "control_rate_hz"),
     ({"control_rate_hz": 30.0}, ValueError, "control_rate_hz"),
     ({"physics_rate_hz": 1e6}, ValueError, "physics_rate_hz"),
-    ({"sensor_rate_hz": 2000.0}, ValueError, "sensor_rate_hz"),
+    ({"sensor_rate_hz": 30000.0}, ValueError, "sensor_rate_hz"),
     ({"world": None}, ValueError, "world"),
     ({"load_transfer": "no"}, ValueError, "load_transfer"),
     ({"vehicle": CAR.replace(name="my_car")}, ValueError, "vehicle"),

@@ -82,7 +82,8 @@ class WheelEnv(gym.Env):
                  physics_rate_hz: float = 1000.0, world: str = "quasi_static",
                  road_profile: Any = None, load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
                  faults: Any = None, reward_fn: RewardFn | None = None,
-                 render_mode: str | None = None, **task_kwargs: Any):
+                 render_mode: str | None = None, sensor_realism: Any = "paper",
+                 **task_kwargs: Any):
         self.vehicle = opt.check_vehicle_kw(vehicle)
         self._road = opt.resolve_road(surface, road, self.default_surface)
         speed = self.default_speed if initial_speed is None else initial_speed
@@ -121,6 +122,9 @@ class WheelEnv(gym.Env):
             raise ValueError(f"gnss must be True or False, got {gnss!r}")
         self.gnss = gnss
         self.faults = resolve_faults(faults)
+        from tire_env.sensors.realism import get_realism
+
+        self.sensor_realism = get_realism(sensor_realism)
         if reward_fn is not None and not callable(reward_fn):
             raise ValueError("reward_fn must be a callable taking the step's info dict")
         self.reward_fn = reward_fn
@@ -147,7 +151,8 @@ class WheelEnv(gym.Env):
                                gnss=self.gnss, estimate=self.observation_mode != "true",
                                load_network=_load_network(load_network),
                                faults=self.faults, world=self.world_kind,
-                               nominal_load=self._front_static)
+                               nominal_load=self._front_static,
+                               realism=self.sensor_realism)
         self.action_space = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
                              if self.action_type == "continuous" else spaces.Discrete(3))
         fields = {"estimated": ESTIMATED_FIELDS, "true": TRUE_FIELDS,
@@ -247,7 +252,7 @@ class WheelEnv(gym.Env):
                     break  # the vehicle has stopped: the episode ends at this physics step
         self.time += self.control_dt
         self._wheel_accel = (float(self.world.state.omega) - w0) / self.control_dt
-        self._est = self.sensing.end_step()
+        self._est = self.sensing.end_step(self.world)
         reward, terminated = self._task_step(prev)
         info = self._info()
         if self.reward_fn is not None:

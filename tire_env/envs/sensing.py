@@ -15,18 +15,20 @@ between the sensors and the pipeline; without faults that step is skipped entire
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
 import numpy as np
 
 from estimators.kalman import KalmanParams
-from estimators.load_net import LoadNetwork, load_shipped
+from estimators.load_net import LoadNetwork, cache_dir, find_cached, load_shipped
 from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples
 from tire_env.envs.faults import FaultInjector, FaultSpec
 from tire_env.params import VehicleParams
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.intelligent_tire import IntelligentTire, default_accelerometer
+from tire_env.sensors.realism import get_realism, texture_of
 from tire_env.sensors.vehicle import (
     ChassisAccelerometer,
     ChassisAccelerometerParams,
@@ -58,7 +60,8 @@ speed at the patch under a steady deceleration; measured on ABS stops of the hal
 OFF_ESTIMATE = {"speed": 0.0, "wheel_speed": 0.0, "friction_force": 0.0, "normal_load": 0.0,
                 "mu": 0.0, "slip": 0.0, "contact_length": 0.0, "wheel_accel": 0.0,
                 "torque": 0.0, "nis": 0.0, "valid_speed": False, "valid_friction": False,
-                "valid_load": False, "valid": False, "revolutions": 0, "gnss_fix": False}
+                "valid_load": False, "valid": False, "revolutions": 0, "gnss_fix": False,
+                "load_speed_change": 0.0}
 """``info["estimated"]`` when the estimators are off (observation="true")."""
 
 
@@ -86,7 +89,8 @@ class Sensing:
                  samples_per_step: int, noise: float, gnss: bool, estimate: bool,
                  load_network: LoadNetwork | None = None, track_nis: bool = False,
                  faults: FaultSpec = (), world: str = "quasi_static",
-                 nominal_load: float | None = None, all_axes: bool = False):
+                 nominal_load: float | None = None, all_axes: bool = False,
+                 realism: Any = None):
         self.vehicle = vehicle
         self.dt = physics_dt
         self.rate = sensor_rate_hz
@@ -96,6 +100,8 @@ class Sensing:
         self.estimate = estimate
         self.multibody = world == "multibody"
         self.all_axes = bool(all_axes)
+        self.realism = get_realism(realism)
+        self._texture_surface: Any = None  # the surface whose texture the sensor has
         self.last_samples: Any = None  # the in-tire samples of the last control step
         self._states: list[tuple[float, ...]] = []
         self.injector: FaultInjector | None = None
@@ -160,7 +166,9 @@ class Sensing:
         enc = Encoder(ENCODER_COUNTS, sample_rate_hz=self.rate, omega_window=1.0 / self.rate)
         self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc, rng=gens[0],
                                     noise_draw="output",
-                                    axes="all" if self.all_axes else "circumferential")
+                                    axes="all" if self.all_axes else "circumferential",
+                                    realism=self.realism)
+        self._texture_surface = None
         self.chassis = ChassisAccelerometer(self.accel_params, rng=gens[1], scale=self.noise)
         self.chassis.reset()
         self.torque = TorqueSensor(self.torque_params, rng=gens[2], scale=self.noise)
@@ -196,12 +204,19 @@ class Sensing:
                 row += world.chassis_accelerometer()
             self._states.append(row)
 
-    def end_step(self) -> dict[str, Any]:
-        """Samples of the control step → estimates."""
+    def end_step(self, world: Any = None) -> dict[str, Any]:
+        """Samples of the control step → estimates (``world``: for the surface's texture
+        under the wheel; None keeps the last one)."""
         if not self.estimate:
             return dict(OFF_ESTIMATE)
         st = np.array(self._states, dtype=float)
         self._last = tuple(st[-1])
+        if world is not None and self.tire.constants is not None \
+                and self.realism.vibration_density:
+            surface = world.surface
+            if surface is not self._texture_surface:
+                self._texture_surface = surface
+                self.tire.texture = texture_of(surface)
         t, angle, omega, half, ax, torque, v, fz = st.T[:8]
         samples = self.tire.step(t, angle, omega, half, hub_accel_x=ax, normal_load=fz)
         # zero-order hold: a sample at time t_j reads the physics step that contains it
@@ -235,40 +250,76 @@ class Sensing:
         return self.injector.active_kinds(t) if self.injector is not None else ()
 
 
-# the tire constants the contact length, hence the load network, depends on
-_PATCH_FIELDS = ("radius", "vertical_stiffness", "reference_pressure", "inflation_pressure",
-                 "pressure_exponent", "speed_stiffening", "contact_shape_factor",
-                 "liner_thickness")
+def retrain_command(vehicle: VehicleParams, rate: float) -> str:
+    """The one ``tire-env retrain-load`` command that trains (and caches) the load network
+    for this vehicle's tire at this rate."""
+    from tire_env.params import get_vehicle
+
+    base = vehicle.name if vehicle.name in ("passenger_car", "robot", "trailer") \
+        else "passenger_car"
+    ref = get_vehicle(base).tire
+    parts = [f"--tire {f.name}={getattr(vehicle.tire, f.name)!r}"
+             for f in dataclasses.fields(vehicle.tire)
+             if getattr(vehicle.tire, f.name) != getattr(ref, f.name)]
+    return " ".join([f"tire-env retrain-load --vehicle {base}", *parts,
+                     f"--sample-rate {rate:g}"])
+
+
+def _find_network(vehicle: VehicleParams, rate: float) -> LoadNetwork:
+    """The shipped network of the family member nearest to the rate if it fits the tire,
+    else the one ``tire-env retrain-load`` cached for this tire, else a ValueError naming
+    the command that makes it."""
+    from tire_env.calibration import tire_fingerprint
+
+    fp = tire_fingerprint(vehicle.tire)
+    try:
+        net = load_shipped(vehicle.name, rate)
+    except ValueError:
+        net = None
+    if net is not None and _mismatch(net, vehicle) == []:
+        return net
+    cached = find_cached(vehicle.name, fp, rate)
+    if cached is not None:
+        return LoadNetwork.load(cached)
+    raise ValueError(
+        f"vehicle={vehicle.name!r}, sensor_rate_hz={rate:g}: no load network for this tire "
+        f"(none ships for it, none in the cache {cache_dir()}); make it with: "
+        f"{retrain_command(vehicle, rate)} — or pass load_network= (a .npz or "
+        f"LoadNetwork), or use observation='true'")
+
+
+def _mismatch(net: LoadNetwork, vehicle: VehicleParams) -> list[str]:
+    stored = net.metadata.get("tire_fingerprint")
+    if not isinstance(stored, dict):
+        return []
+    tire = vehicle.tire
+    # every constant of the tire the network was trained for (the contact length and the
+    # sensor's errors depend on most of them)
+    return [f"{k}: trained {stored[k]!r}, vehicle {getattr(tire, k)!r}" for k in
+            sorted(stored) if hasattr(tire, k) and not math.isclose(
+                float(stored[k]), float(getattr(tire, k)), rel_tol=1e-9, abs_tol=1e-12)]
 
 
 def _check_network(net: LoadNetwork | None, vehicle: VehicleParams, rate: float
                    ) -> LoadNetwork:
-    """The load network for this tire and sample rate (the shipped one when None), or a
-    ValueError saying why the weights do not fit."""
+    """The load network for this tire and sample rate (found by :func:`_find_network`
+    when None), or a ValueError saying why the weights do not fit."""
+    found = net is None
     if net is None:
-        try:
-            net = load_shipped(vehicle.name, rate)
-        except ValueError as err:
-            raise ValueError(f"vehicle={vehicle.name!r}, sensor_rate_hz={rate:g}: {err}; or pass "
-                             "load_network= (a .npz or LoadNetwork), or use "
-                             "observation='true'") from None
+        net = _find_network(vehicle, rate)
     if net.n_inputs != 2:
         raise ValueError(f"load_network takes {net.n_inputs} inputs (length, speed, "
                          "pressure); the env's estimator feeds it (length, speed) only")
-    if net.sample_rate_hz and not math.isclose(net.sample_rate_hz, rate, rel_tol=1e-6):
+    if not found and net.sample_rate_hz and not math.isclose(net.sample_rate_hz, rate,
+                                                             rel_tol=1e-6):
         raise ValueError(f"load_network was trained at {net.sample_rate_hz:g} Hz, the env "
                          f"samples at sensor_rate_hz={rate:g}; retrain it (tire-env "
                          f"retrain-load --sample-rate {rate:g})")
-    stored = net.metadata.get("tire_fingerprint")
-    if isinstance(stored, dict):
-        tire = vehicle.tire
-        diff = [f"{k}: trained {stored[k]!r}, vehicle {getattr(tire, k)!r}" for k in
-                _PATCH_FIELDS if k in stored and not math.isclose(
-                    float(stored[k]), float(getattr(tire, k)), rel_tol=1e-9, abs_tol=1e-12)]
-        if diff:
-            raise ValueError(f"load_network ({net.metadata.get('source', 'these weights')}, "
-                             f"tire {net.tire_name!r}) does not fit the tire of vehicle="
-                             f"{vehicle.name!r} ({'; '.join(diff)}): the contact length "
-                             "depends on these; retrain for this tire (tire-env retrain-load) "
-                             "or use observation='true'")
+    diff = _mismatch(net, vehicle)
+    if diff:
+        raise ValueError(f"load_network ({net.metadata.get('source', 'these weights')}, "
+                         f"tire {net.tire_name!r}) does not fit the tire of vehicle="
+                         f"{vehicle.name!r} ({'; '.join(diff)}): the contact length "
+                         f"depends on these; make a network for this tire with: "
+                         f"{retrain_command(vehicle, rate)} — or use observation='true'")
     return net

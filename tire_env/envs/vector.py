@@ -80,7 +80,22 @@ from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch_time, ideal_s
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
 from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
-from tire_env.sensors.intelligent_tire import _SMALL_N, IntelligentTire, liner_acceleration
+from tire_env.sensors.intelligent_tire import (
+    _SMALL_N,
+    IntelligentTire,
+    liner_acceleration,
+    patch_half_angle,
+)
+from tire_env.sensors.realism import (
+    Constants,
+    draw_constants,
+    in_patch,
+    patch_of,
+    sensed_patch,
+    texture_of,
+    vibration_pole,
+    vibration_rms,
+)
 from tire_env.surfaces import Road
 
 __all__ = ["ABSVectorEnv", "TractionVectorEnv", "WheelVectorEnv"]
@@ -88,13 +103,14 @@ __all__ = ["ABSVectorEnv", "TractionVectorEnv", "WheelVectorEnv"]
 _COMMON_KEYWORDS = frozenset({
     "vehicle", "surface", "road", "initial_speed", "observation", "action_type", "noise",
     "randomize", "sensor_rate_hz", "control_rate_hz", "physics_rate_hz", "world",
-    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode"})
+    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode", "sensor_realism"})
 
 _TRUE_KEYS = ("speed", "wheel_speed", "slip", "normal_load", "friction_force", "mu",
               "contact_length", "distance", "rolling_radius")
 _EST_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", "slip",
              "contact_length", "wheel_accel", "torque", "nis", "valid_speed", "valid_friction",
-             "valid_load", "valid", "revolutions", "standstill", "gnss_fix")
+             "valid_load", "valid", "revolutions", "standstill", "gnss_fix",
+             "load_speed_change")
 _FRICTION = _FrictionArrays._fields
 _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
@@ -574,6 +590,16 @@ class WheelVectorEnv(VectorEnv):
         self._noise_fresh = np.ones(n, dtype=bool)  # no output sample yet
         self._accel_noise = _Stream(n, block * n_out)
         self._torque_noise = _Stream(n, block * n_out)
+        # the sensor's error sources (IntelligentTire._contour / _vibration, per env)
+        self._real = sens.realism
+        if not self._real.ideal:
+            self._real_stream = _Stream(n, block * (n_int + n_out))
+            self._real_c = np.zeros((4, n))  # Constants per env, one row per field
+            self._real_patch = patch_of(self.vehicle.tire)
+            self._vib_e = np.zeros(n)  # vibration AR(1) state (IntelligentTire._vibration)
+            self._vib_fresh = np.ones(n, dtype=bool)
+            self._vib_rho = vibration_pole(spec.bandwidth, spec.sample_rate_hz)
+            self._vib_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._accel_params = sens.accel_params
         self._torque_params = sens.torque_params
         self._noise_scale = sens.noise
@@ -763,6 +789,11 @@ class WheelVectorEnv(VectorEnv):
             g = gens[j]
             _noise_rng, _drop_rng, circ_rng = g[0].spawn(3)  # IntelligentTire._set_rng
             self._tire_noise.reset(i, circ_rng)
+            if not self._real.ideal:
+                const_rng, stream_rng = g[0].spawn(1)[0].spawn(2)
+                self._real_c[:, i] = draw_constants(self._real, const_rng)
+                self._real_stream.reset(i, stream_rng)
+                self._vib_fresh[i] = True
             self._noise_fresh[i] = True
             # ChassisAccelerometer.reset draws its bias first
             self._bias[i] = float(g[1].normal(0.0, ap.bias_std * sc)) \
@@ -946,11 +977,28 @@ class WheelVectorEnv(VectorEnv):
         rec = self._rec
         m = self._sched.m
         interp = []
+        real = not self._real.ideal
+        if real and self._real.vibration_density:
+            names = self._roads.surface_names(self._roads.segment(self.state.x))
+            self._texture = np.array([texture_of(nm) for nm in names.tolist()])
         for g, rows in groups:
             phi, w = rec["angle"][rows], rec["omega"][rows]
-            interp.append({"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,
-                           "alpha": w @ g.dif, "a_len": rec["half"][rows] @ g.lin,
-                           "hx": rec["ax"][rows] @ g.lin})
+            d = {"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,
+                 "alpha": w @ g.dif, "a_len": rec["half"][rows] @ g.lin,
+                 "hx": rec["ax"][rows] @ g.lin}
+            if real:
+                c = Constants(*(self._real_c[:, rows][:, :, None]))
+                t0 = self._sched._t[n_prev[rows] * self._sched.k][:, None]
+                a_s, shift = sensed_patch(self._real, c, self._real_patch, d["a_len"],
+                                          d["om"], t0)
+                # the sensor's angle ("psi"; the encoder reads the wheel's own, "ang")
+                d["psi"] = d["ang"] + shift / self._liner
+                if self._real.jitter_std:
+                    z = self._real_stream.take(rows, g.n_int)
+                    d["psi"] = d["psi"] + d["om"] * (self._real.jitter_std * z)
+                d["a_len"] = a_s + np.zeros_like(d["ang"])
+                d["tilt"] = c.tilt + np.zeros_like(d["ang"])
+            interp.append(d)
         circ = self._liner_all(groups, interp)
         for (g, rows), d, c in zip(groups, interp, circ, strict=True):
             self._sense_group(rows, g, n_prev[rows], d, c, m)
@@ -981,11 +1029,16 @@ class WheelVectorEnv(VectorEnv):
                     parts.append(a)
                 return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
-            _rad, circ = liner_acceleration(
-                cat("ang") + self._mount, cat("om"), cat("alpha"), cat("a_len"), self._liner,
+            tilted = not self._real.ideal and self._real.tilt_std > 0.0
+            rad, circ = liner_acceleration(
+                cat("psi" if "psi" in interp[0] else "ang") + self._mount, cat("om"),
+                cat("alpha"), cat("a_len"), self._liner,
                 tire_radius=self.vehicle.tire.radius, edge_length=self._edge,
                 grade=np.asarray(0.0), hub_accel_x=cat("hx"), hub_accel_z=0.0,
-                gravity=spec.gravity, radial=False)
+                gravity=spec.gravity, radial=tilted)
+            if tilted:  # IntelligentTire._contour: the radial axis leaks in
+                tilt = cat("tilt")
+                circ = np.cos(tilt) * circ + np.sin(tilt) * rad
             r0 = 0
             for k, c0, c1 in batch:
                 n_int = groups[k][0].n_int
@@ -1006,6 +1059,28 @@ class WheelVectorEnv(VectorEnv):
         if self._sigma_int > 0.0 and n_out:
             y = y + self._output_noise(rows, n_out)
         sel = slice(g.first_out, None, m)
+        if not self._real.ideal and self._real.vibration_density and n_out:
+            # IntelligentTire._vibration
+            psi = d["psi"][:, sel] + self._mount
+            gate = in_patch(psi, patch_half_angle(d["a_len"][:, sel], self.vehicle.tire.radius))
+            z = self._real_stream.take(rows, n_out)
+            rho = self._vib_rho
+            x = z * math.sqrt(1.0 - rho * rho)
+            fresh = self._vib_fresh[rows]
+            x[:, 0] = np.where(fresh, z[:, 0], x[:, 0])
+            e_prev = np.where(fresh, 0.0, self._vib_e[rows])
+            mats = self._vib_mats.get(n_out)
+            if mats is None:
+                from tire_env.sensors.intelligent_tire import ar_matrices
+
+                mats = self._vib_mats[n_out] = ar_matrices(rho, n_out)
+            e = x @ mats[0] + e_prev[:, None] * mats[1]
+            self._vib_e[rows] = e[:, -1]
+            self._vib_fresh[rows] = False
+            rms = vibration_rms(self._real, self.tire_spec.bandwidth,
+                                d["om"][:, sel] * self.vehicle.tire.radius,
+                                self._texture[rows][:, None])
+            y = y + gate * rms * e
         enc_ang, enc_om = self._encoder(rows, t_out, d["ang"][:, sel], d["om"][:, sel], first)
         rec = self._rec
         zoh = g.zoh
@@ -1046,6 +1121,8 @@ class WheelVectorEnv(VectorEnv):
                  first: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Encoder.read per env (own sample times, own history; back-filled at reset)."""
         res = self._res
+        if not self._real.ideal and self._real.eccentricity:  # Encoder._imperfect
+            ang = ang + self._real.eccentricity * np.sin(ang + self._real_c[3, rows][:, None])
         c = np.floor(ang * (1.0 / res))
         w = self._enc_w
         hc, he = self._hist_c[rows], self._hist_e[rows]

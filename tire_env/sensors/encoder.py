@@ -52,7 +52,21 @@ class Encoder:
         self.timer_resolution = check_real("timer_resolution", timer_resolution, 0.0, 1.0)
         self.window = max(1, round(self.omega_window * self.sample_rate_hz))
         self.resolution = 2.0 * math.pi / self.counts_per_rev
+        self.eccentricity = 0.0
+        self.eccentricity_phase = 0.0
         self.reset()
+
+    def set_eccentricity(self, amplitude: float, phase: float = 0.0) -> None:
+        """A code wheel mounted off-centre: the read angle is φ + A·sin(φ + φ₀) (a run-out
+        e on code radius r gives A = e/r; 0 switches it off). The M/T speed then ripples
+        by ±A·ω once per revolution."""
+        self.eccentricity = check_real("eccentricity", amplitude, 0.0, 0.1)
+        self.eccentricity_phase = check_real("phase", phase)
+
+    def _imperfect(self, ang: np.ndarray) -> np.ndarray:
+        if not self.eccentricity:
+            return ang
+        return ang + self.eccentricity * np.sin(ang + self.eccentricity_phase)
 
     def reset(self) -> None:
         """Forget the history (the next read starts a new record)."""
@@ -79,7 +93,7 @@ class Encoder:
         the angles), so the speed estimate is valid from the first sample.
         """
         t = np.asarray(t, dtype=float)
-        ang = np.asarray(true_angle, dtype=float)
+        ang = self._imperfect(np.asarray(true_angle, dtype=float))
         n = t.shape[-1]
         res = self.resolution
         c = np.floor(ang * (1.0 / res))

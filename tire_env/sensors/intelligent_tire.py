@@ -65,6 +65,16 @@ from tire_env._validation import bounded, check_real, validate_fields
 from tire_env.params import GRAVITY, TireParams, VehicleParams, get_vehicle
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.noise import NormalBlocks
+from tire_env.sensors.realism import (
+    SensorRealism,
+    draw_constants,
+    get_realism,
+    in_patch,
+    patch_of,
+    sensed_patch,
+    vibration_pole,
+    vibration_rms,
+)
 
 MIN_SAMPLE_RATE = 250.0
 """Lowest supported accelerometer sample rate [Hz]."""
@@ -461,6 +471,13 @@ class IntelligentTire:
         clock_offset: time of sample 0 [s].
         noise_draw: ``"grid"`` or ``"output"``: how the noise is drawn (module docstring;
             the same process, different numbers for one seed).
+        realism: the error sources (:mod:`tire_env.sensors.realism`): a preset name
+            (``"paper"``, ``"ideal"``), a :class:`~tire_env.sensors.realism.SensorRealism`
+            or None (ideal, the default of this class; the envs and the campaign default to
+            ``"paper"``). Their run constants are drawn from the generator (a child spawned
+            after the noise's), again at :meth:`reset` with a new generator.
+        installation: (tilt [rad], encoder phase [rad]) to use instead
+            of drawing them (the same installed sensor in several runs).
         axes: ``"all"`` or ``"circumferential"``: the latter emulates only the
             circumferential axis (what the estimators use); ``radial`` and ``lateral`` of
             the samples are then None. Its numbers are those of ``"all"`` (its noise has
@@ -470,7 +487,11 @@ class IntelligentTire:
     def __init__(self, vehicle: str | VehicleParams | TireParams = "passenger_car",
                  spec: AccelerometerSpec | None = None, *, encoder: Encoder | None = None,
                  rng: np.random.Generator | int = 0, clock_offset: float = 0.0,
-                 noise_draw: str = "grid", axes: str = "all") -> None:
+                 noise_draw: str = "grid", axes: str = "all",
+                 realism: str | SensorRealism | None = None,
+                 installation: tuple[float, float] | None = None) -> None:
+        self.realism = get_realism(realism)
+        self._installation = installation
         if noise_draw not in ("grid", "output"):
             raise ValueError(f"noise_draw={noise_draw!r} is not valid; choose 'grid' or "
                              f"'output'")
@@ -490,6 +511,7 @@ class IntelligentTire:
         if abs(self.encoder.sample_rate_hz - fs) > 1e-9 * fs:
             raise ValueError(f"encoder.sample_rate_hz={self.encoder.sample_rate_hz!r} must equal "
                              f"spec.sample_rate_hz={fs!r}: both are read on one clock")
+        self._patch = patch_of(self.tire)
         self._set_rng(rng)
         self._m = self.spec.internal_steps
         self.clock = SampleClock(fs * self._m, offset=clock_offset)
@@ -524,6 +546,7 @@ class IntelligentTire:
         """Clear the filter state, the clock and the encoder; optionally a new generator."""
         self._y = None
         self._e = None
+        self._vib_e = None
         self.clock.reset()
         self.encoder.reset()
         if rng is not None:
@@ -537,6 +560,20 @@ class IntelligentTire:
         # noise_draw="output" takes all its normals through these, in blocks
         self._noise_blocks = NormalBlocks(self._noise_rng, 2 * _NOISE_BLOCK)
         self._circ_blocks = NormalBlocks(self._circ_rng, _NOISE_BLOCK)
+        # the error sources (realism.py): the run's constants and the per-sample stream
+        # from a fourth child, spawned only when they are on (the ideal sensor draws
+        # exactly what it drew before)
+        self._rc = None
+        self._vib_e: Any = None  # vibration AR(1) state at the last output sample
+        self._vib_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        if not self.realism.ideal:
+            const_rng, stream_rng = self.rng.spawn(1)[0].spawn(2)
+            self._rc = draw_constants(self.realism, const_rng)
+            if self._installation is not None:  # one tire's sensor, several runs
+                tilt, phase = (float(v) for v in self._installation)
+                self._rc = self._rc._replace(tilt=tilt, encoder_phase=phase)
+            self._real_blocks = NormalBlocks(stream_rng, _NOISE_BLOCK)
+            self.encoder.set_eccentricity(self.realism.eccentricity, self._rc.encoder_phase)
 
     def _output_noise(self, batch: tuple[int, ...], out_first: int, n_out: int
                       ) -> np.ndarray:
@@ -574,6 +611,73 @@ class IntelligentTire:
             e, _zf = lfilter([1.0], [1.0, -rho], z, axis=-1, zi=(rho * e_prev)[..., None])
         self._e = e[..., -1].copy()
         return e
+
+    @property
+    def constants(self) -> Any:
+        """The run's drawn constants of the error sources (None for the ideal sensor)."""
+        return self._rc
+
+    def _contour(self, ang: Any, om: Any, alpha: Any, a_len: Any, fx: Any, fz: Any,
+                 all_axes: bool, t: Any, batch: tuple[int, ...]
+                 ) -> tuple[Any, Any, Any]:
+        """:func:`_liner` with the error sources of the contour and the installation
+        (realism.py): the peaks' lead/lag and the pressure drift on the half-length the
+        sensor sees, the sample-time jitter on its angle, its radius and its tilt.
+        Returns (radial or None, circumferential, in-patch gate of each sample)."""
+        real, c = self.realism, self._rc
+        a_s, shift = sensed_patch(real, c, self._patch, a_len, om, t)
+        liner = self.tire.liner_radius
+        psi = ang + shift / liner
+        n_int = np.shape(ang)[-1]
+        if real.jitter_std:
+            z = self._real_blocks.take(math.prod(batch) * n_int).reshape(batch + (n_int,))
+            psi = psi + om * (real.jitter_std * z)
+        psi = psi + self.spec.mounting_angle
+        tilt = c.tilt
+        a_s = np.asarray(a_s, dtype=float)
+        rad, circ = _liner(psi, om, alpha, a_s, liner, self.tire.radius, self._edge, fx, fz,
+                           all_axes or tilt != 0.0)
+        if tilt:
+            ct, st = math.cos(tilt), math.sin(tilt)
+            circ, rad = ct * circ + st * rad, (ct * rad - st * circ) if all_axes else None
+        gate = in_patch(psi, patch_half_angle(a_s, self.tire.radius))
+        return rad, circ, gate
+
+    def _vibration(self, gate: Any, om: Any, batch: tuple[int, ...], n_out: int) -> Any:
+        """The in-patch vibration at the output samples (realism.py), from the stream."""
+        if not self.realism.vibration_density:
+            return 0.0
+        z = self._real_blocks.take(math.prod(batch) * n_out).reshape(batch + (n_out,))
+        e = self._vibration_ar(z, self._vib_e)
+        self._vib_e = e[..., -1].copy()
+        rms = vibration_rms(self.realism, self.spec.bandwidth, om * self.tire.radius,
+                            self.texture)
+        return gate * rms * e
+
+    def _vibration_ar(self, z: np.ndarray, e_prev: Any) -> np.ndarray:
+        """The unit-variance AR(1) of the vibration band from the normals z (..., n)
+        (realism.vibration_pole); the first sample (e_prev None) starts stationary."""
+        rho = vibration_pole(self.spec.bandwidth, self.spec.sample_rate_hz)
+        n = z.shape[-1]
+        q = math.sqrt(1.0 - rho * rho)
+        x = z * q
+        if e_prev is None:
+            x[..., 0] = z[..., 0]
+            e_prev = np.zeros(z.shape[:-1])
+        if n <= _AR_MATRIX_N:
+            mats = self._vib_mats.get(n)
+            if mats is None:
+                mats = self._vib_mats[n] = ar_matrices(rho, n)
+            return x @ mats[0] + np.asarray(e_prev)[..., None] * mats[1]
+        from scipy.signal import lfilter
+
+        e, _zf = lfilter([1.0], [1.0, -rho], x, axis=-1,
+                         zi=(rho * np.asarray(e_prev, dtype=float))[..., None])
+        return e
+
+    texture = 1.0
+    """Texture factor of the surface under the wheel (realism.TEXTURE); the env sets it
+    every control step."""
 
     def noise_free(self, t: np.ndarray, angle: Any, omega: Any, half_length: Any, *,
                    alpha: Any = None, hub_accel_x: Any = 0.0, hub_accel_z: Any = 0.0,
@@ -678,11 +782,17 @@ class IntelligentTire:
         if g.ndim:
             g = g[..., None]
         all_axes = self.axes == "all"
-        rad, circ = liner_acceleration(ang + self.spec.mounting_angle, om, alpha, a_len,
-                                       self.tire.liner_radius, tire_radius=self.tire.radius,
-                                       edge_length=self._edge, grade=g, hub_accel_x=hx,
-                                       hub_accel_z=hz, gravity=self.spec.gravity,
-                                       radial=all_axes)
+        if self._rc is None:
+            rad, circ = liner_acceleration(ang + self.spec.mounting_angle, om, alpha, a_len,
+                                           self.tire.liner_radius, tire_radius=self.tire.radius,
+                                           edge_length=self._edge, grade=g, hub_accel_x=hx,
+                                           hub_accel_z=hz, gravity=self.spec.gravity,
+                                           radial=all_axes)
+        else:
+            fx = hx + self.spec.gravity * np.sin(g)
+            fz = hz + self.spec.gravity * np.cos(g)
+            rad, circ, gate = self._contour(ang, om, alpha, a_len, fx, fz, all_axes,
+                                            self.clock.times(j), batch)
         grid = self.noise_draw == "grid"
         if self._sigma_int > 0.0 and grid:
             # drawn sample-major, so a run cut into intervals draws the same noise
@@ -700,6 +810,9 @@ class IntelligentTire:
         y = self._filter(x, first_out, n_out)  # (..., 3, n_out)
         if self._sigma_int > 0.0 and not grid and n_out:
             y = y + self._output_noise(batch, int(out_j[0]), n_out)
+        if self._rc is not None and n_out:
+            y[..., 1, :] += self._vibration(gate[..., first_out::m], om[..., first_out::m],
+                                            batch, n_out)
         fsc = self.spec.full_scale
         if self.spec.adc_bits:
             lsb = self.spec.lsb
@@ -763,8 +876,13 @@ class IntelligentTire:
         tire = self.tire
         liner_radius = tire.liner_radius
         all_axes = self.axes == "all"
-        rad, circ = _liner(ang + self.spec.mounting_angle, om, alpha, a_len, liner_radius,
-                           tire.radius, self._edge, hx + c[1], hub_accel_z + c[2], all_axes)
+        if self._rc is None:
+            rad, circ = _liner(ang + self.spec.mounting_angle, om, alpha, a_len, liner_radius,
+                               tire.radius, self._edge, hx + c[1], hub_accel_z + c[2],
+                               all_axes)
+        else:
+            rad, circ, gate = self._contour(ang, om, alpha, a_len, hx + c[1],
+                                            hub_accel_z + c[2], all_axes, float(ts[0]), ())
         grid = self.noise_draw == "grid"
         if self._sigma_int > 0.0 and grid:
             x = np.swapaxes(self._noise_rng.standard_normal((n_int, 3)), -1, -2)
@@ -787,6 +905,9 @@ class IntelligentTire:
         self._y = yf * decay_n + x @ last_row
         if self._sigma_int > 0.0 and not grid and n_out:
             y = y + self._output_noise((), out_first, n_out)
+        if self._rc is not None and n_out:
+            sel_out = slice(first_out, None, m)
+            y[1] += self._vibration(gate[sel_out], om[sel_out], (), n_out)
         if not all_axes:
             y = y[1]  # the ADC and the dropouts act on each sample alone
         adc = self._adc
