@@ -103,6 +103,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="env steps between atomic checkpoints (0: only at the end)")
     p.add_argument("--resume", action="store_true",
                    help="continue from the latest complete checkpoint in DIR")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="allow --resume of a SAC/TD3/DQN run from a checkpoint with a replay "
+                        "buffer: stable-baselines3 stores it as a pickle, and loading a "
+                        "pickle runs any code its author put in it; use only on runs you "
+                        "made yourself (model files are always read as data)")
     p.add_argument("--eval-scenarios", type=_labels, default=None, metavar="LABELS",
                    help="comma-separated held-out scenario labels (default: all), "
                         "e.g. dry_asphalt@50,snow@100")
@@ -141,7 +146,8 @@ def run(args: argparse.Namespace) -> int:
                           tensorboard=not args.no_tensorboard, hyperparams=dict(args.hp),
                           mu_jump_prob=args.mu_jump_prob, surface_alpha=args.surface_alpha,
                           action_rate_penalty=args.action_rate_penalty,
-                          eval_scenarios=args.eval_scenarios)
+                          eval_scenarios=args.eval_scenarios,
+                          trust_pickle=args.trust_pickle)
     except (ValueError, TypeError, FileNotFoundError) as err:
         print(f"{prog}: error: {err}", file=sys.stderr)
         return 2

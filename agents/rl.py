@@ -538,6 +538,11 @@ def _atomic_json(path: Path, data: dict[str, Any]) -> None:
                                                           default=_jsonable) + "\n"))
 
 
+def _plain(value: Any) -> Any:
+    """``value`` as plain JSON values (what a JSON file gives back)."""
+    return json.loads(json.dumps(value, default=_jsonable, sort_keys=True))
+
+
 def _jsonable(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
@@ -585,6 +590,304 @@ def save_policy(model: Any, path: str | os.PathLike, metadata: dict[str, Any]) -
     meta = dict(metadata, sha256=_sha256(path), size=path.stat().st_size)
     _atomic_json(path.with_suffix(".json"), meta)
     return path
+
+
+# ---- reading SB3 zips without unpickling ------------------------------------------------------
+# stable-baselines3 writes a zip with a JSON part ``data`` (the algorithm's attributes;
+# objects it cannot write as JSON are pickled into ``":serialized:"`` strings) and torch
+# ``state_dict`` parts (``policy.pth`` …). ``PPO.load`` unpickles every ``:serialized:``
+# entry, which runs whatever code the file's author put there. The reader below never
+# decodes them: the keys SB3 pickles (spaces, schedules, classes, buffers) are rebuilt
+# from this project's own metadata and code, every other key must be plain JSON, and
+# the tensors are read with ``torch.load(weights_only=True)`` (tensors and containers
+# only; no code). See docs/reliability.md "Loading shared files".
+SB3_REBUILT_KEYS = frozenset({
+    "policy_class", "observation_space", "action_space", "lr_schedule", "learning_rate",
+    "clip_range", "clip_range_vf", "rollout_buffer_class", "replay_buffer_class",
+    "train_freq", "exploration_schedule", "action_noise", "_last_obs", "_last_original_obs",
+    "_last_episode_starts", "ep_info_buffer", "ep_success_buffer"})
+"""``data`` keys SB3 may pickle; their pickles are never decoded (rebuilt instead)."""
+SB3_PLAIN_KEYS = frozenset({
+    "_current_progress_remaining", "_episode_num", "_n_updates", "_n_calls",
+    "_num_timesteps_at_start", "_stats_window_size", "_total_timesteps", "batch_size",
+    "batch_norm_stats", "batch_norm_stats_target", "actor_batch_norm_stats",
+    "actor_batch_norm_stats_target", "critic_batch_norm_stats",
+    "critic_batch_norm_stats_target", "buffer_size", "ent_coef", "exploration_final_eps",
+    "exploration_fraction", "exploration_initial_eps", "exploration_rate", "gae_lambda",
+    "gamma", "gradient_steps", "learning_starts", "max_grad_norm", "n_envs", "n_epochs",
+    "n_steps", "normalize_advantage", "num_timesteps", "optimize_memory_usage",
+    "policy_delay", "policy_kwargs", "replay_buffer_kwargs", "rollout_buffer_kwargs",
+    "sde_sample_freq", "seed", "start_time", "target_entropy", "target_kl",
+    "target_noise_clip", "target_policy_noise", "target_update_interval", "tau",
+    "tensorboard_log", "use_sde", "use_sde_at_warmup", "verbose", "vf_coef"})
+"""``data`` keys that must hold plain JSON (no ``:serialized:`` anywhere inside)."""
+SB3_MEMBERS = frozenset({"data", "policy.pth", "pytorch_variables.pth", "policy.optimizer.pth",
+                         "actor.optimizer.pth", "critic.optimizer.pth",
+                         "ent_coef_optimizer.pth", "_stable_baselines3_version",
+                         "system_info.txt"})
+"""The parts of an SB3 zip (``*.pth``: torch state dicts)."""
+POLICY_KWARGS = {"net_arch": (list, dict), "log_std_init": (int, float),
+                 "ortho_init": (bool,), "full_std": (bool,), "use_expln": (bool,),
+                 "squash_output": (bool,), "share_features_extractor": (bool,),
+                 "normalize_images": (bool,), "n_critics": (int,), "use_sde": (bool,),
+                 "clip_mean": (int, float)}
+"""``policy_kwargs`` entries a policy file may carry (all plain values; no classes)."""
+MAX_DATA_BYTES = 16 << 20
+MAX_PTH_BYTES = 512 << 20
+MAX_JSON_DEPTH = 64
+"""Deepest nesting accepted in a policy's JSON (its metadata nests 4 deep)."""
+
+
+def _json_depth(value: Any, limit: int = MAX_JSON_DEPTH) -> int:
+    """Nesting depth of a parsed JSON value (stops counting past ``limit``)."""
+    depth, level = 0, [value]
+    while level and depth <= limit:
+        depth += 1
+        nxt: list[Any] = []
+        for v in level:
+            if isinstance(v, dict):
+                nxt.extend(v.values())
+            elif isinstance(v, list):
+                nxt.extend(v)
+        level = nxt
+    return depth - 1 if not level else depth
+
+
+def parse_json(text: str | bytes, where: str) -> Any:
+    """``json.loads`` for files users hand in: a bad or absurdly nested document is one
+    ValueError naming ``where`` (the file), never a RecursionError."""
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise ValueError(f"{where} nests deeper than {MAX_JSON_DEPTH} levels") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{where} is not valid JSON (corrupt or truncated): {err}") from None
+    if _json_depth(value) > MAX_JSON_DEPTH:
+        raise ValueError(f"{where} nests deeper than {MAX_JSON_DEPTH} levels")
+    return value
+
+
+def read_json_file(path: Path, what: str) -> Any:
+    """A JSON file as data (see :func:`parse_json`); OSError becomes ValueError."""
+    try:
+        text = path.read_bytes()
+    except OSError as err:
+        raise ValueError(f"{what} {str(path)!r} cannot be read: {err.strerror}") from None
+    return parse_json(text, f"{what} {str(path)!r}")
+
+
+def _has_serialized(value: Any) -> bool:
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            if ":serialized:" in v:
+                return True
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+    return False
+
+
+@dataclass
+class ModelFile:
+    """The parts of an SB3 zip read as data: the plain ``data`` entries, and the torch
+    state dicts by name (``"policy"``, ``"policy.optimizer"`` …) — only those asked for."""
+
+    path: Path
+    data: dict[str, Any]
+    state_dicts: dict[str, Any]
+    variables: dict[str, Any]
+    shapes: dict[str, list[int]] = field(default_factory=dict)
+    """The plain ``_shape`` SB3 writes beside its pickled spaces (checked, never trusted)."""
+
+
+def read_model_file(path: str | os.PathLike, *, parts: Sequence[str] = ("policy",),
+                    variables: bool = False) -> ModelFile:
+    """Read an SB3 model zip without unpickling anything.
+
+    Args:
+        path: the zip.
+        parts: the state dicts to read (``"<name>.pth"`` members), with
+            ``torch.load(weights_only=True)``; missing ones are an error.
+        variables: also read ``pytorch_variables.pth`` (SAC's entropy coefficient).
+
+    Raises:
+        ValueError naming the file and what is wrong: not a zip, a damaged or unknown
+        member, a ``data`` entry that is pickled where this reader expects plain JSON
+        (the way SB3 files carry code), an unknown key, a cut tensor file.
+    """
+    import io
+
+    import torch
+
+    path = Path(path)
+    where = f"model file {str(path)!r}"
+    try:
+        zf = zipfile.ZipFile(path)
+    except (OSError, zipfile.BadZipFile, ValueError) as err:
+        raise ValueError(f"{where} is not a valid zip (corrupt or truncated): {err}") from None
+    with zf:
+        infos = {i.filename: i for i in zf.infolist()}
+        if "data" not in infos:  # a cut zip can show a nested .pth archive's directory
+            raise ValueError(f"{where} has no 'data' member (corrupt or truncated, or not a "
+                             f"stable-baselines3 model)")
+        unknown = sorted(set(infos) - SB3_MEMBERS)
+        if unknown:
+            more = f" and {len(unknown) - 5} more" if len(unknown) > 5 else ""
+            raise ValueError(f"{where} holds unknown member(s) {unknown[:5]}{more}; refused "
+                             f"(a model zip holds only {sorted(SB3_MEMBERS)})")
+
+        def member(name: str, limit: int) -> bytes:
+            info = infos.get(name)
+            if info is None:
+                raise ValueError(f"{where} lacks its {name!r} member (corrupt or truncated)")
+            if info.file_size > limit:
+                raise ValueError(f"{where}: member {name!r} is {info.file_size} bytes; the "
+                                 f"limit is {limit}")
+            try:
+                return zf.read(name)
+            except (zipfile.BadZipFile, OSError, EOFError, ValueError) as err:  # CRC, cut
+                raise ValueError(f"{where}: member {name!r} is damaged (corrupt or "
+                                 f"truncated): {err}") from None
+
+        raw = parse_json(member("data", MAX_DATA_BYTES), f"{where} part 'data'")
+        if not isinstance(raw, dict):
+            raise ValueError(f"{where}: part 'data' must be a JSON object")
+        data: dict[str, Any] = {}
+        shapes: dict[str, list[int]] = {}
+        for key, value in raw.items():
+            if key in SB3_REBUILT_KEYS:  # never decoded; rebuilt from the project's metadata
+                shape = value.get("_shape") if isinstance(value, dict) else None
+                if isinstance(shape, list) and all(isinstance(n, int) for n in shape):
+                    shapes[key] = shape  # the plain copy SB3 writes beside the pickle
+                continue
+            if key not in SB3_PLAIN_KEYS:
+                kind = "a pickled object" if _has_serialized(value) else "an unknown key"
+                raise ValueError(f"{where}: part 'data' holds {kind} {key!r}; refused "
+                                 f"(a shared model file may only hold the keys "
+                                 f"stable-baselines3 writes)")
+            if _has_serialized(value):
+                raise ValueError(f"{where}: 'data' entry {key!r} is a pickled object where "
+                                 f"plain JSON is expected; refused (pickles can run code)")
+            data[key] = value
+
+        def tensors(name: str) -> Any:
+            blob = member(name, MAX_PTH_BYTES)
+            try:
+                return torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+            except Exception as err:  # torch raises RuntimeError, UnpicklingError, EOFError …
+                msg = str(err).splitlines()[0] if str(err) else type(err).__name__
+                raise ValueError(f"{where}: member {name!r} is not a readable tensor file "
+                                 f"(corrupt, truncated or not plain tensors): {msg}") from None
+
+        state = {p: tensors(f"{p}.pth") for p in parts}
+        extra = tensors("pytorch_variables.pth") if variables else {}
+    for p, sd in state.items():
+        if not isinstance(sd, dict):
+            raise ValueError(f"{where}: member '{p}.pth' is not a state dict")
+    if not isinstance(extra, dict):
+        raise ValueError(f"{where}: member 'pytorch_variables.pth' is not a dict of tensors")
+    n = data.get("num_timesteps")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ValueError(f"{where}: 'data' num_timesteps must be an integer >= 0, got {n!r}")
+    return ModelFile(path, data, state, extra, shapes)
+
+
+def _policy_kwargs(mf: ModelFile) -> dict[str, Any]:
+    pk = mf.data.get("policy_kwargs") or {}
+    if not isinstance(pk, dict):
+        raise ValueError(f"model file {str(mf.path)!r}: policy_kwargs must be an object")
+    arch = pk.get("net_arch", [])
+    sizes = list(arch.values()) if isinstance(arch, dict) else [arch]
+    if not all(isinstance(a, list) and all(isinstance(n, int) and not isinstance(n, bool)
+                                           and 0 < n <= 4096 for n in a) for a in sizes):
+        raise ValueError(f"model file {str(mf.path)!r}: policy_kwargs net_arch={arch!r} must "
+                         f"be a list (or dict of lists) of layer sizes in [1, 4096]")
+    for k, v in pk.items():
+        if k not in POLICY_KWARGS or isinstance(v, bool) != (POLICY_KWARGS[k] == (bool,)) \
+                or not isinstance(v, POLICY_KWARGS[k]):
+            raise ValueError(f"model file {str(mf.path)!r}: policy_kwargs entry {k!r}={v!r} "
+                             f"is not one this reader accepts ({sorted(POLICY_KWARGS)})")
+    return dict(pk)
+
+
+def policy_spaces(fields: Sequence[str], action_type: str) -> tuple[gym.Space, gym.Space]:
+    """Observation and action spaces of a policy, rebuilt from its metadata: the bounds of
+    each named observation field (the env's field tables) and the action type."""
+    from gymnasium import spaces
+
+    from tire_env.envs.base import ESTIMATED_FIELDS, TRUE_FIELDS
+
+    table = {f[0]: f for f in ESTIMATED_FIELDS + TRUE_FIELDS}
+    unknown = [f for f in fields if f not in table]
+    if unknown or not fields:
+        raise ValueError(f"observation_fields {unknown or list(fields)} are not fields of "
+                         f"the tire-env observation")
+    low = np.array([table[f][1] for f in fields], dtype=np.float32)
+    high = np.array([table[f][2] for f in fields], dtype=np.float32)
+    act = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32) if action_type == "continuous"
+           else spaces.Discrete(3))
+    return spaces.Box(low, high, dtype=np.float32), act
+
+
+def build_inference_model(algo: str, mf: ModelFile, obs_space: gym.Space,
+                          act_space: gym.Space) -> Any:
+    """An SB3 model of ``algo`` for acting: the network of ``mf`` (its plain
+    ``policy_kwargs``), the given spaces, the weights of ``policy.pth`` (strict)."""
+    cls = _algo_class(algo)
+    kw: dict[str, Any] = {}
+    if algo in OFF_POLICY_ALGOS:
+        kw["buffer_size"] = 1  # acting needs no replay buffer
+    if algo == "sac":
+        ent = mf.data.get("ent_coef", "auto")
+        kw["ent_coef"] = ent if isinstance(ent, str | int | float) and not isinstance(
+            ent, bool) else "auto"
+        kw["target_entropy"] = -float(np.prod(act_space.shape))  # SAC's "auto" (needs no env)
+    model = cls(policy="MlpPolicy", env=None, device="cpu", _init_setup_model=False,
+                policy_kwargs=_policy_kwargs(mf), **kw)
+    model.observation_space, model.action_space = obs_space, act_space
+    model.n_envs = 1
+    try:
+        model._setup_model()
+        model.policy.load_state_dict(mf.state_dicts["policy"], strict=True)
+    except (RuntimeError, ValueError, KeyError, TypeError) as err:
+        msg = str(err).splitlines()[0]
+        raise ValueError(f"model file {str(mf.path)!r}: its policy.pth does not fit a "
+                         f"{algo} network for these spaces ({msg})") from None
+    model.num_timesteps = int(mf.data["num_timesteps"])
+    model.policy.set_training_mode(False)
+    return model
+
+
+def restore_training_state(model: Any, path: Path) -> ModelFile:
+    """Load a checkpoint zip's tensors into ``model`` (built with the run's settings):
+    every state dict SB3 saves for it (network and optimizers, ``weights_only``), its
+    torch variables and the step/update counters."""
+    names, var_names = model._get_torch_save_params()
+    mf = read_model_file(path, parts=names, variables=bool(var_names))
+    where = f"checkpoint {str(path)!r}"
+    unknown = sorted(set(mf.variables) - set(var_names))
+    if unknown:
+        raise ValueError(f"{where}: unknown torch variable(s) {unknown}")
+    try:
+        model.set_parameters(mf.state_dicts, exact_match=True, device="cpu")
+        for name in var_names:
+            if mf.variables.get(name) is not None:
+                import torch
+
+                if not isinstance(mf.variables[name], torch.Tensor):
+                    raise ValueError(f"torch variable {name!r} is not a tensor")
+                getattr(model, name).data = mf.variables[name].data
+    except (RuntimeError, ValueError, KeyError, TypeError, AttributeError) as err:
+        msg = str(err).splitlines()[0]
+        raise ValueError(f"{where} does not fit this run's model ({msg})") from None
+    model.num_timesteps = int(mf.data["num_timesteps"])
+    for key in ("_n_updates", "_episode_num", "_n_calls"):
+        v = mf.data.get(key)
+        if isinstance(v, int) and not isinstance(v, bool) and v >= 0 and hasattr(model, key):
+            setattr(model, key, v)
+    return mf
 
 
 # ---- loading a policy ------------------------------------------------------------------------
@@ -776,11 +1079,7 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
     if not meta_path.is_file():
         raise ValueError(f"policy {str(path)!r} has no metadata file {meta_path.name!r} beside "
                          f"it")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"policy metadata {str(meta_path)!r} is not valid JSON "
-                         f"(corrupt or truncated): {err}") from None
+    meta = read_json_file(meta_path, "policy metadata")
     if not isinstance(meta, dict):
         raise ValueError(f"policy metadata {str(meta_path)!r} must be a JSON object")
     missing = [k for k in _REQUIRED if k not in meta]
@@ -794,12 +1093,25 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
                          f"this tire-env reads version {FORMAT_VERSION}")
     if meta["algo"] not in ALGOS:
         raise ValueError(f"policy {str(path)!r} names an unknown algo {meta['algo']!r}")
+    fields = meta["observation_fields"]
+    if not isinstance(fields, list) or not all(isinstance(f, str) for f in fields):
+        raise ValueError(f"policy metadata {str(meta_path)!r}: observation_fields must be a "
+                         f"list of names")
+    if meta["action_type"] not in ("continuous", "discrete"):
+        raise ValueError(f"policy metadata {str(meta_path)!r}: action_type "
+                         f"{meta['action_type']!r} is not 'continuous' or 'discrete'")
     return meta
 
 
 def load_policy(path: str | os.PathLike | None = None, env: gym.Env | None = None, *,
                 true_inputs: bool = False) -> Policy:
     """Load a policy zip and its metadata; check ``env`` and bind to it when given.
+
+    Safe on files from anyone: nothing in the zip is unpickled (:func:`read_model_file`);
+    the spaces are rebuilt from the metadata (:func:`policy_spaces`) and only the network
+    weights (``policy.pth``, ``torch.load(weights_only=True)``) are read. The SHA-256 in
+    the metadata catches a damaged or swapped zip; it is not a signature (whoever writes
+    the zip can write the JSON).
 
     Args:
         path: the ``.zip`` (its ``.json`` must sit beside it); None loads the shipped
@@ -809,7 +1121,8 @@ def load_policy(path: str | os.PathLike | None = None, env: gym.Env | None = Non
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: corrupt or truncated file, checksum or format mismatch, or an env
+        ValueError: corrupt or truncated file, a pickled or unknown entry in it, checksum
+            or format mismatch, a step count that differs from the metadata's, or an env
             that differs from the one the policy was trained for.
     """
     path = Path(DEFAULT_POLICY if path is None else path)
@@ -821,29 +1134,20 @@ def load_policy(path: str | os.PathLike | None = None, env: gym.Env | None = Non
     if _sha256(path) != meta["sha256"]:
         raise ValueError(f"policy {str(path)!r} does not match the checksum in its metadata "
                          f"(corrupt or truncated, or replaced without its metadata)")
-    try:
-        with zipfile.ZipFile(path) as zf:
-            bad = zf.testzip()
-        if bad is not None:
-            raise ValueError(f"member {bad!r} is damaged")
-        model = _algo_class(meta["algo"]).load(path, device="cpu",
-                                               custom_objects=_LOAD_OBJECTS)
-    except Exception as err:  # SB3/torch raise many kinds on a damaged file
-        raise ValueError(f"policy {str(path)!r} could not be loaded (corrupt or truncated?): "
-                         f"{type(err).__name__}: {err}") from None
-    policy = Policy(model, meta, path)
-    shape = list(model.observation_space.shape)
-    if shape != [len(meta["observation_fields"])]:
+    mf = read_model_file(path)
+    if "num_timesteps" in meta and meta["num_timesteps"] != mf.data["num_timesteps"]:
+        raise ValueError(f"policy {str(path)!r} holds a model of {mf.data['num_timesteps']} "
+                         f"steps but its metadata says num_timesteps={meta['num_timesteps']!r}")
+    obs_space, act_space = policy_spaces(meta["observation_fields"], meta["action_type"])
+    shape = mf.shapes.get("observation_space")
+    if shape is not None and shape != list(obs_space.shape):
         raise ValueError(f"policy {str(path)!r} has observation shape {shape} but its metadata "
                          f"lists {len(meta['observation_fields'])} fields")
+    model = build_inference_model(meta["algo"], mf, obs_space, act_space)
+    policy = Policy(model, meta, path)
     if env is not None:
         policy.bind(env, true_inputs=true_inputs)
     return policy
-
-
-# Schedules are pickled closures; they are not needed to act, so replace them on load.
-_LOAD_OBJECTS = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0,
-                 "clip_range": lambda _: 0.0, "exploration_schedule": lambda _: 0.0}
 
 
 # ---- checkpoints -----------------------------------------------------------------------------
@@ -870,7 +1174,7 @@ def list_checkpoints(out_dir: str | os.PathLike) -> list[Checkpoint]:
         if not m:
             continue
         try:
-            state = json.loads(p.read_text())
+            state = read_json_file(p, "checkpoint")
             files = state["files"]
             ok = all((ckdir / name).is_file() and (ckdir / name).stat().st_size == size
                      for name, size in files.items())
@@ -946,6 +1250,7 @@ def _sb3_callbacks() -> Any:
                      "files": files, "best_efficiency": self.run.best_efficiency,
                      "last_eval": self.run.last_eval, "wall_time": self.run.elapsed(),
                      "eval_time": self.run.eval_time, **self.run.vectorization,
+                     "hyperparams": _plain(self.run.hyperparams),
                      **self.run.identity()}
             _atomic_json(ckdir / f"ckpt_{n}.json", state)
             self.last = n
@@ -1024,7 +1329,7 @@ class _Run:
         self.vectorization = dict(vectorization or {})
         self.eval_time = 0.0
         self.env_id, self.env_kwargs = spec.env_id, spec.env_kwargs
-        self.hyperparams = hyperparams
+        self.hyperparams = _plain(hyperparams)
         self.scenarios = scenarios
         self.verbose = verbose
         self.best_efficiency: float | None = None
@@ -1097,7 +1402,9 @@ def _schedule(name: str, value: Any) -> Any:
 
 def _build_model(algo: str, vec_env: Any, hp: dict[str, Any], seed: int, tb: str | None) -> Any:
     cls = _algo_class(algo)
-    hp = dict(hp)
+    import copy
+
+    hp = copy.deepcopy(hp)  # SB3 writes into policy_kwargs
     if "learning_rate" in hp:
         hp["learning_rate"] = _schedule("learning_rate", hp["learning_rate"])
     sigma = hp.pop("action_noise_sigma", None)
@@ -1123,7 +1430,7 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
           hyperparams: dict[str, Any] | None = None, mu_jump_prob: float = 0.25,
           surface_alpha: float = 0.5, per_step_reward: bool = True,
           action_mode: str | None = None, action_rate_penalty: float | None = None,
-          eval_scenarios: Sequence[str] | None = None,
+          eval_scenarios: Sequence[str] | None = None, trust_pickle: bool = False,
           torch_threads: int | None = 1, verbose: int = 1) -> TrainResult:
     """Train ``algo`` on ``env_id`` for ``timesteps`` env steps, writing into ``out_dir``.
 
@@ -1143,10 +1450,11 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             env; the env steps cost a fraction, so the PPO update dominates).
         eval_freq: env steps between held-out evaluations (0: only at the end).
         checkpoint_freq: env steps between checkpoints (0: only at the end).
-        resume: continue from the latest complete checkpoint in ``out_dir`` (its model,
-            hyper-parameters, step counter and replay buffer; the algo, env settings and
-            seed must match) or start afresh when there is none; without it an
-            ``out_dir`` that already holds checkpoints is refused.
+        resume: continue from the latest complete checkpoint in ``out_dir`` (its network
+            and optimizer tensors, step counter and replay buffer; the algo, env settings,
+            hyper-parameters and seed must match) or start afresh when there is none;
+            without it an ``out_dir`` that already holds checkpoints is refused. The
+            checkpoint zip is read as data (:func:`restore_training_state`).
         progress_bar: show a tqdm/rich progress bar.
         tensorboard: write TensorBoard logs to ``out_dir/tb``.
         hyperparams: algorithm keywords merged over :func:`default_hyperparams`.
@@ -1163,6 +1471,9 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             vs 0.935 at 300 k steps) — and 0 for DQN.
         eval_scenarios: labels of the held-out scenarios to evaluate on (None: all of
             :data:`EVAL_SCENARIOS` for the env id).
+        trust_pickle: allow resuming an off-policy run (SAC, TD3, DQN) whose checkpoint
+            holds a replay buffer: SB3 writes it as a pickle, and unpickling a file runs
+            any code its author put in it. Only for checkpoints you made yourself.
         torch_threads: torch intra-op threads (None: torch's default).
         verbose: 1 prints evaluations and a summary, 0 is silent.
 
@@ -1232,9 +1543,19 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
                 raise ValueError(f"cannot resume: the checkpoint {ckpt.model.name!r} in "
                                  f"{str(out)!r} was made with {key}={ckpt.state.get(key)!r}, "
                                  f"this run asks for {key}={value!r}")
+        recorded_hp = ckpt.state.get("hyperparams")
+        if recorded_hp is not None and recorded_hp != _plain(hp):
+            raise ValueError(f"cannot resume: the checkpoint {ckpt.model.name!r} in "
+                             f"{str(out)!r} was made with hyper-parameters {recorded_hp!r}, "
+                             f"this run asks for {_plain(hp)!r}")
+        if ckpt.replay is not None and not trust_pickle:
+            raise ValueError(f"checkpoint {str(ckpt.model)!r} comes with a replay buffer "
+                             f"{ckpt.replay.name!r}, which is a pickle and can run code when "
+                             f"loaded; pass trust_pickle=True (--trust-pickle) only for a run "
+                             f"you made yourself")
         run.best_efficiency = ckpt.state.get("best_efficiency")
         try:  # a best model saved after that checkpoint (then the run was killed) counts
-            best_meta = json.loads((out / "best_model.json").read_text())
+            best_meta = read_json_file(out / "best_model.json", "policy metadata")
             best_on_disk = float(best_meta["mean_efficiency"])
             if run.best_efficiency is None or best_on_disk > run.best_efficiency:
                 run.best_efficiency = best_on_disk
@@ -1267,9 +1588,15 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     tb = str(out / "tb") if tensorboard else None
     try:
         if ckpt is not None:
-            model = _algo_class(algo).load(ckpt.model, env=venv, device="cpu",
-                                           tensorboard_log=tb)
-            if ckpt.replay is not None:
+            # a fresh model of this run's settings, then the checkpoint's tensors (read
+            # as data: nothing in the zip is unpickled)
+            model = _build_model(algo, venv, hp, seed, tb)
+            mf = restore_training_state(model, ckpt.model)
+            if mf.data["num_timesteps"] != ckpt.steps:
+                raise ValueError(f"checkpoint {str(ckpt.model)!r} holds a model of "
+                                 f"{mf.data['num_timesteps']} steps but its JSON says "
+                                 f"num_timesteps={ckpt.steps}")
+            if ckpt.replay is not None:  # trust_pickle was checked before any work
                 model.load_replay_buffer(ckpt.replay)
             model.set_random_seed(seed + ckpt.steps)
             if verbose:

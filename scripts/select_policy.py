@@ -76,7 +76,6 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     import gymnasium as gym
-    from stable_baselines3 import PPO
 
     from agents import rl
 
@@ -100,7 +99,9 @@ def main(argv: list[str] | None = None) -> int:
     out_dir.mkdir(exist_ok=True)
     table: list[tuple[int, Path, dict, dict]] = []
     for n, path in ckpts:
-        model = PPO.load(path, device="cpu", custom_objects=rl._LOAD_OBJECTS)
+        model = rl.build_inference_model(  # read as data: nothing is unpickled
+            "ppo", rl.read_model_file(path),
+            *rl.policy_spaces(template["observation_fields"], template["action_type"]))
         state_p = path.with_suffix(".json")
         state = json.loads(state_p.read_text()) if state_p.is_file() else {}
         meta = dict(template, num_timesteps=n, wall_time=state.get("wall_time"))

@@ -379,7 +379,9 @@ def test_off_policy_algos_checkpoint_the_replay_buffer(tmp_path: Path, algo: str
     res = tiny_train(tmp_path, **kw)
     ck = rl.latest_checkpoint(tmp_path)
     assert ck.steps == 200 and ck.replay is not None and ck.replay.is_file()
-    res2 = tiny_train(tmp_path, resume=True, **{**kw, "timesteps": 300})
+    with pytest.raises(ValueError, match="replay buffer.*pickle"):  # not without consent
+        tiny_train(tmp_path, resume=True, **{**kw, "timesteps": 300})
+    res2 = tiny_train(tmp_path, resume=True, trust_pickle=True, **{**kw, "timesteps": 300})
     assert res2.resumed_from == 200 and res2.num_timesteps == 300
     env = gym.make(ABS, **TRUE, action_type="discrete" if algo == "dqn" else "continuous")
     policy = rl.load_policy(res.model_path, env=env)
