@@ -18,9 +18,10 @@ What the agent trains on (all recorded in the policy metadata):
   a random μ-jump road (:class:`ScenarioRandomization`);
 * the env's reward scaled by T*/Δt per episode (:class:`PerStepReward`), which leaves
   the ranking of stops unchanged and makes each step O(1) on every surface;
-* for the continuous algos, a log action scale (:class:`LogAction`): the torque a road
-  can take spans ~25× from ice to dry asphalt. The shipped :class:`Policy` applies the
-  mapping itself, so it acts in the plain env like a classical controller.
+* for the continuous algos, a log action scale (the env option ``action_scale="log"``,
+  :func:`tire_env.envs.options.log_scale`): the torque a road can take spans ~25× from
+  ice to dry asphalt. :class:`Policy` applies the mapping itself in an env with the
+  linear scale, so it acts in the plain env like a classical controller.
 
 Layout of an output directory ``DIR``::
 
@@ -64,7 +65,7 @@ import gymnasium as gym
 import numpy as np
 
 import tire_env
-from tire_env.envs.options import RANDOM_SURFACES
+from tire_env.envs.options import LOG_FLOOR, RANDOM_SURFACES, log_scale
 from tire_env.surfaces import Road
 
 FORMAT = "tire-env-policy"
@@ -273,47 +274,23 @@ class ScenarioRandomization(gym.Wrapper):
 
 
 ACTION_MODES = ("log", "direct")
-LOG_FLOOR = 0.01
-"""Command level of the action −1 in the log action mode (1 % of the actuator's τ_max)."""
+"""How the agent's action reaches the env: "log" — the env option ``action_scale="log"``
+(:func:`tire_env.envs.options.log_scale`) — or "direct" (the env's linear action)."""
 
 
 def log_action(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
-    """Log action mode → env action: the command level is ``floor^((1 − a)/2)``, so
-    a = 1 is full scale, a = −1 is ``floor`` and equal steps of a are equal *ratios* of
-    torque.
-
-    The brake torque a road can take spans ~25× from ice to dry asphalt; on a log scale
-    the same policy resolution serves every surface, and a relative torque change has
-    the same effect on the slip dynamics everywhere (they scale with μ·Fz·R).
-    """
-    return log_actions(np.asarray(a, dtype=np.float64).reshape(-1)[:1], floor)[0]
+    """Log-scale action → linear env action, shape (1,) float32
+    (:func:`tire_env.envs.options.log_scale` of the first value; what the env does itself
+    with ``action_scale="log"``)."""
+    return log_scale(np.asarray(a, dtype=np.float64).reshape(-1)[:1], floor
+                     ).astype(np.float32)
 
 
 def log_actions(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
     """:func:`log_action` for a batch: the first column of ``a`` (N, ...) → (N, 1) float32,
-    each row bit-identical to :func:`log_action` of that row.
-
-    The power is libm's, one row at a time: numpy's SIMD ``power`` differs from it by an
-    ulp on ~5 % of the inputs (and only on long arrays), which would make a batched run
-    drift from the single env's.
-    """
+    each row bit-identical to :func:`log_action` of that row."""
     x = np.asarray(a, dtype=np.float64)
-    x = np.clip(x.reshape(x.shape[0], -1)[:, 0], -1.0, 1.0)
-    level = np.array([floor ** (0.5 * (1.0 - v)) for v in x.tolist()], dtype=np.float64)
-    return (2.0 * level - 1.0).astype(np.float32).reshape(-1, 1)
-
-
-class LogAction(gym.ActionWrapper):
-    """The agent acts in the log action mode (:func:`log_action`); continuous only."""
-
-    def __init__(self, env: gym.Env, floor: float = LOG_FLOOR):
-        super().__init__(env)
-        if env.unwrapped.action_type != "continuous":
-            raise ValueError("the log action mode needs action_type='continuous'")
-        self.floor = float(floor)
-
-    def action(self, action: Any) -> np.ndarray:
-        return log_action(action, self.floor)
+    return log_scale(x.reshape(x.shape[0], -1)[:, 0], floor).astype(np.float32).reshape(-1, 1)
 
 
 class ActionRatePenalty(gym.Wrapper):
@@ -397,15 +374,16 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, mu_jump_p
              monitor: bool = True, guard: bool = True) -> gym.Env:
     """One training env: ``gym.make(env_id, **env_kwargs)`` with the training wrappers."""
     check_env_id(env_id)
-    env = gym.make(env_id, **(env_kwargs or {}))
+    kw = dict(env_kwargs or {})
+    if action_mode == "log":
+        kw["action_scale"] = "log"  # the env maps the action itself (a portable policy)
+    env = gym.make(env_id, **kw)
     if guard:
         env = StepErrorGuard(env)
     if env_id == "tire_env/ABS-v0" and (env_kwargs or {}).get("randomize", False):
         env = ScenarioRandomization(env, alpha=surface_alpha, jump_prob=mu_jump_prob)
     if per_step_reward:
         env = PerStepReward(env)
-    if action_mode == "log":
-        env = LogAction(env)
     if action_rate_penalty > 0:
         env = ActionRatePenalty(env, action_rate_penalty)
     if monitor:
@@ -569,9 +547,23 @@ def _env_facts(env: gym.Env) -> dict[str, Any]:
             "observation_shape": list(base.observation_space.shape)}
 
 
+def portable_env_kwargs(train_kwargs: dict[str, Any], action_mode: str) -> dict[str, Any]:
+    """The ``gym.make`` keywords a policy acts in without tire-env's own loader: the
+    training keywords without the randomisation (the scenario comes from ``reset``
+    options), and the action scale it was trained on. With them,
+    ``PPO.load(zip).predict(obs, deterministic=True)`` in
+    ``gym.make(meta["env_id"], **meta["env_kwargs"])`` is the policy's own action."""
+    kw = _plain(eval_env_kwargs(train_kwargs))
+    if action_mode == "log":
+        kw["action_scale"] = "log"
+    return kw
+
+
 def policy_metadata(algo: str, env: gym.Env, env_kwargs: dict[str, Any], **extra: Any
                     ) -> dict[str, Any]:
-    """The metadata written beside a policy zip (without its checksum)."""
+    """The metadata written beside a policy zip (without its checksum). ``env_kwargs``:
+    the env to act in (:func:`portable_env_kwargs`); the training env's keywords are in
+    ``training["env_kwargs"]``."""
     import stable_baselines3 as sb3
 
     meta = {"format": FORMAT, "format_version": FORMAT_VERSION, "algo": check_algo(algo),
@@ -895,50 +887,25 @@ _REQUIRED = ("format", "format_version", "algo", "env_id", "tire_env_version", "
              "action_type", "observation_fields", "sha256")
 
 
-def _numpy_actor(model: Any) -> Callable[[np.ndarray], np.ndarray] | None:
-    """The deterministic actor of an SB3 MLP policy as numpy ops (~10× faster than
-    ``model.predict`` for one observation); None when the network is not a plain MLP.
-
-    Returns raw outputs: PPO's mean, SAC's tanh(mean), TD3's actor, DQN's Q-values.
-    """
-    from torch import nn
+def _actor(model: Any) -> Callable[[np.ndarray], np.ndarray]:
+    """The deterministic action of an SB3 model for one observation: what
+    ``model.predict(x, deterministic=True)`` returns, bit for bit (the same torch ops),
+    without its per-call input checks (~4× faster for one observation)."""
+    import torch
+    from gymnasium import spaces
 
     pol = model.policy
-    name = type(model).__name__
-    if name == "PPO":
-        from stable_baselines3.common.torch_layers import FlattenExtractor
-
-        if not isinstance(pol.pi_features_extractor, FlattenExtractor):
-            return None
-        layers = [*pol.mlp_extractor.policy_net, pol.action_net]
-    elif name == "SAC":
-        layers = [*pol.actor.latent_pi, pol.actor.mu, nn.Tanh()]
-    elif name == "TD3":
-        layers = [*pol.actor.mu]
-    elif name == "DQN":
-        layers = [*pol.q_net.q_net]
-    else:
-        return None
-    ops: list[tuple[str, np.ndarray | None, np.ndarray | None]] = []
-    for m in layers:
-        if isinstance(m, nn.Linear):
-            ops.append(("linear", m.weight.detach().cpu().numpy().T.copy(),
-                        m.bias.detach().cpu().numpy().copy()))
-        elif isinstance(m, nn.Tanh | nn.ReLU):
-            ops.append((type(m).__name__.lower(), None, None))
-        elif not isinstance(m, nn.Identity | nn.Flatten):
-            return None
+    box = isinstance(pol.action_space, spaces.Box)
 
     def forward(x: np.ndarray) -> np.ndarray:
-        h = np.asarray(x, dtype=np.float32).reshape(1, -1)
-        for kind, w, b in ops:
-            if kind == "linear":
-                h = h @ w + b
-            elif kind == "tanh":
-                h = np.tanh(h)
-            else:
-                h = np.maximum(h, 0.0)
-        return h[0]
+        obs = torch.as_tensor(np.asarray(x, dtype=np.float32).reshape(1, -1))
+        with torch.no_grad():
+            act = pol._predict(obs, deterministic=True)
+        out = act.cpu().numpy().reshape((-1, *pol.action_space.shape))[0]
+        if box:
+            out = pol.unscale_action(out) if pol.squash_output else \
+                np.clip(out, pol.action_space.low, pol.action_space.high)
+        return out
 
     return forward
 
@@ -954,8 +921,8 @@ class Policy:
     """A trained policy with the controllers' interface: ``reset()``, ``act(obs, info)``.
 
     Actions are deterministic (the distribution's mode) and are env actions: a policy
-    trained in the log action mode maps its output to the env's action itself
-    (:func:`log_action`). Build one with :func:`load_policy`;
+    trained in the log action mode maps its output to the env's linear action itself
+    (:func:`log_action`), unless it is bound to an env with ``action_scale="log"``. Build one with :func:`load_policy`;
     :attr:`metadata` holds what it was trained for. Unbound, ``act`` takes observations
     in the policy's own layout; :meth:`bind` adapts it to an env whose observation holds
     more fields (``"both"``) or, with ``true_inputs=True``, feeds an estimated-observation
@@ -976,7 +943,16 @@ class Policy:
         self._index: np.ndarray | None = None
         self._torque_scale: float | None = None
         self.true_inputs = False
-        self._forward = _numpy_actor(model)
+        self._forward = _actor(model)
+        # map log-scale outputs to linear env actions here, unless the env does it
+        self._map_log = self.action_mode == "log"
+
+    def _bind_action_scale(self, env: gym.Env) -> None:
+        scale = getattr(env.unwrapped, "action_scale", "linear")
+        if scale == "log" and self.action_mode != "log":
+            raise ValueError(f"policy {str(self.path)!r} acts on the linear action scale but "
+                             f"the env has action_scale='log'")
+        self._map_log = self.action_mode == "log" and scale == "linear"
 
     def check_env(self, env: gym.Env) -> None:
         """Raise ValueError naming the first difference between this policy's metadata and
@@ -1004,6 +980,7 @@ class Policy:
         facts = _env_facts(env)
         env_fields = facts["observation_fields"]
         self._index, self._torque_scale, self.true_inputs = None, None, False
+        self._bind_action_scale(env)
         if not true_inputs and env_fields == self.fields:
             self.check_env(env)
             return self
@@ -1055,16 +1032,10 @@ class Policy:
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> Any:
         """The deterministic env action for one observation."""
         x = self.inputs(obs, info)
-        if self._forward is not None:
-            out = self._forward(x)
-            if self.discrete:
-                return int(np.argmax(out))
-            action = np.clip(out, -1.0, 1.0)
-        else:
-            action, _ = self.model.predict(x, deterministic=True)
+        action = self._forward(x)
         if self.discrete:
             return int(np.asarray(action).reshape(-1)[0])
-        if self.action_mode == "log":
+        if self._map_log:
             return log_action(action)
         return np.asarray(action, dtype=np.float32).reshape(-1)
 
@@ -1354,7 +1325,8 @@ class _Run:
 
     def metadata(self, model: Any, **extra: Any) -> dict[str, Any]:
         settings = self.spec.settings()
-        return policy_metadata(self.algo, self.eval_env, settings.pop("env_kwargs"),
+        return policy_metadata(self.algo, self.eval_env,
+                               portable_env_kwargs(settings["env_kwargs"], self.spec.action_mode),
                                action_mode=self.spec.action_mode, seed=self.seed,
                                num_timesteps=int(model.num_timesteps),
                                hyperparams=self.hyperparams, training=settings,
@@ -1462,9 +1434,9 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
         surface_alpha: surface draw probabilities ∝ μ_peak^alpha (:func:`surface_weights`;
             0: equal episodes per surface, 1: equal env steps).
         per_step_reward: scale rewards by T*/Δt (:class:`PerStepReward`).
-        action_mode: "log" (the action sets the command on a log scale,
-            :class:`LogAction`) or "direct" (the env's linear action); None: log for the
-            continuous algos, direct for DQN.
+        action_mode: "log" (the action sets the command on a log scale: the env option
+            ``action_scale="log"``) or "direct" (the env's linear action); None: log for
+            the continuous algos, direct for DQN.
         action_rate_penalty: weight of the (a_t − a_{t−1})² penalty on the agent's action
             (:class:`ActionRatePenalty`; 0: none). None: 0.05 for the continuous algos —
             it stops the bang-bang chattering PPO otherwise learns (held-out mean 0.952

@@ -28,7 +28,7 @@ env, so env i here gives what ``DummyVecEnv`` env i over :func:`~agents.rl.make_
 * ``per_step_reward``: rewards scaled by T*/Δt of the env's episode
   (:class:`agents.rl.PerStepReward`);
 * ``action_mode="log"``: the agent's action mapped by :func:`agents.rl.log_actions`
-  (:class:`agents.rl.LogAction`);
+  (the single env's ``action_scale="log"``: the same function);
 * ``action_rate_penalty``: minus coef·(a_t − a_{t−1})² of the agent's own action, not on
   an episode's first step (:class:`agents.rl.ActionRatePenalty`).
 
@@ -93,6 +93,9 @@ class NativeVecEnv(VecEnv):
                              f"{list(ACTION_MODES)}")
         if action_mode == "log" and venv.action_type != "continuous":
             raise ValueError("the log action mode needs action_type='continuous'")
+        if action_mode == "log" and venv.action_scale == "log":
+            raise ValueError("action_mode='log' maps the actions itself; the env must have "
+                             "action_scale='linear'")
         if isinstance(action_rate_penalty, bool) or not isinstance(
                 action_rate_penalty, int | float) or not 0.0 <= action_rate_penalty < np.inf:
             raise ValueError(f"action_rate_penalty must be a number >= 0, got "
@@ -236,7 +239,7 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = 0, *,
             ``mu_jump_prob``).
         surface_alpha: surface draw probabilities ∝ μ_peak^alpha.
         mu_jump_prob: μ-jump road probability per randomised episode.
-        action_mode: "log" (as :class:`agents.rl.LogAction`) or "direct".
+        action_mode: "log" (as the env option ``action_scale="log"``) or "direct".
         action_rate_penalty: as :class:`agents.rl.ActionRatePenalty` (0: none).
         monitor: wrap in SB3's ``VecMonitor`` (episode returns and lengths in
             ``infos[i]["episode"]``, what ``Monitor`` gives a single env).

@@ -95,7 +95,7 @@ def test_policy_acts_like_a_controller(trained: rl.TrainResult) -> None:
 def test_log_action_policy_drives_the_env_as_in_training(trained: rl.TrainResult) -> None:
     policy = rl.load_policy(trained.model_path)
     assert policy.action_mode == "log"
-    wrapped = rl.LogAction(gym.make(ABS, **TRUE))
+    wrapped = gym.make(ABS, **TRUE, action_scale="log")  # the env maps the action
     plain = gym.make(ABS, **TRUE)
     policy.bind(plain)
     o1, _ = wrapped.reset(seed=5)
@@ -104,7 +104,7 @@ def test_log_action_policy_drives_the_env_as_in_training(trained: rl.TrainResult
         a, _ = policy.model.predict(o1, deterministic=True)
         o1, *_ = wrapped.step(a)
         o2, _, _, _, info = plain.step(policy.act(o2, info))
-        np.testing.assert_allclose(o1, o2, atol=1e-4)  # numpy vs torch float rounding
+        np.testing.assert_array_equal(o1, o2)  # the same mapping, bit for bit
     assert o2[7] > -1.0  # it did brake
     levels = [(rl.log_action(a)[0] + 1) / 2 for a in (-1.0, 0.0, 1.0, 5.0)]
     np.testing.assert_allclose(levels, [rl.LOG_FLOOR, rl.LOG_FLOOR ** 0.5, 1.0, 1.0], rtol=1e-6)
@@ -352,7 +352,7 @@ def test_killed_training_resumes_from_last_checkpoint(tmp_path: Path) -> None:
 
 
 def predict_matches_numpy(policy: rl.Policy, env: gym.Env) -> None:
-    assert policy._forward is not None
+    """Policy.act is model.predict (then the log mapping), bit for bit."""
     obs, info = env.reset(seed=1)
     for _ in range(30):
         a_np = policy.act(obs, info)
@@ -361,7 +361,7 @@ def predict_matches_numpy(policy: rl.Policy, env: gym.Env) -> None:
             assert a_np == int(raw)
         else:
             ref = rl.log_action(raw) if policy.action_mode == "log" else raw
-            np.testing.assert_allclose(a_np, ref, atol=1e-5)
+            np.testing.assert_array_equal(a_np, ref)
         obs, _, term, trunc, info = env.step(a_np)
 
 

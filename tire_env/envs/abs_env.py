@@ -33,6 +33,10 @@ class ABSEnv(WheelEnv):
     ``action_type="continuous"`` (default): ``Box(-1, 1, (1,), float32)``, mapped linearly
     to the brake torque command ``(a + 1)/2 · τ_max`` (−1: released, +1: full). Values
     outside [−1, 1] are clipped; NaN or infinite actions raise ``ValueError``.
+    With ``action_scale="log"`` the command is ``0.01^((1 − a)/2) · τ_max`` instead (equal
+    steps of a are equal torque ratios; the shipped PPO policy acts on this scale, see
+    :func:`tire_env.envs.options.log_scale`); ``last_action`` in the observation is then
+    the equivalent linear action.
     ``action_type="discrete"``: ``Discrete(3)`` like an ABS valve — 0 dump (command falls
     at ``dump_rate`` of full scale per second), 1 hold, 2 build (rises at ``build_rate``).
 
@@ -95,6 +99,7 @@ class ABSEnv(WheelEnv):
     | initial_speed | 27.78 (100 km/h) | [m/s], a value or a (low, high) range, within [1, 70] |
     | observation | "estimated" | "estimated", "true" or "both" |
     | action_type | "continuous" | "continuous" or "discrete" |
+    | action_scale | "linear" | "linear" or "log" (continuous only; see Action Space) |
     | noise | 1.0 | sensor noise scale (0: noiseless sensors) |
     | randomize | False | domain randomisation of surface, load and speed at reset |
     | sensor_rate_hz | 1000 | sensor sample rate, a whole multiple of the control rate |

@@ -77,7 +77,8 @@ class WheelEnv(gym.Env):
 
     def __init__(self, *, vehicle: Any = "passenger_car", surface: Any = None, road: Any = None,
                  initial_speed: Any = None, observation: str = "estimated",
-                 action_type: str = "continuous", noise: float = 1.0, randomize: bool = False,
+                 action_type: str = "continuous", action_scale: str = "linear",
+                 noise: float = 1.0, randomize: bool = False,
                  sensor_rate_hz: float = 1000.0, control_rate_hz: float = 100.0,
                  physics_rate_hz: float = 1000.0, world: str = "quasi_static",
                  road_profile: Any = None, load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
@@ -90,6 +91,11 @@ class WheelEnv(gym.Env):
         self.observation_mode = opt.check_choice_kw("observation", observation,
                                                     opt.OBSERVATIONS)
         self.action_type = opt.check_choice_kw("action_type", action_type, opt.ACTION_TYPES)
+        self.action_scale = opt.check_choice_kw("action_scale", action_scale,
+                                                opt.ACTION_SCALES)
+        if self.action_scale != "linear" and self.action_type != "continuous":
+            raise ValueError(f"action_scale={self.action_scale!r} needs "
+                             f"action_type='continuous'")
         self.noise = check_real("noise", noise, 0.0, 10.0)
         if not isinstance(randomize, bool):
             raise ValueError(f"randomize must be True or False, got {randomize!r}")
@@ -274,6 +280,8 @@ class WheelEnv(gym.Env):
             if not math.isfinite(x):
                 raise ValueError(f"action must be finite, got {x!r}")
             x = min(max(x, -1.0), 1.0)  # out-of-range actions are clipped
+            if self.action_scale == "log":
+                x = float(opt.log_scale(x)[0])
             self.last_action = x
             self.level = 0.5 * (x + 1.0)
         else:

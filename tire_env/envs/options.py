@@ -18,6 +18,31 @@ from tire_env.surfaces import SURFACES, Road, Surface, as_road, get_surface
 
 OBSERVATIONS = ("estimated", "true", "both")
 ACTION_TYPES = ("continuous", "discrete")
+ACTION_SCALES = ("linear", "log")
+"""How a continuous action a ∈ [−1, 1] sets the command level: "linear" (level = (a + 1)/2)
+or "log" (level = LOG_FLOOR^((1 − a)/2), :func:`log_scale`)."""
+LOG_FLOOR = 0.01
+"""Command level of the action −1 on the log scale (1 % of the actuator's τ_max)."""
+
+
+def log_scale(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
+    """Log-scale actions → linear-scale actions (float32 values, as float64 (N,)).
+
+    The command level is ``floor^((1 − a)/2)``: a = 1 is full scale, a = −1 is ``floor``,
+    and equal steps of a are equal *ratios* of torque. The brake torque a road can take
+    spans ~25× from ice to dry asphalt; on a log scale the same policy resolution serves
+    every surface, and a relative torque change has the same effect on the slip dynamics
+    everywhere (they scale with μ·Fz·R). The result is the linear action 2·level − 1
+    rounded to float32 (what an action passed through a float32 action space holds), so
+    the env's own "log" option and a float32 linear action of the same value are
+    bit-identical. The power is libm's, one value at a time: numpy's SIMD ``power``
+    differs from it by an ulp on some inputs, which would make a batch drift from the
+    single env.
+    """
+    x = np.clip(np.asarray(a, dtype=np.float64).reshape(-1), -1.0, 1.0)
+    level = [floor ** (0.5 * (1.0 - v)) for v in x.tolist()]
+    return (2.0 * np.array(level, dtype=np.float64) - 1.0).astype(np.float32).astype(
+        np.float64)
 WORLDS = ("quasi_static", "multibody")
 
 # Domain randomisation draws from these (uniform over surfaces; load ×U(0.85, 1.15)).

@@ -86,7 +86,8 @@ from tire_env.surfaces import Road
 __all__ = ["ABSVectorEnv", "TractionVectorEnv", "WheelVectorEnv"]
 
 _COMMON_KEYWORDS = frozenset({
-    "vehicle", "surface", "road", "initial_speed", "observation", "action_type", "noise",
+    "vehicle", "surface", "road", "initial_speed", "observation", "action_type",
+    "action_scale", "noise",
     "randomize", "sensor_rate_hz", "control_rate_hz", "physics_rate_hz", "world",
     "load_transfer", "gnss", "load_network", "reward_fn", "render_mode"})
 
@@ -497,6 +498,7 @@ class WheelVectorEnv(VectorEnv):
         self.vehicle = tmpl.vehicle
         self.observation_mode = tmpl.observation_mode
         self.action_type = tmpl.action_type
+        self.action_scale = tmpl.action_scale
         self.substeps = tmpl.substeps
         self.dt = tmpl.dt
         self.control_dt = tmpl.control_dt
@@ -810,6 +812,8 @@ class WheelVectorEnv(VectorEnv):
     def _apply_actions(self, a: np.ndarray, live: np.ndarray) -> None:
         if self.action_type == "continuous":
             x = np.minimum(np.maximum(a, -1.0), 1.0)
+            if self.action_scale == "log":
+                x = opt.log_scale(x)
             self.last_action = np.where(live, x, self.last_action)
             self.level = np.where(live, 0.5 * (x + 1.0), self.level)
         else:
