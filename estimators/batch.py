@@ -749,13 +749,13 @@ class TrackerOutput(NamedTuple):
     """0 for a wheel's first revolution in this push, 1 for its second, ..."""
     revolutions: RevolutionBatch
     speed_stats: np.ndarray
-    """(M, 4): sum (in sample order), count, min and max of the finite speed samples of
-    each revolution's window (zeros for a buffer reported "too long")"""
+    """(M, 6): sum (in sample order), count, min, max, first and last of the finite speed
+    samples of each revolution's window (zeros for a buffer reported "too long")"""
 
 
 def _empty_output() -> TrackerOutput:
     return TrackerOutput(np.zeros(0, np.int64), np.zeros(0, np.int64), RevolutionBatch.empty(),
-                         np.zeros((0, 4)))
+                         np.zeros((0, 6)))
 
 
 def _bucket_groups(n: np.ndarray) -> list[np.ndarray]:
@@ -922,7 +922,7 @@ class BatchPatchTracker:
         pool = self._pool
         length = pool.length[rows]
         b_all = np.zeros(rows.size, dtype=np.int64)
-        stats = np.zeros((rows.size, 4))
+        stats = np.zeros((rows.size, 6))
         parts, order = [], []
         for g in _bucket_groups(length):
             rg = rows[g]
@@ -945,6 +945,10 @@ class BatchPatchTracker:
             stats[g, 1] = use.sum(axis=1)
             stats[g, 2] = np.where(use, v_w, np.inf).min(axis=1)
             stats[g, 3] = np.where(use, v_w, -np.inf).max(axis=1)
+            has = use.any(axis=1)
+            stats[g, 4] = np.where(has, _at(v_w, np.argmax(use, axis=1)), 0.0)
+            stats[g, 5] = np.where(has, _at(v_w, wm - 1 - np.argmax(use[:, ::-1], axis=1)),
+                                   0.0)
             t_first = t_w[:, 0]
             t_last = _at(t_w, np.maximum(m - 1, 0))
             res = estimate_revolutions(
@@ -1542,12 +1546,13 @@ class BatchEstimatorPipeline:
         # EstimatorPipeline._speed_change and _usable
         st = out.speed_stats
         cfg = self.config
-        limit = cfg.max_transient_change if cfg.patch.patch_speed else cfg.max_speed_change
         with np.errstate(invalid="ignore", divide="ignore"):
             mean = st[:, 0] / st[:, 1]
             change = np.where((st[:, 1] > 0) & (mean > 0.0), (st[:, 3] - st[:, 2]) / mean,
                               np.inf)
-            steady = change <= limit
+            steady = change <= cfg.max_speed_change
+            if cfg.patch.patch_speed:
+                steady |= (st[:, 5] < st[:, 4]) & (change <= cfg.max_transient_change)
         lost = ~revs.valid & np.isin(revs.reason_code, _LOST_CODES)
         for rnd in range(int(out.round.max()) + 1):
             here = out.round == rnd
@@ -1565,7 +1570,7 @@ class BatchEstimatorPipeline:
             if self.load_net is None:
                 continue
             load, inside = self.load_net.predict(length, revs.speed[sel])
-            good = np.isfinite(load) & (load > 0.0)
+            good = np.isfinite(load) & (load > 0.0) & inside  # EstimatorPipeline: in range
             g = rows[good]
             # EstimatorPipeline: the median of the last load_window loads
             buf = self._loads
@@ -1573,4 +1578,4 @@ class BatchEstimatorPipeline:
             buf[g, pos] = load[good]
             self._loads_n[g] += 1
             self.load[g] = _median_rows(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
-            self.load_valid[g] = inside[good]
+            self.load_valid[g] = True

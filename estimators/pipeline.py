@@ -165,7 +165,8 @@ class PipelineConfig:
         max_speed_change: a revolution whose wheel speed varied by more than this
             fraction of its mean is *transient* (see ``_speed_change``): with
             ``patch.patch_speed`` (the default: eq. (1) with the speed of the patch
-            crossing) it is used and flagged, without it it is not used.
+            crossing) a braked one is used and flagged, an accelerating one is not
+            (``_usable``); without it none is used.
         load_window: the load is the median of the last this many revolutions' loads (a
             revolution whose peak fell on the in-patch vibration is an outlier; 1: the last
             revolution's alone).
@@ -333,6 +334,7 @@ class EstimatorPipeline:
         self._a_hist: deque[tuple[float, float]] = deque(maxlen=self._speed_hist.maxlen)
         self.contact_length = 0.0
         self.load_speed_change = 0.0
+        self._falling = False  # the wheel speed fell over the last revolution examined
         self.revolutions = 0
         self.last_revolution: tuple[float, float, float] | None = None
         """(t_start, t_end, load) of the last revolution used for the load [s, s, N]"""
@@ -517,13 +519,20 @@ class EstimatorPipeline:
         v = [vi for ti, vi in self._speed_hist if t0 <= ti <= t1 and math.isfinite(vi)]
         if not v:
             return math.inf
+        self._falling = v[-1] < v[0]
         mean = sum(v) / len(v)
         return (max(v) - min(v)) / mean if mean > 0.0 else math.inf
 
     def _usable(self, change: float) -> bool:
+        """Steady (≤ ``max_speed_change``), or with ``patch.patch_speed`` a braked
+        revolution (the speed falling over it) up to ``max_transient_change``. An
+        accelerating one beyond the steady limit stays unused: the first turn of the
+        robot's spin-up from rest (its speed loop's α decaying within the turn, which the
+        first-harmonic baseline does not follow) read +24 %."""
         cfg = self.config
-        return change <= (cfg.max_transient_change if cfg.patch.patch_speed
-                          else cfg.max_speed_change)
+        if change <= cfg.max_speed_change:
+            return True
+        return cfg.patch.patch_speed and self._falling and change <= cfg.max_transient_change
 
     def _at_standstill(self, s: StepSamples) -> bool:
         if float(self.x[0]) >= STANDSTILL_SPEED:
@@ -792,8 +801,10 @@ class EstimatorPipeline:
             if self.load_net is None:
                 continue
             load, in_range = self.load_net.predict_one(float(rev.length), float(rev.speed))
-            if math.isfinite(load) and load > 0.0:
-                self.load_valid = in_range
+            # outside the network's trained range (e.g. the first turn of a spin-up from
+            # rest, below the campaign's slowest test) the map is an extrapolation: unused
+            if math.isfinite(load) and load > 0.0 and in_range:
+                self.load_valid = True
                 self.last_revolution = (float(rev.t_start), float(rev.t_end), load)
                 if gain:  # the deceleration the revolution's load goes with
                     acc = [ai for ti, ai in self._a_hist if rev.t_start <= ti <= rev.t_end]

@@ -61,10 +61,16 @@ def _stop(gnss: bool, seed: int = 0) -> tuple[float, float]:
 
 
 def test_gnss_aiding_bounds_the_speed_error_at_the_end_of_a_stop() -> None:
-    err_gnss, _ = _stop(True)
-    assert err_gnss <= 0.3
-    err_free, _ = _stop(False)
-    assert np.isfinite(err_free)  # the drift without GNSS is reported in the README
+    """Over several seeds (own accelerometer bias and noise each): the aided error at the
+    last moving step stays within 0.05 m/s and below the unaided one, on average by half
+    (measured, seeds 0–3: aided 0.006–0.026 m/s, unaided 0.031–0.036 m/s)."""
+    aided, free = [], []
+    for seed in range(4):
+        aided.append(_stop(True, seed)[0])
+        free.append(_stop(False, seed)[0])
+    assert max(aided) <= 0.05, aided
+    assert all(a < f for a, f in zip(aided, free, strict=True)), (aided, free)
+    assert np.mean(aided) <= 0.7 * np.mean(free), (aided, free)
 
 
 def _config(**kw) -> PipelineConfig:

@@ -33,14 +33,16 @@ BRAKE_RAMP = 100.0  # [N m/s] "applied gradually": past the dry peak in ~0.12 s
 
 
 def run(surface: str = "wet_asphalt", seed: int = 0, *, control_rate_hz: float = 100.0,
-        t_max: float = 12.0) -> dict[str, np.ndarray]:
-    """Run the manoeuvre; returns per-control-step traces of truth and estimates."""
+        t_max: float = 12.0, sensor_realism: str = "paper") -> dict[str, np.ndarray]:
+    """Run the manoeuvre; returns per-control-step traces of truth and estimates (the
+    in-tire sensor's error sources: ``sensor_realism``, tire_env.sensors.realism)."""
     robot = get_vehicle("robot")
     surf = get_surface(surface)
     world = QuasiStaticWorld(robot, surf, dt=1e-3)
     sub = int(round(1000.0 / control_rate_hz))
     sensing = Sensing(robot, physics_dt=1e-3, sensor_rate_hz=1000.0, samples_per_step=sub,
-                      noise=1.0, gnss=False, estimate=True, track_nis=True)
+                      noise=1.0, gnss=False, estimate=True, track_nis=True,
+                      realism=sensor_realism)
     rng = np.random.default_rng(seed)
     rpm = TARGET_RPM + float(rng.uniform(-5.0, 5.0))  # the paper: 95 ± 5 rpm
     w_target = rpm * 2.0 * math.pi / 60.0

@@ -93,6 +93,7 @@ from tire_env.sensors.realism import (
     patch_of,
     sensed_patch,
     texture_of,
+    tire_vibration_factor,
     vibration_pole,
     vibration_rms,
 )
@@ -984,7 +985,8 @@ class WheelVectorEnv(VectorEnv):
         real = not self._real.ideal
         if real and self._real.vibration_density:
             names = self._roads.surface_names(self._roads.segment(self.state.x))
-            self._texture = np.array([texture_of(nm) for nm in names.tolist()])
+            self._texture = np.array([texture_of(nm) for nm in names.tolist()]) \
+                * tire_vibration_factor(self.vehicle.tire.radius)
         for g, rows in groups:
             phi, w = rec["angle"][rows], rec["omega"][rows]
             d = {"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,

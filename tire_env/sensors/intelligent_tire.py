@@ -72,6 +72,7 @@ from tire_env.sensors.realism import (
     in_patch,
     patch_of,
     sensed_patch,
+    tire_vibration_factor,
     vibration_pole,
     vibration_rms,
 )
@@ -651,7 +652,7 @@ class IntelligentTire:
         e = self._vibration_ar(z, self._vib_e)
         self._vib_e = e[..., -1].copy()
         rms = vibration_rms(self.realism, self.spec.bandwidth, om * self.tire.radius,
-                            self.texture)
+                            self.texture * tire_vibration_factor(self.tire.radius))
         return gate * rms * e
 
     def _vibration_ar(self, z: np.ndarray, e_prev: Any) -> np.ndarray:

@@ -97,6 +97,20 @@ concrete slightly less, cobblestone setts several mm with joints); snow damps th
 impacts, ice is smooth. A surface not listed counts as asphalt."""
 
 
+SMALL_TIRE_RADIUS = 0.2
+"""Below this radius [m] a tire is the robot's kind: a solid rubber wheel without tread
+blocks (the same split as the default accelerometer's range)."""
+SMALL_TIRE_VIBRATION = 0.1
+"""In-patch vibration of such a wheel relative to a treaded tire's [-]: without tread
+blocks no block impacts, only the road texture (its sensor's noise density is a tenth of
+the car sensor's as well)."""
+
+
+def tire_vibration_factor(tire_radius: float) -> float:
+    """:data:`SMALL_TIRE_VIBRATION` for a small tread-less wheel, else 1."""
+    return SMALL_TIRE_VIBRATION if tire_radius < SMALL_TIRE_RADIUS else 1.0
+
+
 def texture_of(surface: Any) -> float:
     """Texture factor of a surface (name or object with ``.name``)."""
     name = surface if isinstance(surface, str) else getattr(surface, "name", "")
