@@ -27,8 +27,8 @@ DEMO_DIR = "demo_output"
 def _curves(args: argparse.Namespace) -> int:
     from tire_env.curves import calibration_table, format_table, plot_curves
 
-    print("Steady-state μ–slip of the surface catalogue vs Burckhardt's reference "
-          "(passenger car, static load, 20 m/s; braking side):")
+    print("Steady-state μ–slip of the surface catalogue vs Burckhardt's speed-extended "
+          "reference (passenger car, static load, 10/20/30 m/s; braking side):")
     print(format_table(calibration_table()))
     if args.plot:
         print(f"wrote {plot_curves(args.plot)}")

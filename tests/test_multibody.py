@@ -37,8 +37,11 @@ from tire_env.surfaces import Road, Surface
 CAR = get_vehicle("passenger_car")
 ROBOT = get_vehicle("robot")
 MU = 0.8
-FLAT = Surface("flat_0.8", MU, MU, MU, 10.0, 1.0)  # μ independent of sliding speed
+FLAT = Surface("flat_0.8", MU, MU, MU, 10.0)  # μ independent of sliding speed
 V0 = 27.78  # 100 km/h
+# the analytic stops hold for a tire without load sensitivity of friction (with it the
+# loaded front loses μ and the unloaded rear gains less: test_load_transfer_…)
+CAR_NO_LS = CAR.replace(tire=dataclasses.replace(CAR.tire, friction_load_sensitivity=0.0))
 
 
 def _finite(trace: dict[str, np.ndarray]) -> bool:
@@ -100,12 +103,23 @@ def test_normal_load_sets_a_payload() -> None:
 # --- what must hold -------------------------------------------------------------------------
 
 def test_load_transfer_under_constant_deceleration() -> None:
-    # Both wheels locked on a constant-μ road: a constant deceleration μg.
+    # Both wheels locked on a constant-μ road: a constant deceleration m a = Σ μ λ(Fz_i) Fz_i
+    # with the transferred loads, λ the tire's friction load factor; below μg, since
+    # load transfer costs friction (λ falls with the load)
+    from tire_env.physics.tire import friction_load_factor
+
     r = simulate_multibody(CAR, FLAT, V0, 5000.0, extras=True)
     steady = (r["t"] > 1.5) & (r["t"] < 3.0)  # after the pitch transient
     decel = -r["chassis_acceleration"][steady].mean()
-    assert decel == pytest.approx(MU * GRAVITY, rel=5e-3)
     fz_f0, fz_r0 = MultibodyWorld(CAR, FLAT).static_loads
+    m_half = CAR.total_mass / 2
+    a = MU * GRAVITY
+    for _ in range(50):  # fixed point of the load transfer
+        t = m_half * a * CAR.cg_height / CAR.wheelbase
+        a = MU * sum(friction_load_factor(fz, CAR.tire) * fz
+                     for fz in (fz_f0 + t, fz_r0 - t)) / m_half
+    assert decel == pytest.approx(a, rel=5e-3)
+    assert a < 0.99 * MU * GRAVITY
     transfer = CAR.total_mass / 2 * decel * CAR.cg_height / CAR.wheelbase  # m a h / L
     assert transfer == pytest.approx(CAR.load_transfer_gain * decel, rel=1e-12)
     front = r["normal_load"][steady].mean()
@@ -120,8 +134,8 @@ def test_load_transfer_under_constant_deceleration() -> None:
 
 
 def test_locked_stop_matches_the_quasi_static_world() -> None:
-    mb = simulate_multibody(CAR, FLAT, V0, 5000.0, extras=True)
-    qs = simulate(CAR, FLAT, V0, 5000.0)
+    mb = simulate_multibody(CAR_NO_LS, FLAT, V0, 5000.0, extras=True)
+    qs = simulate(CAR_NO_LS, FLAT, V0, 5000.0)
     assert mb["distance"][-1] == pytest.approx(qs["distance"][-1], rel=0.03)
     assert mb["distance"][-1] == pytest.approx(V0**2 / (2 * GRAVITY * MU), rel=0.03)
     # both wheels locked after the brake builds
@@ -132,15 +146,15 @@ def test_locked_stop_matches_the_quasi_static_world() -> None:
 def test_downhill_stops_longer_by_what_g_sin_theta_predicts() -> None:
     down = RoadProfile(grade=-5.0)
     th = down.angle
-    flat = simulate_multibody(CAR, FLAT, V0, 5000.0)["distance"][-1]
-    slope = simulate_multibody(CAR, FLAT, V0, 5000.0, profile=down)["distance"][-1]
+    flat = simulate_multibody(CAR_NO_LS, FLAT, V0, 5000.0)["distance"][-1]
+    slope = simulate_multibody(CAR_NO_LS, FLAT, V0, 5000.0, profile=down)["distance"][-1]
     # along the road: m v̇ = −μ m g cos θ − m g sin θ  (θ < 0 downhill)
     analytic = V0**2 / (2 * GRAVITY * (MU * math.cos(th) + math.sin(th)))
     extra = analytic - V0**2 / (2 * GRAVITY * MU)
     assert slope - flat == pytest.approx(extra, rel=0.03)
     assert slope == pytest.approx(analytic, rel=0.03)
     # and uphill the other way
-    up = simulate_multibody(CAR, FLAT, V0, 5000.0, profile=RoadProfile(grade=5.0))
+    up = simulate_multibody(CAR_NO_LS, FLAT, V0, 5000.0, profile=RoadProfile(grade=5.0))
     assert up["distance"][-1] < flat
 
 
@@ -434,8 +448,8 @@ def test_bad_types_are_rejected() -> None:
 
 def test_quick_brake_without_lag_locks_at_once() -> None:
     # An ideal brake (no lag, no rate limit) and a locked start stop in v²/(2gμ).
-    ideal = CAR.replace(brake=BrakeParams(max_torque=5000.0, time_constant=0.0,
-                                          rate_limit=1e9))
+    ideal = CAR_NO_LS.replace(brake=BrakeParams(max_torque=5000.0, time_constant=0.0,
+                                                rate_limit=1e9))
     r = simulate_multibody(ideal, FLAT, 20.0, 5000.0, initial_omega=0.0)
     assert r["distance"][-1] == pytest.approx(20.0**2 / (2 * GRAVITY * MU), rel=0.01)
 

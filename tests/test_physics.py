@@ -18,7 +18,7 @@ from tire_env.physics.wheel import (
 from tire_env.surfaces import Road, Surface
 
 CAR = get_vehicle("passenger_car")
-FLAT = Surface("flat_0.8", 0.8, 0.8, 0.8, 10.0, 1.0)  # μ independent of sliding speed
+FLAT = Surface("flat_0.8", 0.8, 0.8, 0.8, 10.0)  # μ independent of sliding speed
 
 
 def test_brush_equals_pacejka_for_equal_friction() -> None:
@@ -29,18 +29,43 @@ def test_brush_equals_pacejka_for_equal_friction() -> None:
     sigma = np.abs(kappa / (1 + kappa))
     ts = np.minimum(theta * sigma, 1.0)
     expected = -mu * (3 * ts - 3 * ts**2 + ts**3)
-    got = T.brush_mu(kappa, np.full_like(kappa, fz), cx, 0.0, Surface("m", mu, mu, mu, 1.0, 1.0))
+    got = T.brush_mu(kappa, np.full_like(kappa, fz), cx, 0.0, Surface("m", mu, mu, mu, 1.0))
     np.testing.assert_allclose(got, expected, atol=1e-12)
 
 
 def test_slip_stiffness_is_the_initial_slope() -> None:
     fz, v = CAR.normal_load, 20.0
     a = T.contact_half_length(fz, v, CAR.tire)
-    cx = T.slip_stiffness(a, CAR.tire, FLAT.stiffness_factor)
+    cx = T.slip_stiffness(a, fz, CAR.tire)
     k = 1e-6
     slope = T.mu_slip_curve(FLAT, k, normal_load=fz, speed=v, tire=CAR.tire) / k
     assert slope == pytest.approx(cx / fz, rel=1e-4)
-    assert 2 * a == pytest.approx(0.18, abs=0.02)  # DESIGN: a ~180 mm patch at 56 km/h
+    # at the nominal load C_κ = 2 c_p a² (Pacejka 2012, eq. 3.10), ≈ 15 Fz for the car: the
+    # soft end of passenger-car tires (Magic Formula p_Kx1 = K_xκ/Fz0 of about 15–25)
+    assert CAR.tire.nominal_load == CAR.normal_load
+    assert cx == pytest.approx(2 * CAR.tire.tread_stiffness * a * a, rel=1e-12)
+    assert 14.0 < cx / fz < 25.0
+
+
+# MF-Swift's contact-length law with the published coefficients of its 6.1 example tyre
+# (q_ra1 = 0.671, q_ra2 = 0.733), evaluated here independently of tire.py
+Q_RA1, Q_RA2 = 0.671, 0.733
+# the review's figures for the car's tire at 2 / 3 / 4 kN (issue: "about 86/109/129 mm")
+REVIEW_LENGTHS_MM = (86.0, 109.0, 129.0)
+
+
+def test_contact_length_follows_the_mf_swift_law() -> None:
+    loads = np.array([2000.0, 3000.0, 4000.0])
+    r0, kz = CAR.tire.radius, CAR.tire.vertical_stiffness  # nominal pressure, standstill
+    x = loads / kz / r0
+    law = 2 * r0 * (Q_RA2 * x + Q_RA1 * np.sqrt(x))
+    got = 2 * T.contact_half_length(loads, 0.0, CAR.tire)
+    np.testing.assert_allclose(got, law, rtol=1e-12)
+    np.testing.assert_allclose(got, np.array(REVIEW_LENGTHS_MM) / 1e3, rtol=0.15)
+    # the mean patch pressure Fz/(2a·w) is of the order of the inflation pressure (the
+    # rigid-circle chord of before gave 0.3–0.45 of it)
+    ratio = loads / (got * CAR.tire.width) / CAR.tire.inflation_pressure
+    assert np.all((ratio > 0.5) & (ratio < 1.2)), ratio
 
 
 def test_contact_length_grows_with_load_and_shrinks_with_speed_and_pressure() -> None:
@@ -52,9 +77,79 @@ def test_contact_length_grows_with_load_and_shrinks_with_speed_and_pressure() ->
     stiff = CAR.tire.__class__(inflation_pressure=3.0e5)
     assert T.contact_half_length(3000.0, 10.0, stiff) < T.contact_half_length(
         3000.0, 10.0, CAR.tire)
-    # Chord of the deflected circle, exactly.
+    # the law at the speed- and pressure-dependent deflection, exactly
     d = 3000.0 / T.vertical_stiffness(10.0, CAR.tire)
-    assert a[1] == pytest.approx(np.sqrt(2 * CAR.tire.radius * d - d * d), rel=1e-12)
+    x = d / CAR.tire.radius
+    assert a[1] == pytest.approx(CAR.tire.radius * (Q_RA2 * x + Q_RA1 * np.sqrt(x)), rel=1e-12)
+
+
+def test_tire_properties_do_not_change_with_the_surface() -> None:
+    # relaxation length, slip stiffness and patch are the tire's: the same on every road
+    from tire_env.physics.wheel import tire_forces
+    from tire_env.surfaces import SURFACES
+
+    for veh in ("passenger_car", "trailer", "robot"):
+        p = get_vehicle(veh)
+        forces = [tire_forces(10.0, 10.0 / p.rolling_radius, 0.0, p.normal_load, p.tire, s)
+                  for s in SURFACES.values()]
+        sigma = {f.relaxation for f in forces}
+        assert len(sigma) == 1 and len({f.half_length for f in forces}) == 1, veh
+        a = T.contact_half_length(p.normal_load, 10.0, p.tire)
+        expected = T.slip_stiffness(a, p.normal_load, p.tire) / p.tire.carcass_stiffness
+        assert sigma.pop() == pytest.approx(expected, rel=1e-12)
+
+
+def test_friction_falls_with_load_and_slip_stiffness_grows_less_than_linearly() -> None:
+    from tire_env.surfaces import SURFACES
+
+    fz0 = CAR.tire.nominal_load
+    for name in SURFACES:
+        _, mu0 = T.peak(name, normal_load=fz0, speed=20.0)
+        _, mu15 = T.peak(name, normal_load=1.5 * fz0, speed=20.0)
+        drop = 1 - mu15 / mu0
+        assert 0.03 <= drop <= 0.15, (name, drop)
+    c0 = T.slip_stiffness(T.contact_half_length(fz0, 20.0, CAR.tire), fz0, CAR.tire)
+    c15 = T.slip_stiffness(T.contact_half_length(1.5 * fz0, 20.0, CAR.tire), 1.5 * fz0,
+                           CAR.tire)
+    assert 1.0 < c15 / c0 < 1.5
+
+
+def test_load_sensitivity_acts_in_every_copy_of_the_tire() -> None:
+    # the array tire (vector env, simulate_batch), the float tire (multibody world) and the
+    # fused float loop (single env) give the same, load-dependent friction
+    from tire_env.physics.wheel import (
+        advance_float,
+        float_constants,
+        friction_constants,
+        tire_float,
+        tire_forces,
+    )
+
+    model = WheelModel.from_vehicle("passenger_car")
+    dry = "dry_asphalt"
+    from tire_env.surfaces import get_surface
+
+    surf = get_surface(dry)
+    c, fc = float_constants(model, 1e-3), friction_constants(surf)
+    v, u = 20.0, -0.004
+    mus = []
+    for fz in (CAR.tire.nominal_load, 1.5 * CAR.tire.nominal_load):
+        w = 0.9 * v / T.effective_radius(fz, v, CAR.tire)
+        arr = tire_forces(np.array([v]), np.array([w]), np.array([u]), np.array([fz]),
+                          CAR.tire, surf, contact_damping_of(model))
+        flt = tire_float(fz, v, w, u, c, fc)
+        s0 = initial_state(v, model)._replace(omega=w, u=u)
+        _, out, _ = advance_float(s0, 0.0, 0.0, c, fc, 1e-3, 1, 0.0, normal_load=fz)
+        assert flt[4] == pytest.approx(float(arr.mu[0]), rel=1e-12)
+        assert out.mu == flt[4]
+        mus.append(flt[4])
+    assert abs(mus[1]) < 0.97 * abs(mus[0])
+
+
+def contact_damping_of(model: WheelModel) -> float:
+    from tire_env.physics.wheel import contact_damping
+
+    return contact_damping(model, 1e-3)
 
 
 def test_locked_wheel_stops_in_v2_over_2g_mu() -> None:
@@ -132,8 +227,9 @@ def test_stable_from_60_mps_to_standstill() -> None:
 
 @pytest.mark.parametrize("v", [20.0, 2.0])  # 2 m/s: the low-speed carcass damping is on
 def test_steady_state_of_the_transient_equals_the_curve(v) -> None:
-    # Hold the wheel at a fixed slip (prescribed ω, a wheel of huge inertia) until u relaxes.
-    model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15)
+    # Hold the wheel at a fixed slip (prescribed ω, a wheel and a body of huge inertia: the
+    # body must not decelerate within the step, which shifts the slip) until u relaxes.
+    model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15, mass=1e15)
     kappa = -0.08
     s = initial_state(v, model)
     re = T.effective_radius(CAR.normal_load, v, CAR.tire)
@@ -231,7 +327,7 @@ def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -
     # κ·σ_κ (several times what the carcass can hold) — and the force is the same.
     from tire_env.physics.wheel import tire_forces
 
-    surf = Surface("dry", 1.2, 1.0, 0.7, 15.0, 1.0)
+    surf = Surface("dry", 1.2, 1.0, 0.7, 15.0)
     model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15)
     v = 20.0
     re = T.effective_radius(CAR.normal_load, v, CAR.tire)
@@ -242,7 +338,12 @@ def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -
     tf = tire_forces(v, s.omega, s.u, CAR.normal_load, CAR.tire, surf)
     limit = tf.slide_braking if kappa < 0 else tf.slide_driving
     assert s.u == pytest.approx(limit, rel=1e-12)
-    assert abs(limit) < 0.4 * abs(kappa) * tf.relaxation
+    # the full-slide deflection σ_κ/(1 + θ) braking, σ_κ/(θ − 1) driving, θ = C_κ/(3 μ_s Fz)
+    theta = T.slip_stiffness(tf.half_length, CAR.normal_load, CAR.tire) / (
+        3 * 1.2 * CAR.normal_load)
+    assert abs(limit) == pytest.approx(tf.relaxation / (theta + (1 if kappa < 0 else -1)),
+                                       rel=1e-12)
+    assert abs(limit) < 0.7 * abs(kappa) * tf.relaxation  # the bound binds
     unbounded = tire_forces(v, s.omega, kappa * tf.relaxation, CAR.normal_load, CAR.tire, surf)
     assert tf.fx == pytest.approx(unbounded.fx, rel=1e-12)
     expected = T.mu_slip_curve(surf, kappa, normal_load=CAR.normal_load, speed=v)

@@ -27,12 +27,18 @@ GRAVITY = 9.81  # [m/s^2]
 
 @dataclass(frozen=True)
 class TireParams:
-    """Brush tire: contact geometry, tread and carcass stiffness, rolling resistance.
+    """Brush tire: contact geometry, tread and carcass stiffness, load sensitivity,
+    rolling resistance. These are the tire's: a road surface sets friction only.
 
     The contact half-length ``a`` follows from the vertical deflection
-    ``δ = Fz / k_z(v, p)`` as ``a = shape · √(2Rδ − δ²)``; the same ``a`` sets the
-    brush slip stiffness ``C_κ = 2 c_p a²`` (Pacejka 2012, eq. 3.10) and the contact
-    patch that the in-tire accelerometer sees (DESIGN §3: one source of truth).
+    ``δ = Fz / k_z(v, p)`` by MF-Swift's contact-length law
+    ``a = R (q_ra2 δ/R + q_ra1 √(δ/R))`` (Besselink 2000; Pacejka 2012, ch. 10;
+    :func:`tire_env.physics.tire.contact_geometry`); the same ``a`` sets the brush slip
+    stiffness ``C_κ = 2 c_p a² exp(p_Kx3 dfz)`` (Pacejka 2012, eqs. 3.10 and 4.E15), the
+    relaxation length ``σ_κ = C_κ/k_x`` and the contact patch that the in-tire
+    accelerometer sees (one source of truth). The friction coefficients of the surface
+    scale by ``1 + p_Dx2 dfz`` with ``dfz = (Fz − Fz0)/Fz0`` (Pacejka 2012, §4.3.2).
+    See docs/physics.md, "Tire and surfaces".
     """
 
     radius: float = bounded(0.31, 0.0, 5.0, low_open=True, doc="unloaded radius R [m]")
@@ -45,10 +51,27 @@ class TireParams:
         0.8, 0.0, 3.0, doc="k_z ∝ (p/p_ref)^n, n [-]")
     speed_stiffening: float = bounded(
         0.003, 0.0, 0.1, doc="centrifugal stiffening c_v: k_z(v) = k_z(0)(1 + c_v|v|) [s/m]")
-    contact_shape_factor: float = bounded(
-        1.0, 0.0, 2.0, low_open=True, doc="a = factor · chord half-length [-]")
+    contact_length_sqrt: float = bounded(
+        0.671, 0.0, 5.0, low_open=True,
+        doc="q_ra1, square-root term of MF-Swift's contact-length law (MF-Swift 6.1 "
+            "example tyre: 0.671) [-]")
+    contact_length_linear: float = bounded(
+        0.733, 0.0, 5.0,
+        doc="q_ra2, linear term of MF-Swift's contact-length law (MF-Swift 6.1 example "
+            "tyre: 0.733) [-]")
     tread_stiffness: float = bounded(
-        5.5e6, 0.0, low_open=True, doc="brush stiffness per unit length c_p [N/m^2]")
+        9.30e6, 0.0, low_open=True, doc="brush stiffness per unit length c_p [N/m^2]")
+    nominal_load: float = bounded(
+        3678.75, 0.0, low_open=True,
+        doc="Fz0 of the load-sensitivity laws (Magic Formula FNOMIN) [N]; the car's "
+            "static corner load 1500 kg·g/4")
+    friction_load_sensitivity: float = bounded(
+        -0.1, -0.5, 0.5,
+        doc="p_Dx2/p_Dx1: relative change of μ per unit dfz (Pacejka 2012, §4.3.2; "
+            "typical −0.05…−0.1) [-]")
+    stiffness_load_exponent: float = bounded(
+        -0.3, -2.0, 2.0,
+        doc="p_Kx3: C_κ ∝ a² exp(p_Kx3 dfz) (Pacejka 2012, eq. 4.E15) [-]")
     carcass_stiffness: float = bounded(
         6.0e5, 0.0, low_open=True, doc="longitudinal carcass stiffness k_x [N/m]")
     rolling_resistance: float = bounded(0.012, 0.0, 0.2, doc="coefficient f_r [-]")
@@ -231,7 +254,8 @@ def _trailer() -> VehicleParams:
         static_load=3000.0,
         tire=TireParams(radius=0.33, width=0.225, vertical_stiffness=220e3,
                         reference_pressure=2.4e5, inflation_pressure=2.4e5,
-                        tread_stiffness=4.5e6, carcass_stiffness=5.0e5),
+                        tread_stiffness=7.82e6, carcass_stiffness=5.0e5,
+                        nominal_load=3000.0),
         wheel=WheelParams(inertia=1.4),
         brake=BrakeParams(max_torque=3000.0, time_constant=0.02, rate_limit=3.0e4),
         motor=MotorParams(max_torque=1000.0, max_power=40e3, time_constant=0.01),
@@ -250,7 +274,8 @@ def _robot() -> VehicleParams:
         total_mass=29.5, wheels=4, wheelbase=0.35, cg_height=0.12, cg_to_front=0.175,
         tire=TireParams(radius=0.127, width=0.06, vertical_stiffness=20e3,
                         reference_pressure=1.0e5, inflation_pressure=1.0e5,
-                        speed_stiffening=0.003, tread_stiffness=9.9e5,
+                        speed_stiffening=0.003, tread_stiffness=1.82e6,
+                        nominal_load=29.5 * GRAVITY / 4,
                         carcass_stiffness=6.0e4, rolling_resistance=0.015,
                         liner_thickness=0.006),
         wheel=WheelParams(inertia=0.006),

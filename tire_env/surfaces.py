@@ -1,14 +1,17 @@
 """Road surfaces (friction parameters of the brush tire) and roads made of them.
 
-Each catalogue surface is calibrated so that its steady-state μ–slip curve, for the
-passenger car's tire at its static load and 20 m/s, matches Burckhardt's curve for that
-surface (Burckhardt 1993, *Fahrwerktechnik: Radschlupf-Regelsysteme*; coefficients as
-tabulated by Kiencke & Nielsen 2005, *Automotive Control Systems*, Table 7.1):
+A surface sets friction only — static and kinetic μ and the sliding-speed law; the tread
+stiffness, relaxation length and contact patch are the tire's. Each catalogue surface is
+fitted so that its steady-state μ–slip curves, for the passenger car's tire at its static
+load and speeds of 5–30 m/s, match Burckhardt's speed-extended curve for that surface
+(Burckhardt 1993, *Fahrwerktechnik: Radschlupf-Regelsysteme*; Kiencke & Nielsen 2005,
+*Automotive Control Systems*, §7.1 and Table 7.1):
 
-    μ_B(s) = c1·(1 − exp(−c2·s)) − c3·s ,   s = −κ ∈ [0, 1] (brake slip)
+    μ_B(s, v) = (c1·(1 − exp(−c2·s)) − c3·s)·exp(−c4·s·v) ,   s = −κ ∈ [0, 1] (brake slip)
 
-The fit is made by ``scripts/fit_surfaces.py``; ``tire-env curves`` prints the table and
-``tests/test_surfaces.py`` holds every surface to it.
+The fit is made by ``scripts/fit_surfaces.py``; ``tire-env curves`` prints the table at
+10, 20 and 30 m/s and ``tests/test_surfaces.py`` holds every surface to it (where the one
+tire cannot reach a reference, the test and docs/physics.md say by how much).
 """
 
 from __future__ import annotations
@@ -23,26 +26,47 @@ import numpy as np
 
 from tire_env._validation import bounded, check_choice, check_real, validate_fields
 
+SPEED_DECAY = 0.02
+"""c4 [s/m] of the speed-extended Burckhardt curve, every surface: the low end of the
+range 0.02–0.04 s/m of Kiencke & Nielsen (2005, §7.1). At the low end so that a locked
+wheel on dry asphalt keeps the drag factor of accident-reconstruction tables at low
+sliding speed (0.7–1.0 below ~15 m/s; Fricke 1990, *Traffic Accident Reconstruction*,
+Northwestern University Traffic Institute)."""
+
 
 @dataclass(frozen=True)
 class Burckhardt:
-    """Burckhardt's reference curve μ(s) = c1(1 − e^{−c2 s}) − c3 s, s = brake slip."""
+    """Burckhardt's reference curve, speed-extended (Kiencke & Nielsen 2005, §7.1):
+
+        μ(s, v) = (c1(1 − e^{−c2 s}) − c3 s) · e^{−c4 s v} ,   s = brake slip, v = speed
+
+    c1, c2, c3 are the static curve (v → 0, Table 7.1); the factor e^{−c4 s v} is the
+    fall of friction with the sliding speed s·v.
+    """
 
     c1: float
     c2: float
     c3: float
+    c4: float = SPEED_DECAY
 
-    def mu(self, brake_slip: np.ndarray | float) -> np.ndarray:
-        """|μ| at brake slip s = −κ ∈ [0, 1]."""
+    def mu(self, brake_slip: np.ndarray | float, speed: float = 0.0) -> np.ndarray:
+        """|μ| at brake slip s = −κ ∈ [0, 1] and speed v [m/s]."""
         s = np.asarray(brake_slip, dtype=float)
-        return self.c1 * (1.0 - np.exp(-self.c2 * s)) - self.c3 * s
+        return (self.c1 * (1.0 - np.exp(-self.c2 * s)) - self.c3 * s) * np.exp(
+            -self.c4 * s * speed)
 
-    def peak(self) -> tuple[float, float]:
-        """(brake slip at the peak, peak μ), analytically: s* = ln(c1 c2 / c3)/c2."""
-        if self.c3 <= 0.0:
-            return 1.0, float(self.mu(1.0))
-        s = min(1.0, float(np.log(self.c1 * self.c2 / self.c3) / self.c2))
-        return s, float(self.mu(s))
+    def peak(self, speed: float = 0.0, points: int = 20001) -> tuple[float, float]:
+        """(brake slip at the peak, peak μ) at a speed; at v = 0 analytically,
+        s* = ln(c1 c2 / c3)/c2, else on a grid of ``points`` slips."""
+        if speed == 0.0:
+            if self.c3 <= 0.0:
+                return 1.0, float(self.mu(1.0))
+            s = min(1.0, float(np.log(self.c1 * self.c2 / self.c3) / self.c2))
+            return s, float(self.mu(s))
+        grid = np.linspace(0.0, 1.0, points)
+        mu = self.mu(grid, speed)
+        i = int(np.argmax(mu))
+        return float(grid[i]), float(mu[i])
 
 
 @dataclass(frozen=True)
@@ -55,8 +79,10 @@ class Surface:
         mu_kinetic: μ_k0, sliding friction at zero sliding speed [-] (≤ μ_s).
         mu_sliding: μ_∞, sliding friction at high sliding speed [-] (≤ μ_k0).
         stribeck_speed: v_St of the decay μ_k(v_s) = μ_∞ + (μ_k0 − μ_∞)e^{−v_s/v_St} [m/s].
-        stiffness_factor: effective tread-stiffness scaling on this surface [-].
         reference: Burckhardt coefficients the surface was fitted to, if any.
+
+    A surface sets friction only; the tread stiffness, relaxation length and contact
+    patch are the tire's (:class:`~tire_env.params.TireParams`).
     """
 
     name: str = "custom"
@@ -64,7 +90,6 @@ class Surface:
     mu_kinetic: float = bounded(0.9, 0.0, 3.0)
     mu_sliding: float = bounded(0.8, 0.0, 3.0)
     stribeck_speed: float = bounded(10.0, 0.0, 1e3, low_open=True)
-    stiffness_factor: float = bounded(1.0, 0.0, 10.0, low_open=True)
     reference: Burckhardt | None = None
 
     def __post_init__(self) -> None:
@@ -98,17 +123,17 @@ BURCKHARDT = MappingProxyType({
     "ice": Burckhardt(0.05, 306.39, 0.0),
 })
 
-# Fitted by scripts/fit_surfaces.py (passenger-car tire, static load, 20 m/s):
-# (μ_s, μ_k0, μ_∞, v_St [m/s], stiffness factor). The fit settles on μ_k0 = μ_s: the
-# post-peak fall comes from the sliding-speed decay. Figures in tests/test_surfaces.py.
+# Fitted by scripts/fit_surfaces.py (passenger-car tire at its static load, 5–30 m/s,
+# against the speed-extended Burckhardt curves): (μ_s, μ_k0, μ_∞, v_St [m/s]).
+# Figures in tests/test_surfaces.py and `tire-env curves`.
 _FITTED = {
-    "dry_asphalt": (1.297, 1.297, 0.2595, 29.93, 0.7378),
-    "wet_asphalt": (0.8619, 0.8619, 0.1724, 29.56, 0.7249),
-    "dry_concrete": (1.216, 1.216, 0.2432, 25.7, 0.7427),
-    "cobblestone_dry": (1.242, 1.242, 0.2485, 28.2, 0.1802),
-    "cobblestone_wet": (0.4003, 0.4003, 0.08006, 44.14, 0.324),
-    "snow": (0.1951, 0.1951, 0.03901, 38.61, 0.4915),
-    "ice": (0.05, 0.05, 0.05, 10.0, 0.4801),
+    "dry_asphalt": (1.694, 1.112, 0.3927, 10.4),
+    "wet_asphalt": (1.124, 0.7848, 0.2714, 9.36),
+    "dry_concrete": (1.602, 1.045, 0.3567, 8.867),
+    "cobblestone_dry": (0.9771, 0.9771, 0.3509, 11.58),
+    "cobblestone_wet": (0.4133, 0.3806, 0.1346, 12.59),
+    "snow": (0.2262, 0.1897, 0.06693, 10.46),
+    "ice": (0.04974, 0.04974, 0.0, 50.64),
 }
 
 SURFACES = MappingProxyType({

@@ -237,8 +237,8 @@ class Sensing:
 
 # the tire constants the contact length, hence the load network, depends on
 _PATCH_FIELDS = ("radius", "vertical_stiffness", "reference_pressure", "inflation_pressure",
-                 "pressure_exponent", "speed_stiffening", "contact_shape_factor",
-                 "liner_thickness")
+                 "pressure_exponent", "speed_stiffening", "contact_length_sqrt",
+                 "contact_length_linear", "liner_thickness")
 
 
 def _check_network(net: LoadNetwork | None, vehicle: VehicleParams, rate: float

@@ -1,21 +1,29 @@
 """Brush tire with a parabolic pressure distribution: geometry, steady state, transient.
 
-Conventions (DESIGN §2): slip κ = (R_e·ω − v)/max(v, v_ε), negative when braking;
-Fx is the force on the vehicle, positive forward, so braking gives Fx < 0 and μ < 0.
+Conventions: slip κ = (R_e·ω − v)/max(v, v_ε), negative when braking; Fx is the force on
+the vehicle, positive forward, so braking gives Fx < 0 and μ < 0.
+
+The tire owns its patch and stiffness (:class:`~tire_env.params.TireParams`); a road
+surface sets friction only. Contact half-length a by MF-Swift's contact-length law
+(:func:`contact_geometry`), slip stiffness C_κ = 2 c_p a² exp(p_Kx3 dfz)
+(:func:`slip_stiffness`), relaxation length σ_κ = C_κ/k_x: the same on every surface.
+Load sensitivity: the surface's μ_s and μ_k scale by λ = 1 + p_Dx2·dfz,
+dfz = (Fz − Fz0)/Fz0 (:func:`friction_load_factor`).
 
 Steady state. With theoretical slip σ = κ/(1+κ) and the adhesion parameter
-θ = C_κ/(3 μ_s Fz), the normalised breakaway position is s = min(1, θ|σ|): the front
+θ = C_κ/(3 λ μ_s Fz), the normalised breakaway position is s = min(1, θ|σ|): the front
 part (1 − s) of the patch adheres, the rear part slides. Integrating the brush
 deflection over the adhesion zone and the parabolic pressure times the kinetic
 friction over the sliding zone gives (Svendenius & Wittenmark 2003, "Brush tire model
 with increased flexibility", eqs. 10–12; Pacejka 2012, eq. 3.21 for μ_s = μ_k):
 
-    μ(κ) = sgn(κ) · [ 3 μ_s s (1 − s)² + μ_k(v_slide) s² (3 − 2 s) ]
+    μ(κ) = sgn(κ) · λ · [ 3 μ_s s (1 − s)² + μ_k(v_slide) s² (3 − 2 s) ]
 
 With μ_s = μ_k this is Pacejka's 3θσ − 3(θσ)² + (θσ)³. A kinetic friction that is lower
 than the static one and decays with the sliding speed (Stribeck-like,
 μ_k(v_s) = μ_∞ + (μ_k0 − μ_∞)·exp(−v_s/v_St)) gives the curve its peak and its fall
-toward the locked-wheel value.
+toward the locked-wheel value, and the curve's fall with speed (docs/physics.md, "Tire
+and surfaces").
 
 Transient. The contact deflection u [m] relaxes with the relaxation length
 σ_κ = C_κ/k_x (carcass stiffness k_x):
@@ -25,6 +33,12 @@ Transient. The contact deflection u [m] relaxes with the relaxation length
 (Pacejka 2012, eq. 7.8, with the low-speed floor v_ε). It has no division by the
 speed, its steady state is κ' = V_s/max(|v|, v_ε) — the slip definition above — and
 at standstill it simply relaxes, so a wheel held at rest stays at rest.
+
+The same formulas exist three times, bit-identical on floats: here (arrays and floats,
+used by :func:`~tire_env.physics.wheel.tire_forces`), in
+:func:`~tire_env.physics.wheel.tire_float` (the multibody world) and inlined in
+:func:`~tire_env.physics.wheel.advance_float` (the single env); tests/test_physics.py
+holds them equal.
 
 All functions broadcast over numpy arrays and also take plain floats.
 """
@@ -53,7 +67,6 @@ class Friction(Protocol):
     mu_kinetic: Any
     mu_sliding: Any
     stribeck_speed: Any
-    stiffness_factor: Any
 
 
 def vertical_stiffness(speed: Any, tire: TireParams) -> Any:
@@ -70,18 +83,28 @@ def deflection(normal_load: Any, speed: Any, tire: TireParams) -> Any:
 def contact_geometry(normal_load: Any, speed: Any, tire: TireParams) -> tuple[Any, Any]:
     """(contact half-length a, effective rolling radius R_e) [m] from one deflection δ.
 
-    a = shape·√(2Rδ − δ²), the chord of the deflected circle; R_e ≈ R − δ/3
-    (Pacejka 2012, §7.2.2 for radial tires).
+    The half-length follows MF-Swift's contact-length law (Besselink 2000, *Tyre models
+    for vehicle dynamics analysis*; Pacejka 2012, *Tire and Vehicle Dynamics*, 3rd ed.,
+    ch. 10, and the [CONTACT_PATCH] section of the MF-Tyre/MF-Swift 6.1 property file):
+
+        a = R0 · ( q_ra2 · δ/R0 + q_ra1 · √(δ/R0) )
+
+    with δ = Fz / k_z(v, p) the vertical deflection, so the patch grows with the load and
+    shrinks with the inflation pressure and the speed (centrifugal stiffening) through
+    k_z. q_ra1, q_ra2 are :attr:`TireParams.contact_length_sqrt` and
+    :attr:`TireParams.contact_length_linear` (0.671, 0.733 by default, the values of
+    the MF-Swift 6.1 example tyre). R_e ≈ R − δ/3 (Pacejka 2012, §7.2.2 for radial tires).
     """
     d = normal_load / (tire.pressure_stiffness * (1.0 + tire.speed_stiffening * abs(speed)))
     xp = ops_for(d)
     d = xp.clip(d, 0.0, 0.9 * tire.radius)
-    a = tire.contact_shape_factor * xp.sqrt(xp.maximum(d * (2.0 * tire.radius - d), 0.0))
+    x = d / tire.radius
+    a = tire.radius * (tire.contact_length_linear * x + tire.contact_length_sqrt * xp.sqrt(x))
     return a, tire.radius - d / 3.0
 
 
 def contact_half_length(normal_load: Any, speed: Any, tire: TireParams) -> Any:
-    """Contact half-length a = shape·√(2Rδ − δ²) [m] (chord of the deflected circle)."""
+    """Contact half-length a [m] by MF-Swift's contact-length law (:func:`contact_geometry`)."""
     return contact_geometry(normal_load, speed, tire)[0]
 
 
@@ -90,13 +113,43 @@ def effective_radius(normal_load: Any, speed: Any, tire: TireParams) -> Any:
     return contact_geometry(normal_load, speed, tire)[1]
 
 
-def slip_stiffness(half_length: Any, tire: TireParams, stiffness_factor: Any = 1.0) -> Any:
-    """Longitudinal slip stiffness C_κ = 2·c_p·a² [N] (Pacejka 2012, eq. 3.10).
+def relative_load(normal_load: Any, tire: TireParams) -> Any:
+    """dfz = (Fz − Fz0)/Fz0, the normalised load change of the Magic Formula (Pacejka
+    2012, eq. 4.E2a), Fz0 = :attr:`TireParams.nominal_load`."""
+    return (normal_load - tire.nominal_load) / tire.nominal_load
 
-    ``stiffness_factor`` is the surface's effective scaling of the tread stiffness
-    (compliant surfaces such as snow or loose cobblestones make the tread look softer).
+
+def slip_stiffness(half_length: Any, normal_load: Any, tire: TireParams) -> Any:
+    """Longitudinal slip stiffness C_κ = 2·c_p·a²·exp(p_Kx3·dfz) [N].
+
+    2·c_p·a² is the brush model's (Pacejka 2012, eq. 3.10) with the tire's own tread
+    stiffness c_p and contact half-length a. With MF-Swift's patch, a² grows slightly
+    faster than the load; a real tire's slip stiffness grows less than linearly
+    (Pacejka 2012, eq. 4.E15, K_xκ = Fz (p_Kx1 + p_Kx2 dfz) exp(p_Kx3 dfz)), so the
+    tread stiffness softens with the load by the Magic Formula's exponential factor,
+    p_Kx3 = :attr:`TireParams.stiffness_load_exponent`.
     """
-    return 2.0 * tire.tread_stiffness * stiffness_factor * half_length * half_length
+    xp = ops_for(normal_load)
+    dfz = relative_load(normal_load, tire)
+    return (2.0 * tire.tread_stiffness * half_length * half_length
+            * xp.exp(tire.stiffness_load_exponent * dfz))
+
+
+LOAD_FACTOR_FLOOR = 0.1
+"""Lowest friction load factor λ(Fz) (reached only far beyond any load of the presets)."""
+
+
+def friction_load_factor(normal_load: Any, tire: TireParams) -> Any:
+    """λ(Fz) = 1 + p_Dx2·dfz: the friction coefficients' load sensitivity (floored at
+    :data:`LOAD_FACTOR_FLOOR`).
+
+    The Magic Formula's peak factor μ_x = p_Dx1 + p_Dx2·dfz (Pacejka 2012, eq. 4.E13,
+    §4.3.2) with p_Dx2/p_Dx1 = :attr:`TireParams.friction_load_sensitivity`: μ_s and
+    μ_k of the surface both scale by λ, so the whole curve falls as the load rises.
+    """
+    xp = ops_for(normal_load)
+    return xp.maximum(1.0 + tire.friction_load_sensitivity * relative_load(normal_load, tire),
+                      LOAD_FACTOR_FLOOR)
 
 
 def relaxation_length(cx: Any, tire: TireParams) -> Any:
@@ -111,7 +164,8 @@ def kinetic_friction(slide_speed: Any, f: Friction) -> Any:
     return f.mu_sliding + (f.mu_kinetic - f.mu_sliding) * xp.exp(-abs(slide_speed) / f.stribeck_speed)
 
 
-def brush_mu(slip: Any, normal_load: Any, cx: Any, slide_speed: Any, f: Friction) -> Any:
+def brush_mu(slip: Any, normal_load: Any, cx: Any, slide_speed: Any, f: Friction,
+             load_factor: Any = 1.0) -> Any:
     """Signed μ = Fx/Fz of the brush model at slip κ (module docstring).
 
     Args:
@@ -120,17 +174,21 @@ def brush_mu(slip: Any, normal_load: Any, cx: Any, slide_speed: Any, f: Friction
         cx: slip stiffness C_κ [N].
         slide_speed: sliding speed |R_e ω − v| [m/s] for the kinetic friction.
         f: surface friction parameters.
+        load_factor: λ(Fz) that scales μ_s and μ_k (:func:`friction_load_factor`).
     """
-    return brush_mu_at(slip, adhesion_parameter(cx, normal_load, f), slide_speed, f)
+    return brush_mu_at(slip, adhesion_parameter(cx, normal_load, f, load_factor), slide_speed,
+                       f, load_factor)
 
 
-def adhesion_parameter(cx: Any, normal_load: Any, f: Friction) -> Any:
-    """θ = C_κ/(3 μ_s Fz) of the brush model (floored away from 0/0)."""
+def adhesion_parameter(cx: Any, normal_load: Any, f: Friction, load_factor: Any = 1.0) -> Any:
+    """θ = C_κ/(3 λ μ_s Fz) of the brush model (floored away from 0/0)."""
     xp = ops_for(normal_load)
-    return xp.maximum(cx, _TINY) / (3.0 * f.mu_static * xp.maximum(normal_load, _TINY))
+    return xp.maximum(cx, _TINY) / (3.0 * f.mu_static * load_factor
+                                    * xp.maximum(normal_load, _TINY))
 
 
-def brush_mu_at(slip: Any, theta: Any, slide_speed: Any, f: Friction) -> Any:
+def brush_mu_at(slip: Any, theta: Any, slide_speed: Any, f: Friction,
+                load_factor: Any = 1.0) -> Any:
     """:func:`brush_mu` given the adhesion parameter θ (:func:`adhesion_parameter`)."""
     xp = ops_for(slip)
     t_abs = theta * abs(slip)
@@ -139,7 +197,7 @@ def brush_mu_at(slip: Any, theta: Any, slide_speed: Any, f: Friction) -> Any:
     s = t_abs / xp.maximum(1.0 + slip, xp.maximum(t_abs, _TINY))
     lam = 1.0 - s
     mu_k = kinetic_friction(slide_speed, f)
-    mu = 3.0 * f.mu_static * s * lam * lam + mu_k * s * s * (3.0 - 2.0 * s)
+    mu = load_factor * (3.0 * f.mu_static * s * lam * lam + mu_k * s * s * (3.0 - 2.0 * s))
     return xp.copysign(mu, slip)
 
 
@@ -171,9 +229,10 @@ def mu_slip_curve(surface: Friction, slip: Any, *, normal_load: float, speed: fl
     if np.any((k < -1.0) | (k > 1.0)):
         raise ValueError(f"slip must lie in [-1, 1], got values in [{k.min():g}, {k.max():g}]")
     a = contact_half_length(fz, v, tp)
-    cx = slip_stiffness(a, tp, surf.stiffness_factor)
+    cx = slip_stiffness(a, fz, tp)
     karr = np.atleast_1d(k)
-    mu = brush_mu(karr, np.full_like(karr, fz), cx, np.abs(karr) * v, surf)
+    mu = brush_mu(karr, np.full_like(karr, fz), cx, np.abs(karr) * v, surf,
+                  friction_load_factor(fz, tp))
     return mu.reshape(k.shape)
 
 

@@ -37,6 +37,7 @@ from tire_env.params import VehicleParams, get_vehicle
 from tire_env.physics._ops import FLOAT, ops_for
 from tire_env.physics.tire import (
     _TINY,
+    LOAD_FACTOR_FLOOR,
     SPEED_EPS,
     Friction,
     adhesion_parameter,
@@ -44,6 +45,7 @@ from tire_env.physics.tire import (
     contact_geometry,
     contact_half_length,
     effective_radius,
+    friction_load_factor,
     relaxation_length,
     slip_stiffness,
 )
@@ -204,15 +206,16 @@ def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction,
     and the patch the sensor sees."""
     xp = ops_for(fz)
     a, r_e = contact_geometry(fz, v, tire)
-    cx = slip_stiffness(a, tire, f.stiffness_factor)
+    cx = slip_stiffness(a, fz, tire)
+    lf = friction_load_factor(fz, tire)
     sigma = relaxation_length(cx, tire)
     vs = r_e * omega - v
     av = abs(v)
     sp = xp.minimum(av / LOW_SPEED, 1.0)
     win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
     u_rate = vs - xp.maximum(av, SPEED_EPS) * u / sigma
-    theta = adhesion_parameter(cx, fz, f)
-    mu = brush_mu_at((u + damping * win * u_rate) / sigma, theta, vs, f)
+    theta = adhesion_parameter(cx, fz, f, lf)
+    mu = brush_mu_at((u + damping * win * u_rate) / sigma, theta, vs, f, lf)
     return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma,
                       slide_braking=-sigma / (1.0 + theta),
                       slide_driving=sigma / xp.maximum(theta - 1.0, _TINY))
@@ -321,9 +324,9 @@ class _FloatConstants(NamedTuple):
     stiffness: float  # k_z(0) at the inflation pressure
     speed_stiffening: float
     d_max: float  # 0.9 R
-    two_r: float  # 2 R
+    q_sqrt: float  # q_ra1 of the contact-length law
     radius: float
-    shape: float
+    q_lin: float  # q_ra2 of the contact-length law
     two_cp: float  # 2 c_p
     carcass: float
     rolling_resistance: float
@@ -332,6 +335,9 @@ class _FloatConstants(NamedTuple):
     inertia: float
     half_dt: float
     damping: float  # τ_c, contact_damping(model, dt)
+    fz_nominal: float  # Fz0 of the load sensitivity
+    p_dx2: float  # friction load sensitivity
+    p_kx3: float  # slip-stiffness load exponent
 
 
 def _lag_factor(time_constant: float, dt: float) -> float:
@@ -353,23 +359,22 @@ def float_constants(model: WheelModel, dt: float) -> _FloatConstants:
         brake_rate=model.brake_rate * dt, motor_max=model.motor_max,
         motor_power=model.motor_power, motor_lag=_lag_factor(model.motor_time_constant, dt),
         stiffness=tire.pressure_stiffness, speed_stiffening=tire.speed_stiffening,
-        d_max=0.9 * tire.radius, two_r=2.0 * tire.radius, radius=tire.radius,
-        shape=tire.contact_shape_factor, two_cp=2.0 * tire.tread_stiffness,
+        d_max=0.9 * tire.radius, q_sqrt=tire.contact_length_sqrt, radius=tire.radius,
+        q_lin=tire.contact_length_linear, two_cp=2.0 * tire.tread_stiffness,
         carcass=tire.carcass_stiffness, rolling_resistance=tire.rolling_resistance,
         drag_coef=model.drag_coef, mass=model.mass, inertia=model.inertia, half_dt=0.5 * dt,
-        damping=contact_damping(model, dt))
+        damping=contact_damping(model, dt), fz_nominal=tire.nominal_load,
+        p_dx2=tire.friction_load_sensitivity, p_kx3=tire.stiffness_load_exponent)
     if len(_CONSTANTS) >= 64:
         _CONSTANTS.clear()
     _CONSTANTS[(id(model), dt)] = (model, c)
     return c
 
 
-def friction_constants(f: Friction) -> tuple[float, float, float, float, float, float]:
-    """(stiffness factor, μ_s, 3 μ_s, μ_∞, μ_k0 − μ_∞, v_St) of a surface for
-    :func:`step_float`."""
+def friction_constants(f: Friction) -> tuple[float, float, float, float, float]:
+    """(μ_s, 3 μ_s, μ_∞, μ_k0 − μ_∞, v_St) of a surface for :func:`step_float`."""
     mu_s = f.mu_static
-    return (f.stiffness_factor, mu_s, 3.0 * mu_s, f.mu_sliding, f.mu_kinetic - f.mu_sliding,
-            f.stribeck_speed)
+    return (mu_s, 3.0 * mu_s, f.mu_sliding, f.mu_kinetic - f.mu_sliding, f.stribeck_speed)
 
 
 _new = tuple.__new__
@@ -384,14 +389,17 @@ def tire_float(fz: float, v: float, w: float, u: float, c: _FloatConstants,
     :func:`friction_constants` (the same operations in the same order: bit-identical).
     Returns (half-length a, R_e, σ_κ, θ, μ); shared by :func:`step_float` and the
     multibody world's fused step."""
-    sf, _, three_mu_s, mu_inf, mu_dk, v_st = fc
+    _, three_mu_s, mu_inf, mu_dk, v_st = fc
     av0 = abs(v)
     d = fz / (c.stiffness * (1.0 + c.speed_stiffening * av0))
     d = 0.0 if d < 0.0 else (c.d_max if d > c.d_max else d)
-    chord = d * (c.two_r - d)
-    a = c.shape * _sqrt(chord if chord > 0.0 else 0.0)
+    xr = d / c.radius
+    a = c.radius * (c.q_lin * xr + c.q_sqrt * _sqrt(xr))
     r_e = c.radius - d / 3.0
-    cx = c.two_cp * sf * a * a
+    dfz = (fz - c.fz_nominal) / c.fz_nominal
+    cx = c.two_cp * a * a * _exp(c.p_kx3 * dfz)
+    lf = 1.0 + c.p_dx2 * dfz
+    lf = lf if lf > LOAD_FACTOR_FLOOR else LOAD_FACTOR_FLOOR
     sigma = cx / c.carcass
     if not sigma > 1e-4:
         sigma = 1e-4
@@ -401,14 +409,15 @@ def tire_float(fz: float, v: float, w: float, u: float, c: _FloatConstants,
     win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
     u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
     slip_t = (u + c.damping * win * u_rate) / sigma
-    theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
+    theta = (cx if cx > _TINY else _TINY) / (three_mu_s * lf * (fz if fz > _TINY else _TINY))
     t_abs = theta * abs(slip_t)
     den = 1.0 + slip_t
     t_floor = t_abs if t_abs > _TINY else _TINY
     sz = t_abs / (den if den > t_floor else t_floor)
     lam = 1.0 - sz
     mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
-    mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+    mu = _copysign(lf * (three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz)),
+                   slip_t)
     return a, r_e, sigma, theta, mu
 
 
@@ -441,9 +450,9 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
     if n < 1:
         raise ValueError(f"n must be >= 1 steps, got {n!r}")
     (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag,
-     stiffness, stiffening, d_max, two_r, radius, shape, two_cp, carcass, f_r, drag, mass,
-     inertia, half_dt, damping) = c
-    sf, _, three_mu_s, mu_inf, mu_dk, v_st = fc
+     stiffness, stiffening, d_max, q_sqrt, radius, q_lin, two_cp, carcass, f_r, drag, mass,
+     inertia, half_dt, damping, fz_nom, p_dx2, p_kx3) = c
+    _, three_mu_s, mu_inf, mu_dk, v_st = fc
     v, w, u, brake, drive, x, s_ax, angle = s
     b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
     record = rows.append if rows is not None else None
@@ -466,10 +475,13 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
         av0 = abs(v)
         d = fz / (stiffness * (1.0 + stiffening * av0))
         d = 0.0 if d < 0.0 else (d_max if d > d_max else d)
-        chord = d * (two_r - d)
-        a = shape * _sqrt(chord if chord > 0.0 else 0.0)
+        xr = d / radius
+        a = radius * (q_lin * xr + q_sqrt * _sqrt(xr))
         r_e = radius - d / 3.0
-        cx = two_cp * sf * a * a
+        dfz = (fz - fz_nom) / fz_nom
+        cx = two_cp * a * a * _exp(p_kx3 * dfz)
+        lf = 1.0 + p_dx2 * dfz
+        lf = lf if lf > LOAD_FACTOR_FLOOR else LOAD_FACTOR_FLOOR
         sigma = cx / carcass
         if not sigma > 1e-4:
             sigma = 1e-4
@@ -479,14 +491,15 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
         win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
         u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
         slip_t = (u + damping * win * u_rate) / sigma
-        theta = (cx if cx > _TINY else _TINY) / (three_mu_s * (fz if fz > _TINY else _TINY))
+        theta = (cx if cx > _TINY else _TINY) / (three_mu_s * lf * (fz if fz > _TINY else _TINY))
         t_abs = theta * abs(slip_t)
         den = 1.0 + slip_t
         t_floor = t_abs if t_abs > _TINY else _TINY
         sz = t_abs / (den if den > t_floor else t_floor)
         lam = 1.0 - sz
         mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
-        mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
+        mu = _copysign(lf * (three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz)),
+                       slip_t)
         fx = mu * fz
         # body
         rolling = r_e * w / (v if v > SPEED_EPS else SPEED_EPS)
@@ -614,7 +627,6 @@ class _FrictionArrays(NamedTuple):
     mu_kinetic: np.ndarray
     mu_sliding: np.ndarray
     stribeck_speed: np.ndarray
-    stiffness_factor: np.ndarray
 
 
 def _friction(roads: list[Road], x: Any, batch: bool) -> Friction:
