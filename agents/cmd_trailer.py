@@ -87,7 +87,7 @@ def add_reproduce_trailer(reproduce_subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="write the Fig. 11/6/9-style plots and the error-vs-sample-rate study")
     p.add_argument("--revolutions", type=_positive_int, default=None, metavar="N",
-                   help="evaluated revolutions per run (default 60)")
+                   help="evaluated revolutions per run (default 15)")
     _add_realism(p)
     p.set_defaults(func=_run_reproduce_trailer, handler=_run_reproduce_trailer, _parser=p)
     return p

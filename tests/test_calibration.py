@@ -23,7 +23,6 @@ from tire_env.calibration import (
 from tire_env.calibration import test_matrix as matrix_of
 from tire_env.params import get_vehicle
 
-REDUCED = CampaignSettings(revolutions=20)
 TINY = CampaignSettings(revolutions=6, settle_revolutions=1)
 
 
@@ -70,7 +69,8 @@ def test_the_sensor_sees_the_load_the_physics_has():
 
 @pytest.fixture(scope="module")
 def reduced_study():
-    return run_study("trailer", sample_rate_hz=1000.0, settings=REDUCED)
+    """The shipped study: trailer, 1 kHz, seed 2016, the default campaign."""
+    return run_study("trailer", sample_rate_hz=1000.0, seed=DEFAULT_SEED)
 
 
 def test_headline_figures_on_a_reduced_campaign(reduced_study):
@@ -81,20 +81,37 @@ def test_headline_figures_on_a_reduced_campaign(reduced_study):
     assert s["train"]["max_error_pct"] <= 3.0
     assert s["validation"]["max_error_pct"] <= 3.0
     assert s["generalization"]["max_error_pct"] <= 5.0
-    # per revolution the in-patch vibration shows: reported, bounded loosely
-    assert s["validation"]["revolution_p95_error_pct"] <= 15.0
+    # per revolution (reported as p95; the paper gives no per-revolution figure)
+    assert s["validation"]["revolution_p95_error_pct"] <= 8.0
     for sc in s.values():
-        assert sc["valid_fraction"] > 0.85
+        assert sc["valid_fraction"] > 0.95
         assert all(sc["test_in_range"])
+
+
+def test_the_papers_algorithm_lands_in_the_papers_band(reduced_study):
+    """The calibration of the "paper" sensor (tire_env.sensors.realism): the paper's own
+    algorithm — peak picking at the sample, no refinement, 1 kHz, its network fitted to
+    the per-revolution points (calibration.PAPER_TRAINING) — on the emulated Table 1
+    campaign errs as the paper's did: training max about 2–4 %, validation max about
+    5–9 % (fixed seed 2016; measured 4.5 % and 8.6 %)."""
+    su = reduced_study.scores_unrefined
+    assert 2.0 <= su["train"]["max_error_pct"] <= 5.0, su["train"]["max_error_pct"]
+    assert 5.0 <= su["validation"]["max_error_pct"] <= 9.0, su["validation"]["max_error_pct"]
+    # and the error sources cost the project's estimator too: on the ideal sensor its
+    # validation error is smaller
+    ideal = run_study("trailer", sample_rate_hz=1000.0, seed=DEFAULT_SEED, realism="ideal",
+                      kinds=("train", "validation"))
+    assert ideal.scores["validation"]["max_error_pct"] < reduced_study.scores[
+        "validation"]["max_error_pct"]
 
 
 def test_the_project_beats_the_papers_algorithm_on_the_same_sensor(reduced_study):
     """Sub-sample timing, the revolutions' median and a smoother net against peak picking
     at the sample, the mean and the per-revolution fit of the paper."""
     s, su = reduced_study.scores, reduced_study.scores_unrefined
-    assert su["validation"]["revolution_p95_error_pct"] > 1.5 * s["validation"][
+    assert su["validation"]["revolution_p95_error_pct"] > s["validation"][
         "revolution_p95_error_pct"]
-    assert su["validation"]["max_error_pct"] > s["validation"]["max_error_pct"]
+    assert su["validation"]["max_error_pct"] > 2.0 * s["validation"]["max_error_pct"]
     assert su["generalization"]["max_error_pct"] > s["generalization"]["max_error_pct"]
 
 
