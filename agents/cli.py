@@ -5,6 +5,7 @@
     tire-env demo                            the default comparison on the shipped defaults
     tire-env reproduce robot|trailer [...]   the paper's experiments
     tire-env train / retrain-load / bench    training and benchmarks
+    tire-env report [--quick] [--check]      regenerate (or check) every published table
 
 A bad flag value prints one error line naming it and exits with code 2 (argparse's
 convention); nothing a user types produces a traceback.
@@ -129,7 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="PATH")
     p.add_argument("--plots", metavar="DIR")
     p.set_defaults(handler=_robot)
-    for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench"):
+    for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench",
+                   "agents.cmd_report"):
         _register(module, sub, rsub)
     return parser
 

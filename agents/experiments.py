@@ -1,0 +1,533 @@
+"""The experiments behind every published table (registered with :mod:`agents.results`).
+
+Each function ``run(quick)`` returns nested dicts of numbers; each table function renders
+Markdown from the published data of every experiment (``d["NAME"]``). How to add one:
+``docs/architecture.md``, "Adding a published result".
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from agents.results import ROOT, Data, Experiment, register
+
+# --- helpers --------------------------------------------------------------------------------
+
+
+def md_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A Markdown table."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def f(x: Any, digits: int = 3) -> str:
+    """A number with ``digits`` decimals; "–" for a missing one."""
+    return "–" if x is None else f"{x:.{digits}f}"
+
+
+def _script(name: str) -> Any:
+    """A module of ``scripts/`` (they are not a package)."""
+    path = ROOT / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"_tire_env_scripts_{name}", path)
+    if spec is None or spec.loader is None:
+        raise FileNotFoundError(f"{path} (the results command needs a checkout)")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+# --- surface catalogue ------------------------------------------------------------------------
+
+
+def run_curves(quick: bool) -> Data:
+    from tire_env.curves import calibration_table
+
+    return {"surfaces": {r["surface"]: {k: v for k, v in r.items() if k != "surface"}
+                         for r in calibration_table()}}
+
+
+def table_curves(d: Mapping[str, Data]) -> str:
+    rows = [[name, f"{r['peak_mu']:.3f} ({f(r['ref_peak_mu'])})",
+             f"{r['peak_slip']:.3f} ({f(r['ref_peak_slip'])})",
+             f"{r['lock_mu']:.3f} ({f(r['ref_lock_mu'])})", f(r["rms_pct_of_peak"], 2)]
+            for name, r in d["curves"]["surfaces"].items()]
+    return md_table(["surface", "peak μ (ref)", "peak slip (ref)", "locked μ (ref)",
+                     "RMS % of peak"], rows)
+
+
+register(Experiment(
+    name="curves", title="Surface catalogue: brush tire against Burckhardt's curves",
+    run=run_curves, tables={"table": table_curves}, command="tire-env curves",
+    description="Steady-state μ–slip of each surface for the passenger car at its static "
+                "load and 20 m/s, braking side (slips are brake slips −κ), against the "
+                "Burckhardt reference curve it is fitted to (`scripts/fit_surfaces.py`). "
+                "Goals: peak within 3 %, peak slip within ±0.03, locked μ within 5 %, RMS "
+                "within 3 % of the peak.",
+    tolerances=[("*rms_pct_of_peak", 0.02), ("*", 0.002)]))
+
+
+# --- the trailer: contact patch and load network ------------------------------------------------
+
+TRAILER_KEYS = {
+    "training": ("train_max_error_pct", "train_mean_error_pct",
+                 "train_revolution_p95_error_pct", "no_refinement_train_max_error_pct"),
+    "validation": ("validation_max_error_pct", "validation_mean_error_pct",
+                   "validation_revolution_p95_error_pct",
+                   "no_refinement_validation_max_error_pct"),
+    "generalization": ("generalization_max_error_pct", "generalization_mean_error_pct",
+                       "generalization_revolution_p95_error_pct",
+                       "no_refinement_generalization_max_error_pct"),
+}
+TRAILER_FIGURES = ("max_error_pct", "mean_error_pct", "revolution_p95_error_pct",
+                   "no_refinement_max_error_pct")
+
+
+def _trailer_rows(rep: dict[str, Any]) -> Data:
+    return {kind: dict(zip(TRAILER_FIGURES, (rep[k] for k in keys), strict=True))
+            for kind, keys in TRAILER_KEYS.items()}
+
+
+def run_trailer(quick: bool) -> Data:
+    from tire_env.calibration import reproduce_trailer
+
+    rep = reproduce_trailer(sample_rate_hz=1000.0)
+    return {"sample_rate_hz": 1000.0, "seed": rep["seed"], "sets": _trailer_rows(rep),
+            "valid_fraction": rep["valid_fraction"],
+            "paper": {"train_max_error_pct": rep["paper_train_max_error_pct"],
+                      "validation_max_error_pct": rep["paper_validation_max_error_pct"]}}
+
+
+def table_trailer(d: Mapping[str, Data]) -> str:
+    t = d["trailer"]["sets"]
+    label = {"training": "training", "validation": "validation",
+             "generalization": "generalization (2500/3500 N, 20/30 mph)"}
+    rows = [[label[k], f(r["max_error_pct"], 2), f(r["mean_error_pct"], 2),
+             f(r["revolution_p95_error_pct"], 2), f(r["no_refinement_max_error_pct"], 2)]
+            for k, r in t.items()]
+    p = d["trailer"]["paper"]
+    return (md_table(["data set", "max %", "mean %", "per-revolution p95 %",
+                      "max % without sub-sample refinement"], rows)
+            + f"\nThe paper: < {p['train_max_error_pct']:g} % training, "
+              f"< {p['validation_max_error_pct']:g} % validation.\n")
+
+
+register(Experiment(
+    name="trailer", title="Intelligent tire: contact patch and normal load (the paper's trailer)",
+    run=run_trailer, tables={"table": table_trailer},
+    command="tire-env reproduce trailer",
+    description="The paper's Table 1 test matrix, both directions on a graded road with the "
+                "air-spring fluctuation, 1 kHz accelerometer; the load network is trained on "
+                "the training campaign and scored on an independent validation campaign and "
+                "on unseen conditions. Errors in % of the load (per-test means of the "
+                "per-revolution estimates, as in the paper's Fig. 11).",
+    tolerances=[("*_pct", 0.02), ("*valid_fraction*", 0.005), ("*", 1e-9)]))
+
+
+SWEEP_RATES = (250.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
+
+
+def run_trailer_sweep(quick: bool) -> Data:
+    from tire_env.calibration import reproduce_trailer
+
+    out: Data = {}
+    for fs in SWEEP_RATES[:1] if quick else SWEEP_RATES:
+        rep = reproduce_trailer(sample_rate_hz=fs)
+        out[f"{fs:g}"] = {"validation_max_error_pct": rep["validation_max_error_pct"],
+                          "validation_revolution_p95_error_pct":
+                              rep["validation_revolution_p95_error_pct"],
+                          "generalization_max_error_pct": rep["generalization_max_error_pct"],
+                          "no_refinement_validation_max_error_pct":
+                              rep["no_refinement_validation_max_error_pct"],
+                          "validation_valid_fraction": rep["valid_fraction"]["validation"]}
+    return {"rates": out}
+
+
+def table_trailer_sweep(d: Mapping[str, Data]) -> str:
+    rows = [[f"{float(fs):g}", f(r["validation_max_error_pct"], 2),
+             f(r["validation_revolution_p95_error_pct"], 2),
+             f(r["generalization_max_error_pct"], 2),
+             f(r["no_refinement_validation_max_error_pct"], 2),
+             f(r["validation_valid_fraction"], 3)]
+            for fs, r in d["trailer_sweep"]["rates"].items()]
+    return md_table(["sample rate [Hz]", "validation max %", "validation per-revolution p95 %",
+                     "generalization max %", "validation max % without refinement",
+                     "valid revolutions (validation)"], rows)
+
+
+register(Experiment(
+    name="trailer_sweep", title="Intelligent tire: load error against the sample rate",
+    run=run_trailer_sweep, tables={"table": table_trailer_sweep},
+    command="tire-env reproduce trailer --sample-rate HZ",
+    description="The whole trailer study (network trained and scored at that rate) at each "
+                "accelerometer sample rate.",
+    tolerances=[("*_pct", 0.02), ("*valid_fraction", 0.005)]))
+
+
+# --- the robot: Kalman filter speed and friction ------------------------------------------------
+
+ROBOT_SURFACES = ("wet_asphalt", "dry_asphalt", "snow")
+
+
+def run_robot(quick: bool) -> Data:
+    from tire_env.robot_experiment import reproduce
+
+    out = {}
+    for s in ROBOT_SURFACES[:1] if quick else ROBOT_SURFACES:
+        figs = reproduce(s, 0)
+        out[s] = {k: v for k, v in figs.items() if k not in ("surface", "seed", "plots")}
+    return {"seed": 0, "surfaces": out}
+
+
+def table_robot(d: Mapping[str, Data]) -> str:
+    rows = []
+    for s, r in d["robot"]["surfaces"].items():
+        rows.append([s.replace("_", " "), f(r["speed_rmse_pct"], 2),
+                     f(r["friction_force_rmse_pct"], 2),
+                     f"{f(r['mu_saturation_estimated'])} vs {f(r['mu_saturation_true'])} "
+                     f"({f(r['mu_saturation_error_pct'], 2)} %)",
+                     f(r["normal_load_error_pct"], 2),
+                     f"{f(r['nis_mean'], 2)} ({r['nis_samples']:.0f} steps)"])
+    return md_table(["surface", "speed RMSE (% of max)", "friction-force RMSE (% of peak)",
+                     "saturated μ̂ vs true curve", "load error %", "mean NIS"], rows)
+
+
+register(Experiment(
+    name="robot", title="Kalman filter: the paper's robot braking experiment (Figs. 12–14)",
+    run=run_robot, tables={"table": table_robot},
+    command="tire-env reproduce robot --surface NAME",
+    description="The robot preset spun to 95 ± 5 rpm, held 2 s, then braked on a ramp to a "
+                "stop (seed 0). Speed and friction-force RMSE over the moving samples; the "
+                "saturated μ̂ is the median of the estimate past the true curve's peak slip, "
+                "against the steady-state curve at the same slip, load and speed; the load "
+                "error is the load network's mean |F̂z/Fz − 1|. For two measurements the 95 % "
+                "band of a run's mean NIS over ~220 steps is about [1.74, 2.26].",
+    tolerances=[("*_pct", 0.01), ("*mu_*", 0.001), ("*nis_mean", 0.02),
+                ("*nis_samples", 0.0), ("*rpm", 1e-6), ("*", 1e-3)]))
+
+
+# --- controllers ---------------------------------------------------------------------------------
+
+CONTROLLERS = ("full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle")
+COMPARE_QUICK = (("dry_asphalt", "dry_asphalt->ice"), (100.0,))
+ROW_FIELDS = ("efficiency", "stopping_distance_m", "ideal_distance_m", "adhesion_utilization",
+              "max_lock_duration_s", "slip_rmse", "speed_rmse_mps", "mu_rmse")
+
+
+def _compare_rows(controllers: Sequence[str], surfaces: Sequence[str], speeds: Sequence[float],
+                  observations: Sequence[str]) -> Data:
+    from agents.evaluate import compare
+
+    rows, _ = compare(list(controllers), list(surfaces), list(speeds), list(observations),
+                      episodes=1, seed=0)
+    return {f"{r['controller']}|{r['surface']}|{r['initial_speed']:g}|{r['observation']}":
+            {k: r[k] for k in ROW_FIELDS} for r in rows}
+
+
+def run_compare(quick: bool) -> Data:
+    from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
+
+    surfaces, speeds = COMPARE_QUICK if quick else (DEFAULT_SURFACES, DEFAULT_SPEEDS_KMH)
+    return {"seed": 0, "rows": _compare_rows(CONTROLLERS, surfaces, speeds, ["estimated"])}
+
+
+def _row(d: Mapping[str, Data], name: str, c: str, s: str, v: float, o: str = "estimated"
+         ) -> dict[str, Any] | None:
+    return d[name]["rows"].get(f"{c}|{s}|{v:g}|{o}")
+
+
+def _surfaces_in(rows: Mapping[str, Any]) -> list[str]:
+    seen: dict[str, None] = {}
+    for k in rows:
+        seen.setdefault(k.split("|")[1], None)
+    return list(seen)
+
+
+def table_compare(d: Mapping[str, Data]) -> str:
+    out = []
+    for s in _surfaces_in(d["compare"]["rows"]):
+        cells = [s]
+        for c in CONTROLLERS:
+            hi, lo = _row(d, "compare", c, s, 100.0), _row(d, "compare", c, s, 50.0)
+            cell = f"{f(hi and hi['efficiency'])} / {f(lo and lo['efficiency'])}"
+            if c == "rule_based":
+                cell += (f" (ε {f(hi and hi['adhesion_utilization'], 2)} / "
+                         f"{f(lo and lo['adhesion_utilization'], 2)})")
+            cells.append(cell)
+        out.append(cells)
+    return md_table(["surface, 100 / 50 km/h", *CONTROLLERS], out)
+
+
+def table_compare_locks(d: Mapping[str, Data]) -> str:
+    out = []
+    for s in _surfaces_in(d["compare"]["rows"]):
+        cells = [s]
+        for c in CONTROLLERS:
+            hi, lo = _row(d, "compare", c, s, 100.0), _row(d, "compare", c, s, 50.0)
+            cells.append(f"{f(hi and hi['stopping_distance_m'], 1)} / "
+                         f"{f(lo and lo['stopping_distance_m'], 1)}")
+        hi, lo = _row(d, "compare", "oracle", s, 100.0), _row(d, "compare", "oracle", s, 50.0)
+        cells.append(f"{f(hi and hi['ideal_distance_m'], 1)} / {f(lo and lo['ideal_distance_m'], 1)}")
+        out.append(cells)
+    return md_table(["stopping distance [m], 100 / 50 km/h", *CONTROLLERS, "d*"], out)
+
+
+register(Experiment(
+    name="compare", title="ABS controllers on the scenario suite",
+    run=run_compare, tables={"efficiency": table_compare, "distance": table_compare_locks},
+    command="tire-env compare --controllers full_brake rule_based pid_slip adaptive_slip oracle",
+    description="The passenger car with estimated observations, one stop per scenario "
+                "(seed 0). Efficiency = d*/d, d* the physical bound of this wheel; ε = "
+                "adhesion utilisation (ECE R13-H style). The μ-jumps are at 20 m, or at 40 % "
+                "of the first surface's ideal stop when that is shorter.",
+    tolerances=[("*efficiency", 0.002), ("*adhesion_utilization", 0.005),
+                ("*distance_m", 0.05), ("*_s", 0.005), ("*rmse*", 0.002), ("*", 1e-9)],
+    figures=lambda d, root: [_compare_figure(d, root)]))
+
+
+def _compare_figure(d: Mapping[str, Data], root: Path) -> Path:
+    """The headline picture: efficiency of each controller per scenario from 100 km/h."""
+    import numpy as np
+
+    from tire_env._plotting import pyplot
+
+    plt = pyplot()
+    surfaces = _surfaces_in(d["compare"]["rows"])
+    names = list(CONTROLLERS) + (["ppo"] if "ppo" in d else [])
+    fig, ax = plt.subplots(figsize=(7.5, 3.0))
+    w = 0.8 / len(names)
+    x = np.arange(len(surfaces))
+    for i, c in enumerate(names):
+        src = "ppo" if c == "ppo" else "compare"
+        vals = [(_row(d, src, c, s, 100.0) or {}).get("efficiency") or 0.0 for s in surfaces]
+        ax.bar(x + (i - (len(names) - 1) / 2) * w, vals, w, label=c)
+    ax.set_xticks(x, [s.replace("_asphalt", "").replace("cobblestone_", "cobble ")
+                      for s in surfaces], fontsize=8)
+    ax.set_ylim(0.5, 1.0)
+    ax.set_ylabel("efficiency d*/d")
+    ax.set_title("ABS stops from 100 km/h, estimated observations (tire-env report)",
+                 fontsize=9)
+    ax.legend(fontsize=7, ncol=3, loc="lower right")
+    ax.grid(axis="y", alpha=0.3)
+    out = root / "docs" / "assets" / "compare.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=80, bbox_inches="tight")
+    plt.close(fig)
+    return out
+
+
+# --- the shipped PPO policy ------------------------------------------------------------------------
+
+
+def run_ppo(quick: bool) -> Data:
+    from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
+    from agents.rl import DEFAULT_POLICY
+
+    if quick:
+        rows = _compare_rows(["ppo"], ["dry_asphalt"], [100.0], ["estimated"])
+    else:
+        rows = _compare_rows(["ppo"], DEFAULT_SURFACES, DEFAULT_SPEEDS_KMH,
+                             ["estimated", "true"])
+    return {"policy": DEFAULT_POLICY.name, "seed": 0, "rows": rows}
+
+
+def table_ppo(d: Mapping[str, Data]) -> str:
+    out = []
+    for s in _surfaces_in(d["ppo"]["rows"]):
+        for v in (100.0, 50.0):
+            est, tru = _row(d, "ppo", "ppo", s, v), _row(d, "ppo", "ppo", s, v, "true")
+            rb, orc = _row(d, "compare", "rule_based", s, v), _row(d, "compare", "oracle", s, v)
+            if est is None:
+                continue
+            diff = None if tru is None else est["efficiency"] - tru["efficiency"]
+            out.append([s, f"{v:g}", f(est["efficiency"]), f(tru and tru["efficiency"]),
+                        "–" if diff is None else f"{diff:+.3f}",
+                        f(rb and rb["efficiency"]), f(orc and orc["efficiency"]),
+                        f"{est['stopping_distance_m']:.1f} / "
+                        f"{f(rb and rb['stopping_distance_m'], 1)}"])
+    return md_table(["surface", "v0 km/h", "ppo est.", "ppo true", "est. − true",
+                     "rule_based (est.)", "oracle (est.)", "d ppo / rule_based [m]"], out)
+
+
+register(Experiment(
+    name="ppo", title="The shipped PPO policy on the default suite",
+    run=run_ppo, tables={"table": table_ppo}, requires=("compare",),
+    command="tire-env compare --controllers ppo rule_based oracle --observations estimated true",
+    description="`agents/data/ppo_abs_estimated.zip`, trained on estimated observations; "
+                "\"ppo true\" is the same policy fed the true states in place of the "
+                "estimates (a perfect estimator). rule_based and oracle from the controller "
+                "table above.",
+    tolerances=[("*efficiency", 0.002), ("*adhesion_utilization", 0.005),
+                ("*distance_m", 0.05), ("*_s", 0.005), ("*rmse*", 0.002), ("*", 1e-9)]))
+
+
+# --- headline rows for the README ------------------------------------------------------------------
+
+HEADLINE = ("dry_asphalt", "wet_asphalt", "snow", "dry_asphalt->ice")
+
+
+def table_headline(d: Mapping[str, Data]) -> str:
+    names = list(CONTROLLERS) + (["ppo"] if "ppo" in d else [])
+    out = []
+    for s in HEADLINE:
+        cells = [s]
+        for c in names:
+            r = _row(d, "ppo" if c == "ppo" else "compare", c, s, 100.0)
+            cells.append(f(r and r["efficiency"]))
+        out.append(cells)
+    return md_table(["efficiency from 100 km/h", *names], out)
+
+
+def table_estimators_headline(d: Mapping[str, Data]) -> str:
+    t = d["trailer"]["sets"]["validation"]
+    rows = [["normal load from the contact patch (trailer, validation)",
+             f"max {t['max_error_pct']:.2f} %, mean {t['mean_error_pct']:.2f} %",
+             "`tire-env reproduce trailer`"]]
+    for s, r in d["robot"]["surfaces"].items():
+        rows.append([f"saturated μ̂, robot on {s.replace('_', ' ')}",
+                     f"{r['mu_saturation_estimated']:.3f} vs {r['mu_saturation_true']:.3f} "
+                     f"({r['mu_saturation_error_pct']:.2f} %)",
+                     f"`tire-env reproduce robot --surface {s}`"])
+    return md_table(["estimate", "error", "command"], rows)
+
+
+register(Experiment(
+    name="headline", title="Headline figures", run=None,
+    tables={"controllers": table_headline, "estimators": table_estimators_headline},
+    requires=("compare", "ppo", "trailer", "robot"), checked=False, page=None,
+    description="The README's rows, from the experiments above."))
+
+
+# --- the multibody world ------------------------------------------------------------------------------
+
+
+def run_multibody(quick: bool) -> Data:
+    mod = _script("multibody_estimates")
+    surfaces = mod.SURFACES[:1] if quick else mod.SURFACES
+    speeds = mod.SPEEDS_KMH[:1] if quick else mod.SPEEDS_KMH
+    stops = {f"{w}|{s}|{v:g}": mod.stop_figures(w, s, v)
+             for w in ("quasi_static", "multibody") for s in surfaces for v in speeds}
+    loads = {}
+    for kind in ("bump",) if quick else ("bump", "rough"):
+        r = mod.load_tracking(kind)
+        loads[kind] = {k: v for k, v in r.items() if k not in ("kind", "per_revolution")}
+    return {"stops": stops, "loads": loads}
+
+
+def table_multibody(d: Mapping[str, Data]) -> str:
+    stops = d["multibody"]["stops"]
+    out = []
+    groups: dict[tuple[str, str], dict[str, Any]] = {}
+    for key, r in stops.items():
+        w, s, v = key.split("|")
+        groups.setdefault((w, s), {})[v] = r
+    for (w, s), by_v in groups.items():
+        hi, lo = by_v.get("100"), by_v.get("50")
+
+        def pair(k: str, digits: int = 3, hi: Any = hi, lo: Any = lo) -> str:
+            return f"{f(hi and hi[k], digits)} / {f(lo and lo[k], digits)}"
+
+        out.append([w.replace("_", "-"), s, pair("speed_error_max"),
+                    pair("speed_error_max_pct_v0", 2),
+                    f"{pair('mu_error_rms')}; {pair('mu_error_max')}",
+                    pair("load_error_rms", 0)])
+    return md_table(["world", "surface", "max speed error [m/s], 100 / 50 km/h", "% of v0",
+                     "μ error RMS; max", "load error RMS [N]"], out)
+
+
+def table_multibody_loads(d: Mapping[str, Data]) -> str:
+    label = {"bump": "cosine bump 3 cm × 2 m", "rough": "ISO 8608 class B, 150 m"}
+    out = []
+    for kind, r in d["multibody"]["loads"].items():
+        out.append([label.get(kind, kind), f"{r['revolutions']:.0f}",
+                    f"{r['true_excursion_pct']:.1f}",
+                    f"{r['rms_error']:.0f} ({r['rms_error_pct']:.1f} %)",
+                    f"{r['max_error']:.0f} ({r['max_error_pct']:.1f} %)",
+                    f"{r['rms_error_vs_patch_instant']:.0f} / "
+                    f"{r['max_error_vs_patch_instant']:.0f}"])
+    return md_table(["road (50 km/h, coasting)", "revolutions", "true load excursion %",
+                     "RMS error vs revolution mean [N]", "max error [N]",
+                     "RMS / max vs the load at the patch [N]"], out)
+
+
+register(Experiment(
+    name="multibody", title="Estimators on the multibody half car",
+    run=run_multibody, tables={"stops": table_multibody, "loads": table_multibody_loads},
+    command="python scripts/multibody_estimates.py",
+    description="Oracle ABS stops (true slip at the true peak, so both worlds brake alike), "
+                "`observation=\"both\"`, seed 0, default sensor noise: the largest |v̂ − v| and, "
+                "while v > 1 m/s, the RMS and largest |μ̂ − μ| and the RMS load error. Then the "
+                "half car coasting over a bump and a rough road: the load network's estimate "
+                "per revolution against the true load averaged over that revolution and at the "
+                "middle of the revolution window (when the sensor is in the patch).",
+    tolerances=[("*speed_error_max", 0.002), ("*_pct*", 0.05), ("*mu_error*", 0.002),
+                ("*load_error_rms", 2.0), ("*rms_error*", 2.0), ("*max_error*", 5.0),
+                ("*static_load", 0.5), ("*true_revolution_mean_range*", 2.0),
+                ("*steps", 0.0), ("*revolutions", 0.0), ("*", 1e-6)]))
+
+
+# --- benchmarks (timings: published, never checked) ------------------------------------------------
+
+
+def run_bench(quick: bool) -> Data:
+    from agents import bench
+
+    out = bench.run(quick=quick, ppo=True)
+    meta = out.pop("meta")
+    meta.pop("ppo_hyperparams", None)
+    return {"figures": out, "meta": meta}
+
+
+BENCH_ROWS: tuple[tuple[str, str, Callable[[float], str]], ...] = (
+    ("cartpole_single_steps_per_s", "CartPole-v1, single env (reference)", lambda x: f"{x / 1e3:.1f} k/s"),
+    ("cartpole_vector_1024_steps_per_s", "CartPole-v1, Gymnasium vector N = 1024 (reference)",
+     lambda x: f"{x / 1e3:.0f} k/s"),
+    ("single_estimated_steps_per_s", "ABS-v0, estimated observations", lambda x: f"{x / 1e3:.2f} k/s"),
+    ("single_true_steps_per_s", "ABS-v0, true observations", lambda x: f"{x / 1e3:.1f} k/s"),
+    ("vector_64_estimated_steps_per_s", "native vector env N = 64, estimated",
+     lambda x: f"{x / 1e3:.1f} k/s"),
+    ("vector_1024_estimated_steps_per_s", "native vector env N = 1024, estimated",
+     lambda x: f"{x / 1e3:.1f} k/s"),
+    ("vector_4096_estimated_steps_per_s", "native vector env N = 4096, estimated",
+     lambda x: f"{x / 1e3:.1f} k/s"),
+    ("vector_4096_true_steps_per_s", "native vector env N = 4096, true",
+     lambda x: f"{x / 1e3:.0f} k/s"),
+    ("physics_ceiling_4096_steps_per_s", "physics-only ceiling, N = 4096",
+     lambda x: f"{x / 1e6:.2f} M/s"),
+    ("vector_4096_estimated_vs_physics_ceiling", "N = 4096 estimated / ceiling",
+     lambda x: f"{x:.3f}"),
+    ("ppo_single_steps_per_s", "PPO training, single env", lambda x: f"{x / 1e3:.2f} k/s"),
+    ("ppo_vector_64_steps_per_s", "PPO training, native N = 64", lambda x: f"{x / 1e3:.1f} k/s"),
+    ("ppo_vector_256_steps_per_s", "PPO training, native N = 256", lambda x: f"{x / 1e3:.1f} k/s"),
+    ("peak_memory_mb_4096", "peak memory, N = 4096 estimated", lambda x: f"{x:.0f} MB"),
+)
+
+
+def table_bench(d: Mapping[str, Data]) -> str:
+    from agents.bench import GOALS
+
+    fig = d["bench"]["figures"]
+    goals = {k: (op, g) for k, op, g in GOALS}
+    out = []
+    for key, label, fmt in BENCH_ROWS:
+        if key not in fig or fig[key] is None:
+            continue
+        goal = ""
+        if key in goals:
+            op, g = goals[key]
+            met = fig[key] >= g if op == ">=" else fig[key] <= g
+            goal = f"{op} {g:g} — {'met' if met else '**short**'}"
+        out.append([label, fmt(fig[key]), goal])
+    m = d["bench"]["meta"]
+    return (md_table(["figure", "measured", "goal"], out)
+            + f"\n(Python {m.get('python')}, {m.get('machine')}, {m.get('cpus')} CPUs, "
+              f"{m.get('wall_time_s', 0):.0f} s.)\n")
+
+
+register(Experiment(
+    name="bench", title="Benchmarks", run=run_bench, tables={"figures": table_bench},
+    checked=False, page=None, command="tire-env bench --json bench.json",
+    tolerances=[("*", None)]))
