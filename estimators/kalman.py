@@ -5,7 +5,7 @@ speed, the wheel speed and the longitudinal tire force of one wheel with a linea
 filter on a single-wheel model whose force follows a random walk in its rate
 (eqs. 8–11), measured by a chassis accelerometer and a wheel encoder (eq. 12).
 
-Model (continuous time, this project's signs, DESIGN §2)::
+Model (continuous time, this project's signs, docs/environments.md "Units and signs")::
 
     x = [v, ω, Fx, Ḟx]          v [m/s], ω [rad/s], Fx [N], Ḟx [N/s]
     v̇   = (Fx − F_res) / m        F_res: known resistive force on the body [N]
@@ -286,8 +286,8 @@ def continuous_model(params: KalmanParams) -> ContinuousModel:
     #   eq. (12) H row (0, 0, −1/m_b, 0)     →  a_x = +Fx/m             H[0, 2] = +1/m
     #   eq. (9)  ω̇ = −R_w F_x/J_w + τ/J_w    →  mapped literally this is ω̇ = (τ + R Fx)/J,
     #     i.e. the contact force would slow the body and the wheel together. The free body
-    #     (the paper's Fig. 10, acceleration mode, where F_x is forward) and DESIGN §3 give
-    #     J ω̇ = τ − R Fx for both modes; we use that:          A[1, 2] = −R/J
+    #     (the paper's Fig. 10, acceleration mode, where F_x is forward) and docs/physics.md
+    #     give J ω̇ = τ − R Fx for both modes; we use that:     A[1, 2] = −R/J
     #   eqs. (10)–(11) random walk: d(Fx)/dt = Ḟx, d(Ḟx)/dt = w_j    A[2, 3] = 1
     #   eq. (12) B = (0, 1/J_w, 0, 0)ᵀ, τ = τ_drive − τ_brake: unchanged.
     A = np.zeros((N_STATE, N_STATE))

@@ -40,7 +40,7 @@ def test_slip_stiffness_is_the_initial_slope() -> None:
     k = 1e-6
     slope = T.mu_slip_curve(FLAT, k, normal_load=fz, speed=v, tire=CAR.tire) / k
     assert slope == pytest.approx(cx / fz, rel=1e-4)
-    assert 2 * a == pytest.approx(0.18, abs=0.02)  # DESIGN: a ~180 mm patch at 56 km/h
+    assert 2 * a == pytest.approx(0.18, abs=0.02)  # a car tire's patch: ~180 mm at 56 km/h
 
 
 def test_contact_length_grows_with_load_and_shrinks_with_speed_and_pressure() -> None:

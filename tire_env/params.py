@@ -4,7 +4,7 @@ Units are SI throughout and given in brackets beside each field. Derived quantit
 properties. Every field is checked in ``__post_init__``: a bad value raises
 :class:`ValueError` naming the field, its value and the allowed range.
 
-Presets (DESIGN §3), behind :func:`get_vehicle` and :data:`VEHICLES`:
+Presets (docs/physics.md, docs/environments.md "Vehicles and roads"), behind :func:`get_vehicle` and :data:`VEHICLES`:
 
 * ``passenger_car`` — one front corner of a ~1500 kg car, R = 0.31 m.
 * ``trailer`` — the paper's quarter-car tire-testing trailer (Table 1: normal load
@@ -32,7 +32,7 @@ class TireParams:
     The contact half-length ``a`` follows from the vertical deflection
     ``δ = Fz / k_z(v, p)`` as ``a = shape · √(2Rδ − δ²)``; the same ``a`` sets the
     brush slip stiffness ``C_κ = 2 c_p a²`` (Pacejka 2012, eq. 3.10) and the contact
-    patch that the in-tire accelerometer sees (DESIGN §3: one source of truth).
+    patch that the in-tire accelerometer sees (docs/physics.md: one source of truth).
     """
 
     radius: float = bounded(0.31, 0.0, 5.0, low_open=True, doc="unloaded radius R [m]")

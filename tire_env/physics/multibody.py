@@ -1,6 +1,6 @@
 """Multibody world: a pymunk half car (chassis, two hubs, suspensions) on a road profile.
 
-Model (DESIGN §3 "Multibody world"). The vertical x–z plane of the car is pymunk's 2-D
+Model (docs/physics.md, "The multibody world"). The vertical x–z plane of the car is pymunk's 2-D
 plane, in road axes: x along the road's mean plane (forward), z normal to it (up). The
 world holds one side of the vehicle — a half car with one front and one rear wheel — so
 that its front wheel is the same corner as the single-wheel world's:

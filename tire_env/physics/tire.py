@@ -1,6 +1,6 @@
 """Brush tire with a parabolic pressure distribution: geometry, steady state, transient.
 
-Conventions (DESIGN §2): slip κ = (R_e·ω − v)/max(v, v_ε), negative when braking;
+Conventions (docs/environments.md, "Units and signs"): slip κ = (R_e·ω − v)/max(v, v_ε), negative when braking;
 Fx is the force on the vehicle, positive forward, so braking gives Fx < 0 and μ < 0.
 
 Steady state. With theoretical slip σ = κ/(1+κ) and the adhesion parameter

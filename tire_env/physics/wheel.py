@@ -1,6 +1,7 @@
 """Single-wheel longitudinal dynamics: body, wheel spin, tire transient, actuators.
 
-Equations (DESIGN §3, signs of DESIGN §2), one corner of mass m and spin inertia J:
+Equations (docs/physics.md; signs of docs/environments.md "Units and signs"), one corner
+of mass m and spin inertia J:
 
     m·v̇  = Fx − F_rr − F_aero                (body)
     J·ω̇  = τ_drive − τ_brake·sgn(ω) − R_e·Fx  (wheel; the brake is Coulomb friction)

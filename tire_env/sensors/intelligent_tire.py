@@ -1,6 +1,6 @@
 """The in-tire accelerometer of the intelligent tire, emulated on the deformed contour.
 
-Kinematics (DESIGN §4). The sensor sits on the inner liner and turns with the wheel.
+Kinematics (docs/intelligent-tire.md). The sensor sits on the inner liner and turns with the wheel.
 Its angular position from the contact centre is ψ = φ + ψ₀ (wheel angle φ, what the
 encoder reads, plus the mounting angle ψ₀), positive in the direction of rotation, so
 the sensor enters the contact patch at ψ = −θ and leaves it at ψ = +θ. The patch
