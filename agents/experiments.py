@@ -127,7 +127,7 @@ register(Experiment(
     tolerances=[("*_pct", 0.02), ("*valid_fraction*", 0.005), ("*", 1e-9)]))
 
 
-SWEEP_RATES = (250.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
+SWEEP_RATES = (250.0, 500.0, 1000.0, 2000.0, 10000.0)
 
 
 def run_trailer_sweep(quick: bool) -> Data:
@@ -223,8 +223,11 @@ def _compare_rows(controllers: Sequence[str], surfaces: Sequence[str], speeds: S
 
     rows, _ = compare(list(controllers), list(surfaces), list(speeds), list(observations),
                       episodes=1, seed=0)
-    return {f"{r['controller']}|{r['surface']}|{r['initial_speed']:g}|{r['observation']}":
-            {k: r[k] for k in ROW_FIELDS} for r in rows}
+    def speed(r: dict[str, Any]) -> float:  # the row's initial speed [km/h]
+        return r["initial_speed_kmh"] if "initial_speed_kmh" in r else r["initial_speed"]
+
+    return {f"{r['controller']}|{r['surface']}|{speed(r):g}|{r['observation']}":
+            {k: r.get(k) for k in ROW_FIELDS} for r in rows}
 
 
 def run_compare(quick: bool) -> Data:
@@ -473,11 +476,15 @@ register(Experiment(
 
 
 def run_bench(quick: bool) -> Data:
+    import os
+
     from agents import bench
 
+    load_before = os.getloadavg()[0]
     out = bench.run(quick=quick, ppo=True)
     meta = out.pop("meta")
     meta.pop("ppo_hyperparams", None)
+    meta["load_average"] = [load_before, os.getloadavg()[0]]  # 1-min, before and after
     return {"figures": out, "meta": meta}
 
 
@@ -522,9 +529,12 @@ def table_bench(d: Mapping[str, Data]) -> str:
             goal = f"{op} {g:g} — {'met' if met else '**short**'}"
         out.append([label, fmt(fig[key]), goal])
     m = d["bench"]["meta"]
+    load = m.get("load_average") or [None, None]
+    busy = (f", load average {load[0]:.1f} before and {load[1]:.1f} after"
+            if None not in load else "")
     return (md_table(["figure", "measured", "goal"], out)
-            + f"\n(Python {m.get('python')}, {m.get('machine')}, {m.get('cpus')} CPUs, "
-              f"{m.get('wall_time_s', 0):.0f} s.)\n")
+            + f"\n(Python {m.get('python')}, {m.get('machine')}, {m.get('cpus')} CPUs"
+              f"{busy}; {m.get('wall_time_s', 0):.0f} s.)\n")
 
 
 register(Experiment(

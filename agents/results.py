@@ -245,6 +245,8 @@ def write_result(root: Path, exp: Experiment, data: Data, wall: float) -> Path:
 MARKER = re.compile(r"(<!-- results:([a-z0-9_]+)\.([a-z0-9_]+) -->\n)(.*?)(<!-- /results:\2\.\3 -->)",
                     re.S)
 
+CODE_FENCE = re.compile(r"(^```.*?^```[^\n]*$)", re.S | re.M)
+
 RESULTS_HEADER = """# Results
 
 Every table on this page is written by `tire-env report` from the JSON files in
@@ -321,7 +323,8 @@ def render_blocks(text: str, exps: Mapping[str, Experiment], data: Mapping[str, 
             raise ValueError(f"{where}: {err.args[0]}") from None
         return m.group(1) + body + m.group(5)
 
-    return MARKER.sub(sub, text)
+    parts = CODE_FENCE.split(text)  # markers inside fenced code are examples, left alone
+    return "".join(p if i % 2 else MARKER.sub(sub, p) for i, p in enumerate(parts))
 
 
 def rendered_files(root: Path, exps: Mapping[str, Experiment], data: Mapping[str, Data]
@@ -333,8 +336,6 @@ def rendered_files(root: Path, exps: Mapping[str, Experiment], data: Mapping[str
         new = render_blocks(text, exps, data, str(p.relative_to(root)))
         if new != text:
             out[p] = new
-        elif MARKER.search(text):
-            out[p] = text
     return out
 
 

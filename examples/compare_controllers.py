@@ -42,7 +42,8 @@ def main(argv=None) -> list:
     plt.close(fig)
     print(f"wrote {out / 'compare_controllers.png'}")
 
-    by = {(r["controller"], r["surface"], r["initial_speed"]): r for r in rows}
+    by = {(r["controller"], r["surface"], r.get("initial_speed_kmh", r.get("initial_speed"))): r
+          for r in rows}
     for s in surfaces:
         for v in speeds:
             # an ABS stops shorter than a locked wheel on these roads

@@ -30,18 +30,19 @@ def evaluate(model, surface: str, kmh: float) -> dict:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="a few thousand steps (a smoke run)")
+    ap.add_argument("--quick", action="store_true", help="one rollout (a smoke run)")
     ap.add_argument("--timesteps", type=int, default=None)
     args = ap.parse_args(argv)
-    steps = args.timesteps or (2048 if args.quick else 200_000)
+    steps = args.timesteps or (512 if args.quick else 200_000)
 
     venv = make_vec_env("tire_env/ABS-v0", n_envs=4, seed=0,
                         env_kwargs={"surface": "wet_asphalt", "initial_speed": (40 / 3.6, 100 / 3.6)})
-    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, seed=0, verbose=0,
+    model = PPO("MlpPolicy", venv, n_steps=128, batch_size=128, seed=0, verbose=0,
                 device="cpu")
     model.learn(total_timesteps=steps)
-    m = evaluate(model, "wet_asphalt", 80.0)
-    print(f"after {steps} steps: wet asphalt 80 km/h efficiency {m['efficiency']:.3f}, "
+    kmh = 50.0 if args.quick else 80.0
+    m = evaluate(model, "wet_asphalt", kmh)
+    print(f"after {steps} steps: wet asphalt {kmh:g} km/h efficiency {m['efficiency']:.3f}, "
           f"stop {m['stopping_distance']:.1f} m")
     assert model.num_timesteps >= steps
     assert np.isfinite(m["efficiency"]) and 0.0 < m["efficiency"] <= 1.0

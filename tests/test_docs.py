@@ -117,9 +117,10 @@ def test_the_version_is_set_in_one_place():
     import tire_env
 
     assert re.fullmatch(r"\d+\.\d+\.\d+", tire_env.__version__)
-    py = (ROOT / "pyproject.toml").read_text()
-    assert 'dynamic = ["version"]' in py and 'attr = "tire_env.__version__"' in py
-    assert not re.search(r"^version\s*=", py, re.M)
+    tomllib = pytest.importorskip("tomllib")
+    py = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" not in py["project"] and "version" in py["project"]["dynamic"]
+    assert py["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "tire_env.__version__"}
     assert "version:" not in (ROOT / "CITATION.cff").read_text().replace("cff-version:", "")
 
 
