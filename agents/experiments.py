@@ -527,14 +527,23 @@ def table_bench(d: Mapping[str, Data]) -> str:
             op, g = goals[key]
             met = fig[key] >= g if op == ">=" else fig[key] <= g
             goal = f"{op} {g:g} — {'met' if met else '**short**'}"
-        out.append([label, fmt(fig[key]), goal])
+        ratio = fig.get(key.replace("_steps_per_s", "_vs_cartpole"))
+        rel = f"{ratio:.3f}" if ratio is not None and key.endswith("_steps_per_s") else ""
+        out.append([label, fmt(fig[key]), rel, goal])
     m = d["bench"]["meta"]
     load = m.get("load_average") or [None, None]
+    cpus = m.get("cpus") or 1
     busy = (f", load average {load[0]:.1f} before and {load[1]:.1f} after"
             if None not in load else "")
-    return (md_table(["figure", "measured", "goal"], out)
-            + f"\n(Python {m.get('python')}, {m.get('machine')}, {m.get('cpus')} CPUs"
+    text = (md_table(["figure", "measured", "× CartPole of the same run", "goal"], out)
+            + f"\n(Python {m.get('python')}, {m.get('machine')}, {cpus} CPUs"
               f"{busy}; {m.get('wall_time_s', 0):.0f} s.)\n")
+    if None not in load and min(load) > 1.5 * cpus:
+        text += ("\n**This run shared the machine with other jobs** (load average above "
+                 "the CPU count): every absolute figure is far below what an idle machine "
+                 "gives; the ratios to CartPole, measured in the same minutes, are what "
+                 "carries over.\n")
+    return text
 
 
 register(Experiment(
