@@ -325,8 +325,14 @@ class Oracle(PIDSlip):
         v = self.env.vehicle
         tau_max = v.brake.max_torque if self.task == "abs" else v.motor.max_torque
         # most of the torque that holds the wheel at the peak force, plus the slip loop's
-        # (non-negative) correction on top
-        ff = self.ff_share * t["rolling_radius"] * t["mu_peak"] * t["normal_load"] / tau_max
+        # (non-negative) correction on top. Past the peak the tire gives less than the peak
+        # force: the feed-forward holds what it gives now, or a wheel that has gone past
+        # the peak (the start of a stop on dry cobblestone, whose sliding μ is 2/3 of its
+        # peak) stays locked under a torque above the sliding force's.
+        mu = t["mu_peak"]
+        if abs(t["slip"]) > abs(t["slip_peak"]):
+            mu = min(mu, abs(t["mu"]))
+        ff = self.ff_share * t["rolling_radius"] * mu * t["normal_load"] / tau_max
         u = self.control(t["slip"], t["slip_peak"], speed=t["speed"])
         return self.encode(ff + u)
 

@@ -120,20 +120,40 @@ def test_pickled_env_continues_identically() -> None:
 @pytest.mark.parametrize("mode", ["sync", "async"])
 def test_make_vec(mode: str) -> None:
     envs = gym.make_vec("tire_env/ABS-v0", num_envs=2, vectorization_mode=mode)
+    singles = [gym.make("tire_env/ABS-v0") for _ in range(2)]
     obs, _ = envs.reset(seed=[1, 2])
     assert obs.shape == (2, envs.single_observation_space.shape[0])
-    for _ in range(5):
-        obs, r, term, trunc, _ = envs.step(np.full((2, 1), 0.5, dtype=np.float32))
-    assert np.all(np.isfinite(obs)) and np.all(np.isfinite(r))
+    np.testing.assert_array_equal(obs, [e.reset(seed=s)[0] for e, s in zip(singles, (1, 2), strict=True)])
+    for k in range(5):
+        act = np.array([[0.5], [-0.2 + 0.1 * k]], dtype=np.float32)
+        obs, r, term, trunc, _ = envs.step(act)
+        ref = [e.step(a) for e, a in zip(singles, act, strict=True)]
+        # each sub-env is the single env with its seed, step for step
+        np.testing.assert_array_equal(obs, [x[0] for x in ref])
+        np.testing.assert_array_equal(r, [x[1] for x in ref])
     envs.close()
 
 
 def test_full_brake_matches_the_locked_wheel_of_the_physics() -> None:
-    env = gym.make("tire_env/ABS-v0", observation="true")
-    _, infos = run(env, np.array([1.0], dtype=np.float32))
-    d_env = infos[-1]["episode_metrics"]["stopping_distance"]
-    ref = simulate("passenger_car", "dry_asphalt", 100 / 3.6, 2500.0)["distance"][-1]
-    assert d_env == pytest.approx(ref, rel=0.02)
+    # The env steps the same physics as simulate(): at every control step its speed and
+    # distance are simulate()'s at that physics step (measured: equal to the bit); the
+    # env then ends at v <= stop_speed, simulate() at rest: the rest of the slide is at
+    # most v_end times the time it takes (measured 0.1 mm on dry asphalt).
+    for surface, v0 in (("dry_asphalt", 100 / 3.6), ("wet_asphalt", 50 / 3.6)):
+        env = gym.make("tire_env/ABS-v0", observation="true", surface=surface,
+                       initial_speed=v0)
+        _, infos = run(env, np.array([1.0], dtype=np.float32))
+        tau = env.unwrapped.vehicle.brake.max_torque
+        ref = simulate("passenger_car", surface, v0, tau)
+        k = np.rint(np.array([i["time"] for i in infos]) / env.unwrapped.dt).astype(int)
+        assert k[-1] < len(ref["t"])
+        np.testing.assert_allclose([i["distance"] for i in infos], ref["distance"][k],
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose([i["true"]["speed"] for i in infos], ref["speed"][k],
+                                   rtol=1e-12, atol=1e-12)
+        d_env = infos[-1]["episode_metrics"]["stopping_distance"]
+        v_end, t_end = infos[-1]["true"]["speed"], infos[-1]["time"]
+        assert 0.0 <= ref["distance"][-1] - d_env <= v_end * (ref["t"][-1] - t_end) + 1e-12
 
 
 def test_returns_order_as_stopping_distances() -> None:
@@ -152,15 +172,23 @@ def test_returns_order_as_stopping_distances() -> None:
 def test_mu_jump_is_seen_in_info_and_followed_by_the_estimate() -> None:
     road = Road.mu_jump("dry_asphalt", "ice", 20.0)
     env = gym.make("tire_env/ABS-v0", road=road)
-    _, infos = run(env, np.array([-0.7], dtype=np.float32))
+    _, infos = run(env, np.array([-0.7], dtype=np.float32), max_steps=400)
     x = np.array([i["distance"] for i in infos])
     t = np.array([i["time"] for i in infos])
     mu_true = np.array([i["true"]["mu"] for i in infos])
     mu_est = np.array([i["estimated"]["mu"] for i in infos])
     j = int(np.argmax(x >= 20.0))
+    assert 0 < j and t[-1] > t[j] + 2.0
     assert abs(mu_true[j - 2]) > 0.3 and abs(mu_true[j + 2]) < 0.06
+    # relative to the μ of ice (0.05), from 0.3 s after the jump: every 0.5 s window's
+    # mean estimate within 15 % of the true mean (measured ≤ 7 %), and 95 % of the
+    # samples within 30 % (measured 19-20 %, the sensor noise); μ̂ = 0 is 100 % off
     after = t >= t[j] + 0.3
-    assert np.all(np.abs(mu_est[after] - mu_true[after]) < 0.05)
+    rel = np.abs(mu_est[after] - mu_true[after]) / np.abs(mu_true[after])
+    assert np.percentile(rel, 95) < 0.3, np.percentile(rel, 95)
+    for w0 in np.arange(t[j] + 0.3, t[-1] - 0.5, 0.5):
+        w = (t >= w0) & (t < w0 + 0.5)
+        assert np.mean(mu_est[w]) == pytest.approx(np.mean(mu_true[w]), rel=0.15), w0
 
 
 def test_nan_action_raises_and_out_of_range_is_clipped() -> None:
@@ -261,15 +289,30 @@ def test_custom_reward_fn() -> None:
 def test_multibody_world_through_the_env() -> None:
     from tire_env.physics.road_profile import Bump, RoadProfile
 
-    profile = RoadProfile(bumps=(Bump(position=10.0, height=0.03, length=0.5),))
+    bump = Bump(position=10.0, height=0.03, length=0.5)
+    profile = RoadProfile(bumps=(bump,))
     env = gym.make("tire_env/ABS-v0", world="multibody", road_profile=profile,
                    render_mode="rgb_array")
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         check_env(env.unwrapped, skip_render_check=False)
     _, infos = run(env, np.array([0.05], dtype=np.float32))
-    loads = np.array([i["true"]["normal_load"] for i in infos])
-    assert loads.max() > 1.05 * loads[1]  # load transfer and the bump move Fz
+    flat = gym.make("tire_env/ABS-v0", world="multibody")
+    _, flat_infos = run(flat, np.array([0.05], dtype=np.float32))
+    n = min(len(infos), len(flat_infos))
+    x = np.array([i["distance"] for i in infos[:n]])
+    loads = np.array([i["true"]["normal_load"] for i in infos[:n]])
+    flat_loads = np.array([i["true"]["normal_load"] for i in flat_infos[:n]])
+    static = flat_loads[0]
+    # the same stop on a flat road until the wheel reaches the bump, ...
+    before = x < bump.position - 0.3
+    np.testing.assert_array_equal(loads[before], flat_loads[before])
+    # ... a load swing of the order of the static load over it (a 3 cm bump at ~25 m/s:
+    # the linear quarter car gives +2x static, tests/test_references.py), ...
+    window = (x >= bump.position) & (x <= bump.end + 1.0)
+    assert np.abs(loads[window] - flat_loads[window]).max() > 0.5 * static
+    # ... and the braking's load transfer in both (the front load rises by m·a·h/L)
+    assert flat_loads[before].max() > 1.05 * static
     assert infos[-1]["episode_metrics"]["stopping_distance"] > 0
     with pytest.raises(ValueError, match="road_profile"):
         gym.make("tire_env/ABS-v0", road_profile=profile)

@@ -120,12 +120,13 @@ def _finite(x: Any, where: str = "info") -> None:
         assert math.isfinite(x), f"{where} = {x!r}"
 
 
-# Found by these tests and scripts/soak.py in the multibody half car: its hub rolls back
-# as the chassis pitches back after a stop (−0.026 m/s here, −0.12 m/s in the soak; the
-# strict invariant is the xfail test below), and an undriven, unbraked wheel starting
-# from rest turns back while the car settles on its suspension (−0.18 rad/s,
-# Traction-v0 at zero torque). The bound here only catches a runaway.
-MULTIBODY_SPEED_FLOOR = -0.2  # [m/s]
+# Found by these tests and scripts/soak.py in the multibody half car: an undriven,
+# unbraked wheel starting from rest turns back while the car settles on its suspension
+# (−0.18 rad/s, Traction-v0 at zero torque), and the car with it. The ABS task ends at
+# the physics step of the stop (the half car would rock back on its tires after it), so
+# there the speed is held to ≥ 0 in both worlds; the floor only applies to a multibody
+# launch from rest.
+MULTIBODY_LAUNCH_SPEED_FLOOR = -0.2  # [m/s], Traction-v0 only
 MULTIBODY_OMEGA_FLOOR = -1e-9  # [rad/s], ABS only
 
 
@@ -135,12 +136,14 @@ def _check_step(env: gym.Env, obs: np.ndarray, info: dict) -> None:
     _finite(info)
     t = info["true"]
     multibody = env.unwrapped.world_kind == "multibody"
-    assert t["speed"] >= (MULTIBODY_SPEED_FLOOR if multibody else 0.0), t
+    abs_task = env.unwrapped.task == "abs"
+    assert t["speed"] >= (MULTIBODY_LAUNCH_SPEED_FLOOR if multibody and not abs_task
+                          else 0.0), t
     # under braking the wheel never spins backwards (the brake is Coulomb friction: it
     # stops and holds the wheel). A free, undriven wheel may: when a drive torque is cut
     # at a crawl the tire's stored deflection turns it back (Traction-v0, −0.27 rad/s at
     # 0.2 m/s in the quasi-static world), so the Traction env is not held to it.
-    if env.unwrapped.task == "abs":
+    if abs_task:
         assert t["wheel_speed"] >= (MULTIBODY_OMEGA_FLOOR if multibody else 0.0), t
     assert info["estimated"]["speed"] >= 0.0
 

@@ -15,10 +15,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
-
-import tire_env  # noqa: E402
-from agents import cmd_train, rl  # noqa: E402
+import tire_env
+from agents import cmd_train, rl
 
 ROOT = Path(__file__).resolve().parents[1]
 ABS = "tire_env/ABS-v0"
@@ -41,12 +39,11 @@ def trained(tmp_path_factory) -> rl.TrainResult:
     return tiny_train(tmp_path_factory.mktemp("ppo"))
 
 
-def make_or_skip(env_id: str = ABS, **kw) -> gym.Env:
-    """gym.make, skipping while the shipped load network (estimated mode) is missing."""
-    try:
-        return gym.make(env_id, **kw)
-    except ValueError as err:  # the shipped load network is not there yet
-        pytest.skip(str(err))
+def shipped_policy() -> Path:
+    """The shipped ABS policy: it must be there (a missing or broken file fails, never skips)."""
+    assert rl.DEFAULT_POLICY.is_file(), f"the shipped policy {rl.DEFAULT_POLICY} is missing"
+    assert rl.DEFAULT_POLICY.with_suffix(".json").is_file(), "its metadata file is missing"
+    return rl.DEFAULT_POLICY
 
 
 def params(path: Path) -> dict[str, np.ndarray]:
@@ -111,7 +108,6 @@ def test_log_action_policy_drives_the_env_as_in_training(trained: rl.TrainResult
 
 
 def test_policy_binds_to_both_and_to_true_inputs(tmp_path: Path) -> None:
-    make_or_skip()
     res = tiny_train(tmp_path, env_kwargs={"observation": "estimated"}, timesteps=128)
     both = gym.make(ABS, observation="both")
     policy = rl.load_policy(res.model_path, env=both)
@@ -143,7 +139,7 @@ def test_policy_binds_to_both_and_to_true_inputs(tmp_path: Path) -> None:
 ])
 def test_policy_env_mismatch_is_a_clear_error(trained: rl.TrainResult, kwargs, env_id,
                                               name) -> None:
-    env = make_or_skip(env_id, **kwargs)
+    env = gym.make(env_id, **kwargs)
     with pytest.raises(ValueError, match=name):
         rl.load_policy(trained.model_path, env=env)
 
@@ -241,7 +237,6 @@ def test_native_adapter_is_the_single_env_training_problem(observation: str) -> 
     """4 envs in the native adapter and 4 single envs with the training wrappers
     (ScenarioRandomization, PerStepReward, LogAction, ActionRatePenalty), same seeds and
     actions: the same observations, rewards, episode ends and roads, step by step."""
-    make_or_skip()
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     kw = {**rl.default_env_kwargs(ABS), "observation": observation,
@@ -431,19 +426,15 @@ def test_tire_env_train_is_wired() -> None:
     from agents import cli
 
     parser = cli.build_parser()
-    try:
-        args = parser.parse_args(["train", "--algo", "ppo", "--env", ABS, "--timesteps", "5",
-                                  "--out", "x"])
-    except SystemExit:
-        pytest.skip("`train` is not wired into agents/cli.py yet")
+    args = parser.parse_args(["train", "--algo", "ppo", "--env", ABS, "--timesteps", "5",
+                              "--out", "x"])
     assert args.handler is cmd_train.run
 
 
 # ---- the shipped policy -----------------------------------------------------------------------
 def test_shipped_policy_loads_for_estimated_observations() -> None:
-    if not rl.DEFAULT_POLICY.is_file():
-        pytest.skip("no shipped policy yet")
-    env = make_or_skip()
+    shipped_policy()
+    env = gym.make(ABS)
     policy = rl.load_policy(None, env=env)
     meta = policy.metadata
     assert meta["observation"] == "estimated" and meta["env_id"] == ABS
@@ -455,9 +446,7 @@ def test_shipped_policy_loads_for_estimated_observations() -> None:
 def test_compare_feeds_the_estimated_policy_true_states(capsys) -> None:
     """`tire-env compare --controllers ppo --observations estimated true`: the true rows are
     the same policy with the true states in place of the estimates."""
-    if not rl.DEFAULT_POLICY.is_file():
-        pytest.skip("no shipped policy yet")
-    make_or_skip()
+    shipped_policy()
     from agents import cli
     from agents.evaluate import compare, parse_surface, run_episode
 
@@ -479,11 +468,10 @@ def test_compare_feeds_the_estimated_policy_true_states(capsys) -> None:
 def test_shipped_policy_figures() -> None:
     """The shipped policy reproduces the held-out figures recorded in its metadata and stops
     shorter than rule_based on every target scenario."""
-    if not rl.DEFAULT_POLICY.is_file():
-        pytest.skip("no shipped policy yet")
+    shipped_policy()
     from agents.classical import make_controller
 
-    env = make_or_skip()
+    env = gym.make(ABS)
     policy = rl.load_policy(None, env=env)
     scenarios = rl.EVAL_SCENARIOS[ABS]
     res = rl.run_scenarios(policy, env, scenarios)

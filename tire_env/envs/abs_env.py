@@ -64,8 +64,11 @@ class ABSEnv(WheelEnv):
         r = (a / a_max)·Δt/T*  −  Δx/d*  −  lock_penalty·[κ < −0.9]·Δt/T*
 
     where a is the deceleration achieved in the step and a_max what the road could give
-    at that speed and place. On a uniform road the first term sums to 1 over any stop, so
-    the return is ``1 − d/d* − lock penalty``: the shortest stop has the best return.
+    at that speed and place. On a uniform road the first term sums to 1 over any stop
+    (less T*(v_end)/T*, the ideal time from the speed v_end ≤ ``stop_speed`` the episode
+    ends at: below v_stop/v₀), so the return is ``1 − d/d* − lock penalty``, the lock
+    penalty being ``lock_penalty``·(time locked above ``stop_speed``)/T*: the shortest
+    stop has the best return (tests/test_references.py holds it to 5e-4).
     Pass ``reward_fn(info) -> float`` to use your own.
 
     ## Starting State

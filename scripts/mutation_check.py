@@ -1,0 +1,218 @@
+"""Mutation spot-check: does each test module catch a deliberate bug in its subject?
+
+For every entry of :data:`MUTATIONS` (one or more per test module) the script copies the
+repository's tracked files to a scratch directory, applies one edit to the code under
+test (a sign, a constant, a dropped term), runs the named test(s) of that module there and
+reports whether they failed (the mutation is *killed*) or passed (it *survived*: the
+module cannot tell the bug from the code). The working tree is never touched.
+
+    PYTHONPATH=. python scripts/mutation_check.py                 # every mutation, its tests
+    PYTHONPATH=. python scripts/mutation_check.py --module test_envs --full
+    PYTHONPATH=. python scripts/mutation_check.py --json out.json
+
+``--full`` runs the whole module instead of the named tests (slower; finds every test the
+mutation breaks). Opt-in, not part of CI: a run takes minutes. Exit status 1 when a
+mutation survives or no longer applies (the code moved: update its entry).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True)
+class Mutation:
+    module: str  # tests/<module>.py
+    path: str  # file under test, relative to the repository
+    old: str  # exact text, found exactly once
+    new: str
+    what: str  # the bug, in words
+    tests: tuple[str, ...]  # the test(s) expected to catch it (-k expressions)
+
+
+MUTATIONS: tuple[Mutation, ...] = (
+    Mutation("test_agents", "agents/classical.py",
+             'e = (slip - target) if self.task == "abs" else (target - slip)',
+             'e = (target - slip) if self.task == "abs" else (target - slip)',
+             "slip loop error sign flipped for braking",
+             ("test_oracle_beats_everyone_and_full_brake_is_worst",)),
+    Mutation("test_calibration", "estimators/load_net.py",
+             "y = _sigmoid(z) @ self.w2 + self.b2",
+             "y = _sigmoid(z) @ self.w2 + 1.02 * self.b2",
+             "load network output bias off by 2 %",
+             ("test_shipped",)),
+    Mutation("test_contact_patch", "estimators/contact_patch.py",
+             "return i + min(max(0.5 * (y0 - y2) / d, -0.5), 0.5)",
+             "return float(i)",
+             "peak location without the parabolic sub-sample refinement",
+             ("",)),
+    Mutation("test_envs", "tire_env/envs/base.py",
+             "            self.level = 0.5 * (x + 1.0)\n",
+             "            self.level = 0.5 * (x + 0.98)\n",
+             "continuous action mapped to 99 % of the command",
+             ("test_full_brake_matches_the_locked_wheel_of_the_physics",)),
+    Mutation("test_intelligent_tire", "tire_env/sensors/intelligent_tire.py",
+             "return radial_acc + (fx * sb + fz * cb), circ + (fz * sb - fx * cb)",
+             "return radial_acc + (fx * sb + fz * cb), circ + (fz * sb + fx * cb)",
+             "sign of the friction force's circumferential share in the patch",
+             ("",)),
+    Mutation("test_kalman", "estimators/kalman.py",
+             "        P = I_KH @ P @ I_KH.T + K @ R @ K.T\n",
+             "        P = I_KH @ P @ I_KH.T\n",
+             "Joseph-form covariance update without the K R K' term",
+             ("",)),
+    Mutation("test_load_net", "estimators/load_net.py",
+             "return 1.0 / (1.0 + np.exp(-z))",
+             "return 1.0 / (1.0 + np.exp(-1.01 * z))",
+             "hidden-layer sigmoid 1 % steeper",
+             ("",)),
+    Mutation("test_multibody", "tire_env/physics/multibody.py",
+             "return (torque + loaded * f_long - r_e * fx, fx, mu, a, r_e, sigma,",
+             "return (torque - r_e * fx, fx, mu, a, r_e, sigma,",
+             "road-level moment of the longitudinal force dropped from the chassis",
+             ("",)),
+    Mutation("test_multibody_estimates", "tire_env/sensors/vehicle.py",
+             "return (np.asarray(specific_force, dtype=float) - gravity * np.sin(th)) / np.cos(th)",
+             "return (np.asarray(specific_force, dtype=float) + gravity * np.sin(th)) / np.cos(th)",
+             "pitch correction of the chassis accelerometer with the wrong sign",
+             ("",)),
+    Mutation("test_params", "tire_env/params.py",
+             'stiffness: float = bounded(30e3, 0.0, low_open=True, doc="spring rate [N/m]")',
+             'stiffness: float = bounded(30e3, -10.0, low_open=True, doc="spring rate [N/m]")',
+             "suspension stiffness bound lets a negative spring through",
+             ("",)),
+    Mutation("test_physics", "tire_env/physics/tire.py",
+             "    return a, tire.radius - d / 3.0\n",
+             "    return a, tire.radius - d / 2.0\n",
+             "effective rolling radius R − δ/2 instead of R − δ/3",
+             ("",)),
+    Mutation("test_pipeline", "estimators/pipeline.py",
+             '"normal_load": load, "mu": fx / max(load, 1e-9), "slip": slip,',
+             '"normal_load": load, "mu": fx / max(1.05 * load, 1e-9), "slip": slip,',
+             "μ̂ divided by a load 5 % high",
+             ("",)),
+    Mutation("test_properties", "tire_env/envs/abs_env.py",
+             "            self._stop_within_step = self.stop_speed\n",
+             "            pass\n",
+             "multibody ABS episode no longer ends at the physics step of the stop",
+             ("test_random_configurations_keep_every_invariant",
+              "test_the_multibody_hub_does_not_roll_back_after_a_stop")),
+    Mutation("test_reliability", "tire_env/envs/faults.py",
+             "a[on] = np.clip(a[on] + f.bias, -self.accel_range, self.accel_range)",
+             "a[on] = np.clip(a[on], -self.accel_range, self.accel_range)",
+             "bias-step fault injects nothing",
+             ("",)),
+    Mutation("test_rl", "agents/rl.py",
+             "level = np.array([floor ** (0.5 * (1.0 - v)) for v in x.tolist()], dtype=np.float64)",
+             "level = np.array([floor ** (0.5 * (1.0 - v)) ** 1.01 for v in x.tolist()], "
+             "dtype=np.float64)",
+             "log action mapping slightly off",
+             ("test_log_action",)),
+    Mutation("test_references", "tire_env/envs/abs_env.py",
+             "- self.lock_penalty * locked * dt / self.ideal_time",
+             "- self.lock_penalty * locked * dt / self.ideal_time * 0.9",
+             "lock penalty of the reward 10 % low",
+             ("test_the_return_is_one_minus_d_over_d_star",)),
+    Mutation("test_references", "tire_env/physics/multibody.py",
+             "fz = self._kz0 * (1.0 + self._kzv * abs(vt)) * delta - self._c_t * (vz - s * vx) / n",
+             "fz = self._kz0 * (1.0 + self._kzv * abs(vt)) * delta",
+             "tire vertical damping dropped from the multibody contact",
+             ("rough_road",)),
+    Mutation("test_surfaces", "tire_env/surfaces.py",
+             '"wet_asphalt": Burckhardt(0.857, 33.822, 0.347),',
+             '"wet_asphalt": Burckhardt(0.857, 33.822, 0.247),',
+             "a Burckhardt coefficient of wet asphalt",
+             ("",)),
+    Mutation("test_vector", "tire_env/envs/vector.py",
+             "a_max = (mu_prev + self.vehicle.tire.rolling_resistance) * fz / self.vehicle.mass",
+             "a_max = mu_prev * fz / self.vehicle.mass",
+             "vector ABS reward's a_max without the rolling resistance",
+             ("",)),
+    Mutation("test_vehicle_sensors", "tire_env/sensors/vehicle.py",
+             "return (np.asarray(specific_force, dtype=float) - gravity * np.sin(th)) / np.cos(th)",
+             "return (np.asarray(specific_force, dtype=float) - gravity * np.sin(th))",
+             "the accelerometer's cos θ dropped",
+             ("",)),
+)
+
+
+def _copy_tree(dst: Path) -> None:
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True,
+                           check=True).stdout.decode().split("\0")
+    for rel in filter(None, files):
+        src = ROOT / rel
+        if src.is_file():
+            out = dst / rel
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, out)
+
+
+def run_one(m: Mutation, *, full: bool, timeout: float) -> dict[str, object]:
+    row: dict[str, object] = {"module": m.module, "file": m.path, "mutation": m.what}
+    text = (ROOT / m.path).read_text()
+    if not m.old or text.count(m.old) != 1:
+        row.update(status="not applied", detail=f"text found {text.count(m.old) if m.old else 0}"
+                                                 " times (the code moved: update the entry)")
+        return row
+    with tempfile.TemporaryDirectory(prefix="mutant-") as tmp:
+        work = Path(tmp)
+        _copy_tree(work)
+        (work / m.path).write_text(text.replace(m.old, m.new))
+        cmd = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider",
+               "-m", "not slow or slow", f"tests/{m.module}.py"]
+        ks = [k for k in m.tests if k]
+        if ks and not full:
+            cmd += ["-k", " or ".join(ks)]
+        env = dict(os.environ, PYTHONPATH=str(work), HYPOTHESIS_PROFILE="dev")
+        t0 = time.monotonic()
+        try:
+            res = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True,
+                                 timeout=timeout)
+        except subprocess.TimeoutExpired:
+            row.update(status="timeout", seconds=round(time.monotonic() - t0))
+            return row
+        out = res.stdout + res.stderr
+        failed = [ln.split(" ", 2)[1] for ln in out.splitlines() if ln.startswith(("FAILED ", "ERROR "))]
+        if res.returncode == 0:
+            row.update(status="SURVIVED", detail=out.strip().splitlines()[-1])
+        elif failed:
+            row.update(status="killed", failing=failed[0].split("::", 1)[-1])
+        else:
+            row.update(status="error", detail="\n".join(out.strip().splitlines()[-5:]))
+        row["seconds"] = round(time.monotonic() - t0)
+    return row
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--module", action="append", help="only this test module (repeatable)")
+    parser.add_argument("--full", action="store_true", help="run the whole module per mutation")
+    parser.add_argument("--timeout", type=float, default=900.0, help="per mutation [s]")
+    parser.add_argument("--json", help="also write the rows to this JSON file")
+    args = parser.parse_args(argv)
+    rows = []
+    for m in MUTATIONS:
+        if args.module and m.module not in args.module:
+            continue
+        row = run_one(m, full=args.full, timeout=args.timeout)
+        rows.append(row)
+        print(f"| {row['module']} | {row['file']}: {row['mutation']} | {row['status']} | "
+              f"{row.get('failing', row.get('detail', ''))} |", flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    return 0 if all(r["status"] == "killed" for r in rows) else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
