@@ -3,6 +3,7 @@ command's outputs, and its reproducibility."""
 
 from __future__ import annotations
 
+import csv
 import json
 
 import pytest
@@ -94,6 +95,18 @@ def test_compare_command_writes_json_csv_and_plots(tmp_path, capsys) -> None:
                 "slip_rmse"):
         assert key in rows[0]
     assert (tmp_path / "r.csv").read_text().startswith("controller,")
+    with (tmp_path / "r.csv").open() as fh:
+        csv_rows = list(csv.DictReader(fh))
+    assert [(r["controller"], r["surface"]) for r in csv_rows] == \
+        [(r["controller"], r["surface"]) for r in rows] == [("pid_slip", "wet_asphalt"),
+                                                            ("oracle", "wet_asphalt")]
+    for j, c in zip(rows, csv_rows, strict=True):
+        for key in ("stopping_distance_m", "ideal_distance_m", "efficiency", "lock_time_s"):
+            assert float(c[key]) == pytest.approx(j[key], rel=1e-6), key
+        # efficiency is d*/d of the same row
+        assert j["efficiency"] == pytest.approx(j["ideal_distance_m"] / j["stopping_distance_m"],
+                                                rel=1e-12)
+        assert 0.5 < j["efficiency"] <= 1.0
     assert list((tmp_path / "plots").glob("*.png"))
     assert "| pid_slip | wet_asphalt |" in capsys.readouterr().out
 
