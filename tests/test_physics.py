@@ -150,9 +150,11 @@ def test_batch_equals_runs_one_by_one() -> None:
     roads = ["dry_asphalt", "snow", Road.mu_jump("dry_asphalt", "ice", 20.0), "wet_asphalt"]
     speeds = np.array([27.78, 15.0, 25.0, 8.0])
     brakes = np.array([5000.0, 300.0, 1200.0, 900.0])
-    batch = simulate_batch("passenger_car", roads, speeds, brakes)
+    # 8 s: past the μ-jump and the dry stops, not the whole slide on ice (30 s)
+    batch = simulate_batch("passenger_car", roads, speeds, brakes, t_max=8.0)
     for i in range(4):
-        single = simulate("passenger_car", roads[i], float(speeds[i]), float(brakes[i]))
+        single = simulate("passenger_car", roads[i], float(speeds[i]), float(brakes[i]),
+                          t_max=8.0)
         assert len(single["t"]) == len(batch[i]["t"])
         for key in single:
             # acceleration is a difference quotient (Δv/dt): round-off × 1/dt

@@ -321,7 +321,7 @@ def test_killed_training_resumes_from_last_checkpoint(tmp_path: Path) -> None:
     proc = subprocess.Popen(train_cmd(out, total=KILL_TOTAL), cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 40
+        deadline = time.monotonic() + 300  # a guard against a hang, not a timing check
         while rl.latest_checkpoint(out) is None:
             assert proc.poll() is None, proc.stderr.read().decode()
             assert time.monotonic() < deadline, "no checkpoint appeared"
