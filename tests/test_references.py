@@ -218,7 +218,7 @@ def _coast(profile: RoadProfile | None, speed: float, seconds: float):
 
 @pytest.mark.parametrize("speed, height, length", [
     (15.0, 0.02, 1.0),   # 67 ms: about the wheel-hop period
-    pytest.param(10.0, 0.03, 2.0, marks=pytest.mark.slow),  # long and slow: the body follows
+    (10.0, 0.03, 2.0),   # a long, slow bump: the body follows (sees the damper)
     (27.78, 0.03, 0.5),  # short and fast: the tire takes it (peak 2x the static load)
 ])
 def test_the_load_over_a_cosine_bump_follows_the_linear_quarter_car(
