@@ -59,6 +59,7 @@ nav:
   - Controllers and RL: controllers-and-rl.md
   - Traction: traction.md
   - Reliability: reliability.md
+  - Testing: testing.md
   - Results: results.md
   - Benchmarks: benchmarks.md
   - Architecture: architecture.md

@@ -15,10 +15,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-pytest.importorskip("stable_baselines3")
-
-import tire_env  # noqa: E402
-from agents import cmd_train, rl  # noqa: E402
+import tire_env
+from agents import cmd_train, rl
 
 ROOT = Path(__file__).resolve().parents[1]
 ABS = "tire_env/ABS-v0"
@@ -41,12 +39,11 @@ def trained(tmp_path_factory) -> rl.TrainResult:
     return tiny_train(tmp_path_factory.mktemp("ppo"))
 
 
-def make_or_skip(env_id: str = ABS, **kw) -> gym.Env:
-    """gym.make, skipping while the shipped load network (estimated mode) is missing."""
-    try:
-        return gym.make(env_id, **kw)
-    except ValueError as err:  # the shipped load network is not there yet
-        pytest.skip(str(err))
+def shipped_policy() -> Path:
+    """The shipped ABS policy: it must be there (a missing or broken file fails, never skips)."""
+    assert rl.DEFAULT_POLICY.is_file(), f"the shipped policy {rl.DEFAULT_POLICY} is missing"
+    assert rl.DEFAULT_POLICY.with_suffix(".json").is_file(), "its metadata file is missing"
+    return rl.DEFAULT_POLICY
 
 
 def params(path: Path) -> dict[str, np.ndarray]:
@@ -95,7 +92,7 @@ def test_policy_acts_like_a_controller(trained: rl.TrainResult) -> None:
 def test_log_action_policy_drives_the_env_as_in_training(trained: rl.TrainResult) -> None:
     policy = rl.load_policy(trained.model_path)
     assert policy.action_mode == "log"
-    wrapped = rl.LogAction(gym.make(ABS, **TRUE))
+    wrapped = gym.make(ABS, **TRUE, action_scale="log")  # the env maps the action
     plain = gym.make(ABS, **TRUE)
     policy.bind(plain)
     o1, _ = wrapped.reset(seed=5)
@@ -104,14 +101,13 @@ def test_log_action_policy_drives_the_env_as_in_training(trained: rl.TrainResult
         a, _ = policy.model.predict(o1, deterministic=True)
         o1, *_ = wrapped.step(a)
         o2, _, _, _, info = plain.step(policy.act(o2, info))
-        np.testing.assert_allclose(o1, o2, atol=1e-4)  # numpy vs torch float rounding
+        np.testing.assert_array_equal(o1, o2)  # the same mapping, bit for bit
     assert o2[7] > -1.0  # it did brake
     levels = [(rl.log_action(a)[0] + 1) / 2 for a in (-1.0, 0.0, 1.0, 5.0)]
     np.testing.assert_allclose(levels, [rl.LOG_FLOOR, rl.LOG_FLOOR ** 0.5, 1.0, 1.0], rtol=1e-6)
 
 
 def test_policy_binds_to_both_and_to_true_inputs(tmp_path: Path) -> None:
-    make_or_skip()
     res = tiny_train(tmp_path, env_kwargs={"observation": "estimated"}, timesteps=128)
     both = gym.make(ABS, observation="both")
     policy = rl.load_policy(res.model_path, env=both)
@@ -143,7 +139,7 @@ def test_policy_binds_to_both_and_to_true_inputs(tmp_path: Path) -> None:
 ])
 def test_policy_env_mismatch_is_a_clear_error(trained: rl.TrainResult, kwargs, env_id,
                                               name) -> None:
-    env = make_or_skip(env_id, **kwargs)
+    env = gym.make(env_id, **kwargs)
     with pytest.raises(ValueError, match=name):
         rl.load_policy(trained.model_path, env=env)
 
@@ -241,7 +237,6 @@ def test_native_adapter_is_the_single_env_training_problem(observation: str) -> 
     """4 envs in the native adapter and 4 single envs with the training wrappers
     (ScenarioRandomization, PerStepReward, LogAction, ActionRatePenalty), same seeds and
     actions: the same observations, rewards, episode ends and roads, step by step."""
-    make_or_skip()
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     kw = {**rl.default_env_kwargs(ABS), "observation": observation,
@@ -326,7 +321,7 @@ def test_killed_training_resumes_from_last_checkpoint(tmp_path: Path) -> None:
     proc = subprocess.Popen(train_cmd(out, total=KILL_TOTAL), cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 40
+        deadline = time.monotonic() + 300  # a guard against a hang, not a timing check
         while rl.latest_checkpoint(out) is None:
             assert proc.poll() is None, proc.stderr.read().decode()
             assert time.monotonic() < deadline, "no checkpoint appeared"
@@ -352,7 +347,7 @@ def test_killed_training_resumes_from_last_checkpoint(tmp_path: Path) -> None:
 
 
 def predict_matches_numpy(policy: rl.Policy, env: gym.Env) -> None:
-    assert policy._forward is not None
+    """Policy.act is model.predict (then the log mapping), bit for bit."""
     obs, info = env.reset(seed=1)
     for _ in range(30):
         a_np = policy.act(obs, info)
@@ -361,7 +356,7 @@ def predict_matches_numpy(policy: rl.Policy, env: gym.Env) -> None:
             assert a_np == int(raw)
         else:
             ref = rl.log_action(raw) if policy.action_mode == "log" else raw
-            np.testing.assert_allclose(a_np, ref, atol=1e-5)
+            np.testing.assert_array_equal(a_np, ref)
         obs, _, term, trunc, info = env.step(a_np)
 
 
@@ -379,7 +374,9 @@ def test_off_policy_algos_checkpoint_the_replay_buffer(tmp_path: Path, algo: str
     res = tiny_train(tmp_path, **kw)
     ck = rl.latest_checkpoint(tmp_path)
     assert ck.steps == 200 and ck.replay is not None and ck.replay.is_file()
-    res2 = tiny_train(tmp_path, resume=True, **{**kw, "timesteps": 300})
+    with pytest.raises(ValueError, match="replay buffer.*pickle"):  # not without consent
+        tiny_train(tmp_path, resume=True, **{**kw, "timesteps": 300})
+    res2 = tiny_train(tmp_path, resume=True, trust_pickle=True, **{**kw, "timesteps": 300})
     assert res2.resumed_from == 200 and res2.num_timesteps == 300
     env = gym.make(ABS, **TRUE, action_type="discrete" if algo == "dqn" else "continuous")
     policy = rl.load_policy(res.model_path, env=env)
@@ -431,19 +428,15 @@ def test_tire_env_train_is_wired() -> None:
     from agents import cli
 
     parser = cli.build_parser()
-    try:
-        args = parser.parse_args(["train", "--algo", "ppo", "--env", ABS, "--timesteps", "5",
-                                  "--out", "x"])
-    except SystemExit:
-        pytest.skip("`train` is not wired into agents/cli.py yet")
+    args = parser.parse_args(["train", "--algo", "ppo", "--env", ABS, "--timesteps", "5",
+                              "--out", "x"])
     assert args.handler is cmd_train.run
 
 
 # ---- the shipped policy -----------------------------------------------------------------------
 def test_shipped_policy_loads_for_estimated_observations() -> None:
-    if not rl.DEFAULT_POLICY.is_file():
-        pytest.skip("no shipped policy yet")
-    env = make_or_skip()
+    shipped_policy()
+    env = gym.make(ABS)
     policy = rl.load_policy(None, env=env)
     meta = policy.metadata
     assert meta["observation"] == "estimated" and meta["env_id"] == ABS
@@ -455,9 +448,7 @@ def test_shipped_policy_loads_for_estimated_observations() -> None:
 def test_compare_feeds_the_estimated_policy_true_states(capsys) -> None:
     """`tire-env compare --controllers ppo --observations estimated true`: the true rows are
     the same policy with the true states in place of the estimates."""
-    if not rl.DEFAULT_POLICY.is_file():
-        pytest.skip("no shipped policy yet")
-    make_or_skip()
+    shipped_policy()
     from agents import cli
     from agents.evaluate import compare, parse_surface, run_episode
 
@@ -479,11 +470,10 @@ def test_compare_feeds_the_estimated_policy_true_states(capsys) -> None:
 def test_shipped_policy_figures() -> None:
     """The shipped policy reproduces the held-out figures recorded in its metadata and stops
     shorter than rule_based on every target scenario."""
-    if not rl.DEFAULT_POLICY.is_file():
-        pytest.skip("no shipped policy yet")
+    shipped_policy()
     from agents.classical import make_controller
 
-    env = make_or_skip()
+    env = gym.make(ABS)
     policy = rl.load_policy(None, env=env)
     scenarios = rl.EVAL_SCENARIOS[ABS]
     res = rl.run_scenarios(policy, env, scenarios)
