@@ -705,9 +705,9 @@ def read_model_file(path: str | os.PathLike, *, parts: Sequence[str] = ("policy"
         variables: also read ``pytorch_variables.pth`` (SAC's entropy coefficient).
 
     Raises:
-        ValueError naming the file and what is wrong: not a zip, a damaged or unknown
-        member, a ``data`` entry that is pickled where this reader expects plain JSON
-        (the way SB3 files carry code), an unknown key, a cut tensor file.
+        ValueError: naming the file and what is wrong: not a zip, a damaged or unknown
+            member, a ``data`` entry that is pickled where this reader expects plain JSON
+            (the way SB3 files carry code), an unknown key, a cut tensor file.
     """
     import io
 

@@ -23,10 +23,11 @@ def _python_blocks(path: Path) -> list[str]:
 
 def _run_blocks(path: Path, tmp_path: Path) -> str:
     """Every python block of a page, in order, in one fresh interpreter (the blocks of a
-    page may build on each other, as a reader runs them)."""
+    page may build on each other, as a reader runs them), from the repository root as a
+    reader of a clone would."""
     code = "\n".join(_python_blocks(path))
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env,
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, f"{path.name}: {proc.stderr[-2000:]}"
     return proc.stdout
@@ -142,3 +143,15 @@ def test_makefile_passes_torch_index_as_index_url():
     out = subprocess.run(["make", "-n", "-B", "venv", "PYTHON=true", "VENV=/nonexistent-venv"],
                          cwd=ROOT, capture_output=True, text=True)
     assert "--index-url" not in out.stdout
+
+
+def test_the_docs_site_builds_strictly(tmp_path):
+    """``mkdocs build --strict`` (what CI's ``make docs`` runs): a broken link, a page
+    missing from the nav or a docstring mkdocstrings cannot parse fails here too."""
+    pytest.importorskip("mkdocs")
+    pytest.importorskip("mkdocstrings")
+    env = dict(os.environ, NO_MKDOCS_2_WARNING="1")
+    proc = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir",
+                           str(tmp_path / "site")], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
