@@ -200,6 +200,167 @@ class RuleBased(Controller):
         return self.encode(level)
 
 
+class TCS(Controller):
+    """Rule-based traction control in the style of production TCS: drive-torque reduction
+    and restore on wheel-acceleration and slip thresholds.
+
+    The driver asks for full torque; the TCS takes it away when the driven wheel starts to
+    spin and gives it back in steps (the engine-intervention cycle of Bosch, *Automotive
+    Handbook*, 9th ed. 2014, "Traction control system (TCS)", and Bosch, *Safety, Comfort
+    and Convenience Systems*, 2006, "Traction control system": the wheel's acceleration
+    and slip past thresholds start the torque reduction, the torque is restored once the
+    wheel runs stable again). Signals: the wheel's circumferential acceleration R·ω̇
+    (encoder), the slip κ̂ and the transmitted friction torque R·|μ̂|·F̂z (estimates; the
+    true fields with ``observation="true"``). The body's acceleration is estimated as
+    â = |μ̂|·F̂z/m, so the wheel's *excess* acceleration R·ω̇ − â is the share of the drive
+    torque the road does not take — it grows the moment the torque passes the peak of the
+    μ–slip curve (Burckhardt 1993, *Fahrwerktechnik: Radschlupf-Regelsysteme*: the wheel
+    is unstable past the peak, its slip runs away).
+
+    The slip thresholds scale with the friction the road has shown, μ_ref (the largest
+    |μ̂| of the last second): a brush tire's slip at the peak is κ* ≈ 3·μ·Fz/C_κ
+    (Pacejka 2012, *Tire and Vehicle Dynamics*, §3.2; ≈ 0.2·μ for the car's tire on the
+    catalogue's surfaces: 0.012 on ice, 0.15 on wet asphalt), so κ_ref = ``slip_per_mu``·μ_ref
+    stands for the peak slip on any road. Phases, one per control step:
+
+    1. ``build`` — the driver's demand: the command rises at ``build_rate`` [1/s].
+    2. ``reduce`` — triggered when the excess acceleration passes what a torque surplus of
+       ``accel_share`` of the transmitted friction torque gives the wheel (R²·ΔT/J; at
+       least ``accel_threshold``) for ``persist`` s with the slip above ``slip_share``·κ_ref
+       (a torque step gives a short excess while the tire's deflection builds up, a
+       wheel past the peak a lasting one), or when the
+       slip passes ``deep_share``·κ_ref + ``deep_min`` (the backup threshold of a wheel
+       spinning up slowly): the command drops at once to ``reduce_share`` of the friction
+       torque the estimates report at that moment (the road's limit; remembered as the
+       *spin level*), then falls at ``dump_rate`` spin levels per second (to
+       ``dump_floor`` of the spin level, to zero while past the backup threshold) until
+       the wheel no longer gains on the body and the slip is back below the first
+       threshold.
+    3. ``hold`` — the command is held until the slip is below ``slip_restore`` of its
+       value at the trigger, or for at most ``hold_time``.
+    4. ``restore`` — the command rises quickly (``rebuild_rate`` spin levels per second)
+       to ``rebuild_share`` of the spin level, then in small steps: ``step_rate`` spin
+       levels per second, doubling every ``step_doubling`` s while the wheel stays stable
+       (the road may have got better), until the next trigger. A trigger within
+       ``settle_time`` of the last keeps at least ``settle_share`` of the spin level (the
+       wheel is still settling, its μ̂ below the road's).
+
+    The rates are fractions of the spin level, so one tuning serves ice and wet asphalt
+    (as the ABS cycle's rates are fractions of its lock pressure in :class:`RuleBased`).
+    A production TCS also brakes the spinning wheel (brake intervention: it acts faster
+    than a combustion engine's torque reduction and holds an open differential's spinning
+    side); this env drives one wheel with one torque channel and a motor whose torque
+    lags by 10 ms, so reducing the drive torque is the intervention here.
+    Selectable as ``tcs``, and as ``rule_based`` on the traction task.
+    """
+
+    name = "tcs"
+    tasks = ("traction",)
+
+    def __init__(self, env: Any, *, build_rate: float = 10.0,
+                 accel_threshold: float = 0.1 * GRAVITY, accel_share: float = 0.08,
+                 slip_per_mu: float = 0.2, slip_share: float = 1.0, deep_share: float = 2.0,
+                 deep_min: float = 0.15, reduce_share: float = 0.85, dump_rate: float = 2.0,
+                 dump_floor: float = 0.5, slip_restore: float = 0.5, hold_time: float = 0.1,
+                 rebuild_share: float = 0.95, rebuild_rate: float = 4.0, step_rate: float = 0.3,
+                 step_doubling: float = 0.15, settle_time: float = 0.3,
+                 settle_share: float = 0.95, memory: float = 1.0, persist: float = 0.02):
+        super().__init__(env)
+        self.build_rate = build_rate
+        self.a_plus = accel_threshold
+        self.accel_share = accel_share
+        self.slip_per_mu = slip_per_mu
+        self.slip_share = slip_share
+        self.deep_share = deep_share
+        self.deep_min = deep_min
+        self.reduce_share = reduce_share
+        self.dump_rate = dump_rate
+        self.dump_floor = dump_floor
+        self.slip_restore = slip_restore
+        self.hold_time = hold_time
+        self.rebuild_share = rebuild_share
+        self.rebuild_rate = rebuild_rate
+        self.step_rate = step_rate
+        self.step_doubling = step_doubling
+        self.settle_time = settle_time
+        self.settle_share = settle_share
+        self._decay = math.exp(-self.dt / memory)
+        self.persist = persist - 1e-9
+        v = self.env.vehicle
+        self._torque_scale = v.rolling_radius * v.normal_load / v.motor.max_torque
+        self._accel_scale = v.normal_load / v.mass
+        # excess wheel acceleration R·ω̇ − â per unit command level of surplus torque
+        self._surplus_accel = v.rolling_radius * v.motor.max_torque / v.wheel.inertia
+        self._est = "slip_est" in self.fields
+        self.reset()
+
+    def reset(self) -> None:
+        super().reset()
+        self.phase = "build"
+        self.spin_level: float | None = None
+        self.trigger_slip = 0.0
+        self.phase_time = 0.0
+        self.since_trigger = math.inf
+        self.mu_ref = 0.0
+        self.excess_time = 0.0
+
+    def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
+        est = self._est
+        slip = self.field(obs, "slip_est" if est else "slip")
+        mu = abs(self.field(obs, "mu_est" if est else "mu"))
+        load = self.field(obs, "load_est" if est else "load")
+        wheel_acc = WHEEL_ACCEL_SCALE * self.field(obs, "wheel_accel" if est
+                                                   else "wheel_accel_true")
+        self.mu_ref = max(mu, self.mu_ref * self._decay)
+        k_ref = self.slip_per_mu * self.mu_ref
+        excess = wheel_acc - mu * load * self._accel_scale
+        friction_level = mu * load * self._torque_scale
+        a_plus = max(self.a_plus, self.accel_share * friction_level * self._surplus_accel)
+        first = slip > self.slip_share * k_ref
+        deep = slip > self.deep_share * k_ref + self.deep_min
+        # the excess must last: a torque step gives a short one while the tire's
+        # deflection builds up (its relaxation), a wheel past the peak a lasting one
+        self.excess_time = self.excess_time + self.dt if excess > a_plus and first else 0.0
+        ph, level = self.phase, self.level
+        if (self.excess_time >= self.persist or deep) and ph in ("build", "restore"):
+            ph = "reduce"
+            # the road's limit is the friction torque at the trigger; a second trigger
+            # soon after the last (the wheel still settling) does not lower it by much
+            recent = self.spin_level is not None and self.since_trigger < self.settle_time
+            floor = self.settle_share * self.spin_level if recent and self.spin_level else 0.0
+            self.spin_level = max(friction_level, floor, 0.01)
+            self.since_trigger = 0.0
+            self.trigger_slip = slip
+            level = min(level, self.reduce_share * self.spin_level)
+            self.phase_time = 0.0
+        elif ph == "reduce" and excess <= 0.0 and not first:
+            ph = "hold"
+            self.phase_time = 0.0
+        elif ph == "hold" and (slip < self.slip_restore * self.trigger_slip
+                               or self.phase_time >= self.hold_time):
+            ph = "restore"
+            self.phase_time = 0.0
+        self.phase = ph
+        spin = self.spin_level or 0.0
+        if ph == "build":
+            level += self.build_rate * self.dt
+        elif ph == "reduce":
+            # a wheel deep in spin has spin energy to lose: the torque goes down to zero
+            floor = 0.0 if deep else self.dump_floor * spin
+            level = max(level - self.dump_rate * spin * self.dt, floor)
+        elif ph == "restore":
+            if level < self.rebuild_share * spin:  # quickly back near the limit
+                level = min(level + self.rebuild_rate * spin * self.dt,
+                            self.rebuild_share * spin)
+                self.phase_time = 0.0
+            else:  # then in small steps, doubling while the wheel stays stable
+                level += self.step_rate * spin * 2.0 ** (
+                    self.phase_time / self.step_doubling) * self.dt
+        self.phase_time += self.dt
+        self.since_trigger += self.dt
+        return self.encode(level)
+
+
 class PIDSlip(Controller):
     """PI(D) on the estimated slip to a fixed target, with anti-windup.
 
@@ -332,14 +493,17 @@ class Oracle(PIDSlip):
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
-    c.name: c for c in (FullBrake, RuleBased, PIDSlip, AdaptiveSlip, Oracle)
+    c.name: c for c in (FullBrake, RuleBased, TCS, PIDSlip, AdaptiveSlip, Oracle)
 }
 
 
 def make_controller(name: str, env: Any, **kwargs: Any) -> Controller:
-    """A registered controller by name, bound to ``env``."""
+    """A registered controller by name, bound to ``env``; ``rule_based`` is the ABS cycle
+    on the ABS task and the :class:`TCS` on the traction task."""
     if name not in CONTROLLERS:
         raise ValueError(f"controller {name!r} is not valid; choose one of {sorted(CONTROLLERS)}")
+    if name == "rule_based" and env.unwrapped.task == "traction":
+        name = "tcs"
     return CONTROLLERS[name](env, **kwargs)
 
 

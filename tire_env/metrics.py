@@ -8,17 +8,23 @@ at every instant, so
     d* = ∫ v / a_max(v, x) dv  (from v₀ to 0, through the road's segments),
 
 which on a uniform road with a speed-independent peak is v₀²/(2g(μ_peak + f_r)).
+
+The bound on a launch of the driven corner is the body accelerating at the lesser of
+the road's and the motor's limit (:func:`launch_limit`) at every instant:
+T* = ∫ dv/a_max(v, x) (:func:`ideal_launch`).
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
 from tire_env.params import GRAVITY, TireParams, VehicleParams, get_vehicle
-from tire_env.physics.tire import mu_slip_curve
+from tire_env.physics.tire import effective_radius, mu_slip_curve
 from tire_env.surfaces import Road, Surface, as_road
 
 SPEED_GRID = np.linspace(0.0, 80.0, 161)
@@ -167,24 +173,118 @@ def ideal_stop_time_window(v_high: float, v_low: float, surface: Surface,
     return float(np.interp(v_high, SPEED_GRID, t_tab) - np.interp(v_low, SPEED_GRID, t_tab))
 
 
+# ---- the ideal launch ------------------------------------------------------------------------
+
+LAUNCH_GRID = np.linspace(0.0, 80.0, 1601)
+"""Speeds [m/s] on which the ideal launch is integrated (0.05 m/s apart: the power limit
+P/v is exact there and the trapezoid rule's error on 1/a_max stays below 1e-5 of T*)."""
+
+
+def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: Any) -> Any:
+    """a_max [m/s^2]: the largest acceleration of the driven corner at ``speed`` — the
+    lesser of what the road and what the motor can give (floats or arrays).
+
+    Friction: the only horizontal force on the body besides aero is the contact shear,
+    at most the curve's driving peak,
+
+        m·a ≤ μ_peak(v)·Fz − F_aero(v).
+
+    Motor: the wheel's spin balance J·ω̇ = τ − R_e·Fx − f_r·Fz·R_e (rolling resistance a
+    moment on the wheel) with the body's m·a = Fx − F_aero gives, for a wheel that keeps
+    at least rolling speed (ω ≥ v/R_e, ω̇ ≥ a/R_e),
+
+        (m + J/R_e²)·a ≤ τ_lim(v/R_e)/R_e − f_r·Fz − F_aero(v),
+
+    τ_lim(ω) = min(τ_max, P_max/ω) the motor's torque and power curve
+    (:meth:`~tire_env.params.MotorParams.torque_limit`), largest at the smallest wheel
+    speed. Both are bounds whether rolling resistance acts on the wheel or, as a drag
+    f_r·Fz, on the body (the motor bound's momentum loses f_r·Fz either way; the
+    friction bound does not subtract it). The motor's lag and any slip above rolling only
+    lower what is reachable, so a_max is an upper bound of every launch; a wheel that is
+    spun up and then let down again as a flywheel could in principle return a little of
+    its spin energy (J ω²/2 at the peak slip, < 1 % of the body's kinetic energy for the
+    car), which the property test in tests/test_traction.py bounds in practice.
+    """
+    tire = vehicle.tire
+    v = np.maximum(np.asarray(speed, dtype=float), 0.0)
+    fz = np.asarray(normal_load, dtype=float)
+    drag = 0.5 * vehicle.air_density * vehicle.drag_area / vehicle.wheels * v * v
+    r_e = effective_radius(fz, v, tire)
+    motor = vehicle.motor
+    tau = np.minimum(motor.max_torque, motor.max_power * r_e / np.maximum(v, 1e-9))
+    a_friction = (np.asarray(mu_peak, dtype=float) * fz - drag) / vehicle.mass
+    a_motor = (tau / r_e - tire.rolling_resistance * fz - drag) \
+        / (vehicle.mass + vehicle.wheel.inertia / (r_e * r_e))
+    out = np.minimum(a_friction, a_motor)
+    return float(out) if out.ndim == 0 else out
+
+
 @lru_cache(maxsize=256)
-def _launch_table(surface: Surface, tire: TireParams, normal_load: float, mass: float,
-                  rolling_resistance: float) -> np.ndarray:
-    mu_pk, _ = _peak_table(surface, tire, normal_load, False)
-    a_max = np.maximum((mu_pk - rolling_resistance) * normal_load / mass, 1e-3)
-    return _cumulative(1.0 / a_max)
+def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(a_max, T(v) = ∫₀^v du/a_max, D(v) = ∫₀^v u du/a_max) on :data:`LAUNCH_GRID`;
+    T and D are +inf from the first speed the corner cannot accelerate past."""
+    mu_pk, _ = _peak_table(surface, vehicle.tire, normal_load, False)
+    a_max = launch_limit(np.interp(LAUNCH_GRID, SPEED_GRID, mu_pk), LAUNCH_GRID, vehicle,
+                         normal_load)
+    with np.errstate(divide="ignore"):
+        inv = np.where(a_max > 0.0, 1.0 / np.maximum(a_max, 1e-300), np.inf)
+    du = np.diff(LAUNCH_GRID)
+    t_tab = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * du)])
+    d_tab = np.concatenate([[0.0], np.cumsum(0.5 * (LAUNCH_GRID[1:] * inv[1:]
+                                                    + LAUNCH_GRID[:-1] * inv[:-1]) * du)])
+    for arr in (a_max, t_tab, d_tab):
+        arr.setflags(write=False)
+    return a_max, t_tab, d_tab
 
 
-def ideal_launch_time(initial_speed: float, target_speed: float, surface: Surface,
-                      vehicle: str | VehicleParams, normal_load: float | None = None) -> float:
-    """Shortest time [s] to accelerate from ``initial_speed`` to ``target_speed`` on a
-    surface, the body accelerating at (μ_peak,drive(v) − f_r)·Fz/m throughout (the drive
-    motor's own limits aside)."""
+def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface | Road,
+                 vehicle: str | VehicleParams, normal_load: float | None = None
+                 ) -> tuple[float, float]:
+    """(T* [s], D* [m]): time and distance of the quickest launch of this driven corner
+    from ``initial_speed`` to ``target_speed`` on ``road``, accelerating at
+    :func:`launch_limit` of the surface under the wheel all the way.
+
+    Accelerating at the limit everywhere is the quickest launch also across μ-jumps: it
+    is faster than any other launch at every point of the road (the comparison theorem
+    for dv²/dx = 2·a_max(v, x)), so it reaches the target speed first. Raises
+    ValueError when the corner cannot reach the target speed on a surface it meets.
+    """
     p = get_vehicle(vehicle)
+    rd = as_road(road)
     fz = p.normal_load if normal_load is None else float(normal_load)
-    t_tab = _launch_table(surface, p.tire, fz, p.mass, p.tire.rolling_resistance)
-    return float(np.interp(target_speed, SPEED_GRID, t_tab)
-                 - np.interp(initial_speed, SPEED_GRID, t_tab))
+    v, v_t = float(initial_speed), float(target_speed)
+    if not 0.0 <= v < v_t <= LAUNCH_GRID[-1]:
+        raise ValueError(f"initial_speed={v!r} and target_speed={v_t!r} [m/s] must satisfy "
+                         f"0 <= initial < target <= {LAUNCH_GRID[-1]:g}")
+    x = t = 0.0
+    starts = list(rd.starts) + [np.inf]
+    for i, surf in enumerate(rd.surfaces):
+        if starts[i + 1] <= x:
+            continue
+        _, t_tab, d_tab = _launch_table(surf, p, fz)
+        t0, d0 = float(np.interp(v, LAUNCH_GRID, t_tab)), float(np.interp(v, LAUNCH_GRID, d_tab))
+        t_end, d_end = float(np.interp(v_t, LAUNCH_GRID, t_tab)), \
+            float(np.interp(v_t, LAUNCH_GRID, d_tab))
+        if not math.isfinite(t_end):
+            raise ValueError(f"the corner cannot accelerate to target_speed={v_t:g} m/s on "
+                             f"{surf.name} (its friction or motor limit is used up by "
+                             f"rolling resistance and aero before that)")
+        length = starts[i + 1] - x
+        if d_end - d0 <= length:
+            return t + t_end - t0, x + d_end - d0
+        fin = np.isfinite(d_tab)  # a prefix of the grid, past v_t here
+        v = float(np.interp(d0 + length, d_tab[fin], LAUNCH_GRID[fin]))
+        t += float(np.interp(v, LAUNCH_GRID, t_tab)) - t0
+        x = starts[i + 1]
+    raise AssertionError("unreachable: the last segment is unbounded")  # pragma: no cover
+
+
+def ideal_launch_time(initial_speed: float, target_speed: float,
+                      road: str | Surface | Road, vehicle: str | VehicleParams,
+                      normal_load: float | None = None) -> float:
+    """T* [s]: the quickest launch of this corner on ``road`` (:func:`ideal_launch`)."""
+    return ideal_launch(initial_speed, target_speed, road, vehicle, normal_load)[0]
 
 
 def ideal_distance_uniform(initial_speed: float, mu_peak: float, rolling_resistance: float

@@ -3,13 +3,28 @@
 from __future__ import annotations
 
 import math
+from typing import Any
+
+import numpy as np
 
 from tire_env._validation import check_real
 from tire_env.envs.base import WheelEnv
-from tire_env.metrics import ideal_launch_time, peak_at
+from tire_env.metrics import ideal_launch, launch_limit, peak_at
 
 SPIN_SLIP = 0.5
-"""A driven wheel with slip above this is counted as spinning."""
+"""A driven wheel with slip above this is counted as spinning (the reward's penalty)."""
+BEYOND_PEAK_SHARE = 0.5
+BEYOND_PEAK_MIN = 0.05
+"""A driven wheel is counted as beyond the peak (the spin metrics) when its slip exceeds
+the peak slip κ*(v) of the surface under it by more than max(BEYOND_PEAK_SHARE·κ*,
+BEYOND_PEAK_MIN): past the band in which a slip controller's dither and its estimates'
+noise move it around the peak (on ice κ* is 0.013 and μ is flat to full spin, so a
+share of κ* alone would count noise)."""
+
+
+def beyond_peak_slip(slip_peak: Any) -> Any:
+    """The slip above which a driven wheel is beyond the peak (floats or arrays)."""
+    return slip_peak + np.maximum(BEYOND_PEAK_SHARE * slip_peak, BEYOND_PEAK_MIN)
 
 
 class TractionEnv(WheelEnv):
@@ -33,8 +48,10 @@ class TractionEnv(WheelEnv):
     motor's τ_max in place of the brake torque, and the driving-side peak.
 
     ## Rewards
-    With T* the ideal launch time (the body accelerating at (μ_peak,drive(v) − f_r)·Fz/m
-    all the way, :func:`tire_env.metrics.ideal_launch_time`) and a_max that acceleration:
+    With T* the ideal launch time and a_max(v, x) its acceleration — the lesser of the
+    road's limit μ_peak,drive(v)·Fz/m and the motor's torque and power curve with the
+    wheel's spin inertia and rolling resistance, all the way
+    (:func:`tire_env.metrics.launch_limit`, :func:`tire_env.metrics.ideal_launch`):
 
         r = (a / a_max)·Δt/T*  −  Δt/T*  −  spin_penalty·[κ > 0.5]·Δt/T*
 
@@ -45,9 +62,13 @@ class TractionEnv(WheelEnv):
 
     ## Episode End
     Terminated when the speed reaches ``target_speed`` (default 15 m/s); then
-    ``info["episode_metrics"]`` holds the launch time, the ideal time, efficiency T*/T,
-    spin time and slip RMSE to the peak slip. Truncated by ``max_episode_steps``
-    (6000 steps: 60 s at the default control rate).
+    ``info["episode_metrics"]`` holds the launch time, the ideal time T* and distance,
+    efficiency T*/T, the spin time (κ > 0.5), the slip RMSE to the peak slip and what
+    spinning costs: the time and distance beyond the peak slip
+    (κ > κ*(v) + max(κ*/2, 0.05), :func:`beyond_peak_slip`), the
+    longest run beyond it, and the energy dissipated in the contact ∫|Fx·(R_e·ω − v)| dt
+    (sampled at the control rate; on a real car lost lateral grip and tread wear).
+    Truncated by ``max_episode_steps`` (6000 steps: 60 s at the default control rate).
 
     ## Arguments
     As ``tire_env/ABS-v0`` (defaults: surface "snow", initial_speed 0), plus
@@ -78,10 +99,13 @@ class TractionEnv(WheelEnv):
 
     def _task_reset(self) -> None:
         sc = self.scenario
-        surf = sc.road.surface_at(0.0)
-        self.ideal_time = max(ideal_launch_time(sc.initial_speed, self.target_speed, surf,
-                                                self.vehicle, sc.normal_load), self.control_dt)
-        self._acc = {"spin_time": 0.0, "slip_sq": 0.0, "slip_n": 0}
+        t_star, d_star = ideal_launch(sc.initial_speed, self.target_speed, sc.road,
+                                      self.vehicle, sc.normal_load)
+        self.ideal_time = max(t_star, self.control_dt)
+        self.ideal_distance = d_star
+        self._acc = {"spin_time": 0.0, "slip_sq": 0.0, "slip_n": 0, "beyond_time": 0.0,
+                     "beyond_distance": 0.0, "beyond_run": 0.0, "beyond_max": 0.0,
+                     "contact_energy": 0.0}
 
     def _task_step(self, prev: dict[str, float]) -> tuple[float, bool]:
         s, o = self.world.state, self.world.outputs
@@ -90,21 +114,42 @@ class TractionEnv(WheelEnv):
         fz = self.scenario.normal_load
         surf = self.world.road.surface_at(prev["distance"])
         mu_pk, k_pk = peak_at(surf, self.vehicle, v0, fz, braking=False)
-        a_max = max((mu_pk - self.vehicle.tire.rolling_resistance) * fz / self.vehicle.mass,
-                    1e-3)
-        spinning = float(o.slip) > SPIN_SLIP
+        a_max = launch_limit(mu_pk, v0, self.vehicle, fz)
+        slip = float(o.slip)
+        spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - self.spin_penalty * spinning) \
             * dt / self.ideal_time
-        self._acc["spin_time"] += dt * spinning
-        self._acc["slip_sq"] += (float(o.slip) - k_pk) ** 2
-        self._acc["slip_n"] += 1
+        acc = self._acc
+        acc["spin_time"] += dt * spinning
+        acc["slip_sq"] += (slip - k_pk) ** 2
+        acc["slip_n"] += 1
+        beyond = slip > float(beyond_peak_slip(k_pk))
+        acc["beyond_time"] += dt * beyond
+        acc["beyond_distance"] += (float(s.x) - prev["distance"]) * beyond
+        acc["beyond_run"] = acc["beyond_run"] + dt if beyond else 0.0
+        acc["beyond_max"] = max(acc["beyond_max"], acc["beyond_run"])
+        acc["contact_energy"] += abs(float(o.fx) * (float(o.rolling_radius) * float(s.omega)
+                                                    - v)) * dt
         return reward, v >= self.target_speed
 
     def _episode_metrics(self) -> dict[str, float]:
         acc = self._acc
         return {"launch_time": self.time, "ideal_time": self.ideal_time,
+                "ideal_distance": self.ideal_distance,
                 "efficiency": self.ideal_time / self.time if self.time > 0 else 0.0,
                 "spin_time": acc["spin_time"],
                 "slip_rmse": math.sqrt(acc["slip_sq"] / max(acc["slip_n"], 1)),
+                "beyond_peak_time": acc["beyond_time"],
+                "beyond_peak_distance": acc["beyond_distance"],
+                "max_beyond_peak_duration": acc["beyond_max"],
+                "contact_energy": acc["contact_energy"],
                 "distance": float(self.world.state.x),
                 "initial_speed": self.scenario.initial_speed}
+
+    def metrics_doc(self) -> dict[str, str]:
+        """Units of :attr:`info["episode_metrics"]`."""
+        return {"launch_time": "s", "ideal_time": "s", "ideal_distance": "m",
+                "efficiency": "-", "spin_time": "s", "slip_rmse": "-",
+                "beyond_peak_time": "s", "beyond_peak_distance": "m",
+                "max_beyond_peak_duration": "s", "contact_energy": "J", "distance": "m",
+                "initial_speed": "m/s"}

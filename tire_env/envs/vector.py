@@ -75,8 +75,8 @@ from tire_env.envs import options as opt
 from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
-from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv
-from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch_time, ideal_stop
+from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv, beyond_peak_slip
+from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch, ideal_stop, launch_limit
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
 from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
@@ -1361,7 +1361,10 @@ class TractionVectorEnv(WheelVectorEnv):
     def _task_init(self) -> None:
         n = self.num_envs
         self.ideal_time = np.ones(n)
-        self._acc = {k: np.zeros(n) for k in ("spin_time", "slip_sq", "slip_n")}
+        self.ideal_distance = np.ones(n)
+        self._acc = {k: np.zeros(n) for k in (
+            "spin_time", "slip_sq", "slip_n", "beyond_time", "beyond_distance",
+            "beyond_run", "beyond_max", "contact_energy")}
 
     def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
         return 0.0, level * self.vehicle.motor.max_torque
@@ -1371,10 +1374,10 @@ class TractionVectorEnv(WheelVectorEnv):
         for i in idx.tolist():
             sc = self.scenarios[i]
             assert sc is not None
-            surf = sc.road.surface_at(0.0)
-            self.ideal_time[i] = max(ideal_launch_time(sc.initial_speed, tmpl.target_speed, surf,
-                                                       self.vehicle, sc.normal_load),
-                                     self.control_dt)
+            t_star, d_star = ideal_launch(sc.initial_speed, tmpl.target_speed, sc.road,
+                                          self.vehicle, sc.normal_load)
+            self.ideal_time[i] = max(t_star, self.control_dt)
+            self.ideal_distance[i] = d_star
         for arr in self._acc.values():
             arr[idx] = 0.0
 
@@ -1385,15 +1388,21 @@ class TractionVectorEnv(WheelVectorEnv):
         fz = self.normal_load
         tmpl = self._tmpl
         mu_pk, k_pk = self._roads.peak(self._roads.segment(prev["distance"]), v0)
-        a_max = np.maximum((mu_pk - self.vehicle.tire.rolling_resistance) * fz
-                           / self.vehicle.mass, 1e-3)
-        spinning = o["slip"] > SPIN_SLIP
+        a_max = launch_limit(mu_pk, v0, self.vehicle, fz)
+        slip = o["slip"]
+        spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - tmpl.spin_penalty * spinning) \
             * dt / self.ideal_time
         acc = self._acc
         acc["spin_time"] += dt * spinning
-        acc["slip_sq"] += (o["slip"] - k_pk) ** 2
+        acc["slip_sq"] += (slip - k_pk) ** 2
         acc["slip_n"] += 1
+        beyond = slip > beyond_peak_slip(k_pk)
+        acc["beyond_time"] += dt * beyond
+        acc["beyond_distance"] += (s.x - prev["distance"]) * beyond
+        acc["beyond_run"] = np.where(beyond, acc["beyond_run"] + dt, 0.0)
+        acc["beyond_max"] = np.maximum(acc["beyond_max"], acc["beyond_run"])
+        acc["contact_energy"] += np.abs(o["fx"] * (o["rolling_radius"] * s.omega - v)) * dt
         return reward, v >= tmpl.target_speed
 
     def _episode_metrics(self, idx: np.ndarray) -> tuple[dict[str, Any], np.ndarray]:
@@ -1401,9 +1410,14 @@ class TractionVectorEnv(WheelVectorEnv):
         acc = self._acc
         with np.errstate(invalid="ignore", divide="ignore"):
             out = {"launch_time": self.time, "ideal_time": self.ideal_time,
+                   "ideal_distance": self.ideal_distance,
                    "efficiency": np.where(self.time > 0, self.ideal_time / self.time, 0.0),
                    "spin_time": acc["spin_time"],
                    "slip_rmse": np.sqrt(acc["slip_sq"] / np.maximum(acc["slip_n"], 1)),
+                   "beyond_peak_time": acc["beyond_time"],
+                   "beyond_peak_distance": acc["beyond_distance"],
+                   "max_beyond_peak_duration": acc["beyond_max"],
+                   "contact_energy": acc["contact_energy"],
                    "distance": self.state.x, "initial_speed": self.initial_speed}
         mask = np.zeros(n, dtype=bool)
         mask[idx] = True
