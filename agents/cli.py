@@ -2,7 +2,8 @@
 
     tire-env curves [--plot PATH]            μ–slip table of the surface catalogue
     tire-env compare [...]                   the controller comparison (``make demo``)
-    tire-env demo                            the default comparison on the shipped defaults
+    tire-env compare --task traction [...]   the traction launches (TCS, slip controllers, PPO)
+    tire-env demo                            both default comparisons on the shipped defaults
     tire-env reproduce robot|trailer [...]   the paper's experiments
     tire-env train / retrain-load / bench    training and benchmarks
 
@@ -16,6 +17,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from agents._argtypes import seed
 
@@ -35,23 +37,30 @@ def _curves(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_controllers() -> list[str]:
-    from agents.rl import DEFAULT_POLICY
+def _default_controllers(task: str = "abs") -> list[str]:
+    from agents.evaluate import get_suite
+    from agents.rl import default_policy
 
-    names = ["full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle"]
-    return names + ["ppo"] if DEFAULT_POLICY.is_file() else names
+    suite = get_suite(task)
+    names = list(suite.controllers)
+    return names + ["ppo"] if default_policy(suite.env_id).is_file() else names
 
 
 def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
-    from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
-
-    p.add_argument("--controllers", nargs="+", metavar="NAME", default=_default_controllers(),
-                   help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo "
-                        "(default: all; ppo when its policy is shipped in agents/data/)")
-    p.add_argument("--surfaces", nargs="+", metavar="NAME", default=list(DEFAULT_SURFACES),
-                   help="surface names or FROM->TO μ-jumps (at min(20 m, 0.4·d* of FROM))")
-    p.add_argument("--speeds", nargs="+", type=float, metavar="KMH",
-                   default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h]")
+    if not demo:
+        p.add_argument("--task", choices=["abs", "traction"], default="abs",
+                       help="abs: stops of tire_env/ABS-v0 (default); traction: launches of "
+                            "tire_env/Traction-v0")
+    p.add_argument("--controllers", nargs="+", metavar="NAME", default=None,
+                   help="controllers: full_brake rule_based tcs pid_slip adaptive_slip oracle "
+                        "ppo (default: the task's all; ppo when its policy is shipped in "
+                        "agents/data/; rule_based is the TCS on the traction task, full_brake "
+                        "full throttle)")
+    p.add_argument("--surfaces", nargs="+", metavar="NAME", default=None,
+                   help="surface names or FROM->TO μ-jumps (at min(20 m, 0.4·d* of FROM); "
+                        "default: the task's suite)")
+    p.add_argument("--speeds", nargs="+", type=float, metavar="KMH", default=None,
+                   help="initial speeds [km/h] (default: 50 100 for abs, 0 20 for traction)")
     p.add_argument("--observations", nargs="+", choices=["estimated", "true", "both"],
                    default=["estimated"],
                    help="observation modes (with 'true', ppo — trained on estimates — is fed "
@@ -66,21 +75,55 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--verbose", action="store_true", help="a line per episode")
 
 
-def _compare(args: argparse.Namespace) -> int:
-    from agents.evaluate import parse_surface, run_compare
-    from agents.rl import DEFAULT_POLICY
+def _with_task_defaults(args: argparse.Namespace, task: str) -> argparse.Namespace:
+    from agents.evaluate import get_suite
 
-    if "ppo" not in args.controllers and not DEFAULT_POLICY.is_file() and args.policy is None:
-        print(f"(no PPO policy at {DEFAULT_POLICY}; comparing the classical controllers)")
+    suite = get_suite(task)
+    out = argparse.Namespace(**vars(args))
+    out.task = task
+    out.controllers = args.controllers or _default_controllers(task)
+    out.surfaces = args.surfaces or list(suite.surfaces)
+    out.speeds = args.speeds or list(suite.speeds_kmh)
+    return out
+
+
+def _compare(args: argparse.Namespace) -> int:
+    from agents.evaluate import get_suite, parse_surface, run_compare
+    from agents.rl import default_policy
+
+    args = _with_task_defaults(args, args.task)
+    policy = default_policy(get_suite(args.task).env_id)
+    if "ppo" not in args.controllers and not policy.is_file() and args.policy is None:
+        print(f"(no PPO policy at {policy}; comparing the classical controllers)")
 
     for s in args.surfaces:
-        parse_surface(s)
+        parse_surface(s, task=args.task)
     if args.episodes < 1:
         raise ValueError(f"--episodes={args.episodes} must be >= 1")
     rc = run_compare(args)
     if args.plots:
         print(f"plots of every scenario are in {args.plots}/")
     return rc
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """Both tasks' default comparisons: ABS stops, then traction launches (their JSON, CSV
+    and plots under demo_output/, the traction ones with a traction_ prefix)."""
+    print("== ABS: stops of tire_env/ABS-v0 ==")
+    rc = _compare(_with_task_defaults(args, "abs"))
+    if rc:
+        return rc
+    print("\n== Traction: launches of tire_env/Traction-v0 ==")
+    # the traction suite's own surfaces and speeds (ABS speeds are above its target)
+    tr = _with_task_defaults(argparse.Namespace(**{**vars(args), "surfaces": None,
+                                                   "speeds": None}), "traction")
+    for key in ("json", "csv"):
+        path = getattr(tr, key)
+        if path:
+            setattr(tr, key, str(Path(path).with_name("traction_" + Path(path).name)))
+    if args.controllers is None:
+        tr.controllers = _default_controllers("traction")
+    return _compare(tr)
 
 
 def _robot(args: argparse.Namespace) -> int:
@@ -116,9 +159,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_compare_flags(p, demo=False)
     p.set_defaults(handler=_compare)
 
-    p = sub.add_parser("demo", help="the default comparison (what `make demo` runs)")
+    p = sub.add_parser("demo", help="the default comparisons of both tasks (what `make demo` "
+                                    "runs)")
     _add_compare_flags(p, demo=True)
-    p.set_defaults(handler=_compare)
+    p.set_defaults(handler=_demo)
 
     rep = sub.add_parser("reproduce", help="the paper's experiments")
     rsub = rep.add_subparsers(dest="experiment", metavar="EXPERIMENT")

@@ -1,10 +1,15 @@
-"""The scenario suite: controllers × surfaces (and μ-jumps) × speeds × observations.
+"""The scenario suites: controllers × surfaces (and μ-jumps) × speeds × observations.
 
-Each episode is one ABS stop; its row holds the env's ``episode_metrics`` — stopping
-distance, the ideal distance d* (the physical bound of this wheel, the distance at
-which ∫2·a_max(v, x) dx reaches v₀²), efficiency d*/d, adhesion utilisation ε (ECE R13-H
-style), lock-up time, slip RMSE to the peak slip — and the estimators' errors.
-Output: a terminal table, JSON/CSV rows, PNG plots.
+Two tasks (:data:`SUITES`). ``abs`` (the default): each episode is one ABS stop; its row
+holds the env's ``episode_metrics`` — stopping distance, the ideal distance d* (the
+physical bound of this wheel, the distance at which ∫2·a_max(v, x) dx reaches v₀²),
+efficiency d*/d, adhesion utilisation ε (ECE R13-H style), lock-up time, slip RMSE to
+the peak slip — and the estimators' errors. ``traction``: each episode is one launch of
+``tire_env/Traction-v0`` from rest or a rolling start to its target speed; the row holds
+the launch time, the ideal time T* (:func:`tire_env.metrics.ideal_launch`), efficiency
+T*/T and what spinning costs (time and distance beyond the peak slip, the longest run
+beyond it, the energy dissipated in the contact). Output: a terminal table, JSON/CSV
+rows, PNG plots.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 
 import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import CONTROLLERS, make_controller
-from tire_env.metrics import ideal_stopping_distance
+from tire_env.metrics import ideal_launch, ideal_stopping_distance
 from tire_env.surfaces import SURFACES, Road
 
 ENV_ID = "tire_env/ABS-v0"
@@ -31,18 +36,63 @@ DEFAULT_SURFACES = ("dry_asphalt", "wet_asphalt", "snow", "ice", "cobblestone_we
                     "dry_asphalt->ice", "ice->dry_asphalt")
 DEFAULT_SPEEDS_KMH = (50.0, 100.0)
 JUMP_AT = 20.0
-"""μ-jumps happen this far into the stop [m] — or at 40 % of the ideal stop on the first
-surface if that is shorter, so the jump always falls inside the stop."""
+"""μ-jumps happen this far into the stop (launch) [m] — or at 40 % of the ideal stop
+(launch) on the first surface if that is shorter, so the jump always falls inside it."""
 
 ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
             "stopping_distance_m", "ideal_distance_m", "efficiency", "adhesion_utilization",
             "lock_time_s", "max_lock_duration_s", "slip_rmse", "speed_rmse_mps", "mu_rmse",
             "load_error_pct", "stopping_time_s")
+TRACTION_ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
+                     "launch_time_s", "ideal_time_s", "efficiency", "distance_m",
+                     "ideal_distance_m", "beyond_peak_time_s", "beyond_peak_distance_m",
+                     "max_beyond_peak_s", "contact_energy_kj", "spin_time_s", "slip_rmse")
+TARGET_SPEED = 15.0
+"""Target speed of the traction suite's launches [m/s] (the env's default)."""
 
 
-def parse_surface(label: str, initial_speed: float = 100 / 3.6,
-                  vehicle: str = "passenger_car") -> Road:
-    """``name`` → uniform road; ``A->B`` → μ-jump from A to B (see :data:`JUMP_AT`)."""
+@dataclass(frozen=True)
+class Suite:
+    """One task's scenario suite: its env, default scenarios and row layout."""
+
+    task: str
+    env_id: str
+    surfaces: tuple[str, ...]
+    speeds_kmh: tuple[float, ...]
+    speed_limits_kmh: tuple[float, float]
+    row_keys: tuple[str, ...]
+    controllers: tuple[str, ...]
+
+
+SUITES = {
+    "abs": Suite("abs", ENV_ID, DEFAULT_SURFACES, DEFAULT_SPEEDS_KMH, (5.0, 250.0), ROW_KEYS,
+                 ("full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle")),
+    "traction": Suite(
+        "traction", "tire_env/Traction-v0",
+        ("snow", "ice", "wet_asphalt", "cobblestone_wet", "snow->wet_asphalt",
+         "wet_asphalt->snow"),
+        (0.0, 20.0), (0.0, TARGET_SPEED * 3.6 - 1.0), TRACTION_ROW_KEYS,
+        ("full_brake", "tcs", "pid_slip", "adaptive_slip", "oracle")),
+}
+"""The scenario suites by task: ``tire-env compare --task abs|traction``. The traction
+suite launches from rest and from a 20 km/h rolling start to 15 m/s on snow, ice, wet
+asphalt, wet cobblestone and μ-jumps both ways (full_brake is full throttle there)."""
+
+
+def get_suite(task: str) -> Suite:
+    """The suite of ``task``, else ValueError naming the valid ones."""
+    if task not in SUITES:
+        raise ValueError(f"task {task!r} is not valid; choose one of {sorted(SUITES)}")
+    return SUITES[task]
+
+
+def parse_surface(label: str, initial_speed: float | None = None,
+                  vehicle: str = "passenger_car", task: str = "abs") -> Road:
+    """``name`` → uniform road; ``A->B`` → μ-jump from A to B (see :data:`JUMP_AT`);
+    ``initial_speed`` [m/s] defaults to 100 km/h (abs) or rest (traction)."""
+    traction = get_suite(task).task == "traction"
+    if initial_speed is None:
+        initial_speed = 0.0 if traction else 100 / 3.6
     parts = label.split("->")
     for p in parts:
         if p not in SURFACES:
@@ -51,7 +101,10 @@ def parse_surface(label: str, initial_speed: float = 100 / 3.6,
     if len(parts) == 1:
         return Road.uniform(parts[0])
     if len(parts) == 2:
-        first = ideal_stopping_distance(initial_speed, parts[0], vehicle)
+        if traction:
+            first = ideal_launch(initial_speed, TARGET_SPEED, parts[0], vehicle)[1]
+        else:
+            first = ideal_stopping_distance(initial_speed, parts[0], vehicle)
         return Road.mu_jump(parts[0], parts[1], min(JUMP_AT, 0.4 * first))
     raise ValueError(f"surface {label!r}: use NAME or FROM->TO")
 
@@ -81,6 +134,17 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
             break
     traces = {k: np.array(c) for k, c in zip(keys, zip(*rows, strict=True), strict=True)}
     m = info.get("episode_metrics") or env.unwrapped._episode_metrics()
+    if env.unwrapped.task == "traction":
+        row = {
+            "launch_time_s": m["launch_time"], "ideal_time_s": m["ideal_time"],
+            "efficiency": m["efficiency"], "distance_m": m["distance"],
+            "ideal_distance_m": m["ideal_distance"],
+            "beyond_peak_time_s": m["beyond_peak_time"],
+            "beyond_peak_distance_m": m["beyond_peak_distance"],
+            "max_beyond_peak_s": m["max_beyond_peak_duration"],
+            "contact_energy_kj": m["contact_energy"] / 1e3, "spin_time_s": m["spin_time"],
+            "slip_rmse": m["slip_rmse"], "truncated": bool(trunc and not term)}
+        return Episode(row, traces)
     row = {
         "stopping_distance_m": m["stopping_distance"], "ideal_distance_m": m["ideal_distance"],
         "efficiency": m["efficiency"], "adhesion_utilization": m["adhesion_utilization"],
@@ -103,9 +167,10 @@ def make_actor(name: str, env: gym.Env, policy_path: str | None = None) -> Any:
     if name in CONTROLLERS:
         return make_controller(name, env)
     if name == "ppo":
-        from agents.rl import load_policy
+        from agents.rl import default_policy, load_policy
 
-        policy = load_policy(policy_path)
+        policy = load_policy(policy_path or default_policy(env.unwrapped.spec.id
+                                                           if env.unwrapped.spec else ENV_ID))
         true_inputs = (policy.metadata["observation"] == "estimated"
                        and env.unwrapped.observation_mode == "true")
         return policy.bind(env, true_inputs=true_inputs)
@@ -113,30 +178,37 @@ def make_actor(name: str, env: gym.Env, policy_path: str | None = None) -> Any:
                      f"{sorted(CONTROLLERS) + ['ppo']}")
 
 
-def compare(controllers: Sequence[str], surfaces: Sequence[str] = DEFAULT_SURFACES,
-            speeds_kmh: Sequence[float] = DEFAULT_SPEEDS_KMH,
+def compare(controllers: Sequence[str], surfaces: Sequence[str] | None = None,
+            speeds_kmh: Sequence[float] | None = None,
             observations: Sequence[str] = ("estimated",), *, episodes: int = 1, seed: int = 0,
             policy_path: str | None = None, vehicle: str = "passenger_car",
             env_kwargs: dict[str, Any] | None = None, keep_traces: bool = False,
-            progress: Callable[[str], None] | None = None
+            progress: Callable[[str], None] | None = None, task: str = "abs"
             ) -> tuple[list[dict[str, Any]], dict[tuple, dict[str, np.ndarray]]]:
-    """Run the suite; returns the rows and (with ``keep_traces``) the traces by
-    (controller, surface, speed, observation)."""
+    """Run the suite of ``task`` (default surfaces and speeds: the suite's); returns the
+    rows and (with ``keep_traces``) the traces by (controller, surface, speed,
+    observation)."""
+    suite = get_suite(task)
+    surfaces = suite.surfaces if surfaces is None else surfaces
+    speeds_kmh = suite.speeds_kmh if speeds_kmh is None else speeds_kmh
     for s in surfaces:
-        parse_surface(s)
+        parse_surface(s, task=task)
+    lo, hi = suite.speed_limits_kmh
     for v in speeds_kmh:
-        if not (isinstance(v, int | float) and math.isfinite(v) and 5.0 <= v <= 250.0):
-            raise ValueError(f"speed {v!r} km/h is not valid; allowed [5, 250]")
+        if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"speed {v!r} km/h is not valid for the {task} task; "
+                             f"allowed [{lo:g}, {hi:g}]")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes={episodes!r} must be a positive integer")
     rows: list[dict[str, Any]] = []
     traces: dict[tuple, dict[str, np.ndarray]] = {}
     for obs_mode in observations:
-        env = gym.make(ENV_ID, vehicle=vehicle, observation=obs_mode, **(env_kwargs or {}))
+        env = gym.make(suite.env_id, vehicle=vehicle, observation=obs_mode,
+                       **(env_kwargs or {}))
         actors = {c: make_actor(c, env, policy_path) for c in controllers}
         for label in surfaces:
             for v_kmh in speeds_kmh:
-                road = parse_surface(label, v_kmh / 3.6, vehicle)
+                road = parse_surface(label, v_kmh / 3.6, vehicle, task)
                 for c, actor in actors.items():
                     for ep in range(episodes):
                         opts = {"road": road, "initial_speed": v_kmh / 3.6}
@@ -154,7 +226,7 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] = DEFAULT_SURFAC
 
 
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean over episodes per (controller, surface, speed, observation)."""
+    """Mean over episodes per (controller, surface, speed, observation) (either task)."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["controller"], r["surface"], r["initial_speed"],
@@ -163,14 +235,17 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for (c, s, v, o), rs in groups.items():
         row: dict[str, Any] = {"controller": c, "surface": s, "initial_speed": v,
                                "observation": o, "episodes": len(rs)}
-        for k in ROW_KEYS[5:]:
+        keys = TRACTION_ROW_KEYS if "launch_time_s" in rs[0] else ROW_KEYS
+        for k in keys[5:]:
             row[k] = float(np.mean([r[k] for r in rs]))
         out.append(row)
     return out
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """Markdown table of the aggregated rows."""
+    """Markdown table of the aggregated rows (either task)."""
+    if rows and "launch_time_s" in rows[0]:
+        return format_traction_table(rows)
     head = ("| controller | surface | v0 km/h | obs | d [m] | d* [m] | efficiency | ε | "
             "lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n|---|---|---|---|---|---|---|---|---|---"
             "|---|---|")
@@ -182,6 +257,21 @@ def format_table(rows: list[dict[str, Any]]) -> str:
             f"| {r['efficiency']:.3f} | {r['adhesion_utilization']:.3f} | "
             f"{r['lock_time_s']:.2f} | {r['slip_rmse']:.3f} | {r['speed_rmse_mps']:.3f} | "
             f"{r['mu_rmse']:.3f} |")
+    return "\n".join(lines)
+
+
+def format_traction_table(rows: list[dict[str, Any]]) -> str:
+    """Markdown table of aggregated traction rows."""
+    lines = ["| controller | surface | v0 km/h | obs | T [s] | T* [s] | efficiency | "
+             "beyond peak [s] | beyond peak [m] | longest [s] | contact energy [kJ] | "
+             "slip RMSE |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(
+            f"| {r['controller']} | {r['surface']} | {r['initial_speed']:.0f} | "
+            f"{r['observation']} | {r['launch_time_s']:.2f} | {r['ideal_time_s']:.2f} | "
+            f"{r['efficiency']:.3f} | {r['beyond_peak_time_s']:.2f} | "
+            f"{r['beyond_peak_distance_m']:.1f} | {r['max_beyond_peak_s']:.2f} | "
+            f"{r['contact_energy_kj']:.1f} | {r['slip_rmse']:.3f} |")
     return "\n".join(lines)
 
 
@@ -203,9 +293,10 @@ def write_csv(rows: list[dict[str, Any]], path: str | Path) -> Path:
 
 
 def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Path,
-                   vehicle: str = "passenger_car") -> list[Path]:
+                   vehicle: str = "passenger_car", task: str = "abs") -> list[Path]:
     """Per scenario: speed, wheel speed and slip traces of every controller, and the
-    μ–slip operating points over the true curve."""
+    μ–slip operating points over the true curve (brake slip for ``abs``, drive slip for
+    ``traction``)."""
     from tire_env._plotting import pyplot
     from tire_env.params import get_vehicle
     from tire_env.physics.tire import mu_slip_curve
@@ -217,6 +308,7 @@ def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Pa
     for (c, s, v, o), tr in traces.items():
         scen.setdefault((s, v, o), {})[c] = tr
     car = get_vehicle(vehicle)
+    sign = -1.0 if task == "abs" else 1.0
     paths = []
     for (s, v, o), by_c in scen.items():
         fig, axes = plt.subplots(2, 2, figsize=(12, 8))
@@ -225,20 +317,26 @@ def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Pa
             axes[0, 0].plot(tr["t"], tr["w"], ":", color=ln.get_color(), lw=1)
             axes[0, 1].plot(tr["t"], tr["slip"], color=ln.get_color(), label=c)
             axes[1, 0].plot(tr["t"], tr["mu"], color=ln.get_color(), label=c)
-            axes[1, 1].plot(-tr["slip"], -tr["mu"], ".", ms=2, color=ln.get_color(), label=c)
+            axes[1, 1].plot(sign * tr["slip"], sign * tr["mu"], ".", ms=2,
+                            color=ln.get_color(), label=c)
         k = np.linspace(0, 1, 201)
+        v_curve = v / 3.6 / 2 if task == "abs" else (v / 3.6 + TARGET_SPEED) / 2
         for name in s.split("->"):
-            axes[1, 1].plot(k, -mu_slip_curve(name, -k, normal_load=car.normal_load,
-                                              speed=v / 3.6 / 2, tire=car.tire), "k-", lw=1)
+            axes[1, 1].plot(k, sign * mu_slip_curve(name, sign * k, normal_load=car.normal_load,
+                                                    speed=v_curve, tire=car.tire), "k-", lw=1)
         axes[0, 0].set(xlabel="t [s]", ylabel="v (solid), R·ω (dotted) [m/s]")
-        axes[0, 1].set(xlabel="t [s]", ylabel="slip κ [-]", ylim=(-1.05, 0.05))
+        axes[0, 1].set(xlabel="t [s]", ylabel="slip κ [-]",
+                       ylim=(-1.05, 0.05) if task == "abs" else (-0.05, 1.05))
         axes[1, 0].set(xlabel="t [s]", ylabel="μ [-]")
-        axes[1, 1].set(xlabel="brake slip −κ [-]", ylabel="−μ [-]", xlim=(0, 1))
+        axes[1, 1].set(xlabel="brake slip −κ [-]" if task == "abs" else "drive slip κ [-]",
+                       ylabel="−μ [-]" if task == "abs" else "μ [-]", xlim=(0, 1))
         for ax in axes.flat:
             ax.grid(alpha=0.3)
         axes[0, 0].legend(fontsize=8)
-        fig.suptitle(f"{s}, {v:.0f} km/h, {o} observations")
-        name = f"{s.replace('->', '_to_')}_{v:.0f}kmh_{o}.png"
+        what = "" if task == "abs" else "launch, "
+        fig.suptitle(f"{what}{s}, {v:.0f} km/h, {o} observations")
+        prefix = "" if task == "abs" else "traction_"
+        name = f"{prefix}{s.replace('->', '_to_')}_{v:.0f}kmh_{o}.png"
         fig.savefig(out / name, dpi=90, bbox_inches="tight")
         plt.close(fig)
         paths.append(out / name)
@@ -248,10 +346,12 @@ def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Pa
 def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     """The ``tire-env compare`` command (args from :mod:`agents.cli`)."""
     t0 = time.perf_counter()
+    task = getattr(args, "task", "abs")
     rows, traces = compare(args.controllers, args.surfaces, args.speeds, args.observations,
                            episodes=args.episodes, seed=args.seed, policy_path=args.policy,
                            keep_traces=bool(args.plots),
-                           progress=(lambda s: out("  " + s)) if args.verbose else None)
+                           progress=(lambda s: out("  " + s)) if args.verbose else None,
+                           task=task)
     agg = aggregate(rows)
     out(format_table(agg))
     if args.json:
@@ -259,7 +359,7 @@ def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     if args.csv:
         out(f"wrote {write_csv(agg, args.csv)}")
     if args.plots:
-        paths = plot_scenarios(traces, args.plots)
+        paths = plot_scenarios(traces, args.plots, task=task)
         out(f"wrote {len(paths)} plots to {args.plots}/")
     out(f"({len(rows)} episodes in {time.perf_counter() - t0:.1f} s)")
     return 0

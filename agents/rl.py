@@ -80,6 +80,14 @@ VEC_ENVS = ("auto", "dummy", "subproc", "native")
 DATA_DIR = Path(__file__).resolve().parent / "data"
 DEFAULT_POLICY = DATA_DIR / "ppo_abs_estimated.zip"
 """The shipped PPO policy for ``tire_env/ABS-v0`` on estimated observations."""
+TRACTION_POLICY = DATA_DIR / "ppo_traction_estimated.zip"
+"""The shipped PPO policy for ``tire_env/Traction-v0`` on estimated observations."""
+DEFAULT_POLICIES = {"tire_env/ABS-v0": DEFAULT_POLICY, "tire_env/Traction-v0": TRACTION_POLICY}
+
+
+def default_policy(env_id: str) -> Path:
+    """The shipped policy's path for ``env_id`` (it may not exist)."""
+    return DEFAULT_POLICIES[check_env_id(env_id)]
 
 TRAIN_SPEED_RANGE = {"tire_env/ABS-v0": (40 / 3.6, 120 / 3.6),
                      "tire_env/Traction-v0": (0.0, 3.0)}

@@ -214,3 +214,38 @@ def test_surfaces_where_mu_falls_after_its_peak() -> None:
     falling = {s for s in SURFACES if _falls_after_peak(s)}
     assert {"snow", "wet_asphalt", "cobblestone_wet", "dry_asphalt"} <= falling
     assert "ice" not in falling
+
+
+# ---- the comparison suite -------------------------------------------------------------------
+
+def test_compare_task_traction_writes_the_table_and_json(tmp_path: Any, capsys: Any) -> None:
+    import json
+
+    from agents.cli import main
+
+    out = tmp_path / "t.json"
+    rc = main(["compare", "--task", "traction", "--controllers", "rule_based", "oracle",
+               "--surfaces", "wet_asphalt->snow", "--speeds", "20", "--json", str(out),
+               "--plots", str(tmp_path / "plots")])
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "| T [s] | T* [s] | efficiency | beyond peak [s]" in text
+    rows = json.loads(out.read_text())
+    assert [r["controller"] for r in rows] == ["rule_based", "oracle"]
+    road = Road.mu_jump("wet_asphalt", "snow",
+                        min(20.0, 0.4 * ideal_launch(20 / 3.6, 15.0, "wet_asphalt", CAR)[1]))
+    t_star = ideal_launch_time(20 / 3.6, 15.0, road, CAR)
+    for r in rows:
+        assert r["ideal_time_s"] == pytest.approx(t_star)
+        assert r["efficiency"] == pytest.approx(t_star / r["launch_time_s"], rel=1e-9)
+        assert r["contact_energy_kj"] > 0.0
+    assert (tmp_path / "plots" / "traction_wet_asphalt_to_snow_20kmh_estimated.png").is_file()
+
+
+def test_compare_task_traction_rejects_speeds_above_the_target(capsys: Any) -> None:
+    from agents.cli import main
+
+    with pytest.raises(SystemExit) as err:
+        main(["compare", "--task", "traction", "--speeds", "60"])
+    assert err.value.code == 2
+    assert "speed 60.0 km/h is not valid for the traction task" in capsys.readouterr().err
