@@ -243,7 +243,8 @@ class TCS(Controller):
        levels per second, doubling every ``step_doubling`` s while the wheel stays stable
        (the road may have got better), until the next trigger. A trigger within
        ``settle_time`` of the last keeps at least ``settle_share`` of the spin level (the
-       wheel is still settling, its μ̂ below the road's).
+       wheel is still settling, its μ̂ below the road's) unless the wheel is past the
+       backup threshold (the road has got worse).
 
     The rates are fractions of the spin level, so one tuning serves ice and wet asphalt
     (as the ABS cycle's rates are fractions of its lock pressure in :class:`RuleBased`).
@@ -326,7 +327,9 @@ class TCS(Controller):
             ph = "reduce"
             # the road's limit is the friction torque at the trigger; a second trigger
             # soon after the last (the wheel still settling) does not lower it by much
-            recent = self.spin_level is not None and self.since_trigger < self.settle_time
+            # (a deep spin is no settling: the road has got worse, e.g. a μ-jump down)
+            recent = self.spin_level is not None and self.since_trigger < self.settle_time \
+                and not deep
             floor = self.settle_share * self.spin_level if recent and self.spin_level else 0.0
             self.spin_level = max(friction_level, floor, 0.01)
             self.since_trigger = 0.0

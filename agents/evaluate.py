@@ -70,13 +70,14 @@ SUITES = {
     "traction": Suite(
         "traction", "tire_env/Traction-v0",
         ("snow", "ice", "wet_asphalt", "cobblestone_wet", "snow->wet_asphalt",
-         "wet_asphalt->snow"),
+         "wet_asphalt->snow", "snow@5%"),
         (0.0, 20.0), (0.0, TARGET_SPEED * 3.6 - 1.0), TRACTION_ROW_KEYS,
         ("full_brake", "tcs", "pid_slip", "adaptive_slip", "oracle")),
 }
 """The scenario suites by task: ``tire-env compare --task abs|traction``. The traction
 suite launches from rest and from a 20 km/h rolling start to 15 m/s on snow, ice, wet
-asphalt, wet cobblestone and μ-jumps both ways (full_brake is full throttle there)."""
+asphalt, wet cobblestone, μ-jumps both ways and a hill start on snow up a 5 % grade (the
+multibody half car, :func:`split_grade`); full_brake is full throttle there."""
 
 
 def get_suite(task: str) -> Suite:
@@ -86,11 +87,32 @@ def get_suite(task: str) -> Suite:
     return SUITES[task]
 
 
+def split_grade(label: str) -> tuple[str, float | None]:
+    """``NAME@G%`` → (NAME, G): a hill start on a grade of G % (uphill positive), run in
+    the multibody world (the quasi-static one is flat); any other label → (label, None)."""
+    if "@" not in label:
+        return label, None
+    name, _, grade = label.partition("@")
+    if not grade.endswith("%"):
+        raise ValueError(f"surface {label!r}: a grade is written NAME@G% (e.g. snow@5%)")
+    try:
+        g = float(grade[:-1])
+    except ValueError:
+        raise ValueError(f"surface {label!r}: the grade {grade!r} is not a number") from None
+    if not (math.isfinite(g) and -30.0 <= g <= 30.0):
+        raise ValueError(f"surface {label!r}: grade {g!r} % is not valid; allowed [-30, 30]")
+    return name, g
+
+
 def parse_surface(label: str, initial_speed: float | None = None,
                   vehicle: str = "passenger_car", task: str = "abs") -> Road:
     """``name`` → uniform road; ``A->B`` → μ-jump from A to B (see :data:`JUMP_AT`);
     ``initial_speed`` [m/s] defaults to 100 km/h (abs) or rest (traction)."""
     traction = get_suite(task).task == "traction"
+    label, grade = split_grade(label)
+    if grade is not None and (not traction or "->" in label):
+        raise ValueError(f"surface {label!r}@{grade:g}%: a hill start is a traction scenario "
+                         "on one surface (--task traction)")
     if initial_speed is None:
         initial_speed = 0.0 if traction else 100 / 3.6
     parts = label.split("->")
@@ -137,7 +159,8 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
     if env.unwrapped.task == "traction":
         row = {
             "launch_time_s": m["launch_time"], "ideal_time_s": m["ideal_time"],
-            "efficiency": m["efficiency"], "distance_m": m["distance"],
+            # a launch cut by the time limit did not reach the target: no efficiency
+            "efficiency": m["efficiency"] if term else 0.0, "distance_m": m["distance"],
             "ideal_distance_m": m["ideal_distance"],
             "beyond_peak_time_s": m["beyond_peak_time"],
             "beyond_peak_distance_m": m["beyond_peak_distance"],
@@ -203,12 +226,20 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] | None = None,
     rows: list[dict[str, Any]] = []
     traces: dict[tuple, dict[str, np.ndarray]] = {}
     for obs_mode in observations:
-        env = gym.make(suite.env_id, vehicle=vehicle, observation=obs_mode,
-                       **(env_kwargs or {}))
-        actors = {c: make_actor(c, env, policy_path) for c in controllers}
+        envs: dict[float | None, tuple[gym.Env, dict[str, Any]]] = {}
         for label in surfaces:
+            surface_label, grade = split_grade(label)
+            if grade not in envs:
+                kw = dict(env_kwargs or {})
+                if grade is not None:  # a hill start: the multibody half car on its grade
+                    from tire_env.physics.road_profile import RoadProfile
+
+                    kw.update(world="multibody", road_profile=RoadProfile(grade=grade))
+                env = gym.make(suite.env_id, vehicle=vehicle, observation=obs_mode, **kw)
+                envs[grade] = (env, {c: make_actor(c, env, policy_path) for c in controllers})
+            env, actors = envs[grade]
             for v_kmh in speeds_kmh:
-                road = parse_surface(label, v_kmh / 3.6, vehicle, task)
+                road = parse_surface(surface_label, v_kmh / 3.6, vehicle, task)
                 for c, actor in actors.items():
                     for ep in range(episodes):
                         opts = {"road": road, "initial_speed": v_kmh / 3.6}
@@ -221,7 +252,8 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] | None = None,
                         if progress:
                             progress(f"{obs_mode:9s} {label:18s} {v_kmh:5.0f} km/h {c:14s} "
                                      f"eff {row['efficiency']:.3f}")
-        env.close()
+        for env, _ in envs.values():
+            env.close()
     return rows, traces
 
 
@@ -321,7 +353,7 @@ def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Pa
                             color=ln.get_color(), label=c)
         k = np.linspace(0, 1, 201)
         v_curve = v / 3.6 / 2 if task == "abs" else (v / 3.6 + TARGET_SPEED) / 2
-        for name in s.split("->"):
+        for name in split_grade(s)[0].split("->"):
             axes[1, 1].plot(k, sign * mu_slip_curve(name, sign * k, normal_load=car.normal_load,
                                                     speed=v_curve, tire=car.tire), "k-", lw=1)
         axes[0, 0].set(xlabel="t [s]", ylabel="v (solid), R·ω (dotted) [m/s]")
@@ -336,7 +368,8 @@ def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Pa
         what = "" if task == "abs" else "launch, "
         fig.suptitle(f"{what}{s}, {v:.0f} km/h, {o} observations")
         prefix = "" if task == "abs" else "traction_"
-        name = f"{prefix}{s.replace('->', '_to_')}_{v:.0f}kmh_{o}.png"
+        stem = s.replace("->", "_to_").replace("@", "_up_").replace("%", "pct")
+        name = f"{prefix}{stem}_{v:.0f}kmh_{o}.png"
         fig.savefig(out / name, dpi=90, bbox_inches="tight")
         plt.close(fig)
         paths.append(out / name)

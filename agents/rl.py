@@ -90,7 +90,7 @@ def default_policy(env_id: str) -> Path:
     return DEFAULT_POLICIES[check_env_id(env_id)]
 
 TRAIN_SPEED_RANGE = {"tire_env/ABS-v0": (40 / 3.6, 120 / 3.6),
-                     "tire_env/Traction-v0": (0.0, 3.0)}
+                     "tire_env/Traction-v0": (0.0, 25 / 3.6)}
 """Initial speeds [m/s] drawn at each training reset (the held-out 50 and 100 km/h lie
 inside, not at the edge: the brake ramp-up from the start speed needs training there)."""
 
@@ -117,8 +117,12 @@ def _abs_scenarios() -> tuple[EvalScenario, ...]:
 
 
 def _traction_scenarios() -> tuple[EvalScenario, ...]:
-    return tuple(EvalScenario(f"{name}@0", {"surface": name, "initial_speed": 0.0})
-                 for name in ("snow", "ice", "wet_asphalt", "cobblestone_wet"))
+    out = [EvalScenario(f"{name}@0", {"surface": name, "initial_speed": 0.0})
+           for name in ("snow", "ice", "wet_asphalt", "cobblestone_wet")]
+    for a, b, at in (("snow", "wet_asphalt", 20.0), ("wet_asphalt", "snow", 5.7)):
+        out.append(EvalScenario(f"{a}->{b}@{at:g}m@0",
+                                {"road": Road.mu_jump(a, b, at), "initial_speed": 0.0}))
+    return tuple(out)
 
 
 EVAL_SCENARIOS: dict[str, tuple[EvalScenario, ...]] = {
@@ -250,7 +254,7 @@ def draw_road(rng: np.random.Generator, weights: np.ndarray, jump_prob: float,
 
 
 class ScenarioRandomization(gym.Wrapper):
-    """Domain randomisation of the road on top of the env's own (load, speed; ABS only).
+    """Domain randomisation of the road on top of the env's own (load, speed).
 
     Each reset draws the road with :func:`draw_road`: the surface from
     :data:`RANDOM_SURFACES` with :func:`surface_weights` (``alpha``), or with probability
@@ -408,7 +412,7 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, mu_jump_p
     env = gym.make(env_id, **(env_kwargs or {}))
     if guard:
         env = StepErrorGuard(env)
-    if env_id == "tire_env/ABS-v0" and (env_kwargs or {}).get("randomize", False):
+    if (env_kwargs or {}).get("randomize", False):
         env = ScenarioRandomization(env, alpha=surface_alpha, jump_prob=mu_jump_prob)
     if per_step_reward:
         env = PerStepReward(env)
@@ -450,8 +454,7 @@ class TrainEnv:
         ``DummyVecEnv`` env i gets from the same seed, except the :class:`StepErrorGuard`."""
         from agents.sb3_vec import make_sb3_vec_env
 
-        randomize = (self.env_id == "tire_env/ABS-v0"
-                     and bool(self.env_kwargs.get("randomize", False)))
+        randomize = bool(self.env_kwargs.get("randomize", False))
         return make_sb3_vec_env(self.env_id, num_envs, seed=None,
                                 per_step_reward=self.per_step_reward,
                                 scenario_randomization=randomize,

@@ -58,7 +58,7 @@ class NativeVecEnv(VecEnv):
         venv: the native vector env (any autoreset mode: this adapter resets done envs
             itself, so it is switched to ``"Disabled"``).
         per_step_reward: scale each reward by T*/Δt of its episode.
-        scenario_randomization: draw each ABS episode's road as
+        scenario_randomization: draw each episode's road as
             :class:`agents.rl.ScenarioRandomization` does.
         surface_alpha: surface draw probabilities ∝ μ_peak^alpha.
         mu_jump_prob: probability of a μ-jump road per randomised episode.
@@ -82,8 +82,6 @@ class NativeVecEnv(VecEnv):
         if isinstance(mu_jump_prob, bool) or not isinstance(mu_jump_prob, int | float) or not (
                 0.0 <= mu_jump_prob <= 1.0):
             raise ValueError(f"mu_jump_prob must be in [0, 1], got {mu_jump_prob!r}")
-        if scenario_randomization and venv.task != "abs":
-            raise ValueError("scenario_randomization applies to tire_env/ABS-v0 only")
         lo, hi = (float(x) for x in mu_jump_at)
         if not 0.0 < lo <= hi:
             raise ValueError(f"mu_jump_at must be a (low, high) range of distances > 0, got "
@@ -231,7 +229,7 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = 0, *,
         num_envs: number of envs N.
         seed: env i's first episode is seeded with seed + i (None: random).
         per_step_reward: scale rewards by T*/Δt (as :class:`agents.rl.PerStepReward`).
-        scenario_randomization: draw each ABS episode's road (as
+        scenario_randomization: draw each episode's road (as
             :class:`agents.rl.ScenarioRandomization`, with ``surface_alpha`` and
             ``mu_jump_prob``).
         surface_alpha: surface draw probabilities ∝ μ_peak^alpha.

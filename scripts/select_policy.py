@@ -13,8 +13,14 @@ the rows ``tire-env compare --controllers ppo --policy PATH`` prints — beside 
 The goals: efficiency ≥ 0.95 from 100 km/h and ≥ 0.93 from 50 km/h on dry_asphalt,
 wet_asphalt, snow and both μ-jumps, and a shorter stop than rule_based in every scenario.
 
-A checkpoint qualifies if it stops shorter than rule_based everywhere and meets every
-goal the reference policy (default: the shipped one) meets; among those the most goals
+``--task traction`` picks a traction policy the same way on the ``tire-env compare --task
+traction`` suite (launches from rest and 20 km/h on snow, ice, wet asphalt, wet
+cobblestone and μ-jumps both ways), beside the TCS (rule_based): the goals are
+efficiency ≥ 0.95 from rest on snow and wet asphalt, and a launch no slower than the TCS
+in every scenario.
+
+A checkpoint qualifies if it stops (launches) shorter than rule_based everywhere and
+meets every goal the reference policy (default: the shipped one) meets; among those the most goals
 win, then the highest lowest margin to a goal, then the mean efficiency. ``--ship``
 writes the winner (with the held-out figures of :data:`agents.rl.EVAL_SCENARIOS` in its
 metadata, as the training's best model has) to ``agents/data/`` — only if it meets more
@@ -37,28 +43,43 @@ sys.path.insert(0, str(ROOT))
 ENV_ID = "tire_env/ABS-v0"
 GOAL_SURFACES = ("dry_asphalt", "wet_asphalt", "snow", "dry_asphalt->ice", "ice->dry_asphalt")
 GOAL = {100.0: 0.95, 50.0: 0.93}
+TASKS = {
+    "abs": {"env_id": ENV_ID, "surfaces": GOAL_SURFACES, "goal": GOAL,
+            "cost": "stopping_distance_m"},
+    "traction": {"env_id": "tire_env/Traction-v0", "surfaces": ("snow", "wet_asphalt"),
+                 "goal": {0.0: 0.95}, "cost": "launch_time_s"},
+}
 CKPT_RE = re.compile(r"^ckpt_(\d+)\.zip$")
+TASK = "abs"
+"""The task being selected for (set by ``--task``)."""
 
 
 def suite(controller: str, policy: Path | None = None) -> dict[tuple[str, float], dict]:
     """The default compare suite, estimated observations: rows by (surface, speed)."""
     from agents.evaluate import compare
 
-    rows, _ = compare([controller], policy_path=None if policy is None else str(policy))
+    rows, _ = compare([controller], policy_path=None if policy is None else str(policy),
+                      task=TASK)
     return {(r["surface"], float(r["initial_speed"])): r for r in rows}
 
 
 def score(rows: dict, rule: dict) -> dict[str, Any]:
-    """Goals met, the lowest margin to a goal, whether every stop beats rule_based."""
+    """Goals met, the lowest margin to a goal, whether every episode beats rule_based
+    (shorter stop, or a launch no slower)."""
+    task = TASKS[TASK]
     met, margins = [], []
-    for s in GOAL_SURFACES:
-        for v, goal in GOAL.items():
+    for s in task["surfaces"]:
+        for v, goal in task["goal"].items():
             margin = rows[(s, v)]["efficiency"] - goal
             margins.append(margin)
             if margin >= 0:
                 met.append(f"{s}@{v:.0f}")
-    longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items()
-              if r["stopping_distance_m"] >= rule[(s, v)]["stopping_distance_m"]]
+    cost = task["cost"]
+    if TASK == "abs":
+        longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items()
+                  if r[cost] >= rule[(s, v)][cost]]
+    else:
+        longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items() if r[cost] > rule[(s, v)][cost]]
     effs = [r["efficiency"] for r in rows.values()]
     return {"met": met, "min_margin": min(margins), "longer_than_rule_based": longer,
             "mean_efficiency": sum(effs) / len(effs)}
@@ -73,7 +94,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="policy whose goals must be kept (default: the shipped one)")
     ap.add_argument("--steps", type=int, default=None, help="only this checkpoint")
     ap.add_argument("--ship", action="store_true", help="copy the winner to agents/data/")
+    ap.add_argument("--task", choices=sorted(TASKS), default="abs")
     args = ap.parse_args(argv)
+    global TASK
+    TASK = args.task
+    env_id = TASKS[TASK]["env_id"]
+    goal_surfaces, goals = TASKS[TASK]["surfaces"], TASKS[TASK]["goal"]
 
     import gymnasium as gym
     from stable_baselines3 import PPO
@@ -93,9 +119,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     rule = suite("rule_based")
-    ref = score(suite("ppo", args.reference), rule)
+    ref_path = args.reference or rl.default_policy(env_id)
+    if ref_path.is_file():
+        ref = score(suite("ppo", ref_path), rule)
+    else:  # nothing shipped yet: any checkpoint that beats rule_based qualifies
+        ref = {"met": [], "mean_efficiency": 0.0, "min_margin": -1.0}
     print(f"reference: {len(ref['met'])} goals, mean {ref['mean_efficiency']:.3f}, "
-          f"misses {sorted(set(f'{s}@{v:.0f}' for s in GOAL_SURFACES for v in GOAL) - set(ref['met']))}")
+          f"misses {sorted(set(f'{s}@{v:.0f}' for s in goal_surfaces for v in goals) - set(ref['met']))}")
     out_dir = ckpt_dir / "policies"
     out_dir.mkdir(exist_ok=True)
     table: list[tuple[int, Path, dict, dict]] = []
@@ -111,8 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         ok = not sc["longer_than_rule_based"] and set(ref["met"]) <= set(sc["met"])
         print(f"{n:8d}  goals {len(sc['met']):2d}  min margin {sc['min_margin']:+.3f}  "
               f"mean {sc['mean_efficiency']:.3f}  {'qualifies' if ok else 'no'}  "
-              + " ".join(f"{rows[(s, v)]['efficiency']:.3f}" for s in GOAL_SURFACES
-                         for v in (100.0, 50.0))
+              + " ".join(f"{rows[(s, v)]['efficiency']:.3f}" for s in goal_surfaces
+                         for v in goals)
               + (f"  longer: {sc['longer_than_rule_based']}" if sc["longer_than_rule_based"]
                  else ""), flush=True)
     fit = [t for t in table if not t[3]["longer_than_rule_based"]
@@ -123,17 +153,18 @@ def main(argv: list[str] | None = None) -> int:
     n, pol, rows, sc = max(fit, key=lambda t: (len(t[3]["met"]), t[3]["min_margin"],
                                                  t[3]["mean_efficiency"]))
     print(f"best: {n} steps, {len(sc['met'])} goals (reference {len(ref['met'])})")
+    cost = TASKS[TASK]["cost"]
     for (s, v), r in rows.items():
-        print(f"  {s:18s} {v:5.0f}  ppo {r['efficiency']:.3f}  {r['stopping_distance_m']:7.1f} m"
-              f"  rule_based {rule[(s, v)]['efficiency']:.3f} "
-              f"{rule[(s, v)]['stopping_distance_m']:7.1f} m")
+        print(f"  {s:18s} {v:5.0f}  ppo {r['efficiency']:.3f}  {r[cost]:7.2f}"
+              f"  rule_based {rule[(s, v)]['efficiency']:.3f} {rule[(s, v)][cost]:7.2f}"
+              f"  ({cost})")
     if args.ship:
-        if len(sc["met"]) <= len(ref["met"]):
+        if len(sc["met"]) <= len(ref["met"]) and ref_path.is_file():
             print("not shipped: it meets no more goals than the reference")
             return 1
-        env = gym.make(ENV_ID, observation="estimated")
+        env = gym.make(env_id, observation="estimated")
         policy = rl.load_policy(pol, env=env)
-        results = rl.run_scenarios(policy, env, rl.EVAL_SCENARIOS[ENV_ID],
+        results = rl.run_scenarios(policy, env, rl.EVAL_SCENARIOS[env_id],
                                    seed=10_000 + int(template["seed"]))
         run_steps = json.loads((args.run / "model.json").read_text())["num_timesteps"] \
             if (args.run / "model.json").is_file() else None
@@ -144,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         for key in ("sha256", "size"):
             meta.pop(key)
         final = rl.save_policy(policy.model, args.run / "selected.zip", meta)
-        dst = rl.DEFAULT_POLICY
+        dst = rl.default_policy(env_id)
         for src, target in ((final, dst), (final.with_suffix(".json"),
                                            dst.with_suffix(".json"))):
             tmp = target.with_name(f".{target.name}.tmp")

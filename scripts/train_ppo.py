@@ -14,6 +14,11 @@ their place, beside rule_based, pid_slip, adaptive_slip and the oracle, and writ
 metadata to ``agents/data/`` (the policy the demo uses). A killed run continues with
 ``--resume``.
 
+``--task traction`` trains the traction policy on ``tire_env/Traction-v0`` the same way
+(randomised surfaces, μ-jumps and loads, starts from rest to 25 km/h, estimated
+observations) and reports it beside the TCS (rule_based), pid_slip, adaptive_slip and
+the oracle; ``--ship`` then writes ``agents/data/ppo_traction_estimated.*``.
+
 Measured on the 2-core reference machine (seed 0, the defaults): 500 736 steps in 330 s of
 training (6 min with the report); the best model (301 056 steps) has a held-out mean
 efficiency of 0.952 on estimated observations — see DIR/report.md. The same seed gives
@@ -34,6 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 ENV_ID = "tire_env/ABS-v0"
+TASK_ENV_IDS = {"abs": ENV_ID, "traction": "tire_env/Traction-v0"}
 TIMESTEPS = 500_000
 N_ENVS = 8
 CONTROLLERS = ("rule_based", "pid_slip", "adaptive_slip", "oracle")
@@ -45,6 +51,9 @@ def report(policy_path: Path) -> tuple[str, dict[str, Any]]:
 
     from agents import rl
     from agents.classical import make_controller
+
+    if ENV_ID == TASK_ENV_IDS["traction"]:
+        return traction_report(policy_path)
 
     scenarios = rl.EVAL_SCENARIOS[ENV_ID]
     est_env = gym.make(ENV_ID, observation="estimated")
@@ -95,9 +104,45 @@ def report(policy_path: Path) -> tuple[str, dict[str, Any]]:
     return text, results
 
 
+def traction_report(policy_path: Path) -> tuple[str, dict[str, Any]]:
+    """Held-out launches of a traction policy beside the TCS, the slip controllers and the
+    oracle (estimated observations); goals: ≥ 0.95 from rest on snow and wet asphalt, a
+    launch no slower than the TCS (rule_based) everywhere."""
+    import gymnasium as gym
+
+    from agents import rl
+    from agents.classical import make_controller
+
+    scenarios = rl.EVAL_SCENARIOS[ENV_ID]
+    env = gym.make(ENV_ID, observation="estimated")
+    policy = rl.load_policy(policy_path, env=env)
+    results = {"ppo": rl.run_scenarios(policy, env, scenarios)}
+    for name in CONTROLLERS:
+        results[name] = rl.run_scenarios(make_controller(name, env), env, scenarios)
+    table = rl.format_eval(results["ppo"], *[(n, results[n]) for n in CONTROLLERS], name="ppo")
+    checks = []
+    for label, m in results["ppo"].items():
+        goal = 0.95 if label in ("snow@0", "wet_asphalt@0") else None
+        tcs = results["rule_based"][label]["efficiency"]
+        checks.append(f"| {label} | {m['efficiency']:.3f} | "
+                      f"{'≥ 0.95' if goal else '-'} | "
+                      f"{'-' if goal is None else ('yes' if m['efficiency'] >= goal else 'NO')} "
+                      f"| {tcs:.3f} | {'yes' if m['efficiency'] >= tcs else 'NO'} |")
+    meta = policy.metadata
+    text = "\n".join([
+        f"# PPO traction policy `{policy_path.name}`", "",
+        f"{meta['num_timesteps']} steps, seed {meta['seed']}, trained in "
+        f"{meta.get('wall_time', float('nan')):.0f} s on observation={meta['observation']!r}. "
+        "Held-out launches (nominal load); efficiency = T*/T; rule_based is the TCS.", "",
+        table, "", "| scenario | efficiency | goal | met | TCS | ≥ TCS |",
+        "|---|---|---|---|---|---|", *checks])
+    return text, results
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "ppo_abs")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="output directory (default runs/ppo_TASK)")
     ap.add_argument("--timesteps", type=int, default=TIMESTEPS)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--n-envs", type=int, default=N_ENVS)
@@ -111,7 +156,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--report-only", type=Path, metavar="POLICY",
                     help="skip training; report on this policy zip")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--task", choices=sorted(TASK_ENV_IDS), default="abs",
+                    help="abs (tire_env/ABS-v0, default) or traction (tire_env/Traction-v0)")
     args = ap.parse_args(argv)
+    global ENV_ID
+    ENV_ID = TASK_ENV_IDS[args.task]
+    if args.out is None:
+        args.out = ROOT / "runs" / f"ppo_{args.task}"
 
     from agents import rl
 
@@ -131,15 +182,15 @@ def main(argv: list[str] | None = None) -> int:
           f"{result.best_efficiency:.3f}")
     text, results = report(best)
     envs = f"--num-envs {args.n_envs}" if args.vec_env == "native" else f"--n-envs {args.n_envs}"
-    text += (f"\n\nTraining: `scripts/train_ppo.py --timesteps {args.timesteps} --seed "
-             f"{args.seed} {envs}`; wall time {result.wall_time:.0f} s "
+    text += (f"\n\nTraining: `scripts/train_ppo.py --task {args.task} --timesteps "
+             f"{args.timesteps} --seed {args.seed} {envs}`; wall time {result.wall_time:.0f} s "
              f"(this call) for {result.num_timesteps} steps.\n")
     (args.out / "report.md").write_text(text)
     (args.out / "report.json").write_text(json.dumps(results, indent=1))
     print(text)
     if args.ship:
         rl.DATA_DIR.mkdir(parents=True, exist_ok=True)
-        dst = rl.DEFAULT_POLICY
+        dst = rl.default_policy(ENV_ID)
         for src, target in ((best, dst), (best.with_suffix(".json"), dst.with_suffix(".json"))):
             tmp = target.with_name(f".{target.name}.tmp")
             shutil.copyfile(src, tmp)

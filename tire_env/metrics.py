@@ -19,7 +19,7 @@ from __future__ import annotations
 import bisect
 import math
 from functools import lru_cache
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -180,12 +180,40 @@ LAUNCH_GRID = np.linspace(0.0, 80.0, 1601)
 P/v is exact there and the trapezoid rule's error on 1/a_max stays below 1e-5 of T*)."""
 
 
-def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: Any) -> Any:
+class LaunchBody(NamedTuple):
+    """What a launch accelerates besides the driven corner of the quasi-static world:
+    the multibody half car (:meth:`for_world`). All loads are static, on the grade."""
+
+    mass: float
+    """body mass accelerated [kg] (wheels included)"""
+    driven_load: float
+    """normal load on the driven wheel(s) [N]"""
+    free_load: float = 0.0
+    """normal load on the undriven wheel(s) [N]"""
+    driven_wheels: int = 1
+    free_wheels: int = 0
+    grade: float = 0.0
+    """rise over run, uphill positive [%]"""
+
+    @classmethod
+    def for_world(cls, world: Any, normal_load: float) -> LaunchBody:
+        """The multibody half car of ``world`` (front-wheel drive, or both wheels driven
+        when its drive distribution is below 1), its front load ``normal_load``."""
+        front, rear = world.static_loads
+        rear = rear * normal_load / front if front > 0 else rear
+        both = world.params.drive_distribution < 1.0
+        return cls(mass=float(world.masses["half_car"]), driven_load=normal_load + both * rear,
+                   free_load=0.0 if both else rear, driven_wheels=2 if both else 1,
+                   free_wheels=0 if both else 1, grade=float(world.profile.grade))
+
+
+def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: Any,
+                 body: LaunchBody | None = None) -> Any:
     """a_max [m/s^2]: the largest acceleration of the driven corner at ``speed`` — the
     lesser of what the road and what the motor can give (floats or arrays).
 
-    Friction: the only horizontal force on the body besides aero is the contact shear,
-    at most the curve's driving peak,
+    Road: the only horizontal forces on the body besides aero and gravity are the contact
+    shears, the driven wheel's at most the curve's driving peak,
 
         m·a ≤ μ_peak(v)·Fz − F_aero(v).
 
@@ -198,35 +226,56 @@ def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: 
     τ_lim(ω) = min(τ_max, P_max/ω) the motor's torque and power curve
     (:meth:`~tire_env.params.MotorParams.torque_limit`), largest at the smallest wheel
     speed. Both are bounds whether rolling resistance acts on the wheel or, as a drag
-    f_r·Fz, on the body (the motor bound's momentum loses f_r·Fz either way; the
-    friction bound does not subtract it). The motor's lag and any slip above rolling only
-    lower what is reachable, so a_max is an upper bound of every launch; a wheel that is
-    spun up and then let down again as a flywheel could in principle return a little of
-    its spin energy (J ω²/2 at the peak slip, < 1 % of the body's kinetic energy for the
-    car), which the property test in tests/test_traction.py bounds in practice.
+    f_r·Fz, on the body (the motor bound's momentum loses f_r·Fz either way; the road
+    bound does not subtract it). The motor's lag and any slip above rolling only lower
+    what is reachable, so a_max is an upper bound of every launch; a wheel that is spun up
+    and then let down again as a flywheel could in principle return a little of its spin
+    energy (J ω²/2 at the peak slip, < 1 % of the body's kinetic energy for the car),
+    which the property test in tests/test_traction.py bounds in practice.
+
+    ``body`` (the multibody half car, :class:`LaunchBody`): m is its mass, the grade adds
+    m·g·sin θ to both sides, an undriven wheel costs its rolling resistance and spin-up
+    (J/R_e²) on both, every driven wheel gives at most its peak force and its motor's
+    curve. The loads are the static ones; load transfer under acceleration takes load off
+    the front wheel, so the bound stays one (by μ·h/L of the front wheel's share, ~4 % on
+    snow, looser for front-wheel drive).
     """
     tire = vehicle.tire
     v = np.maximum(np.asarray(speed, dtype=float), 0.0)
-    fz = np.asarray(normal_load, dtype=float)
-    drag = 0.5 * vehicle.air_density * vehicle.drag_area / vehicle.wheels * v * v
-    r_e = effective_radius(fz, v, tire)
+    if body is None:
+        body = LaunchBody(mass=vehicle.mass, driven_load=float(np.mean(normal_load)))
+        fz = np.asarray(normal_load, dtype=float)
+    else:
+        fz = np.asarray(body.driven_load, dtype=float)
+    n_wheels = body.driven_wheels + body.free_wheels
+    drag = 0.5 * vehicle.air_density * vehicle.drag_area / vehicle.wheels * n_wheels * v * v
+    theta = math.atan(body.grade / 100.0)
+    grade_force = body.mass * GRAVITY * math.sin(theta)
+    r_e = effective_radius(fz / body.driven_wheels, v, tire)
+    j = vehicle.wheel.inertia
+    free = body.free_wheels * j / (r_e * r_e)
+    free_force = tire.rolling_resistance * body.free_load
     motor = vehicle.motor
     tau = np.minimum(motor.max_torque, motor.max_power * r_e / np.maximum(v, 1e-9))
-    a_friction = (np.asarray(mu_peak, dtype=float) * fz - drag) / vehicle.mass
-    a_motor = (tau / r_e - tire.rolling_resistance * fz - drag) \
-        / (vehicle.mass + vehicle.wheel.inertia / (r_e * r_e))
-    out = np.minimum(a_friction, a_motor)
+    a_road = (np.asarray(mu_peak, dtype=float) * fz - drag - grade_force - free_force) \
+        / (body.mass + free)
+    a_motor = (body.driven_wheels * tau / r_e
+               - tire.rolling_resistance * (fz + body.free_load) - drag - grade_force) \
+        / (body.mass + free + body.driven_wheels * j / (r_e * r_e))
+    out = np.minimum(a_road, a_motor)
     return float(out) if out.ndim == 0 else out
 
 
 @lru_cache(maxsize=256)
-def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float
+def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float,
+                  body: LaunchBody | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a_max, T(v) = ∫₀^v du/a_max, D(v) = ∫₀^v u du/a_max) on :data:`LAUNCH_GRID`;
     T and D are +inf from the first speed the corner cannot accelerate past."""
-    mu_pk, _ = _peak_table(surface, vehicle.tire, normal_load, False)
+    per_wheel = normal_load if body is None else body.driven_load / body.driven_wheels
+    mu_pk, _ = _peak_table(surface, vehicle.tire, per_wheel, False)
     a_max = launch_limit(np.interp(LAUNCH_GRID, SPEED_GRID, mu_pk), LAUNCH_GRID, vehicle,
-                         normal_load)
+                         normal_load, body)
     with np.errstate(divide="ignore"):
         inv = np.where(a_max > 0.0, 1.0 / np.maximum(a_max, 1e-300), np.inf)
     du = np.diff(LAUNCH_GRID)
@@ -239,13 +288,14 @@ def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float
 
 
 def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface | Road,
-                 vehicle: str | VehicleParams, normal_load: float | None = None
-                 ) -> tuple[float, float]:
+                 vehicle: str | VehicleParams, normal_load: float | None = None,
+                 body: LaunchBody | None = None) -> tuple[float, float]:
     """(T* [s], D* [m]): time and distance of the quickest launch of this driven corner
     from ``initial_speed`` to ``target_speed`` on ``road``, accelerating at
     :func:`launch_limit` of the surface under the wheel all the way.
 
-    Accelerating at the limit everywhere is the quickest launch also across μ-jumps: it
+    ``body``: the multibody half car (:class:`LaunchBody`; default the quasi-static
+    corner). Accelerating at the limit everywhere is the quickest launch also across μ-jumps: it
     is faster than any other launch at every point of the road (the comparison theorem
     for dv²/dx = 2·a_max(v, x)), so it reaches the target speed first. Raises
     ValueError when the corner cannot reach the target speed on a surface it meets.
@@ -262,7 +312,7 @@ def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface 
     for i, surf in enumerate(rd.surfaces):
         if starts[i + 1] <= x:
             continue
-        _, t_tab, d_tab = _launch_table(surf, p, fz)
+        _, t_tab, d_tab = _launch_table(surf, p, fz, body)
         t0, d0 = float(np.interp(v, LAUNCH_GRID, t_tab)), float(np.interp(v, LAUNCH_GRID, d_tab))
         t_end, d_end = float(np.interp(v_t, LAUNCH_GRID, t_tab)), \
             float(np.interp(v_t, LAUNCH_GRID, d_tab))
@@ -282,9 +332,10 @@ def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface 
 
 def ideal_launch_time(initial_speed: float, target_speed: float,
                       road: str | Surface | Road, vehicle: str | VehicleParams,
-                      normal_load: float | None = None) -> float:
+                      normal_load: float | None = None, body: LaunchBody | None = None
+                      ) -> float:
     """T* [s]: the quickest launch of this corner on ``road`` (:func:`ideal_launch`)."""
-    return ideal_launch(initial_speed, target_speed, road, vehicle, normal_load)[0]
+    return ideal_launch(initial_speed, target_speed, road, vehicle, normal_load, body)[0]
 
 
 def ideal_distance_uniform(initial_speed: float, mu_peak: float, rolling_resistance: float

@@ -9,7 +9,7 @@ import numpy as np
 
 from tire_env._validation import check_real
 from tire_env.envs.base import WheelEnv
-from tire_env.metrics import ideal_launch, launch_limit, peak_at
+from tire_env.metrics import LaunchBody, ideal_launch, launch_limit, peak_at
 
 SPIN_SLIP = 0.5
 """A driven wheel with slip above this is counted as spinning (the reward's penalty)."""
@@ -51,7 +51,8 @@ class TractionEnv(WheelEnv):
     With T* the ideal launch time and a_max(v, x) its acceleration — the lesser of the
     road's limit μ_peak,drive(v)·Fz/m and the motor's torque and power curve with the
     wheel's spin inertia and rolling resistance, all the way
-    (:func:`tire_env.metrics.launch_limit`, :func:`tire_env.metrics.ideal_launch`):
+    (:func:`tire_env.metrics.launch_limit`, :func:`tire_env.metrics.ideal_launch`; in the
+    multibody world for the half car on its grade, :class:`~tire_env.metrics.LaunchBody`):
 
         r = (a / a_max)·Δt/T*  −  Δt/T*  −  spin_penalty·[κ > 0.5]·Δt/T*
 
@@ -99,8 +100,11 @@ class TractionEnv(WheelEnv):
 
     def _task_reset(self) -> None:
         sc = self.scenario
+        # the multibody half car: its mass, the rear wheel, the grade (LaunchBody)
+        self._launch_body = LaunchBody.for_world(self.world, sc.normal_load) \
+            if self.world_kind == "multibody" else None
         t_star, d_star = ideal_launch(sc.initial_speed, self.target_speed, sc.road,
-                                      self.vehicle, sc.normal_load)
+                                      self.vehicle, sc.normal_load, self._launch_body)
         self.ideal_time = max(t_star, self.control_dt)
         self.ideal_distance = d_star
         self._acc = {"spin_time": 0.0, "slip_sq": 0.0, "slip_n": 0, "beyond_time": 0.0,
@@ -114,7 +118,7 @@ class TractionEnv(WheelEnv):
         fz = self.scenario.normal_load
         surf = self.world.road.surface_at(prev["distance"])
         mu_pk, k_pk = peak_at(surf, self.vehicle, v0, fz, braking=False)
-        a_max = launch_limit(mu_pk, v0, self.vehicle, fz)
+        a_max = launch_limit(mu_pk, v0, self.vehicle, fz, self._launch_body)
         slip = float(o.slip)
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - self.spin_penalty * spinning) \
