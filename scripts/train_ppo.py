@@ -150,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--num-envs", type=int, default=None, metavar="N",
                     help="train on N envs in one native batched env (instead of --n-envs)")
     ap.add_argument("--eval-freq", type=int, default=100_000)
+    ap.add_argument("--checkpoint-freq", type=int, default=50_000)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--ship", action="store_true",
                     help="copy the best model to agents/data/ (the shipped policy)")
@@ -174,7 +175,7 @@ def main(argv: list[str] | None = None) -> int:
         args.n_envs, args.vec_env = args.num_envs, "native"
     result = rl.train("ppo", ENV_ID, args.timesteps, args.out, seed=args.seed,
                       n_envs=args.n_envs, vec_env=args.vec_env, eval_freq=args.eval_freq,
-                      checkpoint_freq=50_000, resume=args.resume,
+                      checkpoint_freq=args.checkpoint_freq, resume=args.resume,
                       progress_bar=not args.no_progress)
     best = result.best_model_path or result.model_path
     print(f"training wall time {result.wall_time:.1f} s for {result.num_timesteps} steps "
