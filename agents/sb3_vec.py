@@ -28,7 +28,7 @@ env, so env i here gives what ``DummyVecEnv`` env i over :func:`~agents.rl.make_
 * ``per_step_reward``: rewards scaled by T*/Δt of the env's episode
   (:class:`agents.rl.PerStepReward`);
 * ``action_mode="log"``: the agent's action mapped by :func:`agents.rl.log_actions`
-  (:class:`agents.rl.LogAction`);
+  (the single env's ``action_scale="log"``: the same function);
 * ``action_rate_penalty``: minus coef·(a_t − a_{t−1})² of the agent's own action, not on
   an episode's first step (:class:`agents.rl.ActionRatePenalty`).
 
@@ -58,7 +58,7 @@ class NativeVecEnv(VecEnv):
         venv: the native vector env (any autoreset mode: this adapter resets done envs
             itself, so it is switched to ``"Disabled"``).
         per_step_reward: scale each reward by T*/Δt of its episode.
-        scenario_randomization: draw each ABS episode's road as
+        scenario_randomization: draw each episode's road as
             :class:`agents.rl.ScenarioRandomization` does.
         surface_alpha: surface draw probabilities ∝ μ_peak^alpha.
         mu_jump_prob: probability of a μ-jump road per randomised episode.
@@ -82,8 +82,6 @@ class NativeVecEnv(VecEnv):
         if isinstance(mu_jump_prob, bool) or not isinstance(mu_jump_prob, int | float) or not (
                 0.0 <= mu_jump_prob <= 1.0):
             raise ValueError(f"mu_jump_prob must be in [0, 1], got {mu_jump_prob!r}")
-        if scenario_randomization and venv.task != "abs":
-            raise ValueError("scenario_randomization applies to tire_env/ABS-v0 only")
         lo, hi = (float(x) for x in mu_jump_at)
         if not 0.0 < lo <= hi:
             raise ValueError(f"mu_jump_at must be a (low, high) range of distances > 0, got "
@@ -93,6 +91,9 @@ class NativeVecEnv(VecEnv):
                              f"{list(ACTION_MODES)}")
         if action_mode == "log" and venv.action_type != "continuous":
             raise ValueError("the log action mode needs action_type='continuous'")
+        if action_mode == "log" and venv.action_scale == "log":
+            raise ValueError("action_mode='log' maps the actions itself; the env must have "
+                             "action_scale='linear'")
         if isinstance(action_rate_penalty, bool) or not isinstance(
                 action_rate_penalty, int | float) or not 0.0 <= action_rate_penalty < np.inf:
             raise ValueError(f"action_rate_penalty must be a number >= 0, got "
@@ -231,12 +232,12 @@ def make_sb3_vec_env(env_id: str, num_envs: int, seed: int | None = 0, *,
         num_envs: number of envs N.
         seed: env i's first episode is seeded with seed + i (None: random).
         per_step_reward: scale rewards by T*/Δt (as :class:`agents.rl.PerStepReward`).
-        scenario_randomization: draw each ABS episode's road (as
+        scenario_randomization: draw each episode's road (as
             :class:`agents.rl.ScenarioRandomization`, with ``surface_alpha`` and
             ``mu_jump_prob``).
         surface_alpha: surface draw probabilities ∝ μ_peak^alpha.
         mu_jump_prob: μ-jump road probability per randomised episode.
-        action_mode: "log" (as :class:`agents.rl.LogAction`) or "direct".
+        action_mode: "log" (as the env option ``action_scale="log"``) or "direct".
         action_rate_penalty: as :class:`agents.rl.ActionRatePenalty` (0: none).
         monitor: wrap in SB3's ``VecMonitor`` (episode returns and lengths in
             ``infos[i]["episode"]``, what ``Monitor`` gives a single env).

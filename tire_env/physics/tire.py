@@ -1,7 +1,8 @@
 """Brush tire with a parabolic pressure distribution: geometry, steady state, transient.
 
-Conventions: slip κ = (R_e·ω − v)/max(v, v_ε), negative when braking; Fx is the force on
-the vehicle, positive forward, so braking gives Fx < 0 and μ < 0.
+Conventions (docs/environments.md, "Units and signs"): slip κ = (R_e·ω − v)/max(v, v_ε),
+negative when braking; Fx is the force on the vehicle, positive forward, so braking gives
+Fx < 0 and μ < 0.
 
 The tire owns its patch and stiffness (:class:`~tire_env.params.TireParams`); a road
 surface sets friction only. Contact half-length a by MF-Swift's contact-length law
