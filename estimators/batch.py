@@ -556,7 +556,8 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
             ok = (c >= 0) & (c < nn[:, None])
             vals = _take(np.abs(x_v), np.clip(c, 0, x_v.shape[1] - 1))
             sat = np.max(np.where(ok, vals, -np.inf), axis=1) >= lim
-            status = np.where((status == OK) & sat, SATURATED, status)
+            # a clipped peak is reported as clipped whatever its height (contact_patch)
+            status = np.where(sat, SATURATED, status)
     period = 1.0 / fs
     lobe_w = np.zeros(r_n)
     if cen:

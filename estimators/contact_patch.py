@@ -437,17 +437,18 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
             p2, w2 = _centroid(r * -sgn, i2, cfg.threshold)
             found = (p1, w1, p2, w2)
             edges = (_angle_at(ps, p1), _angle_at(ps, p2))
+    # a clipped peak is reported as clipped, before its (clipped) height is judged
+    if full_scale is not None:
+        lim = full_scale * (1.0 - 1e-6)
+        for i in (i1 + js, i2 + js):
+            if float(np.abs(x[max(i - 3, 0):i + 4]).max()) >= lim:
+                return _invalid(revolution, t0, t1, n, SATURATED, noise, v_bar)
     floor = max(cfg.min_snr * noise, 1e-12)
     smaller, larger = min(h1, h2), max(h1, h2)
     e1, e2 = float(ps[i1]), float(ps[i2])
     if (smaller <= floor or larger > cfg.max_peak_ratio * smaller or not e1 < 0.0 < e2
             or abs(e1 + e2) > cfg.max_asymmetry * (e2 - e1)):
         return _invalid(revolution, t0, t1, n, NO_PEAKS, noise, v_bar)
-    if full_scale is not None:
-        lim = full_scale * (1.0 - 1e-6)
-        for i in (i1 + js, i2 + js):
-            if float(np.abs(x[max(i - 3, 0):i + 4]).max()) >= lim:
-                return _invalid(revolution, t0, t1, n, SATURATED, noise, v_bar)
     lobe_w = 0.0
     if cen:
         if found is None:

@@ -509,7 +509,10 @@ def test_batched_pipeline_equals_scalar_pipelines_under_sensor_faults() -> None:
     kws = [
         dict(base, faults=[Fault("dropout", start=0.3, duration=0.4, sensor="encoder",
                                  probability=0.3)]),
-        dict(base, faults=[Fault("encoder_stuck", start=0.5, duration=0.3)]),
+        # lighter braking: a wheel the random brake locks on this road reads as stuck
+        # whether the encoder is or not
+        dict(base, faults=[Fault("encoder_stuck", start=0.5, duration=0.3)],
+             actions=(-1.0, -0.2)),
         dict(base, faults=[Fault("bias_step", start=0.2, bias=2.0)]),
         dict(base, faults=[Fault("dropout", start=0.2, duration=0.5, sensor="torque")]),
         dict(base, faults=[Fault("saturation", start=1.0, sensor="tire_accel", limit=30.0)],
