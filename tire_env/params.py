@@ -4,7 +4,7 @@ Units are SI throughout and given in brackets beside each field. Derived quantit
 properties. Every field is checked in ``__post_init__``: a bad value raises
 :class:`ValueError` naming the field, its value and the allowed range.
 
-Presets (DESIGN §3), behind :func:`get_vehicle` and :data:`VEHICLES`:
+Presets (docs/physics.md, docs/environments.md "Vehicles and roads"), behind :func:`get_vehicle` and :data:`VEHICLES`:
 
 * ``passenger_car`` — one front corner of a ~1500 kg car, R = 0.31 m.
 * ``trailer`` — the paper's quarter-car tire-testing trailer (Table 1: normal load
