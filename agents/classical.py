@@ -316,9 +316,11 @@ class Oracle(PIDSlip):
     tasks = ("abs", "traction")
     needs_true = True
 
-    def __init__(self, env: Any, *, kp: float = 4.0, ki: float = 40.0, ff_share: float = 0.93):
+    def __init__(self, env: Any, *, kp: float = 4.0, ki: float = 40.0, ff_share: float = 0.93,
+                 lead: bool = True):
         super().__init__(env, kp=kp, ki=ki)
         self.ff_share = ff_share
+        self.lead = lead
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         t = info["true"]
@@ -327,8 +329,15 @@ class Oracle(PIDSlip):
         # most of the torque that holds the wheel at the peak force, plus the slip loop's
         # (non-negative) correction on top
         ff = self.ff_share * t["rolling_radius"] * t["mu_peak"] * t["normal_load"] / tau_max
-        u = self.control(t["slip"], t["slip_peak"], speed=t["speed"])
-        return self.encode(ff + u)
+        u = ff + self.control(t["slip"], t["slip_peak"], speed=t["speed"])
+        if self.lead and self.task == "abs" and v.brake.time_constant > 0.0:
+            # knowing the actual brake torque, command past the target so that the
+            # brake's first-order lag reaches it within one control step (its rate limits
+            # still bound how fast it gets there)
+            alpha = 1.0 - math.exp(-self.dt / v.brake.time_constant)
+            now = info["brake_torque"] / tau_max
+            u = now + (min(max(u, 0.0), 1.0) - now) / alpha
+        return self.encode(u)
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {

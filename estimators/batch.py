@@ -70,6 +70,7 @@ from estimators.pipeline import (
     BLOCK,
     GROSS,
     REJOIN,
+    ROLLING_SPEED,
     SAT_MIN,
     SAT_REPEATS,
     SPEED_EPS,
@@ -1228,13 +1229,13 @@ class BatchEstimatorPipeline:
         valid_kf = np.ones(idx.size, dtype=bool)
         nis_out = np.zeros(idx.size)
         move = np.flatnonzero(~still)
-        f_res = np.zeros((idx.size, k))
+        m_rr = np.zeros((idx.size, k))
         if move.size:
             xm = x[move]
             gm = idx[move]
             if self.config.rolling_resistance != 0.0:
-                f_res[move] = self._resistive(gm, xm, enc_w[move])
-            fm = f_res[move]
+                m_rr[move] = self._rolling_moment(gm, enc_w[move], xm)
+            fm = m_rr[move]
             acc_m = accel[move]
             fin_m = finite_in[move]
             if detect and self.config.consistency_checks:
@@ -1248,8 +1249,8 @@ class BatchEstimatorPipeline:
                     acc_m = np.where(tripped[:, None], np.nan, acc_m)
                     fin_m = fin_m & ~tripped
                     self._choose_filter(gm[tripped], np.zeros(int(tripped.sum()), bool), k)
-            acc = acc_m + fm / kp.mass
-            tq = torque[move]
+            acc = acc_m
+            tq = torque[move] - fm  # the known net torque τ − M_rr of the ω row
             tq_filled = np.nan_to_num(np.where(np.isnan(tq), last_torque[move, None], tq))
             om = enc_w[move] + kp.omega_lag * tq_filled / kp.inertia
             clean = fin_m & ~det[move, :_F_STALE].any(axis=1)
@@ -1262,14 +1263,12 @@ class BatchEstimatorPipeline:
                 res = self._steady.run_window(xm[st], tq[st], acc[st], om[st],
                                               prev_torque=last_torque[move[st]])
                 xs = res.x.copy()
-                xs[:, 0] -= np.sum(fm[st], axis=1) * kp.dt / kp.mass
                 last_torque[move[st]] = res.last_torque
                 x_new[st] = xs
                 ok_kf[st] = res.valid.all(axis=1)
             fl = np.flatnonzero(full)
             if fl.size:
-                xf, ok, nis_f = self._full_window(gm[fl], xm[fl], fm[fl], tq[fl], acc[fl],
-                                                  om[fl])
+                xf, ok, nis_f = self._full_window(gm[fl], xm[fl], tq[fl], acc[fl], om[fl])
                 x_new[fl] = xf
                 ok_kf[fl] = ok
                 nis_out[move[fl]] = nis_f
@@ -1323,27 +1322,24 @@ class BatchEstimatorPipeline:
         self._clean[back] += k
         self._in_full[back[self._clean[back] >= REJOIN]] = False
 
-    def _resistive(self, rows: np.ndarray, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """EstimatorPipeline._resistive_force: f_r·F̂z·clip(R·ω/max(v̂, v_ε), 0, 1)."""
+    def _rolling_moment(self, rows: np.ndarray, w: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """EstimatorPipeline._rolling_moment: f_r·F̂z·R·clip(R·ω/ROLLING_SPEED, −1, 1)
+        (a missing ω is the estimate's, ``x[:, 1]``)."""
         fr = self.config.rolling_resistance
         if fr == 0.0:
             return np.zeros(w.shape)
         w = np.nan_to_num(np.where(np.isnan(w), x[:, 1:2], w))
-        rolling = np.minimum(np.maximum(self.radius * w / np.maximum(x[:, 0:1], SPEED_EPS),
-                                        0.0), 1.0)
-        return fr * self.load[rows, None] * rolling
+        rolling = np.minimum(np.maximum(self.radius * w / ROLLING_SPEED, -1.0), 1.0)
+        return fr * self.load[rows, None] * self.radius * rolling
 
-    def _full_window(self, rows: np.ndarray, x: np.ndarray, f_res: np.ndarray, tq: np.ndarray,
+    def _full_window(self, rows: np.ndarray, x: np.ndarray, tq: np.ndarray,
                      acc: np.ndarray, om: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                np.ndarray]:
         """EstimatorPipeline._full_filter (no GNSS) of ``rows``: sample by sample."""
-        kp = self._kp
         valid = np.ones(rows.size, dtype=bool)
         nis_sum = np.zeros(rows.size)
         nis_n = np.zeros(rows.size, dtype=np.int64)
         for j in range(tq.shape[1]):
-            x = x - np.stack([f_res[:, j] * kp.dt / kp.mass, np.zeros(rows.size),
-                              np.zeros(rows.size), np.zeros(rows.size)], axis=1)
             x, ok, eps, dof = self._full.step(rows, x, tq[:, j], acc[:, j], om[:, j])
             valid &= ok
             counted = (dof > 0) & np.isfinite(eps)  # an absurd input gives no NIS
@@ -1426,14 +1422,14 @@ class BatchEstimatorPipeline:
         t_miss = ~np.isfinite(torque).all(axis=1)
         det[:, _F_TORQUE_MISSING] = t_miss
         bad_a = self._accel_bad[idx]
-        if t_miss.any():  # _virtual_torque: τ = J·ω̇ + R·(m·a_x + F_res) where it is missing
+        if t_miss.any():  # _virtual_torque: τ = J·ω̇ + R·m·a_x + M_rr where it is missing
             kp = cfg.kalman
             torque = torque.copy()
             for i in np.flatnonzero(t_miss & ~bad_a).tolist():
                 ww = np.where(bad_w[i], np.nan, w[i])
                 dw = np.diff(ww, prepend=hist[i, 1]) / kp.dt
-                f_res = self._resistive(idx[i:i + 1], x[i:i + 1], ww[None, :])[0]
-                virt = kp.inertia * dw + kp.radius * (kp.mass * accel[i] + f_res)
+                m_rr = self._rolling_moment(idx[i:i + 1], ww[None, :], x[i:i + 1])[0]
+                virt = kp.inertia * dw + kp.radius * (kp.mass * accel[i]) + m_rr
                 use = ~np.isfinite(torque[i]) & np.isfinite(virt)
                 torque[i, use] = virt[use]
         if bad_w.any() or bad_phi.any():
@@ -1446,7 +1442,7 @@ class BatchEstimatorPipeline:
         return circ, phi, w, accel, torque
 
     def _monitor(self, rows: np.ndarray, t: np.ndarray, w: np.ndarray, acc: np.ndarray,
-                 tau: np.ndarray, f_res: np.ndarray, x: np.ndarray) -> None:
+                 tau: np.ndarray, m_rr: np.ndarray, x: np.ndarray) -> None:
         """EstimatorPipeline._monitor per wheel: a_x against the wheel's torque balance."""
         kp = self._kp
         blk = self._block[rows]
@@ -1464,7 +1460,7 @@ class BatchEstimatorPipeline:
             for i in np.flatnonzero(fix).tolist():
                 a_sum[i] = float(acc[i][fa[i]].mean()) * n
                 tau_sum[i] = float(tau[i][ft[i]].mean()) * n
-        fr_sum = np.cumsum(f_res, axis=1)[:, -1]  # sequential, as the scalar sum()
+        fr_sum = np.cumsum(m_rr, axis=1)[:, -1]  # sequential, as the scalar sum()
         bad_w = live & ~np.isfinite(w_end)
         blk[bad_w, 3], blk[bad_w, 4] = 0.0, np.nan
         live &= ~bad_w
@@ -1482,8 +1478,8 @@ class BatchEstimatorPipeline:
         if full.any():
             m = blk[full, 3]
             span = t_end[full] - blk[full, 4]
-            a_w = ((blk[full, 1] / m - kp.inertia * (w_end[full] - blk[full, 5]) / span)
-                   / kp.radius - blk[full, 2] / m) / kp.mass
+            a_w = ((blk[full, 1] / m - blk[full, 2] / m
+                    - kp.inertia * (w_end[full] - blk[full, 5]) / span) / kp.radius) / kp.mass
             r = rows[full]
             wlen = self._resid.shape[1]
             pos = self._resid_n[r] % wlen

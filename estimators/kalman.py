@@ -196,10 +196,13 @@ class KalmanParams:
         radius: Effective rolling radius R_w [m].
         inertia: Spin inertia J_w of the wheel [kg m^2].
         dt: Sensor sample interval [s]; inputs are held constant over it.
-        resistive_force: Known resistive force on the body F_res, e.g. rolling-resistance
-            drag f_r·Fz at the hub; positive opposes forward motion [N].
+        resistive_force: Known resistive force on the body F_res (e.g. aero drag);
+            positive opposes forward motion [N]. Rolling resistance is not one: it is a
+            moment on the wheel (``resistive_torque``).
         resistive_torque: Known resistive torque on the wheel T_res, positive opposes
-            forward rolling [N m] (use it instead if your model puts f_r·Fz·R on the wheel).
+            forward rolling [N m], e.g. the rolling-resistance moment f_r·Fz·R (the
+            estimator pipeline passes the rolling-dependent one as part of the ω row's
+            torque input, τ − M_rr, per sample).
         accel_noise_std: Chassis accelerometer white noise [m/s^2].
         omega_noise_std: Wheel speed white noise [rad/s].
         gnss_noise_std: GNSS speed white noise [m/s].

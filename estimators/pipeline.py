@@ -32,7 +32,7 @@ until the fault clears:
 
 * ``<channel>_missing``: non-finite samples (dropouts) of accel, encoder, torque,
   tire_accel. Missing torque samples are replaced by the wheel's balance
-  τ = J·ω̇ + R·(m·a_x + F_res) (with the torque held instead, the ω row would drag F̂x
+  τ = J·ω̇ + R·m·a_x + M_rr (with the torque held instead, the ω row would drag F̂x
   and v̂ away).
 * ``encoder_stuck``: the angle does not advance between samples while the encoder's own
   speed says it must (more than 3 counts a sample). Angle and speed are then missing.
@@ -101,6 +101,9 @@ _add_reduce = np.add.reduce  # np.sum's kernel without its dispatch
 
 SPEED_EPS = 0.5
 """v_ε [m/s] of the slip definition κ = (R·ω − v)/max(v, v_ε)."""
+ROLLING_SPEED = 0.1
+"""[m/s]: below this rolling speed R·|ω| the rolling-resistance moment fades linearly to 0
+(the wheel model's ``tire_env.physics.wheel.ROLLING_SPEED``)."""
 STANDSTILL_SPEED = 0.1
 """Below this estimated speed [m/s], a wheel that did not turn in a step is at rest."""
 SAT_MIN = 20.0
@@ -152,9 +155,11 @@ class PipelineConfig:
         gnss_latency: delay of each GNSS fix [s].
         patch: contact-patch processing settings.
         track_nis: also compute the normalised innovation squared of every sample.
-        rolling_resistance: f_r of the rolling-resistance drag on the hub,
-            F_res = f_r·F̂z·clip(R·ω/v̂, 0, 1) (none on a locked, sliding tire); a known
-            input of the filter, so ``kalman.resistive_force`` should be 0.
+        rolling_resistance: f_r of the rolling-resistance moment on the wheel,
+            M_rr = f_r·F̂z·R·clip(R·ω/ROLLING_SPEED, −1, 1) (the full f_r·F̂z·R while it
+            rolls, none on a locked, sliding tire); a known input of the ω row (the
+            torque balance J·ω̇ = τ − M_rr − R·Fx), no term on the body, so
+            ``kalman.resistive_torque`` should be 0.
         max_speed_change: a revolution whose wheel speed varied by more than this
             fraction of its mean is not used for the load (see ``_steady_revolution``).
         encoder_resolution: angle of one encoder count [rad] (for the stuck-encoder test).
@@ -400,42 +405,38 @@ class EstimatorPipeline:
             self.last["standstill"] = True
             self.last["gnss_fix"] = gnss_here
             return self.last
-        # Rolling-resistance drag, a known input that varies with the rolling fraction:
-        # the filter runs on a_x + F_res/m (so its Fx is the tire force) and v̂ takes the
-        # drag separately — exact, since v enters neither the innovations nor the other
-        # states (without GNSS; the full filter applies it per sample).
-        f_res = self._resistive_force(s)
+        # Rolling resistance, a moment on the wheel that varies with its rolling: a known
+        # input of the ω row, the filter's torque input τ − M_rr (a_x is the contact
+        # force's alone: the body has no rolling-resistance term).
+        m_rr = self._rolling_moment(s)
         if self.config.detect_faults and self.config.consistency_checks:
             was_bad = self._accel_bad
-            self._monitor(raw, s, f_res, det)
+            self._monitor(raw, s, m_rr, det)
             if self._accel_bad and not was_bad:  # tripped by this step: not used now
                 s = s._replace(accel=np.full(len(s.t), np.nan))
                 finite_in = False
                 self._choose_filter(False, len(s.t))
         kp = self.config.kalman
-        # the vehicle form takes a_x as the speed's input: the drag is in it already
-        accel = np.asarray(s.accel, dtype=float) if kp.accel_input else \
-            np.asarray(s.accel, dtype=float) + f_res / kp.mass
-        # the encoder's ω is late by omega_lag: its known torque term (kalman.py)
-        tau_in = np.asarray(s.torque, dtype=float)
+        accel = np.asarray(s.accel, dtype=float)
+        # the known net torque τ − M_rr; the encoder's ω is late by omega_lag: its known
+        # torque term (kalman.py)
+        tau_in = np.asarray(s.torque, dtype=float) - m_rr
         if not finite_in:
             tau_in = np.nan_to_num(tau_in, nan=self._last_torque)
         omega = np.asarray(s.encoder_omega, dtype=float) + kp.omega_lag * tau_in / kp.inertia
         if s.gnss is None:
             self._choose_filter(finite_in and not det, len(s.t))
         if s.gnss is None and self._full is None:
-            res = self._steady.run_window(self.x, s.torque, accel, omega,
-                                          prev_torque=self._last_torque,
+            res = self._steady.run_window(self.x, np.asarray(s.torque, dtype=float) - m_rr,
+                                          accel, omega, prev_torque=self._last_torque,
                                           return_nis=self.config.track_nis)
             valid_kf = bool(res.valid.all())
             x_new = res.x.copy()
-            if not kp.accel_input:
-                x_new[0] -= float(_add_reduce(f_res)) * kp.dt / kp.mass
             self._last_torque = float(res.last_torque)
             if res.nis is not None:
                 nis = float(np.mean(res.nis))
         else:
-            x_new, valid_kf, nis = self._full_filter(s, accel, omega, f_res)
+            x_new, valid_kf, nis = self._full_filter(s, accel, omega, m_rr)
         if all(map(math.isfinite, x_new.tolist())):
             self.x = np.asarray(x_new, dtype=float)
         else:  # pragma: no cover - the filters never return NaN; hold if they did
@@ -599,7 +600,7 @@ class EstimatorPipeline:
 
     def _virtual_torque(self, s: StepSamples, w: np.ndarray, w_before: float,
                         bad_w: np.ndarray | None) -> np.ndarray:
-        """Missing torque samples from the wheel's balance, τ = J·ω̇ + R·(m·a_x + F_res):
+        """Missing torque samples from the wheel's balance, τ = J·ω̇ + R·m·a_x + M_rr:
         without it the filter would hold the last torque, and the ω row, fed a wrong
         input, would drag F̂x (and so v̂) away while the torque is out."""
         kp = self.config.kalman
@@ -608,19 +609,19 @@ class EstimatorPipeline:
         if self._accel_bad:
             return tau
         ww = np.where(bad_w, np.nan, w) if bad_w is not None else w
-        f_res = self._resistive_force(s)  # drag while rolling, none on a locked wheel
+        m_rr = self._rolling_moment(s)  # while rolling, none on a locked wheel
         with np.errstate(invalid="ignore", over="ignore"):  # missing ω or a_x: no value
             dw = np.diff(ww, prepend=w_before) / kp.dt
             if kp.accel_input:  # a_x is the vehicle's: the wheel's force is F̂x
-                virt = kp.inertia * dw + kp.radius * float(self.x[2])
+                virt = kp.inertia * dw + kp.radius * float(self.x[2]) + m_rr
             else:
                 virt = kp.inertia * dw + kp.radius * (
-                    kp.mass * np.asarray(s.accel, dtype=float) + f_res)
+                    kp.mass * np.asarray(s.accel, dtype=float)) + m_rr
         use = miss & np.isfinite(virt)
         tau[use] = virt[use]
         return tau
 
-    def _monitor(self, raw: StepSamples, s: StepSamples, f_res: np.ndarray,
+    def _monitor(self, raw: StepSamples, s: StepSamples, m_rr: np.ndarray,
                  det: list[str]) -> None:
         """Consistency of a_x with the wheel's torque balance (bias steps, clipping)."""
         kp = self.config.kalman
@@ -639,7 +640,7 @@ class EstimatorPipeline:
                 return
             a_sum = float(acc[fa].mean()) * n
             tau_sum = float(tq[ft].mean()) * n
-        fr_sum = sum(f_res.tolist())
+        fr_sum = sum(m_rr.tolist())
         if not math.isfinite(w_end):
             blk[3], blk[4] = 0, math.nan
             self._flag_accel(det)
@@ -657,8 +658,8 @@ class EstimatorPipeline:
         if blk[3] >= BLOCK:
             m = blk[3]
             span = t_end - blk[4]
-            a_w = ((blk[1] / m - kp.inertia * (w_end - blk[5]) / span) / kp.radius
-                   - blk[2] / m) / kp.mass
+            a_w = ((blk[1] / m - blk[2] / m - kp.inertia * (w_end - blk[5]) / span)
+                   / kp.radius) / kp.mass
             self._resid.append(blk[0] / m - a_w)
             blk[3], blk[4], blk[5] = 0, t_end, w_end
             r = self._resid
@@ -694,27 +695,26 @@ class EstimatorPipeline:
             return False
         return True
 
-    def _resistive_force(self, s: StepSamples) -> np.ndarray:
+    def _rolling_moment(self, s: StepSamples) -> np.ndarray:
+        """M_rr = f_r·F̂z·R·clip(R·ω/ROLLING_SPEED, −1, 1) per sample [N m]."""
         fr = self.config.rolling_resistance
         if fr == 0.0:
             return np.zeros(len(s.t))
         w = np.asarray(s.encoder_omega, dtype=float)
         if not math.isfinite(float(w.sum())):
             w = np.nan_to_num(w, nan=float(self.x[1]))
-        # clip(R·ω/max(v̂, v_ε), 0, 1) (np.minimum/maximum: the same numbers, faster)
-        rolling = np.minimum(np.maximum(self.radius * w / max(float(self.x[0]), SPEED_EPS),
-                                        0.0), 1.0)
-        return fr * self.load * rolling
+        # (np.minimum/maximum: the same numbers as np.clip, faster)
+        rolling = np.minimum(np.maximum(self.radius * w / ROLLING_SPEED, -1.0), 1.0)
+        return fr * self.load * self.radius * rolling
 
     def _full_filter(self, s: StepSamples, accel: np.ndarray, omega: np.ndarray,
-                     f_res: np.ndarray) -> tuple[np.ndarray, bool, float]:
+                     m_rr: np.ndarray) -> tuple[np.ndarray, bool, float]:
         """Sample-by-sample filter with the GNSS row; the fix's latency is compensated."""
         if self._full is None:
             self._full = NumpyKF(self._full_params, float(self.x[0]), float(self.x[1]),
                                  torque0=self._last_torque)
             self._full.x = self.x.copy()
         kf = self._full
-        kp = self.config.kalman
         valid = True
         nis_sum, nis_n = 0.0, 0
         for j in range(len(s.t)):
@@ -722,9 +722,8 @@ class EstimatorPipeline:
             if s.gnss is not None and math.isfinite(s.gnss[j]):
                 # z(t − L) ≈ v(t) − (v̂(t) − v̂(t − L)): move the late fix to now
                 g = float(s.gnss[j]) + (float(kf.x[0]) - self._v_hist[0])
-            if not kp.accel_input:
-                kf.x = kf.x - np.array([float(f_res[j]) * kp.dt / kp.mass, 0.0, 0.0, 0.0])
-            step = kf.step(float(s.torque[j]), float(accel[j]), float(omega[j]),
+            step = kf.step(float(s.torque[j]) - float(m_rr[j]), float(accel[j]),
+                           float(omega[j]),
                            gnss_speed=g)
             valid &= bool(step.valid)
             if step.dof and math.isfinite(step.nis):  # absurd input: no NIS, not inf

@@ -66,11 +66,14 @@ def test_static_loads_follow_the_centre_of_gravity(name: str) -> None:
     assert sum(w.static_loads) == pytest.approx(m * GRAVITY, rel=1e-12)
     for _ in range(2000):  # free rolling stays at the equilibrium ...
         w.step(0.0)
-    # ... plus the transfer of the rolling-resistance deceleration: (m a h + 2 J ω̇)/L
-    # (measured within 1e-4; the rest is the chassis' slight pitch)
-    spin = 2 * p.wheel.inertia / w.outputs.rolling_radius
-    transfer = -w.chassis.ax * (m * p.cg_height + spin) / p.wheelbase
-    assert transfer > 0.0
+    # ... plus the transfer of the rolling-resistance deceleration. The moment M_rr is
+    # the normal force's offset e = f_r R_e ahead of the contact centre; the pitch balance
+    # of car and spinning wheels, m|a|h + Fz_r b − Fz_f a − e m g = 2 J ω̇ with
+    # 2 J ω̇ = −R_e ΣFx − e m g, leaves ΔFz = m |a| (h − R_e)/L: the drag acts as if at
+    # the axle (Wong 2008, §1.2). Measured within 2e-4; the rest is the chassis' pitch.
+    r_e = w.outputs.rolling_radius
+    transfer = -w.chassis.ax * m * (p.cg_height - r_e) / p.wheelbase
+    assert w.chassis.ax < 0.0  # it coasts down (the robot's CG is below its axles)
     assert w.outputs.fz == pytest.approx(w.static_loads[0] + transfer, rel=2e-4)
     assert w.rear_outputs.fz == pytest.approx(w.static_loads[1] - transfer, rel=2e-4)
     assert abs(w.chassis.pitch) < 1e-3
@@ -93,7 +96,8 @@ def test_normal_load_sets_a_payload() -> None:
                                                                  - CAR.cg_to_front)))
     for _ in range(2000):
         w.step(0.0)
-    transfer = -m * w.chassis.ax * CAR.cg_height / CAR.wheelbase  # rolling resistance
+    # rolling resistance: m |a| (h − R_e)/L (test_static_loads_follow_the_centre_of_gravity)
+    transfer = -m * w.chassis.ax * (CAR.cg_height - w.outputs.rolling_radius) / CAR.wheelbase
     assert w.outputs.fz == pytest.approx(3000.0 + transfer, rel=5e-4)
 
 
@@ -444,7 +448,13 @@ def test_quick_brake_without_lag_locks_at_once() -> None:
 def test_fused_wheel_step_equals_the_single_wheel_functions(speed) -> None:
     """The multibody step inlines actuators, tire_forces and spin_update on floats; the
     numbers must be the unfused functions' bit for bit (here on a rough road, braking)."""
-    from tire_env.physics.wheel import actuators, contact_damping, spin_update, tire_forces
+    from tire_env.physics.wheel import (
+        actuators,
+        contact_damping,
+        rolling_moment,
+        spin_update,
+        tire_forces,
+    )
 
     prof = RoadProfile(rough=(RoughRoad.iso8608("B", np.random.default_rng(3), length=100.0),))
     world = MultibodyWorld(CAR, "wet_asphalt", prof)
@@ -464,7 +474,9 @@ def test_fused_wheel_step_equals_the_single_wheel_functions(speed) -> None:
         state, out = world.step(cmd)
         tf = tire_forces(vt, omega, u, out.fz, tire, world.road.surface_at(x),
                          contact_damping(w.model, dt))
-        w_new, torque = spin_update(omega, d, b, tf.fx, tf.rolling_radius, model.inertia, dt)
+        m_rr = rolling_moment(out.fz, omega, tf.rolling_radius, tire.rolling_resistance)
+        w_new, torque = spin_update(omega, d, b, tf.fx, tf.rolling_radius, model.inertia, dt,
+                                    m_rr)
         assert (state.brake, state.drive, state.omega, out.wheel_torque) == (b, d, w_new, torque)
         assert (out.fx, out.half_length, out.rolling_radius) == (
             tf.fx, tf.half_length, tf.rolling_radius)

@@ -118,7 +118,7 @@ def test_moderate_brake_stays_off_lock_and_beats_the_locked_wheel() -> None:
     assert r["slip"][r["speed"] > 5].min() > -0.2
     assert r["distance"][-1] < 0.85 * locked["distance"][-1]
     _, mu_pk = T.peak("dry_asphalt", normal_load=CAR.normal_load, speed=20.0)
-    bound = ideal_distance_uniform(27.78, mu_pk, CAR.tire.rolling_resistance)
+    bound = ideal_distance_uniform(27.78, mu_pk)
     assert r["distance"][-1] > bound  # the bound holds
 
 
@@ -208,16 +208,16 @@ def test_ideal_distance_on_a_speed_independent_surface_is_analytic() -> None:
     d = ideal_stopping_distance(27.78, FLAT, "passenger_car")
     mu_pk = T.peak(FLAT, normal_load=CAR.normal_load, speed=20.0)[1]
     assert mu_pk == pytest.approx(0.8, rel=1e-6)
-    assert d == pytest.approx(ideal_distance_uniform(27.78, 0.8, CAR.tire.rolling_resistance),
-                              rel=1e-3)
+    # v₀²/(2g·μ_peak): rolling resistance is a moment on the wheel, no force on the body
+    assert d == pytest.approx(27.78**2 / (2 * GRAVITY * 0.8), rel=1e-3)
+    assert d == pytest.approx(ideal_distance_uniform(27.78, 0.8), rel=1e-3)
 
 
 def test_ideal_distance_through_a_mu_jump() -> None:
     low = FLAT.replace(name="low", mu_static=0.2, mu_kinetic=0.2, mu_sliding=0.2)
-    fr = CAR.tire.rolling_resistance
     d = ideal_stopping_distance(25.0, Road.mu_jump(FLAT, low, 20.0), "passenger_car")
-    v_jump2 = 25.0**2 - 2 * GRAVITY * (0.8 + fr) * 20.0
-    expected = 20.0 + v_jump2 / (2 * GRAVITY * (0.2 + fr))
+    v_jump2 = 25.0**2 - 2 * GRAVITY * 0.8 * 20.0
+    expected = 20.0 + v_jump2 / (2 * GRAVITY * 0.2)
     assert d == pytest.approx(expected, rel=2e-3)
     # every simulated stop is longer than the bound
     r = simulate("passenger_car", "wet_asphalt", 25.0, _moderate)
@@ -269,8 +269,10 @@ def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer:
         slip_min = 0.0
         for k in range(400):
             brake = float(rng.uniform(0.0, 1.2)) * p.brake.max_torque * (k % 5 != 0)
+            if k % 40 < 8:  # now and then a hard stretch, to a lock (with any brake)
+                brake = 1.2 * p.brake.max_torque
             drive = float(rng.uniform(-0.2, 1.0)) * p.motor.max_torque * (k % 7 == 3)
-            n = int(rng.integers(1, 13))
+            n = 3 * int(rng.integers(1, 13))  # held long enough for the hydraulic brake
             rows: list[tuple[float, ...]] = []
             fused.advance(n, brake, drive, rows)
             expect = []

@@ -1,19 +1,32 @@
 """What the road could give: peak μ and its slip by speed, and the ideal stopping distance.
 
 The kinetic friction decays with sliding speed, so the peak of the μ–slip curve (and the
-slip where it sits) depends on the speed. The physical bound on a stop of the
-quasi-static wheel is the body decelerating at a_max(v, x) = (μ_peak(v, x) + f_r)·Fz/m
-at every instant, so
+slip where it sits) depends on the speed. On a road every horizontal force on the
+vehicle is contact shear (rolling resistance is a moment on the wheel,
+:mod:`tire_env.physics.wheel`), so the physical bound on a stop is the body decelerating
+at the largest deceleration the tires can give, a_max(v, x), at every instant:
 
-    d* = ∫ v / a_max(v, x) dv  (from v₀ to 0, through the road's segments),
+    d* = ∫ v / a_max(v, x) dv  (from v₀ to 0, through the road's segments).
 
-which on a uniform road with a speed-independent peak is v₀²/(2g(μ_peak + f_r)).
+Each world's a_max is what that world can physically do (docs/physics.md, "Wheel, brake,
+body and the ideal stop"):
+
+* the quasi-static single wheel of mass m (the payload it carries included): a_max =
+  (μ_peak(v)·Fz + c_a·v²)/m, c_a the wheel's share of the aero drag; with quasi-static
+  load transfer Fz = Fz0 + G·a, so a_max = (μ_peak·Fz0 + c_a v²)/(m − μ_peak·G) (μ_peak
+  at the static load: with a load-sensitive tire this bounds the stop from below). On a
+  uniform road with a speed-independent peak and no aero, d* = v₀²/(2g·μ_peak);
+* the half car (:class:`HalfCar`): its whole mass decelerated through both axles with
+  the fixed brake distribution it has; the first axle to reach its peak sets a_max
+  (:func:`half_car_decel_limit`).
 """
 
 from __future__ import annotations
 
 import bisect
+import math
 from functools import lru_cache
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -112,58 +125,233 @@ def _cumulative(integrand: np.ndarray) -> np.ndarray:
     return out
 
 
+class HalfCar(NamedTuple):
+    """What :func:`half_car_decel_limit` needs of the multibody half car (one side of the
+    vehicle: a front and a rear wheel; :class:`~tire_env.physics.multibody.MultibodyWorld`
+    gives it as ``ideal_model``)."""
+
+    mass: float
+    """half-car mass m, hubs and payload included [kg]"""
+    front_load: float
+    """static front load on the level, m g b/L [N]"""
+    rear_load: float
+    """static rear load on the level, m g a/L [N]"""
+    brake_ratio: float
+    """rear brake torque per unit front torque, (1 − φ_b)/φ_b [-]"""
+    wheelbase: float
+    """L [m]"""
+    cg_height: float
+    """h [m]"""
+    inertia: float
+    """spin inertia J of one wheel [kg m^2]"""
+    rolling_radius: float
+    """R_e [m]: a wheel decelerating with the body at a spins down at a/R_e, which takes
+    J·a/R_e of its brake torque and moves J·a/R_e of pitch moment forward"""
+    grade: float = 0.0
+    """road angle θ, uphill positive [rad] (gravity helps by g·sin θ, loads scale by cos θ)"""
+    drag: float = 0.0
+    """aero drag of the half car per v² [N s^2/m^2]"""
+
+
+_LOAD_STEPS = np.linspace(0.1, 2.5, 25)  # × the static load: μ_peak's load grid
+
+
+@lru_cache(maxsize=64)
+def _peak_by_load(surface: Surface, tire: TireParams, reference_load: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(loads (K,), μ_peak (K, speeds)) on a grid of loads around ``reference_load``."""
+    loads = reference_load * _LOAD_STEPS
+    return loads, np.array([_peak_table(surface, tire, float(fz), True)[0] for fz in loads])
+
+
+def _mu_at_load(table: tuple[np.ndarray, np.ndarray], fz: np.ndarray) -> np.ndarray:
+    """μ_peak on the speed grid at the loads ``fz`` (one per speed), linear in load."""
+    loads, mu = table
+    j = np.clip(np.searchsorted(loads, fz) - 1, 0, len(loads) - 2)
+    w = np.clip((fz - loads[j]) / (loads[j + 1] - loads[j]), 0.0, 1.0)
+    cols = np.arange(mu.shape[1])
+    return mu[j, cols] * (1.0 - w) + mu[j + 1, cols] * w
+
+
+def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: HalfCar
+                         ) -> np.ndarray:
+    """a_max [m/s^2] of the half car at each speed of SPEED_GRID.
+
+    In braking-force magnitudes B (on the body, positive when braking): each wheel needs
+    τ = R_e·B + J·a/R_e of brake torque to decelerate with the body at a, so the fixed
+    rear/front torque ratio ρ gives B_r = ρ·B_f + (ρ − 1)·J a/R_e². The body:
+    m·a = B_f + B_r + P, P = m g sin θ + c_a v² (gravity uphill and aero); the loads
+    Fz_f,r = Fz_f0,r0·cos θ ± ΔFz, ΔFz = ((m a − P)·h + 2 J a/R_e)/L (the pitch balance of
+    body and spinning wheels about the centre of gravity). With the front at its peak,
+    B_f = μ_f·Fz_f, this is linear in a:
+
+        a·[(m − (ρ−1)J/R_e²)/(1+ρ) − μ_f (m h + 2J/R_e)/L] = μ_f (Fz_f0 − P h/L) + P/(1+ρ)
+
+    and with the rear at its peak, B_r = μ_r·Fz_r:
+
+        a·[(m − (1/ρ−1)J/R_e²)·ρ/(1+ρ) + μ_r (m h + 2J/R_e)/L] = μ_r (Fz_r0 + P h/L) + P ρ/(1+ρ).
+
+    a_max is the smaller (the first axle to reach its peak bounds a fixed distribution).
+    μ_f,r = μ_peak(v, Fz_f,r) depend on the loads (load-sensitive tire): each case is
+    iterated on μ at the loads of its a until it changes by < 1e-12 m/s^2.
+    """
+    m, rho = car.mass, car.brake_ratio
+    j, r = car.inertia, car.rolling_radius
+    c, s_g = math.cos(car.grade), math.sin(car.grade)
+    fz_f0, fz_r0 = car.front_load * c, car.rear_load * c
+    push = m * GRAVITY * s_g + car.drag * SPEED_GRID**2
+    lever = (m * car.cg_height + 2.0 * j / r) / car.wheelbase
+    tab_f = _peak_by_load(front, tire, car.front_load)
+    tab_r = _peak_by_load(rear, tire, car.rear_load)
+
+    def transfer(a: np.ndarray) -> np.ndarray:
+        return ((m * a - push) * car.cg_height + 2.0 * j * a / r) / car.wheelbase
+
+    def solve(front_limits: bool) -> np.ndarray:
+        a = np.full_like(SPEED_GRID, 0.5 * GRAVITY)
+        for _ in range(100):
+            dfz = transfer(a)
+            if front_limits:
+                fz = np.maximum(fz_f0 + dfz, 1e-6)
+                mu = _mu_at_load(tab_f, fz)
+                den = (m - (rho - 1.0) * j / r**2) / (1.0 + rho) - mu * lever
+                num = mu * (fz_f0 - push * car.cg_height / car.wheelbase) + push / (1.0 + rho)
+            else:
+                fz = np.maximum(fz_r0 - dfz, 1e-6)
+                mu = _mu_at_load(tab_r, fz)
+                den = (m - (1.0 / rho - 1.0) * j / r**2) * rho / (1.0 + rho) + mu * lever
+                num = mu * (fz_r0 + push * car.cg_height / car.wheelbase) \
+                    + push * rho / (1.0 + rho)
+            # den ≤ 0: that axle never reaches its peak (the load it gains outruns it)
+            a_new = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), np.inf)
+            done = np.all(~np.isfinite(a_new) | (np.abs(a_new - a) < 1e-12))
+            a = a_new
+            if done:
+                break
+            a = np.where(np.isfinite(a), a, 2.0 * GRAVITY)
+        return a
+
+    a_max = solve(True)
+    if rho > 0.0:  # without a rear brake the rear never reaches its peak
+        a_max = np.minimum(a_max, solve(False))
+    return np.maximum(a_max, 1e-6)
+
+
 @lru_cache(maxsize=256)
-def _stop_table(surface: Surface, tire: TireParams, normal_load: float, mass: float,
-                rolling_resistance: float) -> tuple[np.ndarray, np.ndarray]:
-    """D(v) = ∫₀^v u/a_max du and T(v) = ∫₀^v 1/a_max du on the speed grid."""
+def _single_limit(surface: Surface, tire: TireParams, normal_load: float, mass: float,
+                  drag: float, load_transfer_gain: float) -> np.ndarray:
+    """a_max of the single wheel on the speed grid (module docstring)."""
     mu_pk, _ = _peak_table(surface, tire, normal_load, True)
-    a_max = (mu_pk + rolling_resistance) * normal_load / mass
-    return _cumulative(SPEED_GRID / a_max), _cumulative(1.0 / a_max)
+    return (mu_pk * normal_load + drag * SPEED_GRID**2) / (mass - mu_pk * load_transfer_gain)
+
+
+@lru_cache(maxsize=256)
+def _stop_table(a_max: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """D(v) = ∫₀^v u/a_max du and T(v) = ∫₀^v 1/a_max du on the speed grid."""
+    am = np.asarray(a_max)
+    return _cumulative(SPEED_GRID / am), _cumulative(1.0 / am)
+
+
+def _wheel_mass(p: VehicleParams, fz: float, mass: float | None) -> float:
+    return p.mass * fz / p.normal_load if mass is None else float(mass)
+
+
+def limit_table(surface: Surface, vehicle: str | VehicleParams,
+                normal_load: float | None = None, *, mass: float | None = None,
+                load_transfer: bool = False, rear: Surface | None = None,
+                half_car: HalfCar | None = None) -> np.ndarray:
+    """a_max [m/s^2] on SPEED_GRID for the single wheel (``mass`` default: the payload
+    ``m·Fz/Fz0``, the vehicle's own mass at its own load) or, with ``half_car``, for the
+    half car with ``surface`` under the front wheel and ``rear`` (default the same) under
+    the rear."""
+    p = get_vehicle(vehicle)
+    if half_car is not None:
+        return _half_car_table(surface, surface if rear is None else rear, p.tire, half_car)
+    fz = p.normal_load if normal_load is None else float(normal_load)
+    drag = 0.5 * p.air_density * p.drag_area / p.wheels
+    return _single_limit(surface, p.tire, fz, _wheel_mass(p, fz, mass), drag,
+                         p.load_transfer_gain if load_transfer else 0.0)
+
+
+@lru_cache(maxsize=256)
+def _half_car_table(front: Surface, rear: Surface, tire: TireParams, car: HalfCar
+                    ) -> np.ndarray:
+    out = half_car_decel_limit(front, rear, tire, car)
+    out.setflags(write=False)
+    return out
 
 
 def decel_limit(surface: Surface, vehicle: VehicleParams, speed: float,
-                normal_load: float) -> float:
-    """a_max = (μ_peak(v) + f_r)·Fz/m [m/s^2], the largest deceleration the road gives."""
-    mu_pk, _ = peak_at(surface, vehicle, speed, normal_load)
-    return (mu_pk + vehicle.tire.rolling_resistance) * normal_load / vehicle.mass
+                normal_load: float, *, mass: float | None = None, load_transfer: bool = False,
+                rear: Surface | None = None, half_car: HalfCar | None = None) -> float:
+    """a_max [m/s^2] at ``speed``, the largest deceleration the road gives this world
+    (:func:`limit_table`, linear in speed between its grid points). The default single
+    wheel without aero and load transfer takes the fast path μ_peak(v)·Fz/m."""
+    if half_car is None and not load_transfer and vehicle.drag_area == 0.0:
+        mu_pk, _ = peak_at(surface, vehicle, speed, normal_load)
+        return mu_pk * normal_load / _wheel_mass(vehicle, normal_load, mass)
+    tab = limit_table(surface, vehicle, normal_load, mass=mass, load_transfer=load_transfer,
+                      rear=rear, half_car=half_car)
+    v = min(max(float(speed), 0.0), _GRID[-1])
+    return float(np.interp(v, SPEED_GRID, tab))
 
 
 def ideal_stop(initial_speed: float, road: str | Surface | Road, vehicle: str | VehicleParams,
-               normal_load: float | None = None) -> tuple[float, float]:
-    """(d* [m], T* [s]): distance and time of the shortest stop of this wheel on ``road``."""
+               normal_load: float | None = None, *, mass: float | None = None,
+               load_transfer: bool = False, half_car: HalfCar | None = None
+               ) -> tuple[float, float]:
+    """(d* [m], T* [s]): distance and time of the shortest stop of this world on ``road``.
+
+    The single wheel by default (``normal_load`` default the static load, ``mass`` the
+    payload m·Fz/Fz0); with ``half_car`` the half car, whose front wheel starts at 0 and
+    rear wheel at −L, each on the surface under it (a μ-jump reaches the rear L later).
+    """
     p = get_vehicle(vehicle)
     rd = as_road(road)
     fz = p.normal_load if normal_load is None else float(normal_load)
+    starts = list(rd.starts)
+    lag = half_car.wheelbase if half_car is not None else 0.0
+    # the distances (of the front wheel) at which the pair of surfaces changes
+    events = sorted({st for st in starts[1:]} | {st + lag for st in starts[1:]}) \
+        if half_car is not None else starts[1:]
+    bounds = [0.0] + [e for e in events if e > 0.0] + [np.inf]
     v = float(initial_speed)
     x = t = 0.0
-    starts = list(rd.starts) + [np.inf]
-    for i, surf in enumerate(rd.surfaces):
-        d_tab, t_tab = _stop_table(surf, p.tire, fz, p.mass, p.tire.rolling_resistance)
+    for i in range(len(bounds) - 1):
+        lo, hi = bounds[i], bounds[i + 1]
+        mid = lo + 0.5 * min(hi - lo, 1.0)  # a point inside the interval
+        front = rd.surface_at(mid)
+        rear = rd.surface_at(max(mid - lag, 0.0)) if half_car is not None else None
+        a_tab = limit_table(front, p, fz, mass=mass, load_transfer=load_transfer,
+                            rear=rear, half_car=half_car)
+        d_tab, t_tab = _stop_table(tuple(a_tab.tolist()))
         d_here = float(np.interp(v, SPEED_GRID, d_tab))
         t_here = float(np.interp(v, SPEED_GRID, t_tab))
-        length = starts[i + 1] - max(starts[i], x)
+        length = hi - max(lo, x)
         if d_here <= length:
             return x + d_here, t + t_here
-        x = starts[i + 1]
-        v = float(np.interp(d_here - length, d_tab, SPEED_GRID))
-        t += t_here - float(np.interp(v, SPEED_GRID, t_tab))
-    return x, t  # pragma: no cover - the last segment is unbounded
+        x = hi
+        v_end = float(np.interp(d_here - length, d_tab, SPEED_GRID))
+        t += t_here - float(np.interp(v_end, SPEED_GRID, t_tab))
+        v = v_end
+    return x, t  # pragma: no cover - the last interval is unbounded
 
 
 def ideal_stopping_distance(initial_speed: float, road: str | Surface | Road,
                             vehicle: str | VehicleParams,
-                            normal_load: float | None = None) -> float:
-    """d* [m]: the shortest stop of this wheel from ``initial_speed`` on ``road``."""
-    return ideal_stop(initial_speed, road, vehicle, normal_load)[0]
+                            normal_load: float | None = None, **kwargs: Any) -> float:
+    """d* [m]: the shortest stop of this world from ``initial_speed`` on ``road``
+    (keywords of :func:`ideal_stop`)."""
+    return ideal_stop(initial_speed, road, vehicle, normal_load, **kwargs)[0]
 
 
 def ideal_stop_time_window(v_high: float, v_low: float, surface: Surface,
-                           vehicle: str | VehicleParams, normal_load: float | None = None
-                           ) -> float:
-    """Shortest time [s] to brake from ``v_high`` to ``v_low`` on one surface."""
-    p = get_vehicle(vehicle)
-    fz = p.normal_load if normal_load is None else float(normal_load)
-    _, t_tab = _stop_table(surface, p.tire, fz, p.mass, p.tire.rolling_resistance)
+                           vehicle: str | VehicleParams, normal_load: float | None = None,
+                           **kwargs: Any) -> float:
+    """Shortest time [s] to brake from ``v_high`` to ``v_low`` on one surface
+    (keywords of :func:`limit_table`)."""
+    _, t_tab = _stop_table(tuple(limit_table(surface, vehicle, normal_load,
+                                             **kwargs).tolist()))
     return float(np.interp(v_high, SPEED_GRID, t_tab) - np.interp(v_low, SPEED_GRID, t_tab))
 
 
@@ -187,7 +375,6 @@ def ideal_launch_time(initial_speed: float, target_speed: float, surface: Surfac
                  - np.interp(initial_speed, SPEED_GRID, t_tab))
 
 
-def ideal_distance_uniform(initial_speed: float, mu_peak: float, rolling_resistance: float
-                           ) -> float:
-    """v₀²/(2g(μ_peak + f_r)) [m] for a speed-independent peak."""
-    return initial_speed**2 / (2.0 * GRAVITY * (mu_peak + rolling_resistance))
+def ideal_distance_uniform(initial_speed: float, mu_peak: float) -> float:
+    """v₀²/(2g·μ_peak) [m] for a speed-independent peak (single wheel, no aero)."""
+    return initial_speed**2 / (2.0 * GRAVITY * mu_peak)

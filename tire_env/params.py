@@ -92,14 +92,72 @@ class WheelParams:
 
 @dataclass(frozen=True)
 class BrakeParams:
-    """Friction brake actuator: first-order lag with a rate limit, torque in [0, max]."""
+    """Friction brake actuator: a first-order lag toward the commanded torque, its rise
+    limited to a build rate and its fall to a dump rate, torque in [0, max].
+
+    :func:`hydraulic_brake` (the passenger car's default) and :func:`brake_by_wire` are
+    the two named actuators (:data:`BRAKE_ACTUATORS`).
+    """
 
     max_torque: float = bounded(2500.0, 0.0, low_open=True, doc="τ_max [N m]")
     time_constant: float = bounded(0.02, 0.0, 1.0, doc="lag T (0: none) [s]")
-    rate_limit: float = bounded(3.0e4, 0.0, low_open=True, doc="|dτ/dt| limit [N m/s]")
+    rate_limit: float = bounded(
+        3.0e4, 0.0, low_open=True, doc="dτ/dt limit while the torque rises (build) [N m/s]")
+    dump_rate_limit: float = bounded(
+        0.0, 0.0, doc="−dτ/dt limit while the torque falls (dump); 0: rate_limit [N m/s]")
 
     def __post_init__(self) -> None:
         validate_fields(self)
+
+    @property
+    def dump_rate(self) -> float:
+        """The fall-rate limit [N m/s] (``dump_rate_limit``, or ``rate_limit`` if 0)."""
+        return self.dump_rate_limit if self.dump_rate_limit > 0.0 else self.rate_limit
+
+
+def hydraulic_brake(max_torque: float = 2500.0) -> BrakeParams:
+    """A car's hydraulic brake behind an ABS modulator (inlet and outlet valve per wheel,
+    return pump): torque builds at 25 kN·m/s, dumps at 62.5 kN·m/s, 20 ms lag.
+
+    Sources of the numbers (ranges from the literature; the values are the middle of
+    each range, not a measured unit):
+
+    * Lag and build rate. The ABS literature models the hydraulic modulator as a lag of
+      some tens of ms (first order, or first order plus a pure delay) between valve
+      command and caliper pressure, with a limited pressure gradient (Savaresi & Tanelli
+      2010, *Active Braking Control Systems Design for Vehicles*, Springer, the actuator
+      model of their designs; Day 2014, *Braking of Road Vehicles*,
+      Butterworth-Heinemann, the chapter on antilock braking): 15–25 kN·m/s of torque
+      and 20–30 ms. The fast end of both, 25 kN·m/s and 20 ms, is used (a current
+      unit); the middle (20 kN·m/s, 25 ms) lengthens the oracle's stop on dry asphalt
+      by ~0.5 % from 100 km/h and ~1 % from 50 km/h (the build ramp; docs/physics.md).
+    * In pressure: a front disc brake gives about 22 N·m per bar (one 57 mm piston,
+      pad friction 0.4, effective radius 0.11 m: 2·0.4·(π/4·0.057²·1e5 Pa)·0.11 m), so
+      2500 N·m is ~115 bar and 25 kN·m/s ~1100 bar/s.
+    * Dump faster than build: the outlet valve vents the wheel cylinder into the
+      low-pressure accumulator, the inlet valve feeds it from the master cylinder
+      through a smaller pressure difference, so the pressure falls faster than it rises
+      (Reif (ed.) 2014, *Brakes, Brake Control and Driver Assistance Systems*, Bosch
+      Professional Automotive Information, Springer Vieweg, the ABS control cycle:
+      short pressure-reduction phases, build-up in steps); 2.5× the build rate here.
+
+    The valve actions of ``action_type="discrete"`` move the command at these rates
+    (build: inlet open; hold: both closed, the torque stays; dump: outlet open).
+    """
+    return BrakeParams(max_torque=max_torque, time_constant=0.02, rate_limit=2.5e4,
+                       dump_rate_limit=6.25e4)
+
+
+def brake_by_wire(max_torque: float = 2500.0) -> BrakeParams:
+    """An electro-mechanical / electro-hydraulic brake-by-wire actuator: 10 ms lag,
+    60 kN·m/s both ways (0 → 1300 N m in ~20 ms); the car's brake before the hydraulic
+    modulator became its default, kept as the named option ``"brake_by_wire"``."""
+    return BrakeParams(max_torque=max_torque, time_constant=0.01, rate_limit=6.0e4)
+
+
+BRAKE_ACTUATORS = MappingProxyType({"hydraulic": hydraulic_brake,
+                                    "brake_by_wire": brake_by_wire})
+"""The named brake actuators, each a function of τ_max (:meth:`VehicleParams.with_brake`)."""
 
 
 @dataclass(frozen=True)
@@ -207,6 +265,12 @@ class VehicleParams:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def with_brake(self, actuator: str) -> VehicleParams:
+        """A copy with a named brake actuator (:data:`BRAKE_ACTUATORS`: "hydraulic" or
+        "brake_by_wire") of this vehicle's τ_max."""
+        kind = check_choice("brake", actuator, BRAKE_ACTUATORS)
+        return self.replace(brake=BRAKE_ACTUATORS[kind](self.brake.max_torque))
+
 
 def _passenger_car() -> VehicleParams:
     return VehicleParams(
@@ -214,8 +278,8 @@ def _passenger_car() -> VehicleParams:
         total_mass=1500.0, wheels=4, wheelbase=2.6, cg_height=0.55, cg_to_front=1.2,
         tire=TireParams(),
         wheel=WheelParams(inertia=1.2),
-        # electro-hydraulic (brake-by-wire) response: 10 ms lag, 0 → 1300 N m in ~20 ms
-        brake=BrakeParams(max_torque=2500.0, time_constant=0.01, rate_limit=6.0e4),
+        # a hydraulic brake behind an ABS modulator (brake_by_wire: the fast option)
+        brake=hydraulic_brake(2500.0),
         motor=MotorParams(max_torque=1200.0, max_power=40e3, time_constant=0.01),
         suspension=SuspensionParams(stiffness=30e3, damping=3.0e3, travel=0.12,
                                     unsprung_mass=40.0),

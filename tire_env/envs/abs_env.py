@@ -23,8 +23,8 @@ class ABSEnv(WheelEnv):
     ## Description
     One corner of a vehicle (default: a quarter of a 1500 kg car) brakes from an initial
     speed to standstill on a road made of surfaces placed by distance. A brush tire gives
-    the longitudinal force; a brake actuator (lag and rate limit) applies the torque the
-    agent commands. What the agent sees by default is what a real car would know: the
+    the longitudinal force; a brake actuator (by default a hydraulic ABS modulator: lag
+    and build/dump rate limits) applies the torque the agent commands. What the agent sees by default is what a real car would know: the
     Kalman filter's speed and friction-force estimates, the normal load from the
     contact-patch length (in-tire accelerometer) through the load network, hence μ̂ and
     slip κ̂ (Khaleghian, Ghasemalizadeh & Taheri 2016). The env does no physics itself.
@@ -34,7 +34,8 @@ class ABSEnv(WheelEnv):
     to the brake torque command ``(a + 1)/2 · τ_max`` (−1: released, +1: full). Values
     outside [−1, 1] are clipped; NaN or infinite actions raise ``ValueError``.
     ``action_type="discrete"``: ``Discrete(3)`` like an ABS valve — 0 dump (command falls
-    at ``dump_rate`` of full scale per second), 1 hold, 2 build (rises at ``build_rate``).
+    at ``dump_rate`` of full scale per second), 1 hold (the brake torque stays where it
+    is), 2 build (rises at ``build_rate``); both rates default to the brake's own.
 
     ## Observation Space
     ``Box(float32)`` with finite bounds (values are clipped into them, also after the
@@ -58,8 +59,9 @@ class ABSEnv(WheelEnv):
 
     ## Rewards
     Per control step of length Δt, with d* and T* the distance and time of the ideal
-    stop (the body decelerating at the road's peak, (μ_peak(v, x) + f_r)·Fz/m, all the
-    way; :func:`tire_env.metrics.ideal_stop`):
+    stop (the body decelerating at what this world can physically do all the way:
+    μ_peak(v, x)·Fz/m for the single wheel, both axles with their brake distribution for
+    the multibody half car; :func:`tire_env.metrics.ideal_stop`, docs/physics.md):
 
         r = (a / a_max)·Δt/T*  −  Δx/d*  −  lock_penalty·[κ < −0.9]·Δt/T*
 
@@ -72,7 +74,8 @@ class ABSEnv(WheelEnv):
     Free rolling (R_e·ω = v) at ``initial_speed`` (a value, or a ``(low, high)`` range
     drawn uniformly at reset), brake released. ``randomize=True`` also draws the surface
     (uniform over dry/wet asphalt, dry concrete, wet cobblestone, snow, ice) and the
-    normal load (×U(0.85, 1.15)). ``reset(options={"surface"|"road", "initial_speed",
+    normal load (×U(0.85, 1.15); a payload, mass and load together, unless
+    ``load_model="downforce"``). ``reset(options={"surface"|"road", "initial_speed",
     "normal_load"})`` overrides the scenario for one episode.
 
     ## Episode End
@@ -107,7 +110,9 @@ class ABSEnv(WheelEnv):
     | faults | None | sensor faults to inject (see tire_env.envs.faults) |
     | reward_fn | None | callable(info) -> float replacing the default reward |
     | lock_penalty | 0.1 | weight of the lock-up term of the default reward |
-    | build_rate / dump_rate | 6.67 / 20 | discrete valve rates [full scale per s] |
+    | build_rate / dump_rate | brake's | discrete valve rates [full scale per s] (car: 10 / 25) |
+    | brake | None | "hydraulic" or "brake_by_wire" (None: the vehicle's own; the car's is hydraulic) |
+    | load_model | "payload" | what a drawn or set load is: "payload" (mass too) or "downforce" |
     | stop_speed | 0.1 | speed that ends the episode [m/s] |
     | render_mode | None | "human" or "rgb_array" |
 
@@ -120,11 +125,15 @@ class ABSEnv(WheelEnv):
     default_speed = 100 / 3.6
     speed_limits = (1.0, 70.0)
 
-    def _configure_task(self, *, lock_penalty: float = 0.1, build_rate: float = 1 / 0.15,
-                        dump_rate: float = 1 / 0.05, stop_speed: float = 0.1) -> None:
+    def _configure_task(self, *, lock_penalty: float = 0.1, build_rate: float | None = None,
+                        dump_rate: float | None = None, stop_speed: float = 0.1) -> None:
         self.lock_penalty = check_real("lock_penalty", lock_penalty, 0.0, 1e3)
-        self.build_rate = check_real("build_rate", build_rate, 0.0, 1e3, low_open=True)
-        self.dump_rate = check_real("dump_rate", dump_rate, 0.0, 1e3, low_open=True)
+        # the valves move the command as fast as the modulator builds and dumps
+        br = self.vehicle.brake
+        self.build_rate = br.rate_limit / br.max_torque if build_rate is None else \
+            check_real("build_rate", build_rate, 0.0, 1e3, low_open=True)
+        self.dump_rate = br.dump_rate / br.max_torque if dump_rate is None else \
+            check_real("dump_rate", dump_rate, 0.0, 1e3, low_open=True)
         self.stop_speed = check_real("stop_speed", stop_speed, 0.0, 1.0, low_open=True)
         # The multibody half car keeps moving after its hubs stop: it rocks back on the
         # tires' longitudinal compliance (the stored carcass deflection springs back) and
@@ -135,10 +144,21 @@ class ABSEnv(WheelEnv):
     def _commands(self, level: float) -> tuple[float, float]:
         return level * self.vehicle.brake.max_torque, 0.0
 
+    def _hold_level(self) -> float:
+        """Hold closes both valves: the brake torque stays where it is."""
+        return float(self.world.state.brake) / self.vehicle.brake.max_torque
+
     def _task_reset(self) -> None:
         sc = self.scenario
+        # what this world can physically do (tire_env.metrics): the half car through both
+        # axles with its brake distribution, or the single wheel with its mass and load
+        if self.world_kind == "multibody":
+            self._limits = {"half_car": self.world.ideal_model}
+        else:
+            self._limits = {"mass": sc.mass or None, "load_transfer": self.load_transfer}
         self.ideal_distance, self.ideal_time = ideal_stop(sc.initial_speed, sc.road,
-                                                          self.vehicle, sc.normal_load)
+                                                          self.vehicle, sc.normal_load,
+                                                          **self._limits)
         self._acc = {"lock_time": 0.0, "lock_run": 0.0, "lock_max": 0.0, "slip_sq": 0.0,
                      "slip_n": 0, "v_sq": 0.0, "mu_sq": 0.0, "load_abs": 0.0, "est_n": 0,
                      "win_t0": math.nan, "win_t1": math.nan, "win_amax": 0.0, "win_n": 0}
@@ -148,7 +168,15 @@ class ABSEnv(WheelEnv):
         dt = self.control_dt
         v0, v = prev["speed"], float(s.v)
         fz = self.scenario.normal_load
-        a_max = decel_limit(self.world.road.surface_at(prev["distance"]), self.vehicle, v0, fz)
+        road = self.world.road
+        if self.world_kind == "multibody":
+            x = prev["distance"]
+            a_max = decel_limit(road.surface_at(x), self.vehicle, v0, fz,
+                                rear=road.surface_at(max(x - self.vehicle.wheelbase, 0.0)),
+                                **self._limits)
+        else:
+            a_max = decel_limit(road.surface_at(prev["distance"]), self.vehicle, v0, fz,
+                                **self._limits)
         decel = (v0 - v) / dt
         locked = float(o.slip) < LOCK_SLIP and v > self.stop_speed
         reward = (decel / a_max) * dt / self.ideal_time \

@@ -80,10 +80,15 @@ class WheelEnv(gym.Env):
                  action_type: str = "continuous", noise: float = 1.0, randomize: bool = False,
                  sensor_rate_hz: float = 1000.0, control_rate_hz: float = 100.0,
                  physics_rate_hz: float = 1000.0, world: str = "quasi_static",
-                 road_profile: Any = None, load_transfer: bool = False, gnss: bool = False, load_network: Any = None,
-                 faults: Any = None, reward_fn: RewardFn | None = None,
-                 render_mode: str | None = None, **task_kwargs: Any):
+                 road_profile: Any = None, load_transfer: bool = False, gnss: bool = False,
+                 load_network: Any = None, faults: Any = None,
+                 reward_fn: RewardFn | None = None, render_mode: str | None = None,
+                 brake: str | None = None, load_model: str = "payload", **task_kwargs: Any):
         self.vehicle = opt.check_vehicle_kw(vehicle)
+        if brake is not None:
+            self.vehicle = self.vehicle.with_brake(brake)
+        self.brake = brake
+        self.load_model = opt.check_choice_kw("load_model", load_model, opt.LOAD_MODELS)
         self._road = opt.resolve_road(surface, road, self.default_surface)
         speed = self.default_speed if initial_speed is None else initial_speed
         self.speed_range = opt.check_speed_spec("initial_speed", speed, *self.speed_limits)
@@ -104,6 +109,9 @@ class WheelEnv(gym.Env):
         self.dt = 1.0 / self.physics_rate_hz
         self.control_dt = 1.0 / self.control_rate_hz
         self.world_kind = opt.check_choice_kw("world", world, opt.WORLDS)
+        if self.world_kind == "multibody" and self.load_model != "payload":
+            raise ValueError(f"load_model={self.load_model!r} needs world='quasi_static'; the "
+                             "multibody half car's load is its mass (a payload)")
         if road_profile is not None:
             from tire_env.physics.road_profile import RoadProfile
 
@@ -178,6 +186,10 @@ class WheelEnv(gym.Env):
     def _commands(self, level: float) -> tuple[float, float]:
         raise NotImplementedError
 
+    def _hold_level(self) -> float:
+        """The command level the discrete "hold" action sets (default: the last one)."""
+        return self.level
+
     def _task_reset(self) -> None:
         raise NotImplementedError
 
@@ -201,18 +213,23 @@ class WheelEnv(gym.Env):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         base = opt.draw_scenario(self.np_random, road=self._road, speed_range=self.speed_range,
-                                 vehicle=self.vehicle, randomize=self.randomize)
+                                 vehicle=self.vehicle, randomize=self.randomize,
+                                 load_model=self.load_model)
         if options:
             if not isinstance(options, dict):
                 raise ValueError(f"options must be a dict, got {type(options).__name__}")
             base = opt.scenario_from_options(options, base, self.vehicle, self.speed_limits,
-                                             self.np_random)
+                                             self.np_random, self.load_model)
         if self.world_kind == "multibody":
             # the half car's own front load (its CG), scaled like the randomised load
             base = opt.Scenario(base.road, base.initial_speed,
                                 self._front_static * base.normal_load / self.vehicle.normal_load)
         self.scenario = base
-        self.world.reset(base.initial_speed, road=base.road, normal_load=base.normal_load)
+        if self.world_kind == "multibody":  # a payload: the half car's mass follows its load
+            self.world.reset(base.initial_speed, road=base.road, normal_load=base.normal_load)
+        else:
+            self.world.reset(base.initial_speed, road=base.road, normal_load=base.normal_load,
+                             mass=base.mass or None)
         self.sensing.reset(self.np_random, self.world, base)
         self.time = 0.0
         self.level = 0.0  # brake/drive command level in [0, 1]
@@ -283,9 +300,14 @@ class WheelEnv(gym.Env):
                     or not 0 <= int(action) <= 2:
                 raise ValueError(f"action must be 0 (dump), 1 (hold) or 2 (build), got "
                                  f"{action!r}")
-            # Valve-like: build/dump move the command at fixed rates; hold keeps it.
-            rate = {0: -self.dump_rate, 1: 0.0, 2: self.build_rate}[int(action)]
-            self.level = min(max(self.level + rate * self.control_dt, 0.0), 1.0)
+            # Valve-like: build/dump move the command at fixed rates; hold keeps it
+            # (the task says what is held, :meth:`_hold_level`).
+            a = int(action)
+            if a == 1:
+                self.level = min(max(self._hold_level(), 0.0), 1.0)
+            else:
+                rate = -self.dump_rate if a == 0 else self.build_rate
+                self.level = min(max(self.level + rate * self.control_dt, 0.0), 1.0)
             self.last_action = 2.0 * self.level - 1.0
 
     # ---- what is known --------------------------------------------------------------------

@@ -24,6 +24,11 @@ WORLDS = ("quasi_static", "multibody")
 RANDOM_SURFACES = ("dry_asphalt", "wet_asphalt", "dry_concrete", "cobblestone_wet", "snow",
                    "ice")
 LOAD_RANGE = (0.85, 1.15)
+LOAD_MODELS = ("payload", "downforce")
+"""What a changed normal load represents (the ``load_model`` keyword): ``"payload"``
+(default) — a mass carried, so load and mass change together (Fz = m g for the single
+wheel, the half car's sprung mass in the multibody world); ``"downforce"`` — a vertical
+force without mass (aerodynamic downforce, a pulled-down test rig), load only."""
 
 
 def check_speed_spec(name: str, value: Any, low: float, high: float) -> tuple[float, float]:
@@ -62,6 +67,8 @@ class Scenario:
     road: Road
     initial_speed: float
     normal_load: float
+    mass: float = 0.0
+    """the wheel's share of the vehicle mass [kg] (0: the vehicle's own, m)"""
 
     @property
     def label(self) -> str:
@@ -85,9 +92,19 @@ def resolve_road(surface: Any, road: Any, default: str) -> Road | None:
     return as_road(default)
 
 
+def scenario_mass(vehicle: VehicleParams, normal_load: float, load_model: str) -> float:
+    """The wheel's mass [kg] at a normal load under a load model (:data:`LOAD_MODELS`):
+    m·Fz/Fz0 for a payload, m for downforce."""
+    if load_model == "payload":
+        return vehicle.mass * normal_load / vehicle.normal_load
+    return vehicle.mass
+
+
 def draw_scenario(rng: np.random.Generator, *, road: Road, speed_range: tuple[float, float],
-                  vehicle: VehicleParams, randomize: bool) -> Scenario:
-    """Draw the speed (uniform in its range) and, with ``randomize``, the surface and load."""
+                  vehicle: VehicleParams, randomize: bool, load_model: str = "payload"
+                  ) -> Scenario:
+    """Draw the speed (uniform in its range) and, with ``randomize``, the surface and load
+    (a payload or downforce, ``load_model``)."""
     low, high = speed_range
     speed = float(rng.uniform(low, high)) if high > low else low
     fz = vehicle.normal_load
@@ -95,12 +112,13 @@ def draw_scenario(rng: np.random.Generator, *, road: Road, speed_range: tuple[fl
         name = RANDOM_SURFACES[int(rng.integers(len(RANDOM_SURFACES)))]
         road = as_road(name)
         fz *= float(rng.uniform(*LOAD_RANGE))
-    return Scenario(road=road, initial_speed=speed, normal_load=fz)
+    return Scenario(road=road, initial_speed=speed, normal_load=fz,
+                    mass=scenario_mass(vehicle, fz, load_model))
 
 
 def scenario_from_options(options: dict[str, Any], base: Scenario, vehicle: VehicleParams,
-                          speed_limits: tuple[float, float], rng: np.random.Generator
-                          ) -> Scenario:
+                          speed_limits: tuple[float, float], rng: np.random.Generator,
+                          load_model: str = "payload") -> Scenario:
     """Apply ``reset(options=...)`` overrides (surface/road, initial_speed, normal_load)."""
     allowed = {"surface", "road", "initial_speed", "normal_load"}
     unknown = set(options) - allowed
@@ -114,11 +132,12 @@ def scenario_from_options(options: dict[str, Any], base: Scenario, vehicle: Vehi
     if "initial_speed" in options:
         lo, hi = check_speed_spec("initial_speed", options["initial_speed"], *speed_limits)
         speed = float(rng.uniform(lo, hi)) if hi > lo else lo
-    fz = base.normal_load
+    fz, mass = base.normal_load, base.mass
     if "normal_load" in options:
         fz = check_real("normal_load", options["normal_load"], 0.0, 10 * vehicle.normal_load,
                         low_open=True)
-    return Scenario(road=road, initial_speed=speed, normal_load=fz)
+        mass = scenario_mass(vehicle, fz, load_model)
+    return Scenario(road=road, initial_speed=speed, normal_load=fz, mass=mass)
 
 
 def check_choice_kw(name: str, value: Any, choices: tuple[str, ...]) -> str:

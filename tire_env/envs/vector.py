@@ -76,7 +76,13 @@ from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
 from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv
-from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch_time, ideal_stop
+from tire_env.metrics import (
+    SPEED_GRID,
+    _peak_table,
+    decel_limit,
+    ideal_launch_time,
+    ideal_stop,
+)
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
 from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
@@ -88,7 +94,8 @@ __all__ = ["ABSVectorEnv", "TractionVectorEnv", "WheelVectorEnv"]
 _COMMON_KEYWORDS = frozenset({
     "vehicle", "surface", "road", "initial_speed", "observation", "action_type", "noise",
     "randomize", "sensor_rate_hz", "control_rate_hz", "physics_rate_hz", "world",
-    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode"})
+    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode", "brake",
+    "load_model"})
 
 _TRUE_KEYS = ("speed", "wheel_speed", "slip", "normal_load", "friction_force", "mu",
               "contact_length", "distance", "rolling_radius")
@@ -510,7 +517,8 @@ class WheelVectorEnv(VectorEnv):
         self._obs_low = tmpl._obs_low
         self._obs_high = tmpl._obs_high
         self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=tmpl.load_transfer,
-                                             normal_load=np.full(n, self.vehicle.normal_load))
+                                             normal_load=np.full(n, self.vehicle.normal_load),
+                                             mass=np.full(n, self.vehicle.mass))
         self._ctrl_time = _accumulated(self.control_dt, 0)
         self._roads = _Roads(n, self.vehicle.tire, braking=self.task == "abs")
         self._rngs: list[np.random.Generator | None] = [None] * n
@@ -713,6 +721,7 @@ class WheelVectorEnv(VectorEnv):
         tmpl = self._tmpl
         speeds = np.empty(idx.size)
         loads = np.empty(idx.size)
+        masses = np.empty(idx.size)
         gens = []
         for j, i in enumerate(idx.tolist()):
             rng = self._rngs[i]
@@ -720,11 +729,14 @@ class WheelVectorEnv(VectorEnv):
                 rng, self._seeds[i] = seeding.np_random()
                 self._rngs[i] = rng
             sc = opt.draw_scenario(rng, road=tmpl._road, speed_range=tmpl.speed_range,
-                                   vehicle=self.vehicle, randomize=tmpl.randomize)
+                                   vehicle=self.vehicle, randomize=tmpl.randomize,
+                                   load_model=tmpl.load_model)
             if options:
-                sc = opt.scenario_from_options(options, sc, self.vehicle, tmpl.speed_limits, rng)
+                sc = opt.scenario_from_options(options, sc, self.vehicle, tmpl.speed_limits, rng,
+                                               tmpl.load_model)
             self.scenarios[i] = sc
             speeds[j], loads[j] = sc.initial_speed, sc.normal_load
+            masses[j] = sc.mass or self.vehicle.mass
             self._roads.set(i, sc.road, sc.normal_load)
             if self.estimate:
                 seeds = rng.integers(0, 2**63 - 1, size=4)
@@ -732,7 +744,8 @@ class WheelVectorEnv(VectorEnv):
         # the world: free rolling at the initial speed (QuasiStaticWorld.reset)
         self.normal_load[idx] = loads
         self.model.normal_load[idx] = loads
-        sub = self.model._replace(normal_load=loads)
+        self.model.mass[idx] = masses
+        sub = self.model._replace(normal_load=loads, mass=masses)
         s0 = initial_state(speeds, sub)
         for name, val in zip(WheelState._fields, s0, strict=True):
             getattr(self.state, name)[idx] = val
@@ -815,6 +828,7 @@ class WheelVectorEnv(VectorEnv):
         else:
             rate = np.array([-self._tmpl.dump_rate, 0.0, self._tmpl.build_rate])[a]
             lv = np.minimum(np.maximum(self.level + rate * self.control_dt, 0.0), 1.0)
+            lv = np.where(a == 1, np.minimum(np.maximum(self._hold_levels(), 0.0), 1.0), lv)
             self.level = np.where(live, lv, self.level)
             self.last_action = np.where(live, 2.0 * self.level - 1.0, self.last_action)
 
@@ -1169,6 +1183,10 @@ class WheelVectorEnv(VectorEnv):
     def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
         raise NotImplementedError
 
+    def _hold_levels(self) -> np.ndarray:
+        """The command levels the discrete "hold" action sets (WheelEnv._hold_level)."""
+        return self.level
+
     def _task_reset(self, idx: np.ndarray) -> None:
         raise NotImplementedError
 
@@ -1256,12 +1274,17 @@ class ABSVectorEnv(WheelVectorEnv):
     def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
         return level * self.vehicle.brake.max_torque, 0.0
 
+    def _hold_levels(self) -> np.ndarray:
+        return self.state.brake / self.vehicle.brake.max_torque  # ABSEnv._hold_level
+
     def _task_reset(self, idx: np.ndarray) -> None:
+        lt = self._tmpl.load_transfer
         for i in idx.tolist():
             sc = self.scenarios[i]
             assert sc is not None
             self.ideal_distance[i], self.ideal_time[i] = ideal_stop(
-                sc.initial_speed, sc.road, self.vehicle, sc.normal_load)
+                sc.initial_speed, sc.road, self.vehicle, sc.normal_load,
+                mass=sc.mass or None, load_transfer=lt)
         for k, arr in self._acc.items():
             arr[idx] = math.nan if k in ("win_t0", "win_t1") else 0.0
 
@@ -1272,8 +1295,15 @@ class ABSVectorEnv(WheelVectorEnv):
         fz = self.normal_load
         tmpl = self._tmpl
         # decel_limit at the surface under the wheel before the step
-        mu_prev, _ = self._roads.peak(self._roads.segment(prev["distance"]), v0)
-        a_max = (mu_prev + self.vehicle.tire.rolling_resistance) * fz / self.vehicle.mass
+        seg = self._roads.segment(prev["distance"])
+        if tmpl.load_transfer or self.vehicle.drag_area > 0.0:
+            a_max = np.array([decel_limit(
+                sc.road.surface_at(float(x)), self.vehicle, float(v), float(f),
+                mass=sc.mass or None, load_transfer=tmpl.load_transfer)
+                for sc, x, v, f in zip(self.scenarios, prev["distance"], v0, fz, strict=True)])
+        else:
+            mu_prev, _ = self._roads.peak(seg, v0)
+            a_max = mu_prev * fz / self.model.mass
         decel = (v0 - v) / dt
         locked = (o["slip"] < LOCK_SLIP) & (v > tmpl.stop_speed)
         reward = (decel / a_max) * dt / self.ideal_time \

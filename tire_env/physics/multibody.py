@@ -37,13 +37,14 @@ the same symplectic Euler pymunk uses for its own springs):
   :func:`~tire_env.physics.wheel.actuators`, :func:`~tire_env.physics.wheel.spin_update`,
   :func:`~tire_env.physics.wheel.deflection_update`) with v the hub's speed along the
   road tangent; the half-length a from that Fz is the one the accelerometer sees;
-* forces on the hub at its centre: Fx minus the rolling resistance
-  ``f_r·Fz·ρ`` (as in the single-wheel world) along the road tangent and Fz along the
-  normal. The road force acts at the contact patch, R_l below the hub: the wheel's spin
-  equation takes ``R_e·Fx`` of its moment (J ω̇ = τ − R_e Fx, wheel.py), and the rest —
-  the brake and drive reaction ``τ``, ``(R_l − R_e)·Fx`` and ``R_l`` times the rolling
-  resistance — goes into the chassis as a pitch torque (the upright slides in the
-  chassis, so it transmits moments: 0 % anti-dive and anti-squat). The half car's
+* forces on the hub at its centre: Fx along the road tangent and Fz along the normal.
+  The road force acts at the contact patch, R_l below the hub: the wheel's spin
+  equation takes ``R_e·Fx`` of its moment and the rolling-resistance moment
+  ``M_rr = f_r·Fz·R_e`` (the normal pressure's offset ahead of the contact centre; J ω̇
+  = τ − R_e Fx − M_rr, wheel.py, as in the single-wheel world), and the rest — the
+  brake and drive reaction ``τ`` and ``(R_l − R_e)·Fx`` — goes into the chassis as a
+  pitch torque (the upright slides in the chassis, so it transmits moments: 0 %
+  anti-dive and anti-squat). The half car's
   moment balance is then exact, with the longitudinal forces at road level, and the
   load transfer is the rigid-body ``m a_x h/L`` up to the chassis' own pitch motion.
 
@@ -89,6 +90,7 @@ from tire_env.params import GRAVITY, VehicleParams, get_vehicle
 from tire_env.physics.road_profile import RoadProfile, as_profile
 from tire_env.physics.tire import _TINY, SPEED_EPS, contact_half_length, effective_radius
 from tire_env.physics.wheel import (
+    ROLLING_SPEED,
     TRACE_KEYS,
     Torque,
     WheelModel,
@@ -333,6 +335,7 @@ class MultibodyWorld:
         front = WheelModel.from_vehicle(self.vehicle)
         rb, rd = self.rear_ratios
         rear = front._replace(brake_max=front.brake_max * rb, brake_rate=front.brake_rate * rb,
+                              brake_dump_rate=front.brake_dump_rate * rb,
                               motor_max=front.motor_max * rd,
                               motor_power=front.motor_power * rd)
         return front, rear
@@ -511,10 +514,10 @@ class MultibodyWorld:
         omega, u, brake, drive = w.omega, w.u, w.brake, w.drive
 
         # actuators: lags (exact), brake rate limit, commands clipped to the limits
-        brake_max, rate = c.brake_max, c.brake_rate
+        brake_max, rate, dump = c.brake_max, c.brake_rate, c.brake_dump
         b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
         b_step = (b_cmd if c.brake_lag < 0.0 else brake + (b_cmd - brake) * c.brake_lag) - brake
-        brake = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
+        brake = brake + (-dump if b_step < -dump else (rate if b_step > rate else b_step))
         aw = abs(omega)
         d_cap = c.motor_power / (aw if aw > 1e-3 else 1e-3)
         d_lim = c.motor_max if c.motor_max < d_cap else d_cap
@@ -529,20 +532,22 @@ class MultibodyWorld:
         fx = mu * fz
         tm1 = theta - 1.0
 
-        rolling = min(max(r_e * omega / max(vt, SPEED_EPS), 0.0), 1.0)
-        f_long = fx - c.rolling_resistance * fz * rolling
-        _set_force(body_ptr, ((f_long - fz * s) / n, (f_long * s + fz) / n))
-        # wheel spin, the brake as Coulomb friction resolved within the step
+        _set_force(body_ptr, ((fx - fz * s) / n, (fx * s + fz) / n))
+        # wheel spin with the rolling-resistance moment (wheel.rolling_moment), the brake
+        # as Coulomb friction resolved within the step (wheel.spin_update)
         inertia = c.inertia
+        rho = r_e * omega / ROLLING_SPEED
+        m_rr = c.rolling_resistance * fz * r_e * (
+            -1.0 if rho < -1.0 else (1.0 if rho > 1.0 else rho))
         rfx = r_e * fx
-        w_free = omega + dt * (drive - rfx) / inertia
+        w_free = omega + dt * (drive - rfx - m_rr) / inertia
         w_cap = dt * brake / inertia
         w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
-        torque = inertia * (w_new - omega) / dt + rfx
+        torque = inertia * (w_new - omega) / dt + rfx + m_rr
         w.brake, w.drive = brake, drive
-        # Chassis share of the contact moment (docstring): the reaction τ plus
-        # (R_l − R_e)·Fx, and R_l times the rolling resistance, which also acts at the road.
-        return (torque + loaded * f_long - r_e * fx, fx, mu, a, r_e, sigma,
+        # Chassis share of the contact moment (docstring): the reaction τ of brake and
+        # drive plus (R_l − R_e)·Fx; the rolling-resistance moment is the wheel's.
+        return (torque + loaded * fx - r_e * fx, fx, mu, a, r_e, sigma,
                 -sigma / (1.0 + theta), sigma / (tm1 if tm1 > _TINY else _TINY),
                 fz, w_new, torque, s, n)
 
@@ -674,6 +679,20 @@ class MultibodyWorld:
         """Static (front, rear) normal loads at standstill on this profile's grade [N]."""
         c = math.cos(self.profile.angle)
         return self._geometry.load_front * c, self._geometry.load_rear * c
+
+    @property
+    def ideal_model(self) -> Any:
+        """What the ideal stop of this half car needs (:class:`tire_env.metrics.HalfCar`):
+        its mass, static loads, brake ratio, geometry, wheel spin, grade and aero."""
+        from tire_env.metrics import HalfCar
+
+        geo, p = self._geometry, self.vehicle
+        return HalfCar(mass=geo.m_half, front_load=geo.load_front, rear_load=geo.load_rear,
+                       brake_ratio=self.rear_ratios[0], wheelbase=p.wheelbase,
+                       cg_height=p.cg_height, inertia=p.wheel.inertia,
+                       rolling_radius=effective_radius(geo.load_front, 0.0, p.tire),
+                       grade=self.profile.angle,
+                       drag=0.5 * p.air_density * p.drag_area / (p.wheels // 2))
 
     @property
     def masses(self) -> dict[str, float]:

@@ -1,14 +1,21 @@
 """Single-wheel longitudinal dynamics: body, wheel spin, tire transient, actuators.
 
-Equations (DESIGN §3, signs of DESIGN §2), one corner of mass m and spin inertia J:
+Equations (signs: forces on the body positive forward, braking Fx < 0; docs/physics.md),
+one corner of mass m and spin inertia J:
 
-    m·v̇  = Fx − F_rr − F_aero                (body)
-    J·ω̇  = τ_drive − τ_brake·sgn(ω) − R_e·Fx  (wheel; the brake is Coulomb friction)
-    u̇    = V_s − max(|v|, v_ε)·u/σ_κ          (tire contact deflection, see tire.py)
+    m·v̇  = Fx − F_aero                                  (body)
+    J·ω̇  = τ_drive − τ_brake·sgn(ω) − R_e·Fx − M_rr     (wheel; the brake is Coulomb friction)
+    u̇    = V_s − max(|v|, v_ε)·u/σ_κ                    (tire contact deflection, see tire.py)
 
-with Fx = μ(u/σ_κ)·Fz from the brush model. Rolling resistance is the hysteresis drag
-F_rr = f_r·Fz·ρ on the hub while the tire rolls, ρ = clip(R_e ω / max(v, v_ε), 0, 1)
-(a locked, sliding tire has none), so v²/(2g(μ_peak + f_r)) bounds every stop.
+with Fx = μ(u/σ_κ)·Fz from the brush model. On a flat road every horizontal force on the
+body is contact shear, bounded by μ·Fz. Rolling resistance is the tire's hysteresis: the
+normal pressure shifts ahead of the contact centre by e = f_r·R_e, a moment
+M_rr = f_r·Fz·R_e on the wheel against its rolling (Wong 2008, *Theory of Ground
+Vehicles*, 4th ed., §1.2 "Rolling resistance of tires"; Gillespie 1992, *Fundamentals of
+Vehicle Dynamics*, ch. 4 "Road loads"), not a force on the body: it slows the wheel, and the tire's shear then slows the
+body, so a free wheel coasts down at f_r·Fz/(m + J/R_e²). The moment fades linearly to 0
+below the rolling speed ROLLING_SPEED (at standstill it is 0, and a locked, sliding tire,
+ω = 0, has none); :func:`rolling_moment`.
 
 Integration (fixed step dt, default 1 ms): semi-implicit Euler — the force from the
 current deflection, then v and ω, then u from the new speeds with its relaxation term
@@ -17,7 +24,8 @@ brake acts as Coulomb friction resolved within the step: if its impulse τ_b·dt
 the wheel, the wheel stops and is held, so a brake never spins a wheel backwards. The
 body cannot reverse either: a step that would take v below zero ends at v = 0 and its
 distance is the exact v²/(2|a|) of that step. The actuators are first-order lags,
-discretised exactly, with a rate limit on the brake.
+discretised exactly, the brake's with separate rate limits while it builds and while it
+dumps (:class:`~tire_env.params.BrakeParams`).
 
 Everything is a pure function of (state, input, model, dt) that broadcasts over a
 leading batch axis and also runs on plain floats (see ``_ops``); the single env, the
@@ -102,24 +110,43 @@ class WheelModel(NamedTuple):
     brake_max: float
     brake_time_constant: float
     brake_rate: float
+    brake_dump_rate: float
     motor_max: float
     motor_power: float
     motor_time_constant: float
 
     @classmethod
     def from_vehicle(cls, vehicle: str | VehicleParams, *, load_transfer: bool = False,
-                     normal_load: Any = None) -> WheelModel:
-        """Build from a preset name or params; ``normal_load`` overrides the static load."""
+                     normal_load: Any = None, mass: Any = None) -> WheelModel:
+        """Build from a preset name or params; ``normal_load`` overrides the static load
+        and ``mass`` the wheel's mass (default: the vehicle's share m)."""
         p = get_vehicle(vehicle)
         fz0 = p.normal_load if normal_load is None else normal_load
         return cls(
-            mass=p.mass, inertia=p.wheel.inertia, normal_load=fz0,
+            mass=p.mass if mass is None else mass, inertia=p.wheel.inertia, normal_load=fz0,
             load_transfer_gain=p.load_transfer_gain if load_transfer else 0.0,
             drag_coef=0.5 * p.air_density * p.drag_area / p.wheels, tire=p.tire,
             brake_max=p.brake.max_torque, brake_time_constant=p.brake.time_constant,
-            brake_rate=p.brake.rate_limit, motor_max=p.motor.max_torque,
+            brake_rate=p.brake.rate_limit, brake_dump_rate=p.brake.dump_rate,
+            motor_max=p.motor.max_torque,
             motor_power=p.motor.max_power, motor_time_constant=p.motor.time_constant,
         )
+
+
+ROLLING_SPEED = 0.1
+"""[m/s]: below this rolling speed R_e·|ω| the rolling-resistance moment fades linearly to
+0 (:func:`rolling_moment`); small beside every speed a stop is judged at, and large
+enough that the moment, a damper of f_r·Fz·R_e²/ROLLING_SPEED on the spin there, stays
+stable at the coarsest physics step (dt·f_r·Fz·R_e²/(ROLLING_SPEED·J) ≈ 0.003 for the
+car, 0.3 for the robot at 10 ms)."""
+
+
+def rolling_moment(fz: Any, omega: Any, r_e: Any, f_r: Any) -> Any:
+    """M_rr = f_r·Fz·R_e·clip(R_e·ω/ROLLING_SPEED, −1, 1) [N m], the rolling-resistance
+    moment against the wheel's rolling (module docstring): the full f_r·Fz·R_e while it
+    rolls, linearly to 0 at standstill, none on a locked wheel."""
+    xp = ops_for(omega)
+    return f_r * fz * r_e * xp.clip(r_e * omega / ROLLING_SPEED, -1.0, 1.0)
 
 
 def initial_state(speed: Any, model: WheelModel, *, omega: Any = None) -> WheelState:
@@ -140,13 +167,13 @@ def _lag(actual: Any, command: Any, time_constant: float, dt: float) -> Any:
 
 def actuators(brake: Any, drive: Any, brake_cmd: Any, drive_cmd: Any, omega: Any,
               model: WheelModel, dt: float) -> tuple[Any, Any]:
-    """Brake and drive torques after one step: first-order lags (exact), brake rate-limited,
-    commands clipped to [0, τ_max] (brake) and to the motor's torque and power (drive)."""
+    """Brake and drive torques after one step: first-order lags (exact), the brake's rise
+    limited to its build rate and its fall to its dump rate, commands clipped to
+    [0, τ_max] (brake) and to the motor's torque and power (drive)."""
     xp = ops_for(brake)
     b_cmd = xp.clip(brake_cmd, 0.0, model.brake_max)
     b_step = _lag(brake, b_cmd, model.brake_time_constant, dt) - brake
-    rate = model.brake_rate * dt
-    brake_new = brake + xp.clip(b_step, -rate, rate)
+    brake_new = brake + xp.clip(b_step, -model.brake_dump_rate * dt, model.brake_rate * dt)
     d_max = xp.minimum(model.motor_max, model.motor_power / xp.maximum(abs(omega), 1e-3))
     drive_new = _lag(drive, xp.clip(drive_cmd, -d_max, d_max), model.motor_time_constant, dt)
     return brake_new, drive_new
@@ -219,17 +246,20 @@ def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction,
 
 
 def spin_update(omega: Any, drive: Any, brake: Any, fx: Any, r_e: Any, inertia: Any,
-                dt: float) -> tuple[Any, Any]:
-    """Wheel speed after one step and the net torque drive and brake put on the wheel.
+                dt: float, m_rr: Any = 0.0) -> tuple[Any, Any]:
+    """Wheel speed after one step and the net torque drive and brake put on the wheel
+    (what a torque sensor at the hub reads: the rolling-resistance moment ``m_rr``, which
+    acts at the road, is not in it).
 
-    J·ω̇ = τ_drive − τ_brake·sgn(ω) − R_e·Fx, with the brake as Coulomb friction resolved
-    within the step: if its impulse can stop the wheel, the wheel stops and is held.
+    J·ω̇ = τ_drive − τ_brake·sgn(ω) − R_e·Fx − M_rr, with the brake as Coulomb friction
+    resolved within the step: if its impulse can stop the wheel, the wheel stops and is
+    held.
     """
     xp = ops_for(omega)
-    w_free = omega + dt * (drive - r_e * fx) / inertia
+    w_free = omega + dt * (drive - r_e * fx - m_rr) / inertia
     w_cap = dt * brake / inertia
     w_new = xp.where(abs(w_free) <= w_cap, 0.0 * w_free, w_free - xp.copysign(w_cap, w_free))
-    return w_new, inertia * (w_new - omega) / dt + r_e * fx
+    return w_new, inertia * (w_new - omega) / dt + r_e * fx + m_rr
 
 
 def deflection_update(u: Any, v: Any, omega: Any, r_e: Any, sigma: Any, dt: float,
@@ -280,15 +310,15 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
     tf = tire_forces(v, w, s.u, fz, tire, f, contact_damping(model, dt))
     r_e = tf.rolling_radius
 
-    # Body: traction minus rolling-resistance drag (while rolling) and aero.
-    rolling = xp.clip(r_e * w / xp.maximum(v, SPEED_EPS), 0.0, 1.0)
-    ax = (tf.fx - tire.rolling_resistance * fz * rolling - model.drag_coef * v * v) / model.mass
+    # Body: the contact shear and aero (rolling resistance is a moment on the wheel).
+    ax = (tf.fx - model.drag_coef * v * v) / model.mass
     v_raw = v + dt * ax
     v_new = xp.maximum(v_raw, 0.0)
     # A step that would reverse the body ends at rest, its distance the exact v²/(2|a|).
     dx = xp.where(v_raw < 0.0, v * v / (2.0 * xp.maximum(-ax, 1e-12)), 0.5 * dt * (v + v_new))
 
-    w_new, torque = spin_update(w, drive, brake, tf.fx, r_e, model.inertia, dt)
+    m_rr = rolling_moment(fz, w, r_e, tire.rolling_resistance)
+    w_new, torque = spin_update(w, drive, brake, tf.fx, r_e, model.inertia, dt, m_rr)
     u_new = deflection_update(s.u, v_new, w_new, r_e, tf.relaxation, dt, tf.slide_braking,
                               tf.slide_driving)
 
@@ -314,7 +344,8 @@ class _FloatConstants(NamedTuple):
     load_transfer_gain: float
     brake_max: float
     brake_lag: float  # 1 − exp(−dt/T_b), or −1 for no lag
-    brake_rate: float  # rate limit · dt
+    brake_rate: float  # build rate limit · dt
+    brake_dump: float  # dump rate limit · dt
     motor_max: float
     motor_power: float
     motor_lag: float  # 1 − exp(−dt/T_m), or −1 for no lag
@@ -350,7 +381,8 @@ def float_constants(model: WheelModel, dt: float) -> _FloatConstants:
     c = _FloatConstants(
         normal_load=model.normal_load, load_transfer_gain=model.load_transfer_gain,
         brake_max=model.brake_max, brake_lag=_lag_factor(model.brake_time_constant, dt),
-        brake_rate=model.brake_rate * dt, motor_max=model.motor_max,
+        brake_rate=model.brake_rate * dt, brake_dump=model.brake_dump_rate * dt,
+        motor_max=model.motor_max,
         motor_power=model.motor_power, motor_lag=_lag_factor(model.motor_time_constant, dt),
         stiffness=tire.pressure_stiffness, speed_stiffening=tire.speed_stiffening,
         d_max=0.9 * tire.radius, two_r=2.0 * tire.radius, radius=tire.radius,
@@ -440,7 +472,7 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
     :class:`~tire_env.envs.sensing.Sensing` records). Returns (state, outputs, time)."""
     if n < 1:
         raise ValueError(f"n must be >= 1 steps, got {n!r}")
-    (fz0, load_gain, brake_max, brake_lag, rate, motor_max, motor_power, motor_lag,
+    (fz0, load_gain, brake_max, brake_lag, rate, dump, motor_max, motor_power, motor_lag,
      stiffness, stiffening, d_max, two_r, radius, shape, two_cp, carcass, f_r, drag, mass,
      inertia, half_dt, damping) = c
     sf, _, three_mu_s, mu_inf, mu_dk, v_st = fc
@@ -456,7 +488,7 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
             fz = normal_load
         # actuators (step_float)
         b_step = (b_cmd if brake_lag < 0.0 else brake + (b_cmd - brake) * brake_lag) - brake
-        brake = brake + (-rate if b_step < -rate else (rate if b_step > rate else b_step))
+        brake = brake + (-dump if b_step < -dump else (rate if b_step > rate else b_step))
         aw = abs(w)
         d_cap = motor_power / (aw if aw > 1e-3 else 1e-3)
         d_lim = motor_max if motor_max < d_cap else d_cap
@@ -489,9 +521,7 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
         mu = _copysign(three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz), slip_t)
         fx = mu * fz
         # body
-        rolling = r_e * w / (v if v > SPEED_EPS else SPEED_EPS)
-        rolling = 0.0 if rolling < 0.0 else (1.0 if rolling > 1.0 else rolling)
-        ax = (fx - f_r * fz * rolling - drag * v * v) / mass
+        ax = (fx - drag * v * v) / mass
         v_raw = v + dt * ax
         v_new = v_raw if v_raw > 0.0 else 0.0
         if v_raw < 0.0:
@@ -499,12 +529,14 @@ def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatCo
             dx = v * v / (2.0 * (neg if neg > 1e-12 else 1e-12))
         else:
             dx = half_dt * (v + v_new)
-        # wheel spin
+        # wheel spin, with the rolling-resistance moment (rolling_moment)
+        rho = r_e * w / ROLLING_SPEED
+        m_rr = f_r * fz * r_e * (-1.0 if rho < -1.0 else (1.0 if rho > 1.0 else rho))
         rfx = r_e * fx
-        w_free = w + dt * (drive - rfx) / inertia
+        w_free = w + dt * (drive - rfx - m_rr) / inertia
         w_cap = dt * brake / inertia
         w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
-        torque = inertia * (w_new - w) / dt + rfx
+        torque = inertia * (w_new - w) / dt + rfx + m_rr
         # deflection
         av = abs(v_new)
         vs = r_e * w_new - v_new

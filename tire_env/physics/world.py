@@ -51,14 +51,21 @@ class QuasiStaticWorld:
         self.outputs: WheelOutputs = self._rest_outputs()
 
     def reset(self, speed: float, *, road: str | Surface | Road | None = None,
-              normal_load: float | None = None, omega: float | None = None) -> WheelState:
-        """Free rolling at ``speed`` [m/s] at t = 0 (optionally a new road and static load)."""
+              normal_load: float | None = None, omega: float | None = None,
+              mass: float | None = None) -> WheelState:
+        """Free rolling at ``speed`` [m/s] at t = 0, optionally on a new road and with a new
+        static load ``normal_load`` [N] and mass ``mass`` [kg] of the wheel's share of the
+        vehicle. A load without a mass is a payload: the mass is m·Fz/Fz0 (the vehicle's
+        own m at its own load); give ``mass`` for anything else (e.g. the vehicle's m for
+        a load that is downforce)."""
         if road is not None:
             self.road = as_road(road)
         fz0 = self.vehicle.normal_load if normal_load is None else check_real(
             "normal_load", normal_load, 0.0, low_open=True)
+        m = self.vehicle.mass * fz0 / self.vehicle.normal_load if mass is None else \
+            check_real("mass", mass, 0.0, low_open=True)
         self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=self.load_transfer,
-                                             normal_load=fz0)
+                                             normal_load=fz0, mass=m)
         self.time = 0.0
         self.state = initial_state(float(speed), self.model, omega=omega)
         self.outputs = self._rest_outputs()

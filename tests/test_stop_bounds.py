@@ -1,0 +1,377 @@
+"""Wheel, brake, body and the ideal stop, held to analytic cases and independent bounds.
+
+Rolling resistance is a moment on the wheel (no force on the body), so no stop beats
+v₀²/(2g·μ_max); the ideal distance d* of each world is what that world can physically do
+(checked against closed forms computed here); a drawn load is a payload by default; the
+car's brake is a hydraulic ABS modulator (docs/physics.md, "Wheel, brake, body and the
+ideal stop").
+"""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import tire_env  # noqa: F401  (registers the ids)
+from agents.classical import make_controller
+from tire_env.metrics import HalfCar, ideal_stop, ideal_stopping_distance
+from tire_env.params import GRAVITY, get_vehicle
+from tire_env.physics import tire as T
+from tire_env.physics.multibody import MultibodyWorld
+from tire_env.physics.wheel import rolling_moment, simulate
+from tire_env.physics.world import QuasiStaticWorld
+from tire_env.surfaces import Surface, get_surface
+
+CAR = get_vehicle("passenger_car")
+FLAT = Surface("flat_0.8", 0.8, 0.8, 0.8, 10.0, 1.0)  # μ independent of sliding speed
+UNIFORM = ("dry_asphalt", "wet_asphalt", "dry_concrete", "cobblestone_wet", "snow", "ice")
+
+
+def _mu_max(surface: str | Surface, vehicle, v0: float, loads=None) -> float:
+    """The highest |μ| the surface gives at any slip and speed of a stop from v0 (0 to v0;
+    at 0 the sliding speed is 0, where the kinetic friction is highest), at the loads."""
+    p = get_vehicle(vehicle)
+    loads = [p.normal_load] if loads is None else loads
+    slips = np.linspace(-1.0, 1.0, 4001)
+    best = 0.0
+    for fz in loads:
+        for v in np.linspace(0.0, v0, 41):
+            mu = T.mu_slip_curve(surface, slips, normal_load=float(fz), speed=float(v),
+                                 tire=p.tire)
+            best = max(best, float(np.max(np.abs(mu))))
+    return best
+
+
+# --- rolling resistance is a moment on the wheel ---------------------------------------------
+
+@pytest.mark.parametrize("vehicle", ["passenger_car", "trailer", "robot"])
+def test_free_rolling_coast_down_is_f_r_fz_over_m_plus_j_over_r2(vehicle: str) -> None:
+    p = get_vehicle(vehicle)
+    v0 = 2.0 if vehicle == "robot" else 25.0
+    r = simulate(vehicle, "dry_asphalt", v0, 0.0, t_max=5.0)
+    k = r["t"] > 1.0  # after the tire's first transient
+    decel = -np.polyfit(r["t"][k], r["speed"][k], 1)[0]
+    r_e = T.effective_radius(p.normal_load, float(np.mean(r["speed"][k])), p.tire)
+    expected = p.tire.rolling_resistance * p.normal_load / (p.mass + p.wheel.inertia / r_e**2)
+    assert decel == pytest.approx(expected, rel=0.01)
+    # the moment leaves a shear at the patch: Fx = −m·decel (not zero, not f_r·Fz)
+    fx = float(np.mean(r["friction_force"][k]))
+    assert fx == pytest.approx(-p.mass * expected, rel=0.02)
+
+
+def test_rolling_moment_fades_to_zero_at_standstill_and_is_none_locked() -> None:
+    fz, r_e, f_r = 3679.0, 0.305, 0.012
+    assert rolling_moment(fz, 50.0, r_e, f_r) == pytest.approx(f_r * fz * r_e, rel=1e-12)
+    assert rolling_moment(fz, 0.0, r_e, f_r) == 0.0  # locked or at rest
+    small = rolling_moment(fz, 0.05 / r_e, r_e, f_r)  # 5 cm/s of rolling: half of it
+    assert small == pytest.approx(0.5 * f_r * fz * r_e, rel=1e-12)
+    assert rolling_moment(fz, -50.0, r_e, f_r) == pytest.approx(-f_r * fz * r_e, rel=1e-12)
+    # a free wheel rolls down to rest and never backwards
+    r = simulate("passenger_car", "dry_asphalt", 0.3, 0.0, t_max=20.0, stop_at_rest=False)
+    assert np.all(r["wheel_speed"] >= 0.0) and np.all(r["speed"] >= 0.0)
+
+
+def test_locked_wheel_on_ice_gets_no_rolling_resistance() -> None:
+    # Locked from the start: the stop is μ_k(v) alone. Rolling resistance on the body
+    # (f_r 0.012 beside μ 0.05 on ice) would shorten it by ~20 %.
+    ice = get_surface("ice")
+    r = simulate("passenger_car", ice, 15.0, 5000.0, initial_omega=0.0, t_max=60.0)
+    assert r["speed"][-1] == 0.0
+    mu_max = _mu_max(ice, "passenger_car", 15.0)
+    assert r["distance"][-1] >= 15.0**2 / (2 * GRAVITY * mu_max)
+    # ice's μ is 0.05 at every sliding speed: the locked stop is v²/(2g·0.05) (+ the
+    # few ms before the wheel stops)
+    assert r["distance"][-1] == pytest.approx(15.0**2 / (2 * GRAVITY * ice.mu_sliding),
+                                              rel=2e-4)
+
+
+# --- no stop beats v0²/(2g μ_max) --------------------------------------------------------
+
+def _random_stop(world, rng: np.random.Generator, v0: float, brake_max: float,
+                 t_max: float) -> float:
+    """A stop under a random piecewise-constant brake command; the travelled distance."""
+    t = 0.0
+    while world.state.v > 0.0 and t < t_max:
+        cmd = float(rng.choice([0.0, 0.3, 0.6, 1.0, 1.2])) * brake_max
+        n = int(rng.integers(5, 60))
+        for _ in range(n):
+            world.step(cmd)
+        t += n * world.dt
+    assert world.state.v <= 0.05, "the stop did not end"
+    return float(world.state.x)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(surface=st.sampled_from(UNIFORM), v0=st.floats(5.0, 30.0),
+       seed=st.integers(0, 2**31 - 1), vehicle=st.sampled_from(["passenger_car", "trailer"]))
+def test_no_quasi_static_stop_is_shorter_than_v2_over_2g_mu_max(surface, v0, seed, vehicle):
+    p = get_vehicle(vehicle)
+    world = QuasiStaticWorld(p, surface)
+    world.reset(v0)
+    d = _random_stop(world, np.random.default_rng(seed), v0, p.brake.max_torque, 400.0)
+    assert d >= v0**2 / (2 * GRAVITY * _mu_max(surface, p, v0)) * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("surface, v0", [("snow", 12.0), ("wet_asphalt", 20.0),
+                                         ("ice", 6.0)])
+def test_no_half_car_stop_is_shorter_than_v2_over_2g_mu_max(surface: str, v0: float) -> None:
+    # Both axles' shear is bounded by μ_max·ΣFz = μ_max·m g on the level.
+    world = MultibodyWorld(CAR, surface)
+    world.reset(v0)
+    loads = np.array(world.static_loads)
+    d = _random_stop(world, np.random.default_rng(1), v0, CAR.brake.max_torque, 200.0)
+    mu_max = _mu_max(surface, CAR, v0, loads=[0.3 * loads.min(), *loads, 1.6 * loads.max()])
+    assert d >= v0**2 / (2 * GRAVITY * mu_max)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(surface=st.sampled_from(UNIFORM), v0=st.floats(8.0, 28.0),
+       seed=st.integers(0, 2**31 - 1))
+def test_random_actions_in_the_env_never_reach_efficiency_above_one(surface, v0, seed):
+    env = gym.make("tire_env/ABS-v0", surface=surface, initial_speed=v0, observation="true")
+    rng = np.random.default_rng(seed)
+    env.reset(seed=seed)
+    while True:
+        a = np.array([rng.choice([-1.0, 0.0, 0.4, 1.0])], dtype=np.float32)
+        for _ in range(int(rng.integers(1, 8))):
+            _, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        if term or trunc:
+            break
+    assert term
+    m = info["episode_metrics"]
+    assert m["efficiency"] <= 1.0
+    assert m["stopping_distance"] >= v0**2 / (2 * GRAVITY * _mu_max(surface, CAR, v0))
+
+
+@pytest.mark.parametrize("controller", ["full_brake", "rule_based", "pid_slip",
+                                        "adaptive_slip", "oracle"])
+@pytest.mark.parametrize("surface", UNIFORM)
+def test_every_controller_has_efficiency_at_most_one(controller: str, surface: str) -> None:
+    v0 = 50 / 3.6
+    env = gym.make("tire_env/ABS-v0", surface=surface, initial_speed=v0)
+    ctrl = make_controller(controller, env)
+    obs, info = env.reset(seed=3)
+    ctrl.reset()
+    while True:
+        obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+        if term or trunc:
+            break
+    assert term
+    m = info["episode_metrics"]
+    assert 0.0 < m["efficiency"] <= 1.0, m
+    assert m["stopping_distance"] >= v0**2 / (2 * GRAVITY * _mu_max(surface, CAR, v0))
+
+
+# --- the ideal distance of each world ---------------------------------------------------
+
+def test_quasi_static_ideal_is_v2_over_2g_mu_peak_with_or_without_payload() -> None:
+    mu_pk = T.peak(FLAT, normal_load=CAR.normal_load, speed=20.0)[1]
+    for k in (0.85, 1.0, 1.15):
+        fz = k * CAR.normal_load
+        d = ideal_stopping_distance(27.78, FLAT, CAR, fz)  # payload: m·k
+        mu_k = T.peak(FLAT, normal_load=fz, speed=20.0)[1]
+        assert d == pytest.approx(27.78**2 / (2 * GRAVITY * mu_k), rel=1e-3)
+        down = ideal_stopping_distance(27.78, FLAT, CAR, fz, mass=CAR.mass)  # downforce
+        assert down == pytest.approx(27.78**2 * CAR.mass / (2 * mu_k * fz), rel=1e-3)
+    assert mu_pk == pytest.approx(0.8, rel=1e-6)
+
+
+def _half_car_closed_form(mu: float, car: HalfCar) -> float:
+    """a_max of the half car for a load- and speed-independent μ on the level (derived
+    independently of tire_env.metrics): the front at its peak or the rear at its peak,
+    the other following the brake ratio ρ through τ = R·Fx + J·a/R."""
+    m, rho, j, r = car.mass, car.brake_ratio, car.inertia, car.rolling_radius
+    lever = (m * car.cg_height + 2 * j / r) / car.wheelbase
+    a_front = mu * car.front_load / ((m - (rho - 1) * j / r**2) / (1 + rho) - mu * lever)
+    a_rear = mu * car.rear_load / ((m - (1 / rho - 1) * j / r**2) * rho / (1 + rho)
+                                   + mu * lever)
+    return min(a_front, a_rear)
+
+
+@pytest.mark.parametrize("phi", [0.55, 0.7, 0.85])
+def test_half_car_ideal_matches_its_closed_form(phi: float, monkeypatch) -> None:
+    # The balance with a constant μ (the tire's peak replaced by 0.8 at every load and
+    # speed), against the closed form derived by hand.
+    import tire_env.metrics as M
+
+    monkeypatch.setattr(M, "_peak_by_load", lambda surface, tire, fz: (
+        fz * M._LOAD_STEPS, np.full((len(M._LOAD_STEPS), len(M.SPEED_GRID)), 0.8)))
+    car = MultibodyWorld(CAR, FLAT, brake_distribution=phi).ideal_model
+    a = M.half_car_decel_limit(FLAT, FLAT, CAR.tire, car)
+    expected = _half_car_closed_form(0.8, car)
+    np.testing.assert_allclose(a, expected, rtol=1e-9)
+    # a fixed distribution stops longer than μ g (the ideal distribution would reach it)
+    assert expected < 0.8 * GRAVITY
+    # which axle limits: front when φ_b is above the ideal distribution at 0.8 g
+    ideal_phi = (car.front_load + 0.8 * GRAVITY * car.mass * car.cg_height / car.wheelbase) / (
+        car.mass * GRAVITY)
+    m, rho, j, r = car.mass, car.brake_ratio, car.inertia, car.rolling_radius
+    lever = (m * car.cg_height + 2 * j / r) / car.wheelbase
+    a_front = 0.8 * car.front_load / ((m - (rho - 1) * j / r**2) / (1 + rho) - 0.8 * lever)
+    assert (a_front == pytest.approx(expected)) == (phi > ideal_phi)
+
+
+def test_half_car_ideal_holds_with_a_load_sensitive_tire_against_a_scalar_solution() -> None:
+    # The same balance solved here by a scalar fixed point on T.peak at each axle's load
+    # (an independent route: tire.peak, not the metrics tables), on a real surface.
+    world = MultibodyWorld(CAR, "wet_asphalt")
+    car = world.ideal_model
+    rho, j, r, m = car.brake_ratio, car.inertia, car.rolling_radius, car.mass
+    v = 20.0
+    best = math.inf
+    for front in (True, False):
+        a = GRAVITY
+        for _ in range(80):
+            dfz = (m * a * car.cg_height + 2 * j * a / r) / car.wheelbase
+            fz_f, fz_r = car.front_load + dfz, car.rear_load - dfz
+            if front:
+                fx_f = T.peak("wet_asphalt", normal_load=fz_f, speed=v, points=20001)[1] * fz_f
+                fx_r = rho * fx_f + (rho - 1) * j * a / r**2
+            else:
+                fx_r = T.peak("wet_asphalt", normal_load=fz_r, speed=v, points=20001)[1] * fz_r
+                fx_f = fx_r / rho + (1 / rho - 1) * j * a / r**2
+            a = (fx_f + fx_r) / m
+        best = min(best, a)
+    from tire_env.metrics import decel_limit
+
+    got = decel_limit(get_surface("wet_asphalt"), CAR, v, car.front_load, half_car=car)
+    assert got == pytest.approx(best, rel=2e-3)
+
+
+def test_multibody_ideal_does_not_depend_on_the_payload() -> None:
+    # The stop of the half car is the same at 0.85/1/1.15 × load (a payload); so must be
+    # its d* (it was 210.6/179.1/155.7 m when d* divided Fz by the quarter-car mass).
+    env = gym.make("tire_env/ABS-v0", world="multibody", surface="wet_asphalt",
+                   initial_speed=20.0, observation="true")
+    ideal = []
+    for k in (0.85, 1.0, 1.15):
+        env.reset(seed=0, options={"normal_load": k * CAR.normal_load})
+        ideal.append(env.unwrapped.ideal_distance)
+    assert max(ideal) / min(ideal) < 1.03
+    # and it is the half car's, not the quarter car's: longer than v²/(2g μ_peak)
+    mu_pk = T.peak("wet_asphalt", normal_load=CAR.normal_load, speed=10.0)[1]
+    assert ideal[1] > 20.0**2 / (2 * GRAVITY * mu_pk)
+
+
+@pytest.mark.parametrize("controller", ["full_brake", "pid_slip", "oracle"])
+def test_multibody_efficiency_is_at_most_one(controller: str) -> None:
+    env = gym.make("tire_env/ABS-v0", world="multibody", surface="wet_asphalt",
+                   initial_speed=15.0, observation="both")
+    ctrl = make_controller(controller, env)
+    obs, info = env.reset(seed=0)
+    ctrl.reset()
+    while True:
+        obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+        if term or trunc:
+            break
+    assert term and 0.0 < info["episode_metrics"]["efficiency"] <= 1.0, info["episode_metrics"]
+
+
+# --- load randomisation is a payload by default ---------------------------------------------
+
+def _locked_stop(**kw) -> list[float]:
+    env = gym.make("tire_env/ABS-v0", surface="wet_asphalt", initial_speed=20.0,
+                   observation="true", **kw)
+    out = []
+    for k in (0.85, 1.0, 1.15):
+        env.reset(seed=0, options={"normal_load": k * CAR.normal_load})
+        while True:
+            _, _, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
+            if term or trunc:
+                break
+        out.append(info["episode_metrics"]["stopping_distance"])
+    return out
+
+
+def test_a_drawn_load_is_a_payload_and_downforce_is_an_option() -> None:
+    payload = _locked_stop()
+    # mass and load together: the locked stop hardly moves (it was 342/291/253 m-like)
+    assert max(payload) / min(payload) < 1.05
+    down = _locked_stop(load_model="downforce")
+    assert down[0] / down[2] == pytest.approx(1.15 / 0.85, rel=0.05)
+    with pytest.raises(ValueError, match="load_model"):
+        gym.make("tire_env/ABS-v0", load_model="ballast")
+    with pytest.raises(ValueError, match="load_model"):
+        gym.make("tire_env/ABS-v0", world="multibody", load_model="downforce")
+
+
+def test_randomised_episodes_carry_their_payload_mass() -> None:
+    env = gym.make("tire_env/ABS-v0", randomize=True, observation="true")
+    for seed in range(5):
+        env.reset(seed=seed)
+        u = env.unwrapped
+        fz = u.scenario.normal_load
+        assert u.world.model.mass == pytest.approx(CAR.mass * fz / CAR.normal_load,
+                                                   rel=1e-12)
+        assert u.ideal_distance == pytest.approx(ideal_stop(
+            u.scenario.initial_speed, u.scenario.road, CAR, fz)[0], rel=1e-12)
+
+
+# --- the hydraulic brake -------------------------------------------------------------------
+
+def _brake_response(vehicle, cmd_fn, t_end: float = 0.3, dt: float = 1e-3) -> np.ndarray:
+    world = QuasiStaticWorld(vehicle, "dry_asphalt", dt=dt)
+    world.reset(20.0, omega=20.0 / vehicle.rolling_radius)
+    out = []
+    for k in range(int(round(t_end / dt))):
+        world.step(cmd_fn(k * dt))
+        out.append(world.state.brake)
+    return np.array(out)
+
+
+def test_hydraulic_brake_builds_at_25_knm_per_s_with_a_20_ms_lag_and_dumps_faster() -> None:
+    br = CAR.brake
+    assert (br.rate_limit, br.dump_rate, br.time_constant) == (2.5e4, 6.25e4, 0.02)
+    up = _brake_response(CAR, lambda t: 2500.0)
+    rate = np.diff(up) / 1e-3
+    # the build-rate limit, held until the lag's own rate (τ_max − τ)/T falls below it at
+    # τ = 2500 − 0.02·25e3 = 2000 N m; then the exponential tail: 90 % at
+    # 2000/25e3 + T·ln(500/250)
+    assert rate.max() == pytest.approx(2.5e4, rel=1e-9)
+    t_90 = (np.argmax(up >= 0.9 * 2500.0) + 1) * 1e-3
+    assert t_90 == pytest.approx(2000.0 / 2.5e4 + 0.02 * math.log(500.0 / 250.0), abs=2e-3)
+    down = _brake_response(CAR, lambda t: 2500.0 if t < 0.2 else 0.0)
+    fall = -np.diff(down[200:]) / 1e-3
+    assert fall.max() == pytest.approx(6.25e4, rel=1e-9)  # dumps 2.5× faster
+    t_dump = (np.argmax(down[200:] <= 0.1 * down[199]) + 1) * 1e-3
+    assert t_dump < 0.6 * t_90
+
+
+def test_brake_by_wire_is_the_named_fast_option() -> None:
+    bbw = CAR.with_brake("brake_by_wire").brake
+    assert (bbw.rate_limit, bbw.dump_rate, bbw.time_constant, bbw.max_torque) == (
+        6.0e4, 6.0e4, 0.01, 2500.0)
+    env = gym.make("tire_env/ABS-v0", brake="brake_by_wire")
+    assert env.unwrapped.vehicle.brake == bbw
+    with pytest.raises(ValueError, match="brake"):
+        gym.make("tire_env/ABS-v0", brake="drum")
+    # the wheel locks later after a full-brake onset with the hydraulic brake
+    def lock_time(vehicle) -> float:
+        r = simulate(vehicle, "dry_asphalt", 27.78, 2500.0)
+        return float(r["t"][np.argmax(r["slip"] < -0.9)])
+    fast, hydraulic = lock_time(CAR.with_brake("brake_by_wire")), lock_time(CAR)
+    assert hydraulic > fast + 0.03
+
+
+def test_discrete_valves_build_hold_and_dump_at_the_modulator_rates() -> None:
+    env = gym.make("tire_env/ABS-v0", action_type="discrete", observation="true")
+    env.reset(seed=0)
+    u = env.unwrapped
+    assert u.build_rate == pytest.approx(2.5e4 / 2500.0)
+    assert u.dump_rate == pytest.approx(6.25e4 / 2500.0)
+    for _ in range(5):
+        env.step(2)  # build
+    held = float(u.world.state.brake)
+    assert held > 0.0
+    env.step(1)  # hold: both valves closed, the torque stays
+    after = float(u.world.state.brake)
+    assert after == pytest.approx(held, rel=1e-6)
+    env.step(0)  # dump
+    assert float(u.world.state.brake) < held
