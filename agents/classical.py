@@ -316,7 +316,7 @@ class Oracle(PIDSlip):
     tasks = ("abs", "traction")
     needs_true = True
 
-    def __init__(self, env: Any, *, kp: float = 4.0, ki: float = 40.0, ff_share: float = 0.93,
+    def __init__(self, env: Any, *, kp: float = 1.0, ki: float = 10.0, ff_share: float = 0.93,
                  lead: bool = True):
         super().__init__(env, kp=kp, ki=ki)
         self.ff_share = ff_share
@@ -326,10 +326,10 @@ class Oracle(PIDSlip):
         t = info["true"]
         v = self.env.vehicle
         tau_max = v.brake.max_torque if self.task == "abs" else v.motor.max_torque
-        # most of the torque that holds the wheel at the peak force, plus the slip loop's
-        # (non-negative) correction on top
+        # most of the torque that holds the wheel at the peak force, and the slip loop's
+        # correction (negative too: a wheel deep in slip is released below it)
         ff = self.ff_share * t["rolling_radius"] * t["mu_peak"] * t["normal_load"] / tau_max
-        u = ff + self.control(t["slip"], t["slip_peak"], speed=t["speed"])
+        u = self.control(t["slip"], t["slip_peak"], ff, speed=t["speed"])
         if self.lead and self.task == "abs" and v.brake.time_constant > 0.0:
             # knowing the actual brake torque, command past the target so that the
             # brake's first-order lag reaches it within one control step (its rate limits
