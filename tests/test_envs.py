@@ -144,8 +144,11 @@ def test_full_brake_matches_the_locked_wheel_of_the_physics() -> None:
                        initial_speed=v0)
         _, infos = run(env, np.array([1.0], dtype=np.float32))
         tau = env.unwrapped.vehicle.brake.max_torque
-        ref = simulate("passenger_car", surface, v0, tau)
+        rest = simulate("passenger_car", surface, v0, tau)
+        # the same physics stepped past rest (the env's last control step may end after it)
         k = np.rint(np.array([i["time"] for i in infos]) / env.unwrapped.dt).astype(int)
+        ref = simulate("passenger_car", surface, v0, tau, stop_at_rest=False,
+                       t_max=(k[-1] + 1) * env.unwrapped.dt)
         assert k[-1] < len(ref["t"])
         np.testing.assert_allclose([i["distance"] for i in infos], ref["distance"][k],
                                    rtol=1e-12, atol=1e-12)
@@ -153,7 +156,8 @@ def test_full_brake_matches_the_locked_wheel_of_the_physics() -> None:
                                    rtol=1e-12, atol=1e-12)
         d_env = infos[-1]["episode_metrics"]["stopping_distance"]
         v_end, t_end = infos[-1]["true"]["speed"], infos[-1]["time"]
-        assert 0.0 <= ref["distance"][-1] - d_env <= v_end * (ref["t"][-1] - t_end) + 1e-12
+        assert 0.0 <= rest["distance"][-1] - d_env <= v_end * max(rest["t"][-1] - t_end,
+                                                                 0.0) + 1e-12
 
 
 def test_returns_order_as_stopping_distances() -> None:

@@ -152,7 +152,8 @@ def test_random_actions_in_the_env_never_reach_efficiency_above_one(surface, v0,
 
 @pytest.mark.parametrize("controller", ["full_brake", "rule_based", "pid_slip",
                                         "adaptive_slip", "oracle"])
-@pytest.mark.parametrize("surface", UNIFORM)
+@pytest.mark.parametrize("surface", [  # ice and snow take ~10 s each: run with -m slow
+    pytest.param(s, marks=pytest.mark.slow) if s in ("ice", "snow") else s for s in UNIFORM])
 def test_every_controller_has_efficiency_at_most_one(controller: str, surface: str) -> None:
     v0 = 50 / 3.6
     env = gym.make("tire_env/ABS-v0", surface=surface, initial_speed=v0)
