@@ -1,7 +1,7 @@
 """Single-wheel longitudinal dynamics: body, wheel spin, tire transient, actuators.
 
-Equations (signs: forces on the body positive forward, braking Fx < 0; docs/physics.md),
-one corner of mass m and spin inertia J:
+Equations (docs/physics.md; signs of docs/environments.md "Units and signs": forces on the
+body positive forward, braking Fx < 0), one corner of mass m and spin inertia J:
 
     m·v̇  = Fx − F_aero                                  (body)
     J·ω̇  = τ_drive − τ_brake·sgn(ω) − R_e·Fx − M_rr     (wheel; the brake is Coulomb friction)
@@ -12,8 +12,8 @@ body is contact shear, bounded by μ·Fz. Rolling resistance is the tire's hyste
 normal pressure shifts ahead of the contact centre by e = f_r·R_e, a moment
 M_rr = f_r·Fz·R_e on the wheel against its rolling (Wong 2008, *Theory of Ground
 Vehicles*, 4th ed., §1.2 "Rolling resistance of tires"; Gillespie 1992, *Fundamentals of
-Vehicle Dynamics*, ch. 4 "Road loads"), not a force on the body: it slows the wheel, and the tire's shear then slows the
-body, so a free wheel coasts down at f_r·Fz/(m + J/R_e²). The moment fades linearly to 0
+Vehicle Dynamics*, ch. 4 "Road loads"), not a force on the body: it slows the wheel, and
+the tire's shear then slows the body, so a free wheel coasts down at f_r·Fz/(m + J/R_e²). The moment fades linearly to 0
 below the rolling speed ROLLING_SPEED (at standstill it is 0, and a locked, sliding tire,
 ω = 0, has none); :func:`rolling_moment`.
 
