@@ -480,25 +480,35 @@ class Oracle(PIDSlip):
     tasks = ("abs", "traction")
     needs_true = True
 
-    def __init__(self, env: Any, *, kp: float = 4.0, ki: float = 40.0, ff_share: float = 0.93):
+    def __init__(self, env: Any, *, kp: float = 1.0, ki: float = 10.0, ff_share: float = 0.93,
+                 lead: bool = True):
         super().__init__(env, kp=kp, ki=ki)
         self.ff_share = ff_share
+        self.lead = lead
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         t = info["true"]
         v = self.env.vehicle
         tau_max = v.brake.max_torque if self.task == "abs" else v.motor.max_torque
-        # most of the torque that holds the wheel at the peak force, plus the slip loop's
-        # (non-negative) correction on top. Past the peak the tire gives less than the peak
-        # force: the feed-forward holds what it gives now, or a wheel that has gone past
-        # the peak (the start of a stop on dry cobblestone, whose sliding μ is 2/3 of its
-        # peak) stays locked under a torque above the sliding force's.
+        # most of the torque that holds the wheel at the peak force, and the slip loop's
+        # correction (negative too: a wheel deep in slip is released below it). Past the
+        # peak the tire gives less than the peak force: the feed-forward holds what it
+        # gives now, or a wheel that has gone past the peak (the start of a stop on dry
+        # cobblestone, whose sliding μ is 2/3 of its peak) stays locked under a torque
+        # above the sliding force's.
         mu = t["mu_peak"]
         if abs(t["slip"]) > abs(t["slip_peak"]):
             mu = min(mu, abs(t["mu"]))
         ff = self.ff_share * t["rolling_radius"] * mu * t["normal_load"] / tau_max
-        u = self.control(t["slip"], t["slip_peak"], speed=t["speed"])
-        return self.encode(ff + u)
+        u = self.control(t["slip"], t["slip_peak"], ff, speed=t["speed"])
+        if self.lead and self.task == "abs" and v.brake.time_constant > 0.0:
+            # knowing the actual brake torque, command past the target so that the
+            # brake's first-order lag reaches it within one control step (its rate limits
+            # still bound how fast it gets there)
+            alpha = 1.0 - math.exp(-self.dt / v.brake.time_constant)
+            now = info["brake_torque"] / tau_max
+            u = now + (min(max(u, 0.0), 1.0) - now) / alpha
+        return self.encode(u)
 
 
 CONTROLLERS: dict[str, Callable[..., Controller]] = {
