@@ -359,14 +359,17 @@ def load_shipped(tire_name: str, sample_rate_hz: float = 1000.0,
                  tire_fingerprint: Mapping[str, float] | None = None, *,
                  family: bool = True) -> LoadNetwork:
     """The shipped weights for a tire (preset name) and sample rate: the member of the
-    family (:data:`SHIPPED_RATES`) nearest to the rate (``family=False``: that rate
-    exactly).
+    family (:data:`SHIPPED_RATES`) nearest to the rate among those shipped for this tire
+    (``family=False``: that rate exactly).
 
     Raises:
         ValueError: no weights ship for this tire and rate (the message lists those that
             do), or their metadata does not match.
     """
-    rate = family_rate(sample_rate_hz) if family else float(sample_rate_hz)
+    rate = float(sample_rate_hz)
+    if family:  # the nearest member that ships for this tire
+        have = tuple(r for r in SHIPPED_RATES if shipped_path(tire_name, r).is_file())
+        rate = family_rate(sample_rate_hz, have) if have else rate
     p = shipped_path(tire_name, rate)
     if not p.is_file():
         have = sorted(f.name for f in DATA_DIR.glob("load_net_*.npz"))

@@ -53,6 +53,7 @@ def test_the_family_member_is_the_nearest_in_log_rate():
     assert family_rate(2000.0) == 1000.0 and family_rate(2300.0) == 5000.0
     assert family_rate(20000.0) == 5000.0
     assert set(SHIPPED_RATES) >= {250.0, 1000.0}
+    assert family_rate(3000.0, (250.0, 1000.0)) == 1000.0  # a member that does not ship
 
 
 def test_abs_stop_from_50_kmh_has_a_tire_load_on_most_steps():
