@@ -1,7 +1,7 @@
 """The ``tire-env report`` sub-command (wired into :mod:`agents.cli` by ``register``).
 
     tire-env report [--quick] [--check] [--render] [--only NAME ...] [--skip NAME ...]
-                    [--list] [--root DIR]
+                    [--list] [--jobs N] [--root DIR]
 
 See :mod:`agents.results` for what each flag does and ``docs/architecture.md`` for how
 to add an experiment.
@@ -28,6 +28,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", nargs="+", metavar="NAME", help="these experiments only")
     p.add_argument("--skip", nargs="+", metavar="NAME", help="all but these experiments")
     p.add_argument("--list", action="store_true", help="list the experiments and exit")
+    p.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="worker processes for the scenario suites (same numbers; default 1)")
     p.add_argument("--root", metavar="DIR", default=None,
                    help="repository root holding docs/ and README.md (default: this checkout)")
 
@@ -43,6 +45,12 @@ def run(args: argparse.Namespace) -> int:
               "command runs in a checkout of the repository)", file=sys.stderr)
         return 2
     exps = results.experiments()
+    if not 1 <= args.jobs <= 64:
+        print(f"{prog}: error: --jobs {args.jobs} must be between 1 and 64", file=sys.stderr)
+        return 2
+    from agents import experiments
+
+    experiments.JOBS = args.jobs
     if args.list:
         for name, exp in exps.items():
             kind = ("checked" if exp.checked else "not checked") if exp.run else "tables only"

@@ -217,17 +217,44 @@ ROW_FIELDS = ("efficiency", "stopping_distance_m", "ideal_distance_m", "adhesion
               "max_lock_duration_s", "slip_rmse", "speed_rmse_mps", "mu_rmse")
 
 
+JOBS = 1
+"""Worker processes of the suite experiments (``tire-env report --jobs N``): scenarios are
+seeded one by one, so splitting the surfaces over processes gives the same numbers."""
+
+
 def _compare_rows(controllers: Sequence[str], surfaces: Sequence[str], speeds: Sequence[float],
-                  observations: Sequence[str]) -> Data:
+                  observations: Sequence[str], fields: Sequence[str] = ROW_FIELDS,
+                  **kwargs: Any) -> Data:
+    if JOBS > 1 and len(surfaces) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(JOBS, len(surfaces)),
+                                 mp_context=mp.get_context("spawn")) as pool:
+            parts = [pool.submit(_compare_rows_one, controllers, [s], speeds, observations,
+                                 fields, kwargs) for s in surfaces]
+            rows = [p.result() for p in parts]
+        by_obs: dict[str, Data] = {}
+        for part in rows:  # back into the order one process would give: by observation first
+            for k, v in part.items():
+                by_obs.setdefault(k.rsplit("|", 1)[1], {})[k] = v
+        return {k: v for o in observations for k, v in by_obs.get(o, {}).items()}
+    return _compare_rows_one(controllers, surfaces, speeds, observations, fields, kwargs)
+
+
+def _compare_rows_one(controllers: Sequence[str], surfaces: Sequence[str],
+                      speeds: Sequence[float], observations: Sequence[str],
+                      fields: Sequence[str], kwargs: dict[str, Any]) -> Data:
     from agents.evaluate import compare
 
     rows, _ = compare(list(controllers), list(surfaces), list(speeds), list(observations),
-                      episodes=1, seed=0)
+                      episodes=1, seed=0, **kwargs)
+
     def speed(r: dict[str, Any]) -> float:  # the row's initial speed [km/h]
         return r["initial_speed_kmh"] if "initial_speed_kmh" in r else r["initial_speed"]
 
     return {f"{r['controller']}|{r['surface']}|{speed(r):g}|{r['observation']}":
-            {k: r.get(k) for k in ROW_FIELDS} for r in rows}
+            {k: r.get(k) for k in fields} for r in rows}
 
 
 def run_compare(quick: bool) -> Data:
@@ -365,6 +392,63 @@ register(Experiment(
                 "table above.",
     tolerances=[("*efficiency", 0.002), ("*adhesion_utilization", 0.005),
                 ("*distance_m", 0.05), ("*_s", 0.005), ("*rmse*", 0.002), ("*", 1e-9)]))
+
+
+# --- traction ----------------------------------------------------------------------------------
+
+TRACTION_FIELDS = ("efficiency", "launch_time_s", "ideal_time_s", "beyond_peak_time_s",
+                   "max_beyond_peak_s", "contact_energy_kj", "spin_time_s", "slip_rmse")
+TRACTION_QUICK = (("snow", "wet_asphalt"), (0.0,))
+
+
+def _traction_controllers() -> list[str]:
+    from agents.evaluate import get_suite
+    from agents.rl import default_policy
+
+    names = list(get_suite("traction").controllers)
+    return names + (["ppo"] if default_policy("tire_env/Traction-v0").is_file() else [])
+
+
+def run_traction(quick: bool) -> Data:
+    from agents.evaluate import get_suite
+
+    suite = get_suite("traction")
+    surfaces, speeds = TRACTION_QUICK if quick else (suite.surfaces, suite.speeds_kmh)
+    return {"seed": 0, "rows": _compare_rows(_traction_controllers(), surfaces, speeds,
+                                             ["estimated"], TRACTION_FIELDS, task="traction")}
+
+
+def _traction_table(d: Mapping[str, Data], key: str, digits: int) -> str:
+    rows = d["traction"]["rows"]
+    names: dict[str, None] = {}
+    speeds: dict[str, None] = {}
+    for k in rows:
+        names.setdefault(k.split("|")[0], None)
+        speeds.setdefault(k.split("|")[2], None)
+    out = []
+    for s in _surfaces_in(rows):
+        cells = [s]
+        for c in names:
+            vals = [rows.get(f"{c}|{s}|{v}|estimated") for v in speeds]
+            cells.append(" / ".join(f(r and r[key], digits) for r in vals))
+        out.append(cells)
+    head = " / ".join(f"{float(v):g}" for v in speeds)
+    return md_table([f"surface, from {head} km/h", *names], out)
+
+
+register(Experiment(
+    name="traction", title="Traction control on the launch suite",
+    run=run_traction,
+    tables={"efficiency": lambda d: _traction_table(d, "efficiency", 3),
+            "beyond_peak": lambda d: _traction_table(d, "beyond_peak_time_s", 2)},
+    command="tire-env compare --task traction",
+    description="Launches of the passenger car to 15 m/s with estimated observations, one "
+                "per scenario (seed 0): efficiency T*/T (T* the ideal launch, "
+                "docs/traction.md), then the time spent beyond the peak of the μ–slip "
+                "curve [s]. `full_brake` is full throttle on this task; `snow@5%` is a "
+                "hill start up a 5 % grade on the multibody half car.",
+    tolerances=[("*efficiency", 0.002), ("*_s", 0.02), ("*contact_energy_kj", 0.05),
+                ("*slip_rmse", 0.002), ("*", 1e-9)]))
 
 
 # --- headline rows for the README ------------------------------------------------------------------
