@@ -394,63 +394,6 @@ register(Experiment(
                 ("*distance_m", 0.05), ("*_s", 0.005), ("*rmse*", 0.002), ("*", 1e-9)]))
 
 
-# --- traction ----------------------------------------------------------------------------------
-
-TRACTION_FIELDS = ("efficiency", "launch_time_s", "ideal_time_s", "beyond_peak_time_s",
-                   "max_beyond_peak_s", "contact_energy_kj", "spin_time_s", "slip_rmse")
-TRACTION_QUICK = (("snow", "wet_asphalt"), (0.0,))
-
-
-def _traction_controllers() -> list[str]:
-    from agents.evaluate import get_suite
-    from agents.rl import default_policy
-
-    names = list(get_suite("traction").controllers)
-    return names + (["ppo"] if default_policy("tire_env/Traction-v0").is_file() else [])
-
-
-def run_traction(quick: bool) -> Data:
-    from agents.evaluate import get_suite
-
-    suite = get_suite("traction")
-    surfaces, speeds = TRACTION_QUICK if quick else (suite.surfaces, suite.speeds_kmh)
-    return {"seed": 0, "rows": _compare_rows(_traction_controllers(), surfaces, speeds,
-                                             ["estimated"], TRACTION_FIELDS, task="traction")}
-
-
-def _traction_table(d: Mapping[str, Data], key: str, digits: int) -> str:
-    rows = d["traction"]["rows"]
-    names: dict[str, None] = {}
-    speeds: dict[str, None] = {}
-    for k in rows:
-        names.setdefault(k.split("|")[0], None)
-        speeds.setdefault(k.split("|")[2], None)
-    out = []
-    for s in _surfaces_in(rows):
-        cells = [s]
-        for c in names:
-            vals = [rows.get(f"{c}|{s}|{v}|estimated") for v in speeds]
-            cells.append(" / ".join(f(r and r[key], digits) for r in vals))
-        out.append(cells)
-    head = " / ".join(f"{float(v):g}" for v in speeds)
-    return md_table([f"surface, from {head} km/h", *names], out)
-
-
-register(Experiment(
-    name="traction", title="Traction control on the launch suite",
-    run=run_traction,
-    tables={"efficiency": lambda d: _traction_table(d, "efficiency", 3),
-            "beyond_peak": lambda d: _traction_table(d, "beyond_peak_time_s", 2)},
-    command="tire-env compare --task traction",
-    description="Launches of the passenger car to 15 m/s with estimated observations, one "
-                "per scenario (seed 0): efficiency T*/T (T* the ideal launch, "
-                "docs/traction.md), then the time spent beyond the peak of the μ–slip "
-                "curve [s]. `full_brake` is full throttle on this task; `snow@5%` is a "
-                "hill start up a 5 % grade on the multibody half car.",
-    tolerances=[("*efficiency", 0.002), ("*_s", 0.02), ("*contact_energy_kj", 0.05),
-                ("*slip_rmse", 0.002), ("*", 1e-9)]))
-
-
 # --- headline rows for the README ------------------------------------------------------------------
 
 HEADLINE = ("dry_asphalt", "wet_asphalt", "snow", "dry_asphalt->ice")
