@@ -208,7 +208,7 @@ class LaunchBody(NamedTuple):
 
 
 def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: Any,
-                 body: LaunchBody | None = None) -> Any:
+                 body: LaunchBody | None = None, mass: Any = None) -> Any:
     """a_max [m/s^2]: the largest acceleration of the driven corner at ``speed`` — the
     lesser of what the road and what the motor can give (floats or arrays).
 
@@ -233,6 +233,7 @@ def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: 
     energy (J ω²/2 at the peak slip, < 1 % of the body's kinetic energy for the car),
     which the property test in tests/test_traction.py bounds in practice.
 
+    ``mass``: the corner's m [kg] (default the vehicle's; a payload carried changes it).
     ``body`` (the multibody half car, :class:`LaunchBody`): m is its mass, the grade adds
     m·g·sin θ to both sides, an undriven wheel costs its rolling resistance and spin-up
     (J/R_e²) on both, every driven wheel gives at most its peak force and its motor's
@@ -245,12 +246,14 @@ def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: 
     if body is None:
         body = LaunchBody(mass=vehicle.mass, driven_load=float(np.mean(normal_load)))
         fz = np.asarray(normal_load, dtype=float)
+        m = vehicle.mass if mass is None else np.asarray(mass, dtype=float)
     else:
         fz = np.asarray(body.driven_load, dtype=float)
+        m = body.mass
     n_wheels = body.driven_wheels + body.free_wheels
     drag = 0.5 * vehicle.air_density * vehicle.drag_area / vehicle.wheels * n_wheels * v * v
     theta = math.atan(body.grade / 100.0)
-    grade_force = body.mass * GRAVITY * math.sin(theta)
+    grade_force = m * GRAVITY * math.sin(theta)
     r_e = effective_radius(fz / body.driven_wheels, v, tire)
     j = vehicle.wheel.inertia
     free = body.free_wheels * j / (r_e * r_e)
@@ -258,24 +261,24 @@ def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: 
     motor = vehicle.motor
     tau = np.minimum(motor.max_torque, motor.max_power * r_e / np.maximum(v, 1e-9))
     a_road = (np.asarray(mu_peak, dtype=float) * fz - drag - grade_force - free_force) \
-        / (body.mass + free)
+        / (m + free)
     a_motor = (body.driven_wheels * tau / r_e
                - tire.rolling_resistance * (fz + body.free_load) - drag - grade_force) \
-        / (body.mass + free + body.driven_wheels * j / (r_e * r_e))
+        / (m + free + body.driven_wheels * j / (r_e * r_e))
     out = np.minimum(a_road, a_motor)
     return float(out) if out.ndim == 0 else out
 
 
 @lru_cache(maxsize=256)
 def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float,
-                  body: LaunchBody | None = None
+                  body: LaunchBody | None = None, mass: float | None = None
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a_max, T(v) = ∫₀^v du/a_max, D(v) = ∫₀^v u du/a_max) on :data:`LAUNCH_GRID`;
     T and D are +inf from the first speed the corner cannot accelerate past."""
     per_wheel = normal_load if body is None else body.driven_load / body.driven_wheels
     mu_pk, _ = _peak_table(surface, vehicle.tire, per_wheel, False)
     a_max = launch_limit(np.interp(LAUNCH_GRID, SPEED_GRID, mu_pk), LAUNCH_GRID, vehicle,
-                         normal_load, body)
+                         normal_load, body, mass)
     with np.errstate(divide="ignore"):
         inv = np.where(a_max > 0.0, 1.0 / np.maximum(a_max, 1e-300), np.inf)
     du = np.diff(LAUNCH_GRID)
@@ -289,13 +292,14 @@ def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float,
 
 def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface | Road,
                  vehicle: str | VehicleParams, normal_load: float | None = None,
-                 body: LaunchBody | None = None) -> tuple[float, float]:
+                 body: LaunchBody | None = None, mass: float | None = None
+                 ) -> tuple[float, float]:
     """(T* [s], D* [m]): time and distance of the quickest launch of this driven corner
     from ``initial_speed`` to ``target_speed`` on ``road``, accelerating at
     :func:`launch_limit` of the surface under the wheel all the way.
 
     ``body``: the multibody half car (:class:`LaunchBody`; default the quasi-static
-    corner). Accelerating at the limit everywhere is the quickest launch also across μ-jumps: it
+    corner, of mass ``mass``, default the vehicle's). Accelerating at the limit everywhere is the quickest launch also across μ-jumps: it
     is faster than any other launch at every point of the road (the comparison theorem
     for dv²/dx = 2·a_max(v, x)), so it reaches the target speed first. Raises
     ValueError when the corner cannot reach the target speed on a surface it meets.
@@ -312,7 +316,8 @@ def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface 
     for i, surf in enumerate(rd.surfaces):
         if starts[i + 1] <= x:
             continue
-        _, t_tab, d_tab = _launch_table(surf, p, fz, body)
+        _, t_tab, d_tab = _launch_table(surf, p, fz, body,
+                                        None if mass is None else float(mass))
         t0, d0 = float(np.interp(v, LAUNCH_GRID, t_tab)), float(np.interp(v, LAUNCH_GRID, d_tab))
         t_end, d_end = float(np.interp(v_t, LAUNCH_GRID, t_tab)), \
             float(np.interp(v_t, LAUNCH_GRID, d_tab))
@@ -332,10 +337,11 @@ def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface 
 
 def ideal_launch_time(initial_speed: float, target_speed: float,
                       road: str | Surface | Road, vehicle: str | VehicleParams,
-                      normal_load: float | None = None, body: LaunchBody | None = None
-                      ) -> float:
+                      normal_load: float | None = None, body: LaunchBody | None = None,
+                      mass: float | None = None) -> float:
     """T* [s]: the quickest launch of this corner on ``road`` (:func:`ideal_launch`)."""
-    return ideal_launch(initial_speed, target_speed, road, vehicle, normal_load, body)[0]
+    return ideal_launch(initial_speed, target_speed, road, vehicle, normal_load, body,
+                        mass)[0]
 
 
 def ideal_distance_uniform(initial_speed: float, mu_peak: float, rolling_resistance: float

@@ -103,8 +103,11 @@ class TractionEnv(WheelEnv):
         # the multibody half car: its mass, the rear wheel, the grade (LaunchBody)
         self._launch_body = LaunchBody.for_world(self.world, sc.normal_load) \
             if self.world_kind == "multibody" else None
+        # the corner's mass: a payload carried changes it (the scenario's, where it has one)
+        self._launch_mass = getattr(sc, "mass", 0.0) or None
         t_star, d_star = ideal_launch(sc.initial_speed, self.target_speed, sc.road,
-                                      self.vehicle, sc.normal_load, self._launch_body)
+                                      self.vehicle, sc.normal_load, self._launch_body,
+                                      self._launch_mass)
         self.ideal_time = max(t_star, self.control_dt)
         self.ideal_distance = d_star
         self._acc = {"spin_time": 0.0, "slip_sq": 0.0, "slip_n": 0, "beyond_time": 0.0,
@@ -118,7 +121,8 @@ class TractionEnv(WheelEnv):
         fz = self.scenario.normal_load
         surf = self.world.road.surface_at(prev["distance"])
         mu_pk, k_pk = peak_at(surf, self.vehicle, v0, fz, braking=False)
-        a_max = launch_limit(mu_pk, v0, self.vehicle, fz, self._launch_body)
+        a_max = launch_limit(mu_pk, v0, self.vehicle, fz, self._launch_body,
+                             self._launch_mass)
         slip = float(o.slip)
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - self.spin_penalty * spinning) \

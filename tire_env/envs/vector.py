@@ -1366,6 +1366,7 @@ class TractionVectorEnv(WheelVectorEnv):
         n = self.num_envs
         self.ideal_time = np.ones(n)
         self.ideal_distance = np.ones(n)
+        self.launch_mass = np.full(n, float(self.vehicle.mass))
         self._acc = {k: np.zeros(n) for k in (
             "spin_time", "slip_sq", "slip_n", "beyond_time", "beyond_distance",
             "beyond_run", "beyond_max", "contact_energy")}
@@ -1378,8 +1379,10 @@ class TractionVectorEnv(WheelVectorEnv):
         for i in idx.tolist():
             sc = self.scenarios[i]
             assert sc is not None
+            mass = getattr(sc, "mass", 0.0) or None  # a payload carried changes it
+            self.launch_mass[i] = self.vehicle.mass if mass is None else mass
             t_star, d_star = ideal_launch(sc.initial_speed, tmpl.target_speed, sc.road,
-                                          self.vehicle, sc.normal_load)
+                                          self.vehicle, sc.normal_load, None, mass)
             self.ideal_time[i] = max(t_star, self.control_dt)
             self.ideal_distance[i] = d_star
         for arr in self._acc.values():
@@ -1392,7 +1395,7 @@ class TractionVectorEnv(WheelVectorEnv):
         fz = self.normal_load
         tmpl = self._tmpl
         mu_pk, k_pk = self._roads.peak(self._roads.segment(prev["distance"]), v0)
-        a_max = launch_limit(mu_pk, v0, self.vehicle, fz)
+        a_max = launch_limit(mu_pk, v0, self.vehicle, fz, None, self.launch_mass)
         slip = o["slip"]
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - tmpl.spin_penalty * spinning) \
