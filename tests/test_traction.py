@@ -34,35 +34,43 @@ def _peak_mu(surface: Any, v: float, fz: float) -> float:
     return float(np.max(mu_slip_curve(surface, k, normal_load=fz, speed=v, tire=CAR.tire)))
 
 
-def _reference_launch(road: Road, v0: float, v_target: float, fz: float) -> tuple[float, float]:
-    """(T, D) of the body accelerating at the lesser of the road's peak force and what the
-    motor's torque curve leaves after rolling resistance and the wheel's spin-up:
-    integrated in time with an adaptive Runge-Kutta solver."""
+def _limit(surface: Any, v: float, fz: float) -> float:
+    """The best steady operating point at speed v: over a dense slip search, the lesser of
+    the road's force μ(κ)·Fz and what the motor's curve (MotorParams.torque_limit at the
+    wheel speed (1 + κ)·v/R) leaves after rolling resistance and the wheel's spin-up."""
     m, j = CAR.mass, CAR.wheel.inertia
     f_r = CAR.tire.rolling_resistance
-    drag = 0.5 * CAR.air_density * CAR.drag_area / CAR.wheels
+    drag = 0.5 * CAR.air_density * CAR.drag_area / CAR.wheels * v * v
+    r = float(effective_radius(fz, v, CAR.tire))
+    best = -np.inf
+    k = np.concatenate([np.linspace(0.0, 0.3, 1501), np.linspace(0.3, 1.0, 351)[1:]])
+    mu = mu_slip_curve(surface, k, normal_load=fz, speed=v, tire=CAR.tire)
+    for kappa, mu_k in zip(k, mu, strict=True):
+        omega = (1.0 + kappa) * v / r
+        tau = CAR.motor.torque_limit(omega) if omega > 0 else CAR.motor.max_torque
+        a_road = (mu_k * fz - drag) / m
+        a_motor = (tau / r - f_r * fz - drag) / (m + (1.0 + kappa) * j / r**2)
+        best = max(best, min(a_road, a_motor))
+    return best
 
-    def accel(v: float, x: float) -> float:
-        r = float(effective_radius(fz, v, CAR.tire))
-        fx_road = _peak_mu(road.surface_at(x), v, fz) * fz
-        tau = CAR.motor.torque_limit(v / r) if v > 0 else CAR.motor.max_torque
-        a_road = (fx_road - drag * v * v) / m
-        a_motor = (tau / r - f_r * fz - drag * v * v) / (m + j / r**2)
-        return min(a_road, a_motor)
+
+def _reference_launch(road: Road, v0: float, v_target: float, fz: float) -> tuple[float, float]:
+    """(T, D) of the body accelerating at :func:`_limit` of the surface under it,
+    integrated in time with an adaptive Runge-Kutta solver."""
 
     def rhs(t: float, y: np.ndarray) -> list[float]:
-        return [accel(y[0], y[1]), y[0]]
+        return [_limit(road.surface_at(y[1]), max(y[0], 0.0), fz), y[0]]
 
     def reached(t: float, y: np.ndarray) -> float:
         return y[0] - v_target
 
     reached.terminal = True  # type: ignore[attr-defined]
-    sol = solve_ivp(rhs, (0.0, 200.0), [v0, 0.0], events=reached, rtol=1e-8, atol=1e-8,
-                    max_step=0.05)
+    sol = solve_ivp(rhs, (0.0, 200.0), [v0, 0.0], events=reached, rtol=1e-6, atol=1e-6,
+                    max_step=0.25)
     return float(sol.t_events[0][0]), float(sol.y_events[0][0][1])
 
 
-@pytest.mark.parametrize("surface", ["snow", "wet_asphalt", "dry_asphalt", "cobblestone_wet"])
+@pytest.mark.parametrize("surface", ["snow", "wet_asphalt", "dry_asphalt", "cobblestone_dry"])
 def test_ideal_launch_equals_an_independent_integration(surface: str) -> None:
     fz = CAR.normal_load
     t_ref, d_ref = _reference_launch(Road.uniform(surface), 0.0, 15.0, fz)
@@ -92,18 +100,23 @@ def test_ideal_launch_on_ice_is_the_friction_limit_in_closed_form() -> None:
 def test_motor_limit_binds_on_dry_asphalt_and_the_power_curve_at_speed() -> None:
     fz = CAR.normal_load
     r = float(effective_radius(fz, 1.0, CAR.tire))
-    m_eff = CAR.mass + CAR.wheel.inertia / r**2
-    a = launch_limit(_peak_mu("dry_asphalt", 1.0, fz), 1.0, CAR, fz)
-    # μ_peak·Fz/m ≈ 12.5 m/s^2 on dry asphalt; the motor's 1200 N m leave less
-    assert a == pytest.approx((CAR.motor.max_torque / r - CAR.tire.rolling_resistance * fz)
-                              / m_eff, rel=1e-9)
-    r20 = float(effective_radius(fz, 20.0, CAR.tire))
-    a20 = launch_limit(2.0, 20.0, CAR, fz)
-    assert a20 == pytest.approx((CAR.motor.max_power / 20.0 - CAR.tire.rolling_resistance * fz)
-                                / (CAR.mass + CAR.wheel.inertia / r20**2), rel=1e-9)
+    # μ_peak·Fz/m ≈ 12.5 m/s^2 on dry asphalt; the motor's 1200 N m leave less, and at a
+    # crawl the slip the force needs costs only the wheel's extra spin-up
+    a = launch_limit("dry_asphalt", CAR, 1.0, fz)
+    a_rolling = (CAR.motor.max_torque / r - CAR.tire.rolling_resistance * fz) \
+        / (CAR.mass + CAR.wheel.inertia / r**2)
+    assert 0.99 * a_rolling < a < a_rolling
+    # at 20 m/s the power binds, at the slip the force needs: below P/v
+    a20 = launch_limit("dry_asphalt", CAR, 20.0, fz)
+    assert a20 < (CAR.motor.max_power / 20.0 - CAR.tire.rolling_resistance * fz) / CAR.mass
+    assert a20 == pytest.approx(_limit("dry_asphalt", 20.0, fz), rel=1e-3)
     # snow: the road binds
-    mu = _peak_mu("snow", 5.0, fz)
-    assert launch_limit(mu, 5.0, CAR, fz) == pytest.approx(mu * fz / CAR.mass, rel=1e-9)
+    assert launch_limit("snow", CAR, 5.0, fz) == pytest.approx(
+        _peak_mu("snow", 5.0, fz) * fz / CAR.mass, rel=2e-3)
+    # dry cobblestone peaks at κ ≈ 0.65 at 20 m/s (a higher μ than dry asphalt's there):
+    # the best operating point trades slip for power and gets less than on asphalt
+    assert _peak_mu("cobblestone_dry", 20.0, fz) > 0.75
+    assert launch_limit("cobblestone_dry", CAR, 20.0, fz) < 0.95 * a20
 
 
 def test_ideal_launch_rejects_what_cannot_be_reached() -> None:

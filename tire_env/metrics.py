@@ -207,66 +207,82 @@ class LaunchBody(NamedTuple):
                    free_wheels=0 if both else 1, grade=float(world.profile.grade))
 
 
-def launch_limit(mu_peak: Any, speed: Any, vehicle: VehicleParams, normal_load: Any,
-                 body: LaunchBody | None = None, mass: Any = None) -> Any:
-    """a_max [m/s^2]: the largest acceleration of the driven corner at ``speed`` — the
-    lesser of what the road and what the motor can give (floats or arrays).
+_LAUNCH_SLIPS = np.concatenate([np.linspace(0.0, 0.3, 601), np.linspace(0.3, 1.0, 351)[1:]])
+"""Drive slips over which :func:`launch_limit_table` looks for the best operating point."""
 
-    Road: the only horizontal forces on the body besides aero and gravity are the contact
-    shears, the driven wheel's at most the curve's driving peak,
 
-        m·a ≤ μ_peak(v)·Fz − F_aero(v).
+@lru_cache(maxsize=512)
+def launch_limit_table(surface: Surface, vehicle: VehicleParams, normal_load: float,
+                       body: LaunchBody | None = None, mass: float | None = None
+                       ) -> np.ndarray:
+    """a_max [m/s^2] on :data:`SPEED_GRID`: the largest acceleration of the driven corner
+    — the best steady operating point of what the road and the motor can give together.
 
-    Motor: the wheel's spin balance J·ω̇ = τ − R_e·Fx − f_r·Fz·R_e (rolling resistance a
-    moment on the wheel) with the body's m·a = Fx − F_aero gives, for a wheel that keeps
-    at least rolling speed (ω ≥ v/R_e, ω̇ ≥ a/R_e),
+    At a drive slip κ the road gives the body m·a = μ(κ, v)·Fz − F_aero(v), μ the
+    steady-state μ–slip curve (the only horizontal forces on the body besides aero are
+    the contact shears). The wheel then turns at ω = (1 + κ)·v/R_e, where the motor's
+    torque and power curve gives τ_lim(ω) = min(τ_max, P_max/ω)
+    (:meth:`~tire_env.params.MotorParams.torque_limit`), and its spin balance
+    J·ω̇ = τ − R_e·Fx − f_r·Fz·R_e (rolling resistance a moment on the wheel) with
+    ω̇ = (1 + κ)·a/R_e leaves the body
 
-        (m + J/R_e²)·a ≤ τ_lim(v/R_e)/R_e − f_r·Fz − F_aero(v),
+        (m + (1 + κ)·J/R_e²)·a = τ_lim(ω)/R_e − f_r·Fz − F_aero(v).
 
-    τ_lim(ω) = min(τ_max, P_max/ω) the motor's torque and power curve
-    (:meth:`~tire_env.params.MotorParams.torque_limit`), largest at the smallest wheel
-    speed. Both are bounds whether rolling resistance acts on the wheel or, as a drag
-    f_r·Fz, on the body (the motor bound's momentum loses f_r·Fz either way; the road
-    bound does not subtract it). The motor's lag and any slip above rolling only lower
-    what is reachable, so a_max is an upper bound of every launch; a wheel that is spun up
-    and then let down again as a flywheel could in principle return a little of its spin
-    energy (J ω²/2 at the peak slip, < 1 % of the body's kinetic energy for the car),
-    which the property test in tests/test_traction.py bounds in practice.
+    a_max(v) = max over κ of the lesser of the two. Both sides are bounds whether rolling
+    resistance acts on the wheel or, as a drag f_r·Fz, on the body (the motor side's
+    momentum loses f_r·Fz either way; the road side does not subtract it). The slip the
+    force needs matters once the power limits: at the force it transmits the wheel turns
+    faster than the body, so P/ω gives less than P/v (on dry cobblestone, whose peak is at
+    a slip of 0.65–1, by 10–15 %). The motor's lag and the transients only lower what is
+    reachable. What the bound does not cover is a wheel driven through slip oscillations
+    (the power curve is convex in ω) or used as a flywheel; the property test in
+    tests/test_traction.py checks that no controller and no random action sequence
+    beats it.
 
     ``mass``: the corner's m [kg] (default the vehicle's; a payload carried changes it).
     ``body`` (the multibody half car, :class:`LaunchBody`): m is its mass, the grade adds
     m·g·sin θ to both sides, an undriven wheel costs its rolling resistance and spin-up
-    (J/R_e²) on both, every driven wheel gives at most its peak force and its motor's
-    curve. The loads are the static ones; load transfer under acceleration takes load off
-    the front wheel, so the bound stays one (by μ·h/L of the front wheel's share, ~4 % on
-    snow, looser for front-wheel drive).
+    (J/R_e²) on both, every driven wheel gives at most its share and its motor's curve.
+    The loads are the static ones; load transfer under acceleration takes load off the
+    front wheel, so the bound stays one (loose by μ·h/L of the front wheel's share, ~4 %
+    on snow).
     """
     tire = vehicle.tire
-    v = np.maximum(np.asarray(speed, dtype=float), 0.0)
     if body is None:
-        body = LaunchBody(mass=vehicle.mass, driven_load=float(np.mean(normal_load)))
-        fz = np.asarray(normal_load, dtype=float)
-        m = vehicle.mass if mass is None else np.asarray(mass, dtype=float)
-    else:
-        fz = np.asarray(body.driven_load, dtype=float)
-        m = body.mass
-    n_wheels = body.driven_wheels + body.free_wheels
-    drag = 0.5 * vehicle.air_density * vehicle.drag_area / vehicle.wheels * n_wheels * v * v
-    theta = math.atan(body.grade / 100.0)
-    grade_force = m * GRAVITY * math.sin(theta)
-    r_e = effective_radius(fz / body.driven_wheels, v, tire)
+        body = LaunchBody(mass=vehicle.mass if mass is None else float(mass),
+                          driven_load=float(normal_load))
+    m, fz, n_d = body.mass, body.driven_load, body.driven_wheels
+    per_wheel = fz / n_d
     j = vehicle.wheel.inertia
-    free = body.free_wheels * j / (r_e * r_e)
-    free_force = tire.rolling_resistance * body.free_load
+    f_r = tire.rolling_resistance
+    grade_force = m * GRAVITY * math.sin(math.atan(body.grade / 100.0))
     motor = vehicle.motor
-    tau = np.minimum(motor.max_torque, motor.max_power * r_e / np.maximum(v, 1e-9))
-    a_road = (np.asarray(mu_peak, dtype=float) * fz - drag - grade_force - free_force) \
-        / (m + free)
-    a_motor = (body.driven_wheels * tau / r_e
-               - tire.rolling_resistance * (fz + body.free_load) - drag - grade_force) \
-        / (m + free + body.driven_wheels * j / (r_e * r_e))
-    out = np.minimum(a_road, a_motor)
-    return float(out) if out.ndim == 0 else out
+    k = _LAUNCH_SLIPS
+    out = np.empty_like(SPEED_GRID)
+    for i, v in enumerate(SPEED_GRID):
+        r_e = float(effective_radius(per_wheel, v, tire))
+        drag = 0.5 * vehicle.air_density * vehicle.drag_area / vehicle.wheels \
+            * (n_d + body.free_wheels) * v * v
+        free = body.free_wheels * j / (r_e * r_e)
+        mu = mu_slip_curve(surface, k, normal_load=per_wheel, speed=float(v), tire=tire)
+        a_road = (mu * fz - drag - grade_force - f_r * body.free_load) / (m + free)
+        omega = (1.0 + k) * v / r_e
+        tau = np.minimum(motor.max_torque, motor.max_power / np.maximum(omega, 1e-9))
+        a_motor = (n_d * tau / r_e - f_r * (fz + body.free_load) - drag - grade_force) \
+            / (m + free + n_d * (1.0 + k) * j / (r_e * r_e))
+        out[i] = float(np.max(np.minimum(a_road, a_motor)))
+    out.setflags(write=False)
+    return out
+
+
+def launch_limit(surface: Surface, vehicle: VehicleParams, speed: Any, normal_load: float,
+                 body: LaunchBody | None = None, mass: float | None = None) -> Any:
+    """a_max [m/s^2] at ``speed`` (a float or an array) on ``surface``
+    (:func:`launch_limit_table`, interpolated in speed)."""
+    tab = launch_limit_table(surface, vehicle, float(normal_load), body,
+                             None if mass is None else float(mass))
+    out = np.interp(np.asarray(speed, dtype=float), SPEED_GRID, tab)
+    return float(out) if np.ndim(out) == 0 else out
 
 
 @lru_cache(maxsize=256)
@@ -275,10 +291,8 @@ def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float,
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(a_max, T(v) = ∫₀^v du/a_max, D(v) = ∫₀^v u du/a_max) on :data:`LAUNCH_GRID`;
     T and D are +inf from the first speed the corner cannot accelerate past."""
-    per_wheel = normal_load if body is None else body.driven_load / body.driven_wheels
-    mu_pk, _ = _peak_table(surface, vehicle.tire, per_wheel, False)
-    a_max = launch_limit(np.interp(LAUNCH_GRID, SPEED_GRID, mu_pk), LAUNCH_GRID, vehicle,
-                         normal_load, body, mass)
+    a_max = np.interp(LAUNCH_GRID, SPEED_GRID,
+                      launch_limit_table(surface, vehicle, normal_load, body, mass))
     with np.errstate(divide="ignore"):
         inv = np.where(a_max > 0.0, 1.0 / np.maximum(a_max, 1e-300), np.inf)
     du = np.diff(LAUNCH_GRID)

@@ -48,10 +48,11 @@ class TractionEnv(WheelEnv):
     motor's τ_max in place of the brake torque, and the driving-side peak.
 
     ## Rewards
-    With T* the ideal launch time and a_max(v, x) its acceleration — the lesser of the
-    road's limit μ_peak,drive(v)·Fz/m and the motor's torque and power curve with the
-    wheel's spin inertia and rolling resistance, all the way
-    (:func:`tire_env.metrics.launch_limit`, :func:`tire_env.metrics.ideal_launch`; in the
+    With T* the ideal launch time and a_max(v, x) its acceleration — the best steady
+    operating point of the road's μ–slip curve and the motor's torque and power curve at
+    the wheel speed that slip needs, with the wheel's spin inertia and rolling
+    resistance, all the way (:func:`tire_env.metrics.launch_limit_table`,
+    :func:`tire_env.metrics.ideal_launch`; in the
     multibody world for the half car on its grade, :class:`~tire_env.metrics.LaunchBody`):
 
         r = (a / a_max)·Δt/T*  −  Δt/T*  −  spin_penalty·[κ > 0.5]·Δt/T*
@@ -120,9 +121,8 @@ class TractionEnv(WheelEnv):
         v0, v = prev["speed"], float(s.v)
         fz = self.scenario.normal_load
         surf = self.world.road.surface_at(prev["distance"])
-        mu_pk, k_pk = peak_at(surf, self.vehicle, v0, fz, braking=False)
-        a_max = launch_limit(mu_pk, v0, self.vehicle, fz, self._launch_body,
-                             self._launch_mass)
+        _, k_pk = peak_at(surf, self.vehicle, v0, fz, braking=False)
+        a_max = launch_limit(surf, self.vehicle, v0, fz, self._launch_body, self._launch_mass)
         slip = float(o.slip)
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - self.spin_penalty * spinning) \

@@ -76,7 +76,13 @@ from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
 from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv, beyond_peak_slip
-from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch, ideal_stop, launch_limit
+from tire_env.metrics import (
+    SPEED_GRID,
+    _peak_table,
+    ideal_launch,
+    ideal_stop,
+    launch_limit_table,
+)
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
 from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
@@ -1367,6 +1373,8 @@ class TractionVectorEnv(WheelVectorEnv):
         self.ideal_time = np.ones(n)
         self.ideal_distance = np.ones(n)
         self.launch_mass = np.full(n, float(self.vehicle.mass))
+        # a_max on SPEED_GRID of each env's road segments (launch_limit_table)
+        self._amax = np.zeros((n, 1, len(SPEED_GRID)))
         self._acc = {k: np.zeros(n) for k in (
             "spin_time", "slip_sq", "slip_n", "beyond_time", "beyond_distance",
             "beyond_run", "beyond_max", "contact_energy")}
@@ -1383,6 +1391,13 @@ class TractionVectorEnv(WheelVectorEnv):
             self.launch_mass[i] = self.vehicle.mass if mass is None else mass
             t_star, d_star = ideal_launch(sc.initial_speed, tmpl.target_speed, sc.road,
                                           self.vehicle, sc.normal_load, None, mass)
+            segs = sc.road.segments
+            if len(segs) > self._amax.shape[1]:
+                self._amax = np.pad(self._amax, ((0, 0), (0, len(segs) - self._amax.shape[1]),
+                                                 (0, 0)))
+            for k, (_, surf) in enumerate(segs):
+                self._amax[i, k] = launch_limit_table(surf, self.vehicle,
+                                                      float(sc.normal_load), None, mass)
             self.ideal_time[i] = max(t_star, self.control_dt)
             self.ideal_distance[i] = d_star
         for arr in self._acc.values():
@@ -1392,10 +1407,17 @@ class TractionVectorEnv(WheelVectorEnv):
         s, o = self.state, self._out
         dt = self.control_dt
         v0, v = prev["speed"], s.v
-        fz = self.normal_load
         tmpl = self._tmpl
-        mu_pk, k_pk = self._roads.peak(self._roads.segment(prev["distance"]), v0)
-        a_max = launch_limit(mu_pk, v0, self.vehicle, fz, None, self.launch_mass)
+        seg = self._roads.segment(prev["distance"])
+        _, k_pk = self._roads.peak(seg, v0)
+        tab = self._amax[np.arange(self.num_envs), seg]
+        grid = SPEED_GRID
+        v = np.minimum(np.maximum(v0, 0.0), grid[-1])
+        j = np.minimum(np.searchsorted(grid, v, side="right") - 1, len(grid) - 2)
+        rows = np.arange(self.num_envs)
+        y0, y1 = tab[rows, j], tab[rows, j + 1]
+        a_max = np.where(v >= grid[-1], tab[:, -1],
+                         (y1 - y0) / (grid[j + 1] - grid[j]) * (v - grid[j]) + y0)
         slip = o["slip"]
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - tmpl.spin_penalty * spinning) \
