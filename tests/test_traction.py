@@ -160,15 +160,19 @@ class RandomActions:
         return self.a
 
 
-TRACTION_ROADS = [{"surface": s} for s in UNIFORM] + [
-    {"road": Road.mu_jump("snow", "wet_asphalt", 5.0)},
-    {"road": Road.mu_jump("wet_asphalt", "ice", 5.0)},
+FAST = ("wet_asphalt", "dry_asphalt", "cobblestone_dry")
+"""Short launches, and the surfaces where the motor binds (full throttle is within 0.3 %
+of T* on dry cobblestone): these run by default, the rest with -m slow."""
+TRACTION_ROADS = [pytest.param({"surface": s}, id=s,
+                               marks=() if s in FAST else pytest.mark.slow) for s in UNIFORM] + [
+    pytest.param({"road": Road.mu_jump("snow", "wet_asphalt", 5.0)}, id="snow->wet",
+                 marks=pytest.mark.slow),
+    pytest.param({"road": Road.mu_jump("wet_asphalt", "ice", 5.0)}, id="wet->ice",
+                 marks=pytest.mark.slow),
 ]
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("options", TRACTION_ROADS,
-                         ids=[o.get("surface") or "jump" for o in TRACTION_ROADS])
+@pytest.mark.parametrize("options", TRACTION_ROADS)
 def test_no_launch_beats_the_ideal(options: dict[str, Any]) -> None:
     env = gym.make("tire_env/Traction-v0", observation="both", target_speed=8.0)
     effs = {}
@@ -212,8 +216,8 @@ def _falls_after_peak(surface: str) -> bool:
     return float(mu[-1]) < 0.95 * float(mu.max())
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("surface", UNIFORM)
+@pytest.mark.parametrize("surface", [pytest.param(s, marks=() if s in FAST else
+                                                   pytest.mark.slow) for s in UNIFORM])
 def test_tcs_holds_the_peak_and_beats_full_torque(surface: str) -> None:
     env = gym.make("tire_env/Traction-v0", observation="estimated")
     tcs = _run(env, make_controller("tcs", env), {"surface": surface})
