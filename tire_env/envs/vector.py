@@ -1437,12 +1437,12 @@ class TractionVectorEnv(WheelVectorEnv):
         _, k_pk = self._roads.peak(seg, v0)
         tab = self._amax[np.arange(self.num_envs), seg]
         grid = SPEED_GRID
-        v = np.minimum(np.maximum(v0, 0.0), grid[-1])
-        j = np.minimum(np.searchsorted(grid, v, side="right") - 1, len(grid) - 2)
+        u = np.minimum(np.maximum(v0, 0.0), grid[-1])  # np.interp of the table at v0
+        j = np.minimum(np.searchsorted(grid, u, side="right") - 1, len(grid) - 2)
         rows = np.arange(self.num_envs)
         y0, y1 = tab[rows, j], tab[rows, j + 1]
-        a_max = np.where(v >= grid[-1], tab[:, -1],
-                         (y1 - y0) / (grid[j + 1] - grid[j]) * (v - grid[j]) + y0)
+        a_max = np.where(u >= grid[-1], tab[:, -1],
+                         (y1 - y0) / (grid[j + 1] - grid[j]) * (u - grid[j]) + y0)
         slip = o["slip"]
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - tmpl.spin_penalty * spinning) \
