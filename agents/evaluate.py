@@ -23,6 +23,7 @@ import numpy as np
 
 import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import CONTROLLERS, make_controller
+from agents.scoring import score_episode
 from tire_env.metrics import ideal_stopping_distance
 from tire_env.surfaces import SURFACES, Road
 
@@ -80,14 +81,14 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
         if term or trunc:
             break
     traces = {k: np.array(c) for k, c in zip(keys, zip(*rows, strict=True), strict=True)}
-    m = info.get("episode_metrics") or env.unwrapped._episode_metrics()
+    m = score_episode(env, info, term)  # the scoring rl.run_scenarios uses too
     row = {
         "stopping_distance_m": m["stopping_distance"], "ideal_distance_m": m["ideal_distance"],
         "efficiency": m["efficiency"], "adhesion_utilization": m["adhesion_utilization"],
         "lock_time_s": m["lock_time"], "max_lock_duration_s": m["max_lock_duration"],
         "slip_rmse": m["slip_rmse"], "speed_rmse_mps": m["speed_rmse"], "mu_rmse": m["mu_rmse"],
         "load_error_pct": m["load_error_pct"], "stopping_time_s": m["stopping_time"],
-        "truncated": bool(trunc and not term),
+        "finished": m["finished"],
     }
     return Episode(row, traces)
 
@@ -148,13 +149,14 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] = DEFAULT_SURFAC
                             traces[(c, label, v_kmh, obs_mode)] = res.traces
                         if progress:
                             progress(f"{obs_mode:9s} {label:18s} {v_kmh:5.0f} km/h {c:14s} "
-                                     f"eff {row['efficiency']:.3f}")
+                                     f"eff {_cell(row['efficiency'], '.3f')}")
         env.close()
     return rows, traces
 
 
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean over episodes per (controller, surface, speed, observation)."""
+    """Mean over episodes per (controller, surface, speed, observation), and how many of
+    them finished (a stop cut by the time limit has no distance or efficiency)."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
         groups.setdefault((r["controller"], r["surface"], r["initial_speed"],
@@ -162,26 +164,34 @@ def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for (c, s, v, o), rs in groups.items():
         row: dict[str, Any] = {"controller": c, "surface": s, "initial_speed": v,
-                               "observation": o, "episodes": len(rs)}
-        for k in ROW_KEYS[5:]:
-            row[k] = float(np.mean([r[k] for r in rs]))
+                               "observation": o, "episodes": len(rs),
+                               "finished": sum(bool(r["finished"]) for r in rs)}
+        for k in ROW_KEYS[5:]:  # over the episodes that have the figure; None: none has
+            vals = [float(r[k]) for r in rs if r[k] is not None]
+            row[k] = float(np.mean(vals)) if vals else None
         out.append(row)
     return out
 
 
+def _cell(value: Any, fmt: str) -> str:
+    return "–" if value is None else format(value, fmt)
+
+
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """Markdown table of the aggregated rows."""
-    head = ("| controller | surface | v0 km/h | obs | d [m] | d* [m] | efficiency | ε | "
-            "lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n|---|---|---|---|---|---|---|---|---|---"
-            "|---|---|")
+    """Markdown table of the aggregated rows ("stopped": episodes that ended at
+    standstill; – where a figure is not defined, e.g. no stop finished)."""
+    head = ("| controller | surface | v0 km/h | obs | stopped | d [m] | d* [m] | efficiency | "
+            "ε | lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n|---|---|---|---|---|---|---|---|"
+            "---|---|---|---|---|")
     lines = [head]
     for r in rows:
         lines.append(
             f"| {r['controller']} | {r['surface']} | {r['initial_speed']:.0f} | "
-            f"{r['observation']} | {r['stopping_distance_m']:.2f} | {r['ideal_distance_m']:.2f} "
-            f"| {r['efficiency']:.3f} | {r['adhesion_utilization']:.3f} | "
-            f"{r['lock_time_s']:.2f} | {r['slip_rmse']:.3f} | {r['speed_rmse_mps']:.3f} | "
-            f"{r['mu_rmse']:.3f} |")
+            f"{r['observation']} | {r['finished']}/{r['episodes']} | "
+            f"{_cell(r['stopping_distance_m'], '.2f')} | {_cell(r['ideal_distance_m'], '.2f')} "
+            f"| {_cell(r['efficiency'], '.3f')} | {_cell(r['adhesion_utilization'], '.3f')} | "
+            f"{_cell(r['lock_time_s'], '.2f')} | {_cell(r['slip_rmse'], '.3f')} | "
+            f"{_cell(r['speed_rmse_mps'], '.3f')} | {_cell(r['mu_rmse'], '.3f')} |")
     return "\n".join(lines)
 
 

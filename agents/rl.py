@@ -456,8 +456,12 @@ def eval_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
 def run_scenarios(act: ActFn | Any, env: gym.Env, scenarios: Sequence[EvalScenario],
                   *, seed: int = 10_000) -> dict[str, dict[str, float]]:
     """Run one episode per scenario; ``act`` is a callable or an object with
-    ``reset()``/``act(obs, info)``. Returns each label's ``info["episode_metrics"]``;
-    an episode cut by the time limit has efficiency 0."""
+    ``reset()``/``act(obs, info)``. Returns each label's metrics scored by
+    :func:`agents.scoring.score_episode` (as ``compare`` scores them): an episode cut by
+    the time limit has no stopping distance and no efficiency (None) and
+    ``finished=False``."""
+    from agents.scoring import score_episode
+
     reset = getattr(act, "reset", None)
     fn = act.act if hasattr(act, "act") else act
     out: dict[str, dict[str, float]] = {}
@@ -469,16 +473,15 @@ def run_scenarios(act: ActFn | Any, env: gym.Env, scenarios: Sequence[EvalScenar
             obs, _, term, trunc, info = env.step(fn(obs, info))
             if term or trunc:
                 break
-        metrics = dict(info.get("episode_metrics") or {})
-        if not term:
-            metrics["efficiency"] = 0.0
-        out[sc.label] = metrics
+        out[sc.label] = score_episode(env, info, term)
     return out
 
 
 def mean_efficiency(results: dict[str, dict[str, float]]) -> float:
-    """Mean of the scenarios' efficiencies."""
-    return float(np.mean([m.get("efficiency", 0.0) for m in results.values()]))
+    """Mean of the scenarios' efficiencies; one that did not finish counts as 0."""
+    from agents.scoring import efficiency_or_zero
+
+    return float(np.mean([efficiency_or_zero(m) for m in results.values()]))
 
 
 # ---- files -----------------------------------------------------------------------------------
@@ -1247,11 +1250,11 @@ def _sb3_callbacks() -> Any:
             mean = mean_efficiency(results)
             self.logger.record("eval/mean_efficiency", mean)
             for label, m in results.items():
-                self.logger.record(f"eval/efficiency/{label}", m.get("efficiency", 0.0))
+                self.logger.record(f"eval/efficiency/{label}", m.get("efficiency") or 0.0)
             self.logger.dump(n)
             line = {"num_timesteps": n, "mean_efficiency": mean, "wall_time": self.run.elapsed(),
                     "eval_time": self.run.eval_time,
-                    "efficiency": {k: m.get("efficiency", 0.0) for k, m in results.items()}}
+                    "efficiency": {k: m.get("efficiency") for k, m in results.items()}}
             with open(self.run.out_dir / "eval.jsonl", "a") as f:
                 f.write(json.dumps(line) + "\n")
             self.run.last_eval = line
@@ -1625,9 +1628,10 @@ def format_eval(results: dict[str, dict[str, float]], *others: tuple[str, dict[s
         cells = []
         for _, res in cols:
             m = res.get(label, {})
-            eff = m.get("efficiency", math.nan)
-            d = m.get("stopping_distance", m.get("launch_time", math.nan))
-            cells.append(f"{eff:.3f} | {d:.1f}")
+            eff = m.get("efficiency")
+            d = m.get("stopping_distance", m.get("launch_time"))
+            cells.append(("–" if eff is None else f"{eff:.3f}") + " | "
+                         + ("not finished" if d is None else f"{d:.1f}"))
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
     rows.append("| mean | " + " | ".join(f"{mean_efficiency(r):.3f} | " for _, r in cols) + " |")
     return "\n".join(rows)

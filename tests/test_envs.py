@@ -37,7 +37,7 @@ def test_registration_is_idempotent() -> None:
     gym.register_envs(tire_env)
     for env_id in IDS:
         assert env_id in gym.registry
-        assert gym.spec(env_id).max_episode_steps == tire_env.MAX_EPISODE_STEPS
+        assert gym.spec(env_id).max_episode_steps == tire_env.REGISTERED_STEPS[env_id]
 
 
 @pytest.mark.parametrize("env_id", IDS)

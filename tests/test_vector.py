@@ -148,7 +148,7 @@ def test_spaces_are_batched_and_registration_points_here(env_id: str) -> None:
     assert env.observation_space == batch_space(single.observation_space, n)
     assert env.action_space == batch_space(single.action_space, n)
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
-    assert env.max_episode_steps == tire_env.MAX_EPISODE_STEPS
+    assert env.max_episode_steps == tire_env.REGISTERED_STEPS[env_id]
     obs, info = env.reset(seed=0)
     assert env.observation_space.contains(obs)
     env.action_space.seed(0)

@@ -12,7 +12,11 @@ import gymnasium as gym
 __version__ = "0.1.0"
 
 MAX_EPISODE_STEPS = 6000
-"""Registered time limit: 60 s at the default control rate of 100 Hz."""
+"""Registered time limit of ``tire_env/Traction-v0``: 60 s at the default control rate of
+100 Hz. ``tire_env/ABS-v0`` registers none: a stop ends itself at standstill or at its
+own time limit, scaled from the stop's physical bound (:data:`tire_env.envs.abs_env.
+STOP_TIME_FACTOR`), so a real stop is never cut at a fixed 60 s."""
+REGISTERED_STEPS = {"tire_env/ABS-v0": None, "tire_env/Traction-v0": MAX_EPISODE_STEPS}
 
 ENV_IDS = ("tire_env/ABS-v0", "tire_env/Traction-v0")
 
@@ -30,7 +34,7 @@ def register_envs() -> None:
     for env_id, entry in specs.items():
         if env_id in gym.registry:
             continue
-        gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
+        gym.register(id=env_id, entry_point=entry, max_episode_steps=REGISTERED_STEPS[env_id],
                      vector_entry_point=vector[env_id])
 
 

@@ -17,6 +17,21 @@ LOCK_MIN_SPEED = 5.0
 """Lock-up is counted above this speed [m/s] (ECE R13-H: above 15 km/h)."""
 
 
+STOP_TIME_FACTOR = 4.0
+STOP_TIME_MARGIN = 5.0
+"""A stop is truncated at ``STOP_TIME_FACTOR·d*/v₀ + STOP_TIME_MARGIN`` [s]: twice the
+duration of a stop at constant deceleration over the ideal distance d* (2·d*/v₀, i.e. an
+efficiency of 0.5 at constant deceleration), plus a margin for the brake's ramp-up."""
+
+
+def stop_time_limit(ideal_distance: float | np.ndarray, initial_speed: float | np.ndarray
+                    ) -> float | np.ndarray:
+    """The time limit [s] of a stop from ``initial_speed`` [m/s] whose bound is
+    ``ideal_distance`` [m] (:data:`STOP_TIME_FACTOR`)."""
+    return STOP_TIME_FACTOR * ideal_distance / np.maximum(initial_speed, 1e-3) \
+        + STOP_TIME_MARGIN
+
+
 class ABSEnv(WheelEnv):
     """Anti-lock braking of one wheel, observed through an intelligent tire's estimators.
 
@@ -86,8 +101,11 @@ class ABSEnv(WheelEnv):
     ``info["episode_metrics"]`` holds the stopping distance, the ideal distance d*,
     efficiency d*/d, adhesion utilisation ε (mean deceleration over the mean of what the
     road could give between 0.8 v₀ and 0.2 v₀, ECE R13-H style), lock time above 5 m/s,
-    slip RMSE to the peak slip and the estimators' errors. Truncated by the registered
-    ``max_episode_steps`` (6000 steps: 60 s at the default control rate).
+    slip RMSE to the peak slip and the estimators' errors; ``finished`` is 1. The env
+    truncates a stop itself at ``4·d*/v₀ + 5 s`` (:func:`stop_time_limit`: twice a stop at
+    constant deceleration over d*; no fixed registered limit, so a real stop from 250 km/h
+    on ice is not cut); the metrics of a truncated stop have ``finished`` 0 and −1 (not
+    computed) for the stopping distance, time and efficiency.
 
     ## Arguments
     ``gym.make("tire_env/ABS-v0", **kwargs)``; every keyword has a default:
@@ -144,8 +162,14 @@ class ABSEnv(WheelEnv):
         sc = self.scenario
         self.ideal_distance, self.ideal_time = ideal_stop(sc.initial_speed, sc.road,
                                                           self.vehicle, sc.normal_load)
+        # d* is the bound of a flat, level road; a grade, bumps or roughness change what
+        # the tire can transmit, so there the efficiency d*/d is undefined
+        prof = self.road_profile
+        self._ideal_applies = prof is None or (prof.is_flat and prof.grade == 0.0)
+        self._time_limit = stop_time_limit(self.ideal_distance, sc.initial_speed)
         self._acc = {"lock_time": 0.0, "lock_run": 0.0, "lock_max": 0.0, "slip_sq": 0.0,
                      "slip_n": 0, "v_sq": 0.0, "mu_sq": 0.0, "load_abs": 0.0, "est_n": 0,
+                     "contact_n": 0,
                      "win_t0": math.nan, "win_t1": math.nan, "win_amax": 0.0, "win_n": 0}
 
     def _task_step(self, prev: dict[str, float]) -> tuple[float, bool]:
@@ -184,9 +208,11 @@ class ABSEnv(WheelEnv):
         if est.get("valid_speed", False):
             s, o = self.world.state, self.world.outputs  # what _truth() reports
             acc["v_sq"] += (est["speed"] - float(s.v)) ** 2
-            acc["mu_sq"] += (est["mu"] - float(o.mu)) ** 2
-            acc["load_abs"] += abs(est["normal_load"] / float(o.fz) - 1.0)
             acc["est_n"] += 1
+            if float(o.fz) > 0.0:  # airborne (Fz = 0): the true μ and load ratio are undefined
+                acc["mu_sq"] += (est["mu"] - float(o.mu)) ** 2
+                acc["load_abs"] += abs(est["normal_load"] / float(o.fz) - 1.0)
+                acc["contact_n"] += 1
 
     def _episode_metrics(self) -> dict[str, float]:
         acc = self._acc
@@ -195,18 +221,26 @@ class ABSEnv(WheelEnv):
         if not math.isnan(acc["win_t1"]) and acc["win_n"] > 0:
             mean_decel = (acc["win_v0"] - acc["win_v1"]) / (acc["win_t1"] - acc["win_t0"])
             eps = mean_decel / (acc["win_amax"] / acc["win_n"])
-        n = max(acc["est_n"], 1)
+        n, nc = max(acc["est_n"], 1), max(acc["contact_n"], 1)
+        eff = self.ideal_distance / d if d > 0 else 0.0
+        if not self._ideal_applies:
+            eff = eps = math.nan  # d* is the flat road's bound (docs/reliability.md)
+        finished = float(self.world.state.v) <= self.stop_speed
+        t_stop = self.time
+        if not finished:  # cut by a time limit: no stopping distance, time or efficiency
+            d = eff = t_stop = math.nan
         out = {
             "stopping_distance": d, "ideal_distance": self.ideal_distance,
-            "efficiency": self.ideal_distance / d if d > 0 else 0.0,
-            "stopping_time": self.time, "ideal_time": self.ideal_time,
+            "efficiency": eff,
+            "stopping_time": t_stop, "ideal_time": self.ideal_time,
             "adhesion_utilization": eps, "lock_time": acc["lock_time"],
             "max_lock_duration": acc["lock_max"],
             "slip_rmse": math.sqrt(acc["slip_sq"] / max(acc["slip_n"], 1)),
             "speed_rmse": math.sqrt(acc["v_sq"] / n) if acc["est_n"] else math.nan,
-            "mu_rmse": math.sqrt(acc["mu_sq"] / n) if acc["est_n"] else math.nan,
-            "load_error_pct": 100 * acc["load_abs"] / n if acc["est_n"] else math.nan,
+            "mu_rmse": math.sqrt(acc["mu_sq"] / nc) if acc["contact_n"] else math.nan,
+            "load_error_pct": 100 * acc["load_abs"] / nc if acc["contact_n"] else math.nan,
             "initial_speed": self.scenario.initial_speed,
+            "finished": 1.0 if finished else 0.0,
         }
         return {k: (float(v) if np.isfinite(v) else -1.0) for k, v in out.items()}
 

@@ -74,6 +74,8 @@ class WheelEnv(gym.Env):
     #: speed [m/s] at which the world stops being stepped within a control step (the
     #: episode ends there); None: every substep runs. Set by the task.
     _stop_within_step: float | None = None
+    #: time [s] at which the task truncates the episode itself (set at reset); None: never
+    _time_limit: float | None = None
 
     def __init__(self, *, vehicle: Any = "passenger_car", surface: Any = None, road: Any = None,
                  initial_speed: Any = None, observation: str = "estimated",
@@ -119,6 +121,12 @@ class WheelEnv(gym.Env):
             if self.world_kind != "multibody":
                 raise ValueError("road_profile (grade, bumps, roughness) needs "
                                  "world='multibody'; the quasi-static world is flat")
+            radius = self.vehicle.tire.radius
+            for i, bump in enumerate(road_profile.bumps):
+                if abs(bump.height) > radius:
+                    raise ValueError(f"road_profile.bumps[{i}].height={bump.height!r} m is "
+                                     f"more than the wheel radius {radius:g} m; the tire "
+                                     f"model cannot roll over it (limit ±{radius:g} m)")
         self.road_profile = road_profile
         if not isinstance(load_transfer, bool):
             raise ValueError(f"load_transfer must be True or False, got {load_transfer!r}")
@@ -255,16 +263,19 @@ class WheelEnv(gym.Env):
         self._wheel_accel = (float(self.world.state.omega) - w0) / self.control_dt
         self._est = self.sensing.end_step()
         reward, terminated = self._task_step(prev)
+        # the task's own time limit (ABS: scaled from the stop's bound); None: none
+        limit = self._time_limit
+        truncated = not terminated and limit is not None and self.time >= limit - 1e-9
         info = self._info()
         if self.reward_fn is not None:
             reward = float(self.reward_fn(info))
             if not np.isfinite(reward):
                 raise ValueError(f"reward_fn returned a non-finite reward {reward!r}")
-        if terminated:
+        if terminated or truncated:
             info["episode_metrics"] = self._episode_metrics()
         if self.render_mode == "human":
             self.render()
-        return self._observation(), float(reward), bool(terminated), False, info
+        return self._observation(), float(reward), bool(terminated), bool(truncated), info
 
     def _apply_action(self, action: Any) -> None:
         if self.action_type == "continuous":

@@ -72,7 +72,7 @@ from gymnasium.vector.utils import batch_space
 
 from estimators.batch import BatchEstimatorPipeline
 from tire_env.envs import options as opt
-from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv
+from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv, stop_time_limit
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
 from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv
@@ -539,6 +539,7 @@ class WheelVectorEnv(VectorEnv):
         self._out = {k: z.copy() for k in ("fz", "fx", "mu", "slip", "half_length",
                                            "wheel_torque", "rolling_radius")}
         self.n_step = np.zeros(n, dtype=np.int64)
+        self._time_limit = np.full(n, np.inf)  # the task's own truncation time [s]
         self.level = z.copy()
         self.last_action = np.full(n, -1.0)
         self.wheel_accel = z.copy()
@@ -858,6 +859,8 @@ class WheelVectorEnv(VectorEnv):
         reward, terminated = self._task_step(prev)
         truncated = np.zeros(n, dtype=bool) if self.max_episode_steps is None else \
             self.n_step >= self.max_episode_steps
+        # the task's own time limit (ABS: scaled from each stop's bound; else +inf)
+        truncated = (truncated | (self.time >= self._time_limit - 1e-9)) & ~terminated
         info = None
         if self.reward_fn is not None:
             info = self._info(None)
@@ -868,8 +871,8 @@ class WheelVectorEnv(VectorEnv):
         reward = np.where(resetting, 0.0, reward)
         terminated = terminated & live
         truncated = truncated & live
-        metrics = self._episode_metrics(np.flatnonzero(terminated)) if terminated.any() else None
         done = terminated | truncated
+        metrics = self._episode_metrics(np.flatnonzero(done)) if done.any() else None
         final = None
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_info = info if info is not None else self._info(None)
@@ -1266,6 +1269,7 @@ class ABSVectorEnv(WheelVectorEnv):
             assert sc is not None
             self.ideal_distance[i], self.ideal_time[i] = ideal_stop(
                 sc.initial_speed, sc.road, self.vehicle, sc.normal_load)
+            self._time_limit[i] = stop_time_limit(self.ideal_distance[i], sc.initial_speed)
         for k, arr in self._acc.items():
             arr[idx] = math.nan if k in ("win_t0", "win_t1") else 0.0
 
@@ -1325,16 +1329,21 @@ class ABSVectorEnv(WheelVectorEnv):
         n = self.num_envs
         acc = self._acc
         d = self.state.x
+        tmpl_stop = self._tmpl.stop_speed
         with np.errstate(invalid="ignore", divide="ignore"):
             have = ~np.isnan(acc["win_t1"]) & (acc["win_n"] > 0)
             mean_decel = (acc["win_v0"] - acc["win_v1"]) / (acc["win_t1"] - acc["win_t0"])
             eps = np.where(have, mean_decel / (acc["win_amax"] / acc["win_n"]), np.nan)
             k = np.maximum(acc["est_n"], 1)
             est = acc["est_n"] > 0
+            finished = self.state.v <= tmpl_stop
             out = {
-                "stopping_distance": d, "ideal_distance": self.ideal_distance,
-                "efficiency": np.where(d > 0, self.ideal_distance / d, 0.0),
-                "stopping_time": self.time, "ideal_time": self.ideal_time,
+                "stopping_distance": np.where(finished, d, np.nan),
+                "ideal_distance": self.ideal_distance,
+                "efficiency": np.where(finished, np.where(d > 0, self.ideal_distance / d, 0.0),
+                                       np.nan),
+                "stopping_time": np.where(finished, self.time, np.nan),
+                "ideal_time": self.ideal_time,
                 "adhesion_utilization": eps, "lock_time": acc["lock_time"],
                 "max_lock_duration": acc["lock_max"],
                 "slip_rmse": np.sqrt(acc["slip_sq"] / np.maximum(acc["slip_n"], 1)),
@@ -1342,6 +1351,7 @@ class ABSVectorEnv(WheelVectorEnv):
                 "mu_rmse": np.where(est, np.sqrt(acc["mu_sq"] / k), np.nan),
                 "load_error_pct": np.where(est, 100 * acc["load_abs"] / k, np.nan),
                 "initial_speed": self.initial_speed,
+                "finished": finished.astype(float),
             }
         mask = np.zeros(n, dtype=bool)
         mask[idx] = True

@@ -51,6 +51,15 @@ ISO_8608_CLASSES = MappingProxyType({
 
 Evaluator = Callable[[float], tuple[float, float]]
 
+MAX_BUMP_SLOPE = 2.0
+"""Steepest flank a :class:`Bump` may have, max dh/dx = π·|H|/ℓ [-] (63°; the steepest
+peaks of an ISO 8608 class H road reach ~1.9). The tire model follows the profile at the
+contact point; a steeper flank is a step (a kerb), which it cannot represent."""
+MAX_ROUGH_RMS = 1.0
+"""Largest RMS height [m] and RMS slope [-] of a :class:`RoughRoad` — about twice those
+of ISO 8608 class H (the roughest class; 0.49 m and 0.54 over the ISO band 0.011–2.83
+cycle/m), so every class is accepted and absurd amplitudes are not."""
+
 
 def iso8608_psd(n: Any, iso_class: str = "B", *, waviness: float = 2.0) -> Any:
     """Displacement PSD G_d(n) = G_d(n₀)·(n/n₀)^(−w) [m^3] of an ISO 8608 class."""
@@ -68,6 +77,12 @@ class Bump:
 
     def __post_init__(self) -> None:
         validate_fields(self)
+        slope = math.pi * abs(self.height) / self.length
+        if slope > MAX_BUMP_SLOPE:
+            raise ValueError(
+                f"Bump.height={self.height!r} m over Bump.length={self.length!r} m gives a "
+                f"flank slope of {slope:.3g}; the limit is {MAX_BUMP_SLOPE} (make the bump "
+                f"longer than {math.pi * abs(self.height) / MAX_BUMP_SLOPE:.3g} m)")
 
     @property
     def end(self) -> float:
@@ -139,6 +154,16 @@ class RoughRoad:
             raise ValueError("RoughRoad.frequencies must be > 0 cycle/m")
         if min(amps) < 0.0:
             raise ValueError("RoughRoad.amplitudes must be >= 0 m")
+        a, k = np.asarray(amps), 2.0 * np.pi * np.asarray(freqs)
+        with np.errstate(over="ignore"):  # an absurd amplitude overflows: refused below
+            rms_h = math.sqrt(0.5 * float(np.sum(a * a)))
+            rms_s = math.sqrt(0.5 * float(np.sum((a * k) ** 2)))
+        if not (math.isfinite(rms_h) and math.isfinite(rms_s)) or rms_h > MAX_ROUGH_RMS \
+                or rms_s > MAX_ROUGH_RMS:
+            raise ValueError(
+                f"RoughRoad.amplitudes give an RMS height of {rms_h:.3g} m and an RMS slope "
+                f"of {rms_s:.3g}; the limit of each is {MAX_ROUGH_RMS} (about twice ISO 8608 "
+                f"class H)")
         object.__setattr__(self, "frequencies", freqs)
         object.__setattr__(self, "amplitudes", amps)
         object.__setattr__(self, "phases", phases)
