@@ -156,9 +156,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     handler: Handler = args.handler
     try:
+        from agents._paths import check_output_args
+
+        check_output_args(args, dirs=("train",))  # before any work: results are not lost
         return handler(args)
-    except (ValueError, TypeError, FileNotFoundError, json.JSONDecodeError) as err:
-        parser.error(str(err))  # one line, exit code 2
+    except (ValueError, TypeError, OSError, json.JSONDecodeError) as err:
+        # the project's validation errors (and a file the OS refuses): one line, exit 2;
+        # anything else is a bug and keeps its traceback
+        msg = str(err) if not isinstance(err, OSError) or not err.filename else \
+            f"{err.filename}: {err.strerror}"
+        parser.error(msg)
+    except KeyboardInterrupt:
+        print(f"{parser.prog}: interrupted", file=sys.stderr)
+        return 130
     return 2  # pragma: no cover
 
 

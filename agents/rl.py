@@ -1394,8 +1394,38 @@ def _build_model(algo: str, vec_env: Any, hp: dict[str, Any], seed: int, tb: str
     unknown = sorted(set(hp) - allowed)
     if unknown:
         raise ValueError(f"unknown {algo} hyper-parameter(s) {unknown}")
-    return cls("MlpPolicy", vec_env, seed=seed, tensorboard_log=tb, verbose=0, device="cpu",
-               **hp)
+    for key, value in hp.items():
+        _check_hp(key, value)
+    try:
+        return cls("MlpPolicy", vec_env, seed=seed, tensorboard_log=tb, verbose=0,
+                   device="cpu", **hp)
+    except (AssertionError, TypeError, ValueError) as err:  # SB3 checks with assert
+        raise ValueError(f"{algo} hyper-parameters rejected: {err or type(err).__name__}"
+                         ) from None
+
+
+_HP_INTS = {"n_steps": 2, "batch_size": 1, "n_epochs": 1, "buffer_size": 1,
+            "learning_starts": 0, "target_update_interval": 1, "policy_delay": 1}
+"""Integer hyper-parameters and their least value (SB3 asserts n_steps > 1)."""
+_HP_UNIT = ("gamma", "gae_lambda", "tau", "exploration_fraction",
+            "exploration_initial_eps", "exploration_final_eps")
+"""Hyper-parameters in [0, 1]."""
+_HP_POSITIVE = ("clip_range", "max_grad_norm", "vf_coef", "action_noise_sigma",
+                "target_policy_noise", "target_noise_clip")
+
+
+def _check_hp(key: str, value: Any) -> None:
+    """A clear error naming a hyper-parameter out of its range (before SB3 asserts)."""
+    real = isinstance(value, int | float) and not isinstance(value, bool)
+    if key in _HP_INTS:
+        if isinstance(value, bool) or not isinstance(value, int) or value < _HP_INTS[key]:
+            raise ValueError(f"hyper-parameter {key}={value!r} must be an integer >= "
+                             f"{_HP_INTS[key]}")
+    elif key in _HP_UNIT:
+        if not real or not 0.0 <= value <= 1.0:
+            raise ValueError(f"hyper-parameter {key}={value!r} must be a number in [0, 1]")
+    elif key in _HP_POSITIVE and (not real or not 0.0 < value < math.inf):
+        raise ValueError(f"hyper-parameter {key}={value!r} must be a number > 0")
 
 
 def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *, seed: int = 0,
@@ -1478,7 +1508,9 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     hp = {**default_hyperparams(algo, n_envs, native=vec_env == "native"),
           **(hyperparams or {})}
     scenarios = select_scenarios(env_id, eval_scenarios)
-    out = Path(out_dir)
+    from agents._paths import check_output
+
+    out = check_output("out_dir", out_dir, "dir")
 
     t_start = time.perf_counter()
     # build one env up front: bad env keywords fail here, before any process is started

@@ -48,6 +48,21 @@ def write_samples_csv(path: str | Path, t: Any, circumferential: Any, encoder_an
     return p
 
 
+def _rows(reader: Any, p: Path) -> Any:
+    """(data row number + 1, fields) of ``reader``; a csv.Error (a field over 131 072
+    characters, a NUL byte) becomes a ValueError naming the row."""
+    k = 1
+    while True:
+        k += 1
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as err:
+            raise ValueError(f"samples file {str(p)!r}, data row {k - 1}: {err}") from None
+        yield k, row
+
+
 def read_samples_csv(path: str | Path) -> dict[str, np.ndarray]:
     """Read a samples CSV into arrays by column name (empty cells become NaN).
 
@@ -58,19 +73,22 @@ def read_samples_csv(path: str | Path) -> dict[str, np.ndarray]:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"samples file {str(p)!r} does not exist")
-    with p.open(newline="") as fh:
+    # utf-8-sig: a spreadsheet's byte-order mark is not part of the first column's name
+    with p.open(newline="", encoding="utf-8-sig", errors="replace") as fh:
         lines = (line for line in fh if line.strip() and not line.lstrip().startswith("#"))
         reader = csv.reader(lines)
         try:
             header = [h.strip() for h in next(reader)]
         except StopIteration:
             raise ValueError(f"samples file {str(p)!r} is empty") from None
+        except csv.Error as err:  # e.g. a field over the csv module's size limit
+            raise ValueError(f"samples file {str(p)!r}, header: {err}") from None
         missing = [c for c in REQUIRED if c not in header]
         if missing:
             raise ValueError(f"samples file {str(p)!r} lacks the columns {missing} (it has "
                              f"{header})")
         rows: list[list[float]] = []
-        for k, row in enumerate(reader, start=2):
+        for k, row in _rows(reader, p):
             if len(row) != len(header):
                 raise ValueError(f"samples file {str(p)!r}, data row {k - 1}: {len(row)} fields, "
                                  f"header has {len(header)}")

@@ -1,7 +1,9 @@
 """Soak test: many control steps over randomized scenarios, checking invariants.
 
 Every episode draws a scenario — env id (ABS / Traction), vehicle preset, world
-(quasi_static or multibody), road (uniform, μ-jump, patch, checkerboard), initial
+(quasi_static or multibody; multibody with a road profile in 60 % of its episodes: up to
+three bumps up to the wheel's radius and as steep as allowed, an ISO 8608 section of
+any class A–H, or a grade), road (uniform, μ-jump, patch, checkerboard), initial
 speed, observation and action type, control rate, noise, domain randomisation, GNSS,
 load transfer, sensor faults (none, the "random" preset or a drawn list) — and a driver
 (a classical controller, random actions or a random walk). A share of the episodes runs
@@ -82,7 +84,7 @@ def _road(rng: np.random.Generator) -> dict[str, Any]:
     return {"road": Road.checkerboard(a, b, float(rng.uniform(0.5, 8.0)))}
 
 
-def _faults(rng: np.random.Generator) -> Any:
+def _faults(rng: np.random.Generator, gnss: bool) -> Any:
     from tire_env.envs.faults import random_faults
 
     u = rng.random()
@@ -90,7 +92,30 @@ def _faults(rng: np.random.Generator) -> Any:
         return None
     if u < 0.7:
         return "random"
-    return list(random_faults(rng, gnss=True, horizon=4.0))
+    return list(random_faults(rng, gnss=gnss, horizon=4.0))
+
+
+def _profile(rng: np.random.Generator, radius: float) -> Any:
+    """A road profile of the multibody world: bumps up to the wheel's radius (as steep as
+    allowed), an ISO 8608 section of any class A–H, or a grade — or none."""
+    from tire_env.physics.road_profile import MAX_BUMP_SLOPE, Bump, RoadProfile, RoughRoad
+
+    u = rng.random()
+    if u < 0.4:
+        return None
+    if u < 0.7:
+        bumps = []
+        for _ in range(int(rng.integers(1, 4))):
+            h = float(rng.uniform(-0.5, 1.0)) * radius
+            length = np.pi * abs(h) / MAX_BUMP_SLOPE * float(rng.uniform(1.0, 4.0)) + 0.05
+            bumps.append(Bump(position=float(rng.uniform(0.5, 30.0)), height=h,
+                              length=float(length)))
+        return RoadProfile(bumps=tuple(bumps))
+    if u < 0.9:
+        cls = str(rng.choice(list("ABCDEFGH")))
+        return RoadProfile(rough=(RoughRoad.iso8608(cls, rng, start=float(rng.uniform(0, 5)),
+                                                    length=float(rng.uniform(20, 200))),))
+    return RoadProfile(grade=float(rng.uniform(-10.0, 10.0)))
 
 
 def draw_scenario(rng: np.random.Generator, *, vector: bool) -> dict[str, Any]:
@@ -109,9 +134,15 @@ def draw_scenario(rng: np.random.Generator, *, vector: bool) -> dict[str, Any]:
     if not vector:
         kw["gnss"] = bool(rng.random() < 0.2)
         if observation != "true":
-            kw["faults"] = _faults(rng)
+            kw["faults"] = _faults(rng, kw["gnss"])
     if world == "quasi_static":
         kw["load_transfer"] = bool(rng.random() < 0.2)
+    else:
+        from tire_env.params import get_vehicle
+
+        profile = _profile(rng, get_vehicle(vehicle).tire.radius)
+        if profile is not None:
+            kw["road_profile"] = profile
     if observation == "true" and rng.random() < 0.3:
         kw["sensor_rate_hz"] = float(rng.choice([2000.0, 5000.0]))
     top = 3.0 if vehicle == "robot" else 45.0
@@ -132,6 +163,11 @@ def _label(sc: dict[str, Any]) -> str:
     kw = dict(sc["kwargs"])
     if "road" in kw:
         kw["road"] = kw["road"].label
+    if kw.get("road_profile") is not None:
+        prof = kw["road_profile"]
+        kw["road_profile"] = {"grade": prof.grade,
+                              "bumps": [(b.position, b.height, b.length) for b in prof.bumps],
+                              "rough": [r.iso_class for r in prof.rough]}
     if isinstance(kw.get("faults"), list):
         kw["faults"] = [f"{f.kind}@{f.start:.2f}+{f.duration:.2f}" for f in kw["faults"]]
     return json.dumps({"env": sc["env_id"], "driver": sc["driver"], **kw}, default=str)
@@ -405,6 +441,13 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--report={a.report} must be >= 1")
     if not 0.0 <= a.vector_share <= 1.0:
         p.error(f"--vector-share={a.vector_share} is out of range; allowed [0, 1]")
+    if a.json:
+        from agents._paths import check_output
+
+        try:  # before the run: an hour's summary is not lost to a bad path
+            check_output("--json", a.json, "file")
+        except ValueError as err:
+            p.error(str(err))
     t0 = time.perf_counter()
     if a.workers == 1:
         results = [run(a.steps, a.seed, a.report, a.vector_share)]

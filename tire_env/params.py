@@ -78,13 +78,19 @@ class TireParams:
         return self.radius - self.liner_thickness
 
 
+MAX_DEFLECTION = 0.25
+"""Largest static tire deflection accepted, as a share of the unloaded radius (the
+presets deflect 3–5 %; a run-flat tire at zero pressure ~20 %)."""
+
+
 @dataclass(frozen=True)
 class WheelParams:
     """Rotating parts of one corner."""
 
     inertia: float = bounded(
-        1.2, 0.0, low_open=True,
-        doc="spin inertia J of wheel, tire, hub, disc and reflected driveline [kg m^2]")
+        1.2, 1e-4, 100.0,
+        doc="spin inertia J of wheel, tire, hub, disc and reflected driveline [kg m^2] "
+            "(plausible: 1e-4, a small robot wheel, to 100, a mining-truck wheel)")
 
     def __post_init__(self) -> None:
         validate_fields(self)
@@ -146,13 +152,15 @@ class VehicleParams:
     """
 
     name: str = "custom"
-    total_mass: float = bounded(1500.0, 0.0, low_open=True, doc="vehicle mass M [kg]")
+    total_mass: float = bounded(1500.0, 0.0, 1e5, low_open=True,
+                                doc="vehicle mass M [kg] (plausible: up to 100 t)")
     wheels: int = 4
     wheelbase: float = bounded(2.6, 0.0, 20.0, low_open=True, doc="L [m]")
     cg_height: float = bounded(0.55, 0.0, 5.0, doc="h [m]")
     cg_to_front: float = bounded(1.3, 0.0, 20.0, doc="distance CG to front axle [m]")
     static_load: float = bounded(
-        0.0, 0.0, doc="normal load override [N]; 0 means mass·g (e.g. the trailer's air spring)")
+        0.0, 0.0, 1e6, doc="normal load override [N]; 0 means mass·g (e.g. the trailer's "
+                           "air spring); plausible up to 1 MN, and within MAX_DEFLECTION")
     drag_area: float = bounded(0.0, 0.0, 20.0, doc="C_d·A of the vehicle [m^2] (0: no aero)")
     air_density: float = bounded(1.2, 0.0, 5.0, doc="ρ [kg/m^3]")
     tire: TireParams = field(default_factory=TireParams)
@@ -173,6 +181,13 @@ class VehicleParams:
             if not isinstance(getattr(self, fname), cls):
                 raise TypeError(f"VehicleParams.{fname} must be a {cls.__name__}, got "
                                 f"{type(getattr(self, fname)).__name__}")
+        defl = self.static_deflection
+        if defl > MAX_DEFLECTION * self.tire.radius:
+            raise ValueError(
+                f"VehicleParams.static_load (normal load {self.normal_load:g} N) deflects "
+                f"the tire by {defl:.3g} m, more than {MAX_DEFLECTION:g} of its radius "
+                f"{self.tire.radius:g} m: not a tire that rolls (lower the load or raise "
+                f"TireParams.vertical_stiffness)")
         if self.cg_to_front > self.wheelbase:
             raise ValueError(
                 f"VehicleParams.cg_to_front={self.cg_to_front!r} puts the centre of gravity "

@@ -135,6 +135,11 @@ class WheelEnv(gym.Env):
             raise ValueError(f"gnss must be True or False, got {gnss!r}")
         self.gnss = gnss
         self.faults = resolve_faults(faults)
+        if not gnss and not isinstance(self.faults, str):
+            for i, f in enumerate(self.faults):
+                if f.kind == "gnss_outage":
+                    raise ValueError(f"faults[{i}] is a 'gnss_outage', which does nothing "
+                                     f"without GNSS; pass gnss=True or drop the fault")
         if reward_fn is not None and not callable(reward_fn):
             raise ValueError("reward_fn must be a callable taking the step's info dict")
         self.reward_fn = reward_fn
@@ -182,6 +187,7 @@ class WheelEnv(gym.Env):
         self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
         self._renderer: Any = None
         self._started = False
+        self._ended = False
         # (world state, scenario, surface, peak) of the last _surface_peak lookup
         self._peak_memo: tuple[Any, ...] = (None, None, None, None)
 
@@ -233,6 +239,7 @@ class WheelEnv(gym.Env):
         self.last_action = -1.0
         self._wheel_accel = 0.0
         self._started = True
+        self._ended = False
         self._task_reset()
         self._est = self.sensing.initial_estimate()
         info = self._info()
@@ -243,6 +250,12 @@ class WheelEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
+        if self._ended:
+            # Gymnasium: after terminated or truncated the episode is over; stepping on
+            # would integrate a stopped car and keep paying rewards. The vector env
+            # resets such an env itself (its autoreset mode).
+            raise RuntimeError("the episode has ended (terminated or truncated); call "
+                               "reset() before step()")
         self._apply_action(action)
         brake_cmd, drive_cmd = self._commands(self.level)
         s0 = self.world.state
@@ -268,11 +281,17 @@ class WheelEnv(gym.Env):
         truncated = not terminated and limit is not None and self.time >= limit - 1e-9
         info = self._info()
         if self.reward_fn is not None:
-            reward = float(self.reward_fn(info))
+            value = self.reward_fn(info)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.integer
+                                                         | np.floating):
+                raise ValueError(f"reward_fn must return a real number, got {value!r} "
+                                 f"({type(value).__name__})")
+            reward = float(value)
             if not np.isfinite(reward):
                 raise ValueError(f"reward_fn returned a non-finite reward {reward!r}")
         if terminated or truncated:
             info["episode_metrics"] = self._episode_metrics()
+            self._ended = True
         if self.render_mode == "human":
             self.render()
         return self._observation(), float(reward), bool(terminated), bool(truncated), info
@@ -283,6 +302,11 @@ class WheelEnv(gym.Env):
                     and action.dtype in _FLOAT_ACTIONS:
                 x = float(action[0])  # what the float64 conversion below gives
             else:
+                if isinstance(action, bool | str | bytes) or action is None or \
+                        np.asarray(action).dtype.kind not in "fiu":
+                    raise ValueError(f"action must be a number in [-1, 1] (a float or a "
+                                     f"1-element float array), got {action!r} "
+                                     f"({type(action).__name__})")
                 a = np.asarray(action, dtype=np.float64).reshape(-1)
                 if a.size != 1:
                     raise ValueError(f"action must hold one value, got shape "

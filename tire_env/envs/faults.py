@@ -19,7 +19,7 @@ missing_counts the encoder misses ``counts`` counts at random instants, ``rate``
                second: the angle falls behind (and the M/T speed of that sample dips);
                the index pulse restores the count when the fault clears
 bias_step      ``bias`` [m/s^2] added to the chassis accelerometer (clipped at its range)
-gnss_outage    no GNSS fixes (no effect without ``gnss=True``)
+gnss_outage    no GNSS fixes (needs ``gnss=True``; refused without it)
 delay          the samples of ``sensor`` (tire_accel, chassis_accel, encoder, torque or
                all) arrive ``delay`` samples late: each active sample reports the one
                ``delay`` samples earlier (held from before the fault where needed); when

@@ -53,6 +53,8 @@ LOAD_RANGE = (0.85, 1.15)
 
 def check_speed_spec(name: str, value: Any, low: float, high: float) -> tuple[float, float]:
     """A speed [m/s] or a (low, high) range → (low, high)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()  # a 0-d array is a number
     if isinstance(value, tuple | list | np.ndarray):
         if len(value) != 2:
             raise ValueError(f"{name} must be a number or a (low, high) pair, got {value!r}")

@@ -12,6 +12,13 @@ SPIN_SLIP = 0.5
 """A driven wheel with slip above this is counted as spinning."""
 
 
+def check_launch_speed(initial_speed: float, target_speed: float) -> None:
+    """A launch starts below its target speed (else it would end at once, efficiency 1)."""
+    if initial_speed >= target_speed:
+        raise ValueError(f"initial_speed={initial_speed!r} m/s must be below "
+                         f"target_speed={target_speed!r} m/s (the launch would end at once)")
+
+
 class TractionEnv(WheelEnv):
     """Traction control of one driven wheel, observed through the intelligent tire.
 
@@ -78,6 +85,7 @@ class TractionEnv(WheelEnv):
 
     def _task_reset(self) -> None:
         sc = self.scenario
+        check_launch_speed(sc.initial_speed, self.target_speed)
         surf = sc.road.surface_at(0.0)
         self.ideal_time = max(ideal_launch_time(sc.initial_speed, self.target_speed, surf,
                                                 self.vehicle, sc.normal_load), self.control_dt)

@@ -75,7 +75,7 @@ from tire_env.envs import options as opt
 from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv, stop_time_limit
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
-from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv
+from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv, check_launch_speed
 from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch_time, ideal_stop
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
@@ -146,9 +146,16 @@ class _OneBlasThread:
 _BLAS1 = _OneBlasThread()
 
 
+MAX_NUM_ENVS = 1 << 20
+"""Most envs in one vector env (~1 M: each holds ~2 kB of state and its sensor rows, so
+this is already ~GBs; beyond it numpy's MemoryError would be the message)."""
+
+
 def _check_num_envs(num_envs: Any) -> int:
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or not (
+            1 <= num_envs <= MAX_NUM_ENVS):
+        raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}], got "
+                         f"{num_envs!r}")
     return int(num_envs)
 
 
@@ -601,7 +608,17 @@ class WheelVectorEnv(VectorEnv):
             if len(seed) != n:
                 raise ValueError(f"seed must be None, an int or a list of num_envs={n} seeds, "
                                  f"got a list of {len(seed)}")
-            return [None if s is None else int(s) for s in seed]
+            out: list[int | None] = []
+            for i, s in enumerate(seed):
+                if s is None:
+                    out.append(None)
+                elif isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0:
+                    # as the single env: no floats (1.5 is not 1), no strings, no NaN
+                    raise ValueError(f"seed[{i}]={s!r} is not valid; each seed must be None "
+                                     f"or an integer >= 0")
+                else:
+                    out.append(int(s))
+            return out
         raise ValueError(f"seed must be None, an int or a list of {n} ints, got "
                          f"{type(seed).__name__}")
 
@@ -684,7 +701,21 @@ class WheelVectorEnv(VectorEnv):
             return self._reset_some(indices, options)
 
     def _reset_some(self, indices: Any, options: Any) -> np.ndarray:
-        idx = np.arange(self.num_envs)[np.asarray(indices)].reshape(-1)
+        n = self.num_envs
+        sel = np.asarray(indices)
+        if sel.dtype == np.bool_:
+            if sel.shape != (n,):
+                raise ValueError(f"indices as a mask must have shape ({n},), got {sel.shape}")
+            idx = np.flatnonzero(sel)
+        elif sel.dtype.kind in "iu" and sel.ndim <= 1:
+            idx = sel.reshape(-1).astype(np.int64)
+            bad = idx[(idx < 0) | (idx >= n)]
+            if bad.size:
+                raise ValueError(f"indices {bad[:10].tolist()} are out of range for "
+                                 f"num_envs={n} (allowed 0 to {n - 1})")
+        else:
+            raise ValueError(f"indices must be env indices (integers 0 to {n - 1}) or a bool "
+                             f"mask of shape ({n},), got {indices!r}")
         if isinstance(options, list | tuple):
             if len(options) != idx.size:
                 raise ValueError(f"options must hold one dict per index ({idx.size}), got "
@@ -784,6 +815,10 @@ class WheelVectorEnv(VectorEnv):
     # ---- stepping -----------------------------------------------------------------------------
     def _check_actions(self, actions: Any) -> np.ndarray:
         n = self.num_envs
+        kind = np.asarray(actions).dtype.kind
+        if kind not in "fiu":
+            raise ValueError(f"actions must be numbers (a float or integer array), got dtype "
+                             f"{np.asarray(actions).dtype} ({type(actions).__name__})")
         if self.action_type == "continuous":
             a = np.asarray(actions, dtype=np.float64)
             if a.shape not in ((n, 1), (n,)):
@@ -1385,6 +1420,7 @@ class TractionVectorEnv(WheelVectorEnv):
         for i in idx.tolist():
             sc = self.scenarios[i]
             assert sc is not None
+            check_launch_speed(sc.initial_speed, tmpl.target_speed)
             surf = sc.road.surface_at(0.0)
             self.ideal_time[i] = max(ideal_launch_time(sc.initial_speed, tmpl.target_speed, surf,
                                                        self.vehicle, sc.normal_load),
