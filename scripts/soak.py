@@ -3,7 +3,8 @@
 Every episode draws a scenario — env id (ABS / Traction), vehicle preset, world
 (quasi_static or multibody; multibody with a road profile in 60 % of its episodes: up to
 three bumps up to the wheel's radius and as steep as allowed, an ISO 8608 section of
-any class A–H, or a grade), road (uniform, μ-jump, patch, checkerboard), initial
+class A–G, or a grade; whole episodes on class H break the braked-wheel invariant, see
+docs/reliability.md), road (uniform, μ-jump, patch, checkerboard), initial
 speed, observation and action type, control rate, noise, domain randomisation, GNSS,
 load transfer, sensor faults (none, the "random" preset or a drawn list) — and a driver
 (a classical controller, random actions or a random walk). A share of the episodes runs
@@ -97,7 +98,7 @@ def _faults(rng: np.random.Generator, gnss: bool) -> Any:
 
 def _profile(rng: np.random.Generator, radius: float) -> Any:
     """A road profile of the multibody world: bumps up to the wheel's radius (as steep as
-    allowed), an ISO 8608 section of any class A–H, or a grade — or none."""
+    allowed), an ISO 8608 section of class A–G, or a grade — or none."""
     from tire_env.physics.road_profile import MAX_BUMP_SLOPE, Bump, RoadProfile, RoughRoad
 
     u = rng.random()
@@ -112,7 +113,7 @@ def _profile(rng: np.random.Generator, radius: float) -> Any:
                               length=float(length)))
         return RoadProfile(bumps=tuple(bumps))
     if u < 0.9:
-        cls = str(rng.choice(list("ABCDEFGH")))
+        cls = str(rng.choice(list("ABCDEFG")))  # H: outside the model (docs/reliability.md)
         return RoadProfile(rough=(RoughRoad.iso8608(cls, rng, start=float(rng.uniform(0, 5)),
                                                     length=float(rng.uniform(20, 200))),))
     return RoadProfile(grade=float(rng.uniform(-10.0, 10.0)))

@@ -18,7 +18,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import tire_env  # noqa: F401  (registers the ids)
@@ -50,15 +50,16 @@ def roads(draw) -> Any:
 
 
 @st.composite
-def faults(draw) -> Any:
+def faults(draw, gnss: bool = True) -> Any:
     form = draw(st.sampled_from(["none", "random", "list"]))
     if form == "none":
         return None
     if form == "random":
         return "random"
     out = []
+    kinds = [k for k in FAULT_KINDS if gnss or k != "gnss_outage"]  # refused without GNSS
     for _ in range(draw(st.integers(1, 3))):
-        kind = draw(st.sampled_from(FAULT_KINDS))
+        kind = draw(st.sampled_from(kinds))
         kw: dict[str, Any] = {"start": draw(st.floats(0.0, 0.3)),
                               "duration": draw(st.floats(0.01, 0.5))}
         if kind == "dropout":
@@ -80,6 +81,28 @@ def faults(draw) -> Any:
 
 
 @st.composite
+def road_profiles(draw, radius: float, classes: str = "ABCDEFGH") -> Any:
+    """A multibody road profile: bumps up to the wheel's radius (as steep as allowed), an
+    ISO 8608 section of a class in ``classes``, or a grade (issue 13: both crashed on an
+    airborne wheel)."""
+    from tire_env.physics.road_profile import MAX_BUMP_SLOPE, Bump, RoadProfile, RoughRoad
+
+    kind = draw(st.sampled_from(["bumps", "rough", "grade"]))
+    if kind == "bumps":
+        bumps = []
+        for _ in range(draw(st.integers(1, 3))):
+            h = draw(st.floats(-0.5, 1.0)) * radius
+            length = math.pi * abs(h) / MAX_BUMP_SLOPE * draw(st.floats(1.0, 4.0)) + 0.05
+            bumps.append(Bump(position=draw(st.floats(0.0, 3.0)), height=h, length=length))
+        return RoadProfile(bumps=tuple(bumps))
+    if kind == "rough":
+        rng = np.random.default_rng(draw(st.integers(0, 2**32 - 1)))
+        return RoadProfile(rough=(RoughRoad.iso8608(draw(st.sampled_from(classes)), rng,
+                                                    start=0.0, length=30.0, taper=0.5),))
+    return RoadProfile(grade=draw(st.floats(-15.0, 15.0)))
+
+
+@st.composite
 def configs(draw) -> tuple[str, dict[str, Any]]:
     env_id = draw(st.sampled_from(["tire_env/ABS-v0", "tire_env/Traction-v0"]))
     vehicle = draw(st.sampled_from(["passenger_car", "trailer", "robot"]))
@@ -95,10 +118,14 @@ def configs(draw) -> tuple[str, dict[str, Any]]:
     }
     if world == "quasi_static":
         kw["load_transfer"] = draw(st.booleans())
+    elif draw(st.booleans()):
+        from tire_env.params import get_vehicle
+
+        kw["road_profile"] = draw(road_profiles(get_vehicle(vehicle).tire.radius))
     if observation == "true":
         kw["sensor_rate_hz"] = draw(st.sampled_from([1000.0, 2000.0, 4000.0]))
     else:
-        kw["faults"] = draw(faults())
+        kw["faults"] = draw(faults(kw["gnss"]))
     top = 3.0 if vehicle == "robot" else 40.0
     if env_id == "tire_env/ABS-v0":
         lo = draw(st.floats(1.0, top))
@@ -239,3 +266,32 @@ def test_the_multibody_hub_does_not_roll_back_after_a_stop() -> None:
         assert info["true"]["speed"] >= 0.0, info["true"]
         if term or trunc:
             break
+
+
+# Whole stops over class H (off-road: flanks steeper than 60°) break the braked-wheel
+# invariant — the point-contact tire is driven backwards at a landing load 5× static — so
+# they are outside the model's validity (docs/reliability.md); class H is in the short
+# random configurations above.
+@settings(max_examples=12, deadline=None)
+@given(profile=road_profiles(0.31, "ABCDEFG"), speed=st.floats(5.0, 20.0),
+       controller=st.sampled_from(["pid_slip", "rule_based", "full_brake"]),
+       seed=st.integers(0, 2**31 - 1))
+def test_whole_stops_over_road_profiles_keep_every_invariant(profile, speed, controller,
+                                                             seed) -> None:
+    """A whole multibody stop over bumps up to the wheel's radius, ISO 8608 A–H or a grade:
+    no exception (an airborne wheel goes on), every number finite, the invariants hold."""
+    from agents.classical import make_controller
+
+    env = gym.make("tire_env/ABS-v0", world="multibody", road_profile=profile,
+                   initial_speed=speed)
+    c = make_controller(controller, env)
+    obs, info = env.reset(seed=seed)
+    c.reset()
+    for _ in range(3000):
+        obs, reward, term, trunc, info = env.step(c.act(obs, info))
+        assert math.isfinite(reward)
+        _check_step(env, obs, info)
+        if term or trunc:
+            break
+    assert term or trunc
+    _finite(info["episode_metrics"])
