@@ -75,8 +75,20 @@ from tire_env.envs import options as opt
 from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv, stop_time_limit
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
-from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv, beyond_peak_slip, check_launch_speed
-from tire_env.metrics import SPEED_GRID, _peak_table, ideal_launch, ideal_stop, launch_limit
+from tire_env.envs.traction_env import (
+    SPIN_SLIP,
+    TractionEnv,
+    beyond_peak_slip,
+    check_launch_speed,
+)
+from tire_env.metrics import (
+    SPEED_GRID,
+    _peak_table,
+    decel_limit,
+    ideal_launch,
+    ideal_stop,
+    launch_limit_table,
+)
 from tire_env.physics.tire import contact_geometry
 from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
 from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
@@ -89,7 +101,8 @@ _COMMON_KEYWORDS = frozenset({
     "vehicle", "surface", "road", "initial_speed", "observation", "action_type",
     "action_scale", "noise",
     "randomize", "sensor_rate_hz", "control_rate_hz", "physics_rate_hz", "world",
-    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode"})
+    "load_transfer", "gnss", "load_network", "reward_fn", "render_mode", "brake",
+    "load_model"})
 
 _TRUE_KEYS = ("speed", "wheel_speed", "slip", "normal_load", "friction_force", "mu",
               "contact_length", "distance", "rolling_radius")
@@ -519,7 +532,8 @@ class WheelVectorEnv(VectorEnv):
         self._obs_low = tmpl._obs_low
         self._obs_high = tmpl._obs_high
         self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=tmpl.load_transfer,
-                                             normal_load=np.full(n, self.vehicle.normal_load))
+                                             normal_load=np.full(n, self.vehicle.normal_load),
+                                             mass=np.full(n, self.vehicle.mass))
         self._ctrl_time = _accumulated(self.control_dt, 0)
         self._roads = _Roads(n, self.vehicle.tire, braking=self.task == "abs")
         self._rngs: list[np.random.Generator | None] = [None] * n
@@ -747,6 +761,7 @@ class WheelVectorEnv(VectorEnv):
         tmpl = self._tmpl
         speeds = np.empty(idx.size)
         loads = np.empty(idx.size)
+        masses = np.empty(idx.size)
         gens = []
         for j, i in enumerate(idx.tolist()):
             rng = self._rngs[i]
@@ -754,11 +769,14 @@ class WheelVectorEnv(VectorEnv):
                 rng, self._seeds[i] = seeding.np_random()
                 self._rngs[i] = rng
             sc = opt.draw_scenario(rng, road=tmpl._road, speed_range=tmpl.speed_range,
-                                   vehicle=self.vehicle, randomize=tmpl.randomize)
+                                   vehicle=self.vehicle, randomize=tmpl.randomize,
+                                   load_model=tmpl.load_model)
             if options:
-                sc = opt.scenario_from_options(options, sc, self.vehicle, tmpl.speed_limits, rng)
+                sc = opt.scenario_from_options(options, sc, self.vehicle, tmpl.speed_limits, rng,
+                                               tmpl.load_model)
             self.scenarios[i] = sc
             speeds[j], loads[j] = sc.initial_speed, sc.normal_load
+            masses[j] = sc.mass or self.vehicle.mass
             self._roads.set(i, sc.road, sc.normal_load)
             if self.estimate:
                 seeds = rng.integers(0, 2**63 - 1, size=4)
@@ -766,7 +784,8 @@ class WheelVectorEnv(VectorEnv):
         # the world: free rolling at the initial speed (QuasiStaticWorld.reset)
         self.normal_load[idx] = loads
         self.model.normal_load[idx] = loads
-        sub = self.model._replace(normal_load=loads)
+        self.model.mass[idx] = masses
+        sub = self.model._replace(normal_load=loads, mass=masses)
         s0 = initial_state(speeds, sub)
         for name, val in zip(WheelState._fields, s0, strict=True):
             getattr(self.state, name)[idx] = val
@@ -855,6 +874,7 @@ class WheelVectorEnv(VectorEnv):
         else:
             rate = np.array([-self._tmpl.dump_rate, 0.0, self._tmpl.build_rate])[a]
             lv = np.minimum(np.maximum(self.level + rate * self.control_dt, 0.0), 1.0)
+            lv = np.where(a == 1, np.minimum(np.maximum(self._hold_levels(), 0.0), 1.0), lv)
             self.level = np.where(live, lv, self.level)
             self.last_action = np.where(live, 2.0 * self.level - 1.0, self.last_action)
 
@@ -1211,6 +1231,10 @@ class WheelVectorEnv(VectorEnv):
     def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
         raise NotImplementedError
 
+    def _hold_levels(self) -> np.ndarray:
+        """The command levels the discrete "hold" action sets (WheelEnv._hold_level)."""
+        return self.level
+
     def _task_reset(self, idx: np.ndarray) -> None:
         raise NotImplementedError
 
@@ -1298,12 +1322,17 @@ class ABSVectorEnv(WheelVectorEnv):
     def _commands(self, level: np.ndarray) -> tuple[Any, Any]:
         return level * self.vehicle.brake.max_torque, 0.0
 
+    def _hold_levels(self) -> np.ndarray:
+        return self.state.brake / self.vehicle.brake.max_torque  # ABSEnv._hold_level
+
     def _task_reset(self, idx: np.ndarray) -> None:
+        lt = self._tmpl.load_transfer
         for i in idx.tolist():
             sc = self.scenarios[i]
             assert sc is not None
             self.ideal_distance[i], self.ideal_time[i] = ideal_stop(
-                sc.initial_speed, sc.road, self.vehicle, sc.normal_load)
+                sc.initial_speed, sc.road, self.vehicle, sc.normal_load,
+                mass=sc.mass or None, load_transfer=lt)
             self._time_limit[i] = stop_time_limit(self.ideal_distance[i], sc.initial_speed)
         for k, arr in self._acc.items():
             arr[idx] = math.nan if k in ("win_t0", "win_t1") else 0.0
@@ -1315,8 +1344,15 @@ class ABSVectorEnv(WheelVectorEnv):
         fz = self.normal_load
         tmpl = self._tmpl
         # decel_limit at the surface under the wheel before the step
-        mu_prev, _ = self._roads.peak(self._roads.segment(prev["distance"]), v0)
-        a_max = (mu_prev + self.vehicle.tire.rolling_resistance) * fz / self.vehicle.mass
+        seg = self._roads.segment(prev["distance"])
+        if tmpl.load_transfer or self.vehicle.drag_area > 0.0:
+            a_max = np.array([decel_limit(
+                sc.road.surface_at(float(x)), self.vehicle, float(v), float(f),
+                mass=sc.mass or None, load_transfer=tmpl.load_transfer)
+                for sc, x, v, f in zip(self.scenarios, prev["distance"], v0, fz, strict=True)])
+        else:
+            mu_prev, _ = self._roads.peak(seg, v0)
+            a_max = mu_prev * fz / self.model.mass
         decel = (v0 - v) / dt
         locked = (o["slip"] < LOCK_SLIP) & (v > tmpl.stop_speed)
         reward = (decel / a_max) * dt / self.ideal_time \
@@ -1411,6 +1447,9 @@ class TractionVectorEnv(WheelVectorEnv):
         n = self.num_envs
         self.ideal_time = np.ones(n)
         self.ideal_distance = np.ones(n)
+        self.launch_mass = np.full(n, float(self.vehicle.mass))
+        # a_max on SPEED_GRID of each env's road segments (launch_limit_table)
+        self._amax = np.zeros((n, 1, len(SPEED_GRID)))
         self._acc = {k: np.zeros(n) for k in (
             "spin_time", "slip_sq", "slip_n", "beyond_time", "beyond_distance",
             "beyond_run", "beyond_max", "contact_energy")}
@@ -1424,8 +1463,17 @@ class TractionVectorEnv(WheelVectorEnv):
             sc = self.scenarios[i]
             assert sc is not None
             check_launch_speed(sc.initial_speed, tmpl.target_speed)
+            mass = getattr(sc, "mass", 0.0) or None  # a payload carried changes it
+            self.launch_mass[i] = self.vehicle.mass if mass is None else mass
             t_star, d_star = ideal_launch(sc.initial_speed, tmpl.target_speed, sc.road,
-                                          self.vehicle, sc.normal_load)
+                                          self.vehicle, sc.normal_load, None, mass)
+            segs = sc.road.segments
+            if len(segs) > self._amax.shape[1]:
+                self._amax = np.pad(self._amax, ((0, 0), (0, len(segs) - self._amax.shape[1]),
+                                                 (0, 0)))
+            for k, (_, surf) in enumerate(segs):
+                self._amax[i, k] = launch_limit_table(surf, self.vehicle,
+                                                      float(sc.normal_load), None, mass)
             self.ideal_time[i] = max(t_star, self.control_dt)
             self.ideal_distance[i] = d_star
         for arr in self._acc.values():
@@ -1435,10 +1483,17 @@ class TractionVectorEnv(WheelVectorEnv):
         s, o = self.state, self._out
         dt = self.control_dt
         v0, v = prev["speed"], s.v
-        fz = self.normal_load
         tmpl = self._tmpl
-        mu_pk, k_pk = self._roads.peak(self._roads.segment(prev["distance"]), v0)
-        a_max = launch_limit(mu_pk, v0, self.vehicle, fz)
+        seg = self._roads.segment(prev["distance"])
+        _, k_pk = self._roads.peak(seg, v0)
+        tab = self._amax[np.arange(self.num_envs), seg]
+        grid = SPEED_GRID
+        u = np.minimum(np.maximum(v0, 0.0), grid[-1])  # np.interp of the table at v0
+        j = np.minimum(np.searchsorted(grid, u, side="right") - 1, len(grid) - 2)
+        rows = np.arange(self.num_envs)
+        y0, y1 = tab[rows, j], tab[rows, j + 1]
+        a_max = np.where(u >= grid[-1], tab[:, -1],
+                         (y1 - y0) / (grid[j + 1] - grid[j]) * (u - grid[j]) + y0)
         slip = o["slip"]
         spinning = slip > SPIN_SLIP
         reward = ((v - v0) / dt / a_max - 1.0 - tmpl.spin_penalty * spinning) \
