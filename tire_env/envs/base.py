@@ -128,6 +128,9 @@ class WheelEnv(gym.Env):
             raise ValueError(f"render_mode={render_mode!r} is not valid; choose one of "
                              f"{self.metadata['render_modes']} or None")
         self.render_mode = render_mode
+        # frames at the control rate: human mode and recorded videos run at real time
+        self.metadata = {**type(self).metadata,
+                         "render_fps": max(1, round(float(control_rate_hz)))}
         import inspect
 
         allowed = set(inspect.signature(self._configure_task).parameters)
@@ -167,6 +170,11 @@ class WheelEnv(gym.Env):
 
         self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
         self._renderer: Any = None
+        self._traces: Any = None
+        if render_mode is not None:
+            from tire_env.envs.rendering import Traces
+
+            self._traces = Traces()  # sampled every control step, drawn by render()
         self._started = False
         # (world state, scenario, surface, peak) of the last _surface_peak lookup
         self._peak_memo: tuple[Any, ...] = (None, None, None, None)
@@ -222,6 +230,9 @@ class WheelEnv(gym.Env):
         self._task_reset()
         self._est = self.sensing.initial_estimate()
         info = self._info()
+        if self._traces is not None:
+            self._traces.clear()
+            self._traces.record(info)
         if self.render_mode == "human":
             self.render()
         return self._observation(), info
@@ -256,6 +267,8 @@ class WheelEnv(gym.Env):
                 raise ValueError(f"reward_fn returned a non-finite reward {reward!r}")
         if terminated:
             info["episode_metrics"] = self._episode_metrics()
+        if self._traces is not None:
+            self._traces.record(info)
         if self.render_mode == "human":
             self.render()
         return self._observation(), float(reward), bool(terminated), False, info
