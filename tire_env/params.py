@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import os
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -270,17 +271,23 @@ VEHICLES = MappingProxyType({
 """The vehicle presets by name (read-only)."""
 
 
-def get_vehicle(vehicle: str | VehicleParams) -> VehicleParams:
-    """A preset by name, or a user's :class:`VehicleParams` unchanged.
+def get_vehicle(vehicle: str | os.PathLike | VehicleParams) -> VehicleParams:
+    """A preset by name, a TOML/JSON file (:mod:`tire_env.param_files`), or a user's
+    :class:`VehicleParams` unchanged.
 
     Raises:
-        ValueError: unknown preset name (the message lists the valid ones).
-        TypeError: neither a name nor a :class:`VehicleParams`.
+        ValueError: unknown preset name (the message lists the valid ones), or a bad file.
+        TypeError: neither a name, a file nor a :class:`VehicleParams`.
     """
     if isinstance(vehicle, VehicleParams):
         return vehicle
+    from tire_env.param_files import is_param_file, load_vehicle
+
+    if is_param_file(vehicle):
+        return load_vehicle(vehicle)
     if isinstance(vehicle, str):
         return VEHICLES[check_choice("vehicle", vehicle, VEHICLES)]
     raise TypeError(
-        f"vehicle must be a preset name {sorted(VEHICLES)} or a VehicleParams, got "
+        f"vehicle must be a preset name {sorted(VEHICLES)}, a .toml/.json file or a "
+        f"VehicleParams, got "
         f"{type(vehicle).__name__}")

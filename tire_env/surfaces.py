@@ -118,14 +118,19 @@ SURFACES = MappingProxyType({
 
 
 def get_surface(surface: str | Surface) -> Surface:
-    """A catalogue surface by name, or a user's :class:`Surface` unchanged.
+    """A catalogue surface by name, a TOML/JSON file (:mod:`tire_env.param_files`), or a
+    user's :class:`Surface` unchanged.
 
     Raises:
-        ValueError: unknown name (the message lists the valid ones).
+        ValueError: unknown name (the message lists the valid ones), or a bad file.
         TypeError: neither a name nor a :class:`Surface`.
     """
     if isinstance(surface, Surface):
         return surface
+    from tire_env.param_files import is_param_file, load_surface
+
+    if is_param_file(surface):
+        return load_surface(surface)
     if isinstance(surface, str):
         return SURFACES[check_choice("surface", surface, SURFACES)]
     raise TypeError(

@@ -7,6 +7,7 @@ Every option is a ``gym.make`` keyword; anything unknown or out of range raises
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,11 +74,17 @@ def resolve_road(surface: Any, road: Any, default: str) -> Road | None:
     if surface is not None and road is not None:
         raise ValueError("give either surface= or road=, not both")
     if road is not None:
+        from tire_env.param_files import is_param_file, load_road
+
+        if is_param_file(road):
+            return load_road(road)
         if not isinstance(road, Road):
             raise ValueError(f"road must be a tire_env.surfaces.Road, got {type(road).__name__}; "
                              "use surface= for a surface name")
         return road
     if surface is not None:
+        if isinstance(surface, os.PathLike):
+            surface = os.fspath(surface)
         if not isinstance(surface, str | Surface):
             raise ValueError(f"surface must be a name {sorted(SURFACES)} or a Surface, got "
                              f"{type(surface).__name__}")
@@ -126,8 +133,9 @@ def check_choice_kw(name: str, value: Any, choices: tuple[str, ...]) -> str:
 
 
 def check_vehicle_kw(vehicle: Any) -> VehicleParams:
-    if not isinstance(vehicle, str | VehicleParams):
-        raise ValueError(f"vehicle must be a preset name or VehicleParams, got "
+    if not isinstance(vehicle, str | os.PathLike | VehicleParams):
+        raise ValueError(f"vehicle must be a preset name, a .toml/.json file or a "
+                         f"VehicleParams, got "
                          f"{type(vehicle).__name__}")
     return get_vehicle(vehicle)
 
