@@ -283,29 +283,28 @@ def _ratios(out: dict[str, Any]) -> None:
         out["ppo_vector_256_vs_single"] = p256 / ps
 
 
-GOALS = (
-    ("vector_4096_estimated_steps_per_s", ">=", 1_000_000.0),
-    ("vector_4096_estimated_vs_physics_ceiling", ">=", 0.5),
-    ("ppo_vector_256_steps_per_s", ">=", 15_000.0),
-    ("peak_memory_mb_4096", "<=", 300.0),
-)
-
-
 def format_report(out: dict[str, Any]) -> str:
-    """The figures as a table, with the goals of issue 8."""
-    lines = [f"{'figure':44s} {'value':>14s}"]
-    for key, val in out.items():
-        if key == "meta" or not isinstance(val, int | float):
-            continue
-        unit = "MB" if key.startswith("peak_memory") else ("x" if "_vs_" in key else "/s")
-        lines.append(f"{key:44s} {val:>14,.1f} {unit}" if unit != "x"
-                     else f"{key:44s} {val:>14.3f} {unit}")
-    lines.append("goals:")
-    for key, op, goal in GOALS:
-        if key in out:
-            ok = out[key] >= goal if op == ">=" else out[key] <= goal
-            lines.append(f"  {key} {op} {goal:g}: {'met' if ok else 'NOT met'} "
-                         f"({out[key]:,.3g})")
+    """The figures as a table: steps per second with the CartPole reference beside each
+    (× CartPole), the peak memory and the ratios between configurations."""
+    rates = [k for k, v in out.items() if k.endswith("_steps_per_s") and isinstance(v, int | float)]
+    lines = [f"{'steps per second':44s} {'value':>14s} {'× CartPole':>11s}"]
+    for key in rates:
+        ratio = out.get(key.replace("_steps_per_s", "_vs_cartpole"))
+        cell = f"{ratio:>11.3f}" if isinstance(ratio, int | float) else f"{'(reference)':>11s}" \
+            if key.startswith("cartpole") else f"{'':>11s}"
+        lines.append(f"{key.removesuffix('_steps_per_s'):44s} {out[key]:>14,.0f} {cell}")
+    mem = [k for k, v in out.items() if k.startswith("peak_memory") and isinstance(v, int | float)]
+    if mem:
+        lines += ["", f"{'peak memory':44s} {'MB':>14s}"]
+        lines += [f"{k.removeprefix('peak_memory_mb_'):44s} {out[k]:>14,.1f}" for k in mem]
+    ratios = [k for k, v in out.items() if "_vs_" in k and not k.endswith("_vs_cartpole")
+              and isinstance(v, int | float)]
+    if ratios:
+        lines += ["", f"{'ratios':44s} {'x':>14s}"]
+        lines += [f"{k:44s} {out[k]:>14.3f}" for k in ratios]
+    lines += ["", "references: × CartPole is against Gymnasium's CartPole-v1 measured in the "
+              "same run — one env for the single-env and PPO rows, its vector env at N = 1024 "
+              "for the vector and physics rows."]
     return "\n".join(lines)
 
 

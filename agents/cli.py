@@ -4,9 +4,13 @@
     tire-env compare [...]                   the controller comparison (``make demo``)
     tire-env demo                            the default comparison on the shipped defaults
     tire-env reproduce robot|trailer [...]   the paper's experiments
-    tire-env train / retrain-load / bench    training and benchmarks
+    tire-env train / plot RUN_DIR            training and its learning curves
+    tire-env params --vehicle NAME --dump F  a preset as a TOML/JSON file to start from
+    tire-env retrain-load / estimate-load / bench
 
-A bad flag value prints one error line naming it and exits with code 2 (argparse's
+Every sub-command's ``--help`` says what it writes and shows the defaults; commands that
+write figures take ``--format png|svg|pdf`` and ``--dpi``. A bad flag value prints one
+error line naming the sub-command and the flag and exits with code 2 (argparse's
 convention); nothing a user types produces a traceback.
 """
 
@@ -17,6 +21,7 @@ import json
 import sys
 from collections.abc import Callable, Sequence
 
+from agents import _argtypes as at
 from agents._argtypes import seed
 
 Handler = Callable[[argparse.Namespace], int]
@@ -31,7 +36,7 @@ def _curves(args: argparse.Namespace) -> int:
           "(passenger car, static load, 20 m/s; braking side):")
     print(format_table(calibration_table()))
     if args.plot:
-        print(f"wrote {plot_curves(args.plot)}")
+        print(f"wrote {plot_curves(args.plot, fmt=args.format, dpi=args.dpi)}")
     return 0
 
 
@@ -42,44 +47,89 @@ def _default_controllers() -> list[str]:
     return names + ["ppo"] if DEFAULT_POLICY.is_file() else names
 
 
+def _surface_label(text: str) -> str:
+    from agents.evaluate import parse_surface
+
+    try:
+        parse_surface(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
+
+
+def _speed_kmh(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not 5.0 <= value <= 250.0:  # also refuses nan
+        raise argparse.ArgumentTypeError(f"speed {text!r} km/h is out of range; allowed 5 "
+                                         "to 250")
+    return value
+
+
+def _controller(text: str) -> str:
+    from agents.classical import CONTROLLERS
+
+    names = sorted(CONTROLLERS) + ["ppo"]
+    if text not in names:
+        raise argparse.ArgumentTypeError(f"controller {text!r} is not valid; choose from "
+                                         f"{names}")
+    return text
+
+
 def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
 
-    p.add_argument("--controllers", nargs="+", metavar="NAME", default=_default_controllers(),
+    p.add_argument("--controllers", nargs="+", metavar="NAME", type=_controller,
+                   default=_default_controllers(),
                    help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo "
-                        "(default: all; ppo when its policy is shipped in agents/data/)")
-    p.add_argument("--surfaces", nargs="+", metavar="NAME", default=list(DEFAULT_SURFACES),
+                        "(ppo when its policy is shipped in agents/data/)")
+    p.add_argument("--surfaces", nargs="+", metavar="NAME", type=_surface_label,
+                   default=list(DEFAULT_SURFACES),
                    help="surface names or FROM->TO μ-jumps (at min(20 m, 0.4·d* of FROM))")
-    p.add_argument("--speeds", nargs="+", type=float, metavar="KMH",
-                   default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h]")
+    p.add_argument("--speeds", nargs="+", type=_speed_kmh, metavar="KMH",
+                   default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h], 5 to 250")
     p.add_argument("--observations", nargs="+", choices=["estimated", "true", "both"],
                    default=["estimated"],
                    help="observation modes (with 'true', ppo — trained on estimates — is fed "
                         "the true states in their place)")
+    p.add_argument("--vehicle", type=at.vehicle, default="passenger_car", metavar="NAME|FILE",
+                   help="vehicle preset (passenger_car, trailer, robot) or a .toml/.json "
+                        "parameter file (tire-env params --dump writes one)")
     p.add_argument("--policy", metavar="PATH", default=None,
                    help="PPO policy zip (default: the shipped one)")
-    p.add_argument("--episodes", type=int, default=1, help="episodes per scenario")
+    p.add_argument("--episodes", type=at.positive_int, default=1,
+                   help="episodes per scenario (seeds seed, seed+1, ...); rows give the mean "
+                        "± standard deviation")
     p.add_argument("--seed", type=seed, default=0)
-    p.add_argument("--json", metavar="PATH", default=f"{DEMO_DIR}/compare.json" if demo else None)
-    p.add_argument("--csv", metavar="PATH", default=f"{DEMO_DIR}/compare.csv" if demo else None)
-    p.add_argument("--plots", metavar="DIR", default=f"{DEMO_DIR}/plots" if demo else None)
+    p.add_argument("--json", metavar="PATH", default=f"{DEMO_DIR}/compare.json" if demo else None,
+                   help="write the rows (mean, *_std, episodes, finished) as JSON")
+    p.add_argument("--csv", metavar="PATH", default=f"{DEMO_DIR}/compare.csv" if demo else None,
+                   help="write the rows as CSV (empty cell: does not apply)")
+    p.add_argument("--plots", metavar="DIR", default=f"{DEMO_DIR}/plots" if demo else None,
+                   help="write summary_<observation> (the headline bars) and one figure per "
+                        "scenario into DIR")
+    at.add_figure_flags(p)
     p.add_argument("--verbose", action="store_true", help="a line per episode")
 
 
+COMPARE_WRITES = ("Prints a Markdown table (mean ± s.d. over --episodes; 'stopped' = "
+                  "episodes that ended at standstill). Writes --json/--csv rows and, with "
+                  "--plots DIR, DIR/summary_<observation>.<format> (stopping distance with "
+                  "d* marked and efficiency, grouped bars) and a figure per scenario "
+                  "(speed, slip, μ true and estimated, κ*, the μ-jump, the μ–slip curve).")
+
+
 def _compare(args: argparse.Namespace) -> int:
-    from agents.evaluate import parse_surface, run_compare
+    from agents.evaluate import run_compare
     from agents.rl import DEFAULT_POLICY
 
     if "ppo" not in args.controllers and not DEFAULT_POLICY.is_file() and args.policy is None:
         print(f"(no PPO policy at {DEFAULT_POLICY}; comparing the classical controllers)")
-
-    for s in args.surfaces:
-        parse_surface(s)
-    if args.episodes < 1:
-        raise ValueError(f"--episodes={args.episodes} must be >= 1")
     rc = run_compare(args)
     if args.plots:
-        print(f"plots of every scenario are in {args.plots}/")
+        print(f"figures are in {args.plots}/")
     return rc
 
 
@@ -88,7 +138,8 @@ def _robot(args: argparse.Namespace) -> int:
     from tire_env.surfaces import surface_choice
 
     surface_choice(args.surface)
-    figs = reproduce(args.surface, args.seed, args.json, args.plots)
+    figs = reproduce(args.surface, args.seed, args.json, args.plots, fmt=args.format,
+                     dpi=args.dpi)
     print(f"Robot braking experiment on {args.surface} (paper Figs. 12-14):")
     for k, v in figs.items():
         if k != "plots":
@@ -100,38 +151,82 @@ def _robot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _version() -> str:
+    from importlib import metadata
+
+    import tire_env
+
+    try:
+        return metadata.version("tire-env")
+    except metadata.PackageNotFoundError:  # pragma: no cover - not installed
+        return tire_env.__version__
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = at.Parser(
         prog="tire-env",
-        description="ABS and traction control on an intelligent tire (tire-env).")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+        description="ABS and traction control on an intelligent tire (tire-env). "
+                    "`tire-env COMMAND --help` says what each command writes.")
+    parser.add_argument("--version", action="version", version=f"tire-env {_version()}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=at.Parser)
     sub.required = True
 
-    p = sub.add_parser("curves", help="print the μ–slip table of the surface catalogue")
-    p.add_argument("--plot", metavar="PATH", help="also write a PNG of all curves")
+    p = sub.add_parser("curves", help="print the μ–slip table of the surface catalogue",
+                       description="Print the steady-state μ–slip table of every catalogue "
+                                   "surface against Burckhardt's reference; with --plot, "
+                                   "write a figure of all curves.")
+    p.add_argument("--plot", metavar="PATH", help="also write a figure of all curves (the "
+                   "ending, or --format, sets its format)")
+    at.add_figure_flags(p, default_format=None)
     p.set_defaults(handler=_curves)
 
-    p = sub.add_parser("compare", help="compare controllers on the scenario suite")
+    p = sub.add_parser("compare", help="compare controllers on the scenario suite",
+                       description="Run every controller on every surface, speed and "
+                                   "observation mode (one ABS stop each). " + COMPARE_WRITES)
     _add_compare_flags(p, demo=False)
     p.set_defaults(handler=_compare)
 
-    p = sub.add_parser("demo", help="the default comparison (what `make demo` runs)")
+    p = sub.add_parser("demo", help="the default comparison (what `make demo` runs)",
+                       description="The default controller comparison on the shipped "
+                                   f"defaults, writing into {DEMO_DIR}/: compare.json, "
+                                   "compare.csv and plots/ (the headline summary figure and "
+                                   "one figure per scenario). Takes compare's flags.")
     _add_compare_flags(p, demo=True)
     p.set_defaults(handler=_compare)
 
-    rep = sub.add_parser("reproduce", help="the paper's experiments")
-    rsub = rep.add_subparsers(dest="experiment", metavar="EXPERIMENT")
+    rep = sub.add_parser("reproduce", help="the paper's experiments",
+                         description="Reproduce an experiment of the paper and print its "
+                                     "figures (see each experiment's --help).")
+    rsub = rep.add_subparsers(dest="experiment", metavar="EXPERIMENT", parser_class=at.Parser)
     rsub.required = True
-    p = rsub.add_parser("robot", help="the robot braking experiment (Figs. 12-14)")
+    p = rsub.add_parser("robot", help="the robot braking experiment (Figs. 12-14)",
+                        description="The paper's robot braking experiment: print the "
+                                    "estimation figures; --json writes them, --plots DIR "
+                                    "writes Figs. 12-13 (estimate, truth and residual) and "
+                                    "Fig. 14 (μ̂ against κ̂ over the true curve).")
     p.add_argument("--surface", default="wet_asphalt")
     p.add_argument("--seed", type=seed, default=0)
-    p.add_argument("--json", metavar="PATH")
-    p.add_argument("--plots", metavar="DIR")
+    p.add_argument("--json", metavar="PATH", help="write the figures as JSON")
+    p.add_argument("--plots", metavar="DIR", help="write the figures' plots into DIR")
+    at.add_figure_flags(p)
     p.set_defaults(handler=_robot)
-    for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench"):
+    for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench",
+                   "agents.cmd_params", "agents.cmd_plot"):
         _register(module, sub, rsub)
+    _name_parsers(parser)
     return parser
+
+
+def _name_parsers(parser: argparse.ArgumentParser) -> None:
+    """Store each sub-command's own parser in its defaults (``_parser``), so an error
+    raised by its handler names that sub-command, not the top-level usage."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                if "_parser" not in sub._defaults:
+                    sub.set_defaults(_parser=sub)
+                _name_parsers(sub)
 
 
 def _register(module: str, sub: argparse._SubParsersAction,
@@ -157,8 +252,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     handler: Handler = args.handler
     try:
         return handler(args)
+    except BrokenPipeError:  # the reader (e.g. `| head`) went away: stop quietly
+        import os
+
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except (ValueError, TypeError, FileNotFoundError, json.JSONDecodeError) as err:
-        parser.error(str(err))  # one line, exit code 2
+        getattr(args, "_parser", parser).error(str(err))  # one line, exit code 2
     return 2  # pragma: no cover
 
 

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from agents._argtypes import seed
+from agents._argtypes import add_figure_flags, seed
 
 MIN_RATE = 250.0
 MAX_RATE = 20000.0
@@ -78,6 +78,7 @@ def add_reproduce_trailer(reproduce_subparsers: Any) -> argparse.ArgumentParser:
                    help="write the Fig. 11/6/9-style plots and the error-vs-sample-rate study")
     p.add_argument("--revolutions", type=_positive_int, default=None, metavar="N",
                    help="evaluated revolutions per run (default 60)")
+    add_figure_flags(p)
     p.set_defaults(func=_run_reproduce_trailer, handler=_run_reproduce_trailer, _parser=p)
     return p
 
@@ -98,7 +99,8 @@ def _run_reproduce_trailer(args: argparse.Namespace) -> int:
     settings = None if args.revolutions is None else CampaignSettings(revolutions=args.revolutions)
     report = reproduce_trailer(sample_rate_hz=args.sample_rate,
                                seed=DEFAULT_SEED if args.seed is None else args.seed,
-                               plots_dir=args.plots, settings=settings)
+                               plots_dir=args.plots, settings=settings,
+                               fmt=args.format, dpi=args.dpi)
     print(format_report(report))
     if args.json:
         write_json(report, args.json)
@@ -158,10 +160,15 @@ def _add_estimate(subparsers: Any) -> argparse.ArgumentParser:
         "estimate-load", help="contact length and load per revolution from a CSV of samples",
         description="Run the contact-patch estimator and the load network on a CSV of "
                     "in-tire accelerometer samples (columns t, circumferential, "
-                    "encoder_angle, speed; see estimators/csv_io.py).")
+                    "encoder_angle, speed; see estimators/csv_io.py) and print a row per "
+                    "revolution: contact length L, speed V and, with a load network "
+                    "(--vehicle or --weights), the load Fz; --json writes the rows. A sample "
+                    "file ships: estimators/data/sample_trailer_1000hz.csv (made by "
+                    "scripts/make_sample_csv.py).")
     p.add_argument("csv", metavar="CSV", help="the samples")
     p.add_argument("--vehicle", default=None, choices=VEHICLE_NAMES,
-                   help="use the shipped load network of this preset's tire")
+                   help="use the shipped load network of this preset's tire (without it or "
+                        "--weights the load column is empty)")
     p.add_argument("--weights", default=None, metavar="NPZ", help="or a load network file")
     p.add_argument("--sample-rate", type=_rate, default=None, metavar="HZ",
                    help="sample rate (default: from the sample times)")
@@ -197,6 +204,9 @@ def _run_estimate(args: argparse.Namespace) -> int:
     print(f"{len(rows)} revolutions, {sum(r['valid'] for r in rows)} valid "
           f"(sample rate {result['sample_rate_hz']:g} Hz, patch angle "
           f"{result['patch_angle']:.3f} rad)")
+    if net is None:
+        print("Fz: no load network given, so no load (-); pass --vehicle "
+              f"{'|'.join(VEHICLE_NAMES)} (the shipped network of that tire) or --weights NPZ")
     print(f"{'rev':>5s}{'t [s]':>10s}{'L [mm]':>9s}{'V [m/s]':>9s}{'Fz [N]':>9s}  status")
     for r in rows:
         load = f"{r['load']:9.1f}" if r.get("load") is not None else f"{'-':>9s}"

@@ -3,6 +3,7 @@
     tire-env train --algo ppo --env tire_env/ABS-v0 --timesteps 300000 --out runs/ppo
     tire-env train ... --resume          # continue a killed run from its last checkpoint
     tire-env train ... --num-envs 64     # 64 envs in one native batched env
+    tire-env plot runs/ppo               # its learning curves
 
 A bad flag value prints one line naming it and exits with code 2. Also runnable alone:
 ``python -m agents.cmd_train --algo ppo ...``.
@@ -16,6 +17,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from agents import _argtypes as at
 from agents._argtypes import seed
 
 ALGOS = ("ppo", "sac", "td3", "dqn")  # = agents.rl.ALGOS, kept here so --help stays light
@@ -83,20 +85,28 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--timesteps", required=True, type=_int_at_least(1), metavar="N",
                    help="total env steps (a resumed run continues up to this total)")
     p.add_argument("--out", required=True, metavar="DIR",
-                   help="output directory: model.zip/.json, best_model, checkpoints/, tb/")
+                   help="output directory: model.zip/.json, best_model.zip/.json, "
+                        "checkpoints/, tb/ (TensorBoard), eval.jsonl + eval.csv (held-out "
+                        "evaluations), episodes.csv (every training episode's metrics)")
     p.add_argument("--seed", type=seed, default=0, metavar="N",
-                   help="seed of torch, numpy, envs and evaluation (default 0)")
-    p.add_argument("--observation", choices=OBSERVATIONS, default="estimated",
-                   help="what the agent observes (default: estimated, as a real car)")
-    p.add_argument("--n-envs", type=_int_at_least(1), default=None, metavar="N",
-                   help="parallel single training envs (default 8)")
-    p.add_argument("--vec-env", choices=("auto", "dummy", "subproc", "native"), default=None,
-                   help="in-process or one process per env (auto, the default: in-process, "
-                        "the faster on 2 cores); native: the native batched env")
+                   help="seed of torch, numpy, envs and evaluation")
+    p.add_argument("--observations", choices=OBSERVATIONS, default="estimated",
+                   dest="observation", help="what the agent observes (estimated: as a real car)")
+    p.add_argument("--observation", choices=OBSERVATIONS, default=argparse.SUPPRESS,
+                   dest="observation", help=argparse.SUPPRESS)  # deprecated spelling
+    p.add_argument("--vehicle", type=at.vehicle, default=None, metavar="NAME|FILE",
+                   help="vehicle preset or .toml/.json parameter file (default: the env's, "
+                        "passenger_car)")
     p.add_argument("--num-envs", type=_int_at_least(1), default=None, metavar="N",
-                   help="train on N envs in one native batched env (agents/sb3_vec.py: the "
-                        "same training problem, cheaper env steps); instead of "
-                        "--n-envs/--vec-env")
+                   help="training envs (8 when not given); with --num-envs alone they run in "
+                        "one native batched env (agents/sb3_vec.py: the same training "
+                        "problem, cheaper env steps)")
+    p.add_argument("--vec-env", choices=("auto", "dummy", "subproc", "native"), default=None,
+                   help="how the envs run: native (the batched env; the default with "
+                        "--num-envs), auto or dummy (single envs in process; the default "
+                        "without it), subproc (one process per env)")
+    p.add_argument("--n-envs", type=_int_at_least(1), default=None, dest="n_envs",
+                   help=argparse.SUPPRESS)  # deprecated: --num-envs N --vec-env auto
     p.add_argument("--eval-freq", type=_int_at_least(0), default=50_000, metavar="N",
                    help="env steps between held-out evaluations (0: only at the end)")
     p.add_argument("--checkpoint-freq", type=_int_at_least(0), default=20_000, metavar="N",
@@ -116,25 +126,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "0 for dqn)")
     p.add_argument("--hp", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
                    help="algorithm hyper-parameter override, repeatable (e.g. n_steps=256)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (nor the final evaluation's progress line)")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
 
 
 def run(args: argparse.Namespace) -> int:
     """Handler of ``train``: returns the exit code (2 for a bad value, one line)."""
     prog = getattr(args, "prog", "tire-env train")
-    n_envs, vec_env = args.n_envs or 8, args.vec_env or "auto"
-    if args.num_envs is not None:
-        if args.n_envs is not None or args.vec_env not in (None, "native"):
-            print(f"{prog}: error: --num-envs (the native batched env) excludes --n-envs and "
-                  f"--vec-env", file=sys.stderr)
+    if args.n_envs is not None:
+        if args.num_envs is not None:
+            print(f"{prog}: error: give --num-envs only (--n-envs is its old spelling)",
+                  file=sys.stderr)
             return 2
-        n_envs, vec_env = args.num_envs, "native"
+        print(f"{prog}: --n-envs is deprecated; use --num-envs {args.n_envs} --vec-env "
+              f"{args.vec_env or 'auto'}", file=sys.stderr)
+        n_envs, vec_env = args.n_envs, args.vec_env or "auto"
+    elif args.num_envs is not None:
+        n_envs, vec_env = args.num_envs, args.vec_env or "native"
+    else:
+        n_envs, vec_env = 8, args.vec_env or "auto"
+    env_kwargs: dict[str, Any] = {"observation": args.observation}
+    if args.vehicle is not None:
+        env_kwargs["vehicle"] = args.vehicle
     try:
         from agents import rl
 
         result = rl.train(args.algo, args.env, args.timesteps, args.out, seed=args.seed,
-                          env_kwargs={"observation": args.observation}, n_envs=n_envs,
+                          env_kwargs=env_kwargs, n_envs=n_envs,
                           vec_env=vec_env, eval_freq=args.eval_freq,
                           checkpoint_freq=args.checkpoint_freq, resume=args.resume,
                           progress_bar=not args.no_progress,
@@ -164,8 +183,13 @@ def register(subparsers: Any) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "train", help="train an RL agent (PPO, SAC, TD3, DQN) with stable-baselines3",
         description="Train PPO/SAC/TD3/DQN on a tire-env id with domain randomisation, "
-                    "TensorBoard logs, atomic checkpoints (--resume) and a held-out "
-                    "evaluation that keeps the best model.")
+                    "atomic checkpoints (--resume) and a held-out evaluation that keeps the "
+                    "best model. Writes into --out DIR: model.zip/.json (final policy), "
+                    "best_model.zip/.json, checkpoints/, tb/ (TensorBoard: train/*, "
+                    "episode/* = every training episode's efficiency, stopping distance, "
+                    "lock time, slip RMSE and estimator errors; eval/* = the held-out "
+                    "scenarios), eval.jsonl + eval.csv and episodes.csv. "
+                    "`tire-env plot DIR` draws the learning curves.")
     add_arguments(p)
     _one_line_errors(p)
     p.set_defaults(handler=run, prog=p.prog)

@@ -4,7 +4,8 @@ Each episode is one ABS stop; its row holds the env's ``episode_metrics`` — st
 distance, the ideal distance d* (the physical bound of this wheel, the distance at
 which ∫2·a_max(v, x) dx reaches v₀²), efficiency d*/d, adhesion utilisation ε (ECE R13-H
 style), lock-up time, slip RMSE to the peak slip — and the estimators' errors.
-Output: a terminal table, JSON/CSV rows, PNG plots.
+Output: a terminal table, JSON/CSV rows (:data:`ROW_KEYS`), and figures (one per
+scenario and the headline summary, :mod:`tire_env._plotting`) as PNG, SVG or PDF.
 """
 
 from __future__ import annotations
@@ -34,11 +35,15 @@ JUMP_AT = 20.0
 """μ-jumps happen this far into the stop [m] — or at 40 % of the ideal stop on the first
 surface if that is shorter, so the jump always falls inside the stop."""
 
-ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
-            "stopping_distance_m", "ideal_distance_m", "efficiency", "adhesion_utilization",
-            "lock_time_s", "max_lock_duration_s", "slip_rmse", "speed_rmse_mps", "mu_rmse",
-            "load_error_pct", "stopping_time_s")
-
+ROW_KEYS = ("controller", "surface", "initial_speed_kmh", "observation", "observes",
+            "episode", "finished", "stopping_distance_m", "ideal_distance_m", "efficiency",
+            "adhesion_utilization", "lock_time_s", "max_lock_duration_s", "slip_rmse",
+            "speed_rmse_mps", "mu_rmse", "load_error_pct", "stopping_time_s")
+"""Columns of a per-episode row; a figure that does not apply (the estimator errors with
+true observations, ε when no window was measured) is ``None`` (JSON ``null``, an empty
+CSV cell), never a number."""
+METRIC_KEYS = ROW_KEYS[7:]
+ESTIMATOR_KEYS = ("speed_rmse_mps", "mu_rmse", "load_error_pct")
 
 def parse_surface(label: str, initial_speed: float = 100 / 3.6,
                   vehicle: str = "passenger_car") -> Road:
@@ -69,14 +74,15 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
     obs, info = env.reset(seed=seed, options=options)
     if hasattr(actor, "reset"):
         actor.reset()
-    keys = ("t", "v", "v_est", "w", "w_est", "slip", "slip_est", "mu", "mu_est")
+    keys = ("t", "v", "v_est", "w", "w_est", "slip", "slip_est", "mu", "mu_est", "x")
     rows: list[tuple[float, ...]] = []
     r_e = env.unwrapped.vehicle.rolling_radius
     while True:
         obs, _, term, trunc, info = env.step(actor.act(obs, info))
         t, e = info["true"], info["estimated"]
         rows.append((info["time"], t["speed"], e["speed"], r_e * t["wheel_speed"],
-                     r_e * e["wheel_speed"], t["slip"], e["slip"], t["mu"], e["mu"]))
+                     r_e * e["wheel_speed"], t["slip"], e["slip"], t["mu"], e["mu"],
+                     t["distance"]))
         if term or trunc:
             break
     traces = {k: np.array(c) for k, c in zip(keys, zip(*rows, strict=True), strict=True)}
@@ -87,9 +93,24 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
         "lock_time_s": m["lock_time"], "max_lock_duration_s": m["max_lock_duration"],
         "slip_rmse": m["slip_rmse"], "speed_rmse_mps": m["speed_rmse"], "mu_rmse": m["mu_rmse"],
         "load_error_pct": m["load_error_pct"], "stopping_time_s": m["stopping_time"],
-        "truncated": bool(trunc and not term),
     }
+    # the env marks a figure it could not compute with -1 (all of them are >= 0 otherwise)
+    row = {k: (None if v is None or (isinstance(v, float) and (v < 0 or not math.isfinite(v)))
+               else v) for k, v in row.items()}
+    if env.unwrapped.observation_mode == "true":
+        row.update(dict.fromkeys(ESTIMATOR_KEYS))
+    row["finished"] = bool(term)
     return Episode(row, traces)
+
+
+def observes(name: str, actor: Any, obs_mode: str) -> str:
+    """What a controller's row observes: the env's observation mode, or what it reads
+    instead (the oracle the true state and the surface's peak; PPO fed true states)."""
+    if getattr(actor, "needs_true", False):
+        return "true state and the surface's peak slip (info['true'], privileged)"
+    if name == "ppo" and getattr(actor, "true_inputs", False):
+        return "true states in place of its estimated inputs"
+    return obs_mode
 
 
 def make_actor(name: str, env: gym.Env, policy_path: str | None = None) -> Any:
@@ -141,47 +162,81 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] = DEFAULT_SURFAC
                     for ep in range(episodes):
                         opts = {"road": road, "initial_speed": v_kmh / 3.6}
                         res = run_episode(env, actor, seed=seed + ep, options=opts)
-                        row = {"controller": c, "surface": label, "initial_speed": v_kmh,
-                               "observation": obs_mode, "episode": ep, **res.row}
+                        row = {"controller": c, "surface": label, "initial_speed_kmh": v_kmh,
+                               "observation": obs_mode,
+                               "observes": observes(c, actor, obs_mode), "episode": ep,
+                               **res.row}
+                        row = {k: row[k] for k in ROW_KEYS}
                         rows.append(row)
                         if keep_traces and ep == 0:
                             traces[(c, label, v_kmh, obs_mode)] = res.traces
                         if progress:
+                            eff = row["efficiency"]
                             progress(f"{obs_mode:9s} {label:18s} {v_kmh:5.0f} km/h {c:14s} "
-                                     f"eff {row['efficiency']:.3f}")
+                                     f"eff {'-' if eff is None else f'{eff:.3f}'}"
+                                     f"{'' if row['finished'] else ' (not stopped)'}")
         env.close()
     return rows, traces
 
 
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean over episodes per (controller, surface, speed, observation)."""
+    """Per (controller, surface, speed, observation): the mean of every metric over the
+    episodes, its sample standard deviation (``*_std``; None for one episode), the number
+    of episodes and how many of them finished (the vehicle stopped). A metric no episode
+    has is None."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["controller"], r["surface"], r["initial_speed"],
+        groups.setdefault((r["controller"], r["surface"], r["initial_speed_kmh"],
                            r["observation"]), []).append(r)
     out = []
     for (c, s, v, o), rs in groups.items():
-        row: dict[str, Any] = {"controller": c, "surface": s, "initial_speed": v,
-                               "observation": o, "episodes": len(rs)}
-        for k in ROW_KEYS[5:]:
-            row[k] = float(np.mean([r[k] for r in rs]))
+        row: dict[str, Any] = {"controller": c, "surface": s, "initial_speed_kmh": v,
+                               "observation": o, "observes": rs[0]["observes"],
+                               "episodes": len(rs),
+                               "finished": sum(bool(r["finished"]) for r in rs)}
+        for k in METRIC_KEYS:
+            vals = [float(r[k]) for r in rs if r[k] is not None]
+            row[k] = float(np.mean(vals)) if vals else None
+        for k in METRIC_KEYS:
+            vals = [float(r[k]) for r in rs if r[k] is not None]
+            row[f"{k}_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
         out.append(row)
     return out
 
 
+def _cell(r: dict[str, Any], key: str, fmt: str, *, spread: bool = False) -> str:
+    value = r.get(key)
+    if value is None:
+        return "–"
+    text = format(value, fmt)
+    sd = r.get(f"{key}_std")
+    return f"{text} ± {format(sd, fmt)}" if spread and sd is not None else text
+
+
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """Markdown table of the aggregated rows."""
-    head = ("| controller | surface | v0 km/h | obs | d [m] | d* [m] | efficiency | ε | "
-            "lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n|---|---|---|---|---|---|---|---|---|---"
-            "|---|---|")
+    """Markdown table of the aggregated rows (means over the episodes, d and efficiency
+    ± their standard deviation; – where a figure does not apply; "stopped" = episodes
+    that ended at standstill)."""
+    head = ("| controller | surface | v0 km/h | obs | stopped | d [m] | d* [m] | efficiency | "
+            "ε | lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
+        obs = r["observation"] if r["observes"] == r["observation"] else f"{r['observation']}*"
         lines.append(
-            f"| {r['controller']} | {r['surface']} | {r['initial_speed']:.0f} | "
-            f"{r['observation']} | {r['stopping_distance_m']:.2f} | {r['ideal_distance_m']:.2f} "
-            f"| {r['efficiency']:.3f} | {r['adhesion_utilization']:.3f} | "
-            f"{r['lock_time_s']:.2f} | {r['slip_rmse']:.3f} | {r['speed_rmse_mps']:.3f} | "
-            f"{r['mu_rmse']:.3f} |")
+            f"| {r['controller']} | {r['surface']} | {r['initial_speed_kmh']:.0f} | {obs} | "
+            f"{r['finished']}/{r['episodes']} | "
+            f"{_cell(r, 'stopping_distance_m', '.2f', spread=True)} | "
+            f"{_cell(r, 'ideal_distance_m', '.2f')} | "
+            f"{_cell(r, 'efficiency', '.3f', spread=True)} | "
+            f"{_cell(r, 'adhesion_utilization', '.3f')} | {_cell(r, 'lock_time_s', '.2f')} | "
+            f"{_cell(r, 'slip_rmse', '.3f')} | {_cell(r, 'speed_rmse_mps', '.3f')} | "
+            f"{_cell(r, 'mu_rmse', '.3f')} |")
+    notes = sorted({(r["controller"], r["observes"]) for r in rows
+                    if r["observes"] != r["observation"]})
+    if notes:
+        lines.append("")
+    lines += [f"* {c} observes the {what}" for c, what in notes]
     return "\n".join(lines)
 
 
@@ -202,54 +257,84 @@ def write_csv(rows: list[dict[str, Any]], path: str | Path) -> Path:
     return p
 
 
-def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Path,
-                   vehicle: str = "passenger_car") -> list[Path]:
-    """Per scenario: speed, wheel speed and slip traces of every controller, and the
-    μ–slip operating points over the true curve."""
-    from tire_env._plotting import pyplot
+def reference_curves(label: str, initial_speed_kmh: float, vehicle: str = "passenger_car",
+                     *, braking: bool = True) -> list[dict[str, Any]]:
+    """The μ–slip curve of each surface of a scenario at the mid-stop speed v₀/2 and the
+    static load, with its peak slip κ*, labelled with both (for the figures)."""
+    from tire_env.metrics import peak_at
     from tire_env.params import get_vehicle
     from tire_env.physics.tire import mu_slip_curve
+    from tire_env.surfaces import get_surface
 
-    plt = pyplot()
+    car = get_vehicle(vehicle)
+    v = initial_speed_kmh / 3.6 / 2.0
+    k = np.linspace(0.0, 1.0, 801)
+    out = []
+    for name in label.split("->"):
+        surf = get_surface(name)
+        mu = np.abs(mu_slip_curve(surf, -k if braking else k, normal_load=car.normal_load,
+                                  speed=v, tire=car.tire))
+        _, k_pk = peak_at(surf, car, v, car.normal_load, braking=braking)
+        out.append({"label": f"{name}, {3.6 * v:.0f} km/h, Fz {car.normal_load:.0f} N",
+                    "slip": k, "mu": mu, "k_peak": abs(k_pk)})
+    return out
+
+
+def scenario_file(label: str, speed_kmh: float, obs: str) -> str:
+    """The file name (without ending) of one scenario's figure."""
+    return f"{label.replace('->', '_to_')}_{speed_kmh:.0f}kmh_{obs}"
+
+
+def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Path,
+                   vehicle: str = "passenger_car", *, fmt: str = "png",
+                   dpi: int | None = None) -> list[Path]:
+    """Per scenario a figure (:func:`tire_env._plotting.scenario_figure`): a row per
+    controller with speed, slip and μ, true and estimated (dashed), κ* and the μ-jump
+    position, and the operating points over the labelled reference curve."""
+    from tire_env import _plotting
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     scen: dict[tuple, dict[str, dict[str, np.ndarray]]] = {}
     for (c, s, v, o), tr in traces.items():
         scen.setdefault((s, v, o), {})[c] = tr
-    car = get_vehicle(vehicle)
     paths = []
     for (s, v, o), by_c in scen.items():
-        fig, axes = plt.subplots(2, 2, figsize=(12, 8))
-        for c, tr in by_c.items():
-            (ln,) = axes[0, 0].plot(tr["t"], tr["v"], label=c)
-            axes[0, 0].plot(tr["t"], tr["w"], ":", color=ln.get_color(), lw=1)
-            axes[0, 1].plot(tr["t"], tr["slip"], color=ln.get_color(), label=c)
-            axes[1, 0].plot(tr["t"], tr["mu"], color=ln.get_color(), label=c)
-            axes[1, 1].plot(-tr["slip"], -tr["mu"], ".", ms=2, color=ln.get_color(), label=c)
-        k = np.linspace(0, 1, 201)
-        for name in s.split("->"):
-            axes[1, 1].plot(k, -mu_slip_curve(name, -k, normal_load=car.normal_load,
-                                              speed=v / 3.6 / 2, tire=car.tire), "k-", lw=1)
-        axes[0, 0].set(xlabel="t [s]", ylabel="v (solid), R·ω (dotted) [m/s]")
-        axes[0, 1].set(xlabel="t [s]", ylabel="slip κ [-]", ylim=(-1.05, 0.05))
-        axes[1, 0].set(xlabel="t [s]", ylabel="μ [-]")
-        axes[1, 1].set(xlabel="brake slip −κ [-]", ylabel="−μ [-]", xlim=(0, 1))
-        for ax in axes.flat:
-            ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize=8)
-        fig.suptitle(f"{s}, {v:.0f} km/h, {o} observations")
-        name = f"{s.replace('->', '_to_')}_{v:.0f}kmh_{o}.png"
-        fig.savefig(out / name, dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(out / name)
+        road = parse_surface(s, v / 3.6, vehicle)
+        jump = road.starts[1] if len(road.starts) > 1 else None
+        fig = _plotting.scenario_figure(
+            by_c, title=f"{s}, {v:.0f} km/h, {o} observations: true (solid), estimated "
+                        f"(dashed)", references=reference_curves(s, v, vehicle), jump_at=jump)
+        paths.append(_plotting.save(fig, out / scenario_file(s, v, o), fmt,
+                                    dpi or _plotting.DEFAULT_DPI))
+    return paths
+
+
+def plot_summary(agg: list[dict[str, Any]], out_dir: str | Path, *, fmt: str = "png",
+                 dpi: int | None = None) -> list[Path]:
+    """The headline figure per observation mode: stopping distance with d* marked and
+    efficiency, per controller and scenario (grouped bars)."""
+    from tire_env import _plotting
+
+    paths = []
+    for obs in dict.fromkeys(r["observation"] for r in agg):
+        rows = [r for r in agg if r["observation"] == obs]
+        n = max(r["episodes"] for r in rows)
+        fig = _plotting.summary_figure(
+            rows, title=f"Stopping distance and efficiency, {obs} observations "
+                        f"({n} episode{'s' if n > 1 else ''} per bar"
+                        f"{', mean ± s.d.' if n > 1 else ''})")
+        paths.append(_plotting.save(fig, Path(out_dir) / f"summary_{obs}", fmt,
+                                    dpi or _plotting.DEFAULT_DPI))
     return paths
 
 
 def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     """The ``tire-env compare`` command (args from :mod:`agents.cli`)."""
     t0 = time.perf_counter()
+    vehicle = getattr(args, "vehicle", None) or "passenger_car"
     rows, traces = compare(args.controllers, args.surfaces, args.speeds, args.observations,
                            episodes=args.episodes, seed=args.seed, policy_path=args.policy,
+                           vehicle=vehicle,
                            keep_traces=bool(args.plots),
                            progress=(lambda s: out("  " + s)) if args.verbose else None)
     agg = aggregate(rows)
@@ -259,7 +344,11 @@ def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     if args.csv:
         out(f"wrote {write_csv(agg, args.csv)}")
     if args.plots:
-        paths = plot_scenarios(traces, args.plots)
-        out(f"wrote {len(paths)} plots to {args.plots}/")
+        fmt, dpi = getattr(args, "format", "png"), getattr(args, "dpi", None)
+        summary = plot_summary(agg, args.plots, fmt=fmt, dpi=dpi)
+        paths = plot_scenarios(traces, args.plots, vehicle, fmt=fmt, dpi=dpi)
+        for p in summary:
+            out(f"wrote {p}")
+        out(f"wrote {len(paths)} scenario figures to {args.plots}/")
     out(f"({len(rows)} episodes in {time.perf_counter() - t0:.1f} s)")
     return 0

@@ -29,7 +29,9 @@ Layout of an output directory ``DIR``::
     DIR/checkpoints/ckpt_<steps>.zip         periodic checkpoints (+ _replay.pkl for
     DIR/checkpoints/ckpt_<steps>.json        off-policy algos); the JSON is written last
     DIR/tb/                                  TensorBoard logs (tensorboard --logdir DIR/tb)
-    DIR/eval.jsonl                           one line of held-out metrics per evaluation
+    DIR/eval.jsonl, DIR/eval.csv             one line of held-out metrics per evaluation
+    DIR/episodes.csv                         every training episode's episode_metrics
+                                             (TensorBoard: episode/<name>, eval/...)
 
 Every file is written to a temporary name and moved into place with :func:`os.replace`,
 so a run killed at any instant leaves only complete files; a checkpoint counts once its
@@ -48,6 +50,7 @@ with; any mismatch is a :class:`ValueError` naming it.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import math
@@ -972,12 +975,11 @@ def _sb3_callbacks() -> Any:
             self.logger.record("eval/mean_efficiency", mean)
             for label, m in results.items():
                 self.logger.record(f"eval/efficiency/{label}", m.get("efficiency", 0.0))
+                for key in ("stopping_distance", "launch_time"):
+                    if isinstance(m.get(key), int | float) and m[key] >= 0:
+                        self.logger.record(f"eval/{key}/{label}", m[key])
             self.logger.dump(n)
-            line = {"num_timesteps": n, "mean_efficiency": mean, "wall_time": self.run.elapsed(),
-                    "eval_time": self.run.eval_time,
-                    "efficiency": {k: m.get("efficiency", 0.0) for k, m in results.items()}}
-            with open(self.run.out_dir / "eval.jsonl", "a") as f:
-                f.write(json.dumps(line) + "\n")
+            line = self.run.log_eval(n, results, mean)
             self.run.last_eval = line
             if self.run.best_efficiency is None or mean > self.run.best_efficiency:
                 self.run.best_efficiency = mean
@@ -988,7 +990,67 @@ def _sb3_callbacks() -> Any:
                       f"(best {self.run.best_efficiency:.3f})", flush=True)
             return mean
 
-    return AtomicCheckpoint, ScenarioEval
+    class EpisodeMetrics(BaseCallback):
+        """Every finished training episode's ``info["episode_metrics"]`` (terminated or
+        cut by the time limit): the mean of each figure over the episodes of a logging
+        interval as TensorBoard scalars ``episode/<name>`` (with ``episode/truncated``,
+        the share cut by the time limit), and one CSV row per episode in
+        ``DIR/episodes.csv``. A figure the env marks as not computed (−1) is left out."""
+
+        def __init__(self, run: _Run):
+            super().__init__()
+            self.run = run
+            self.columns: list[str] | None = None
+
+        def _on_step(self) -> bool:
+            infos, dones = self.locals.get("infos"), self.locals.get("dones")
+            if infos is None or dones is None:
+                return True
+            for i, done in enumerate(dones):
+                metrics = infos[i].get("episode_metrics") if done else None
+                if not metrics:
+                    continue
+                truncated = bool(infos[i].get("TimeLimit.truncated", False))
+                self.logger.record_mean("episode/truncated", float(truncated))
+                for k, v in metrics.items():
+                    if isinstance(v, int | float) and math.isfinite(v) and v >= 0:
+                        self.logger.record_mean(f"episode/{k}", float(v))
+                self._write(i, truncated, metrics)
+            return True
+
+        def _write(self, env_index: int, truncated: bool, metrics: dict[str, Any]) -> None:
+            path = self.run.out_dir / "episodes.csv"
+            if self.columns is None:
+                if path.is_file() and path.stat().st_size > 0:
+                    with open(path, newline="") as fh:
+                        self.columns = next(csv.reader(fh), None)
+                if not self.columns:
+                    self.columns = ["num_timesteps", "wall_time", "env", "truncated",
+                                    *metrics]
+                    with open(path, "w", newline="") as fh:
+                        csv.writer(fh).writerow(self.columns)
+            row = {"num_timesteps": self.model.num_timesteps,
+                   "wall_time": round(self.run.elapsed(), 3), "env": env_index,
+                   "truncated": int(truncated), **metrics}
+            with open(path, "a", newline="") as fh:
+                csv.writer(fh).writerow(
+                    ["" if (v := row.get(c)) is None or (isinstance(v, float) and v < 0)
+                     else v for c in self.columns])
+
+    return AtomicCheckpoint, ScenarioEval, EpisodeMetrics
+
+
+def _append_eval_csv(path: Path, line: dict[str, Any]) -> None:
+    """One held-out evaluation as a CSV row (steps, wall time, mean, each scenario)."""
+    labels = list(line["efficiency"])
+    new = not path.is_file() or path.stat().st_size == 0
+    with open(path, "a", newline="") as fh:
+        w = csv.writer(fh)
+        if new:
+            w.writerow(["num_timesteps", "wall_time", "mean_efficiency",
+                        *(f"efficiency/{k}" for k in labels)])
+        w.writerow([line["num_timesteps"], round(line["wall_time"], 3),
+                    line["mean_efficiency"], *(line["efficiency"][k] for k in labels)])
 
 
 # ---- training --------------------------------------------------------------------------------
@@ -1057,16 +1119,39 @@ class _Run:
                                vectorization=self.vectorization,
                                wall_time=self.elapsed(), **extra)
 
-    def evaluate(self, model: Any) -> dict[str, dict[str, float]]:
+    def evaluate(self, model: Any, *, progress: bool = False) -> dict[str, dict[str, float]]:
+        """The held-out scenarios (one at a time, seed 10 000 + seed + i as one call);
+        ``progress`` prints a line per scenario (the final evaluation takes ~20 s)."""
         t0 = time.perf_counter()
-        policy = Policy(model, self.metadata(model), self.out_dir / "live")
-        out = run_scenarios(policy.bind(self.eval_env), self.eval_env, self.scenarios,
-                            seed=10_000 + self.seed)
+        policy = Policy(model, self.metadata(model), self.out_dir / "live").bind(
+            self.eval_env)
+        out: dict[str, dict[str, float]] = {}
+        n = len(self.scenarios)
+        for i, sc in enumerate(self.scenarios):
+            if progress:
+                print(f"\rfinal evaluation: scenario {i + 1}/{n} ({sc.label})".ljust(60),
+                      end="", flush=True)
+            out.update(run_scenarios(policy, self.eval_env, [sc], seed=10_000 + self.seed + i))
+        if progress:
+            print(f"\rfinal evaluation: {n} scenarios in {time.perf_counter() - t0:.1f} s"
+                  .ljust(60), flush=True)
         self.eval_time += time.perf_counter() - t0
         return out
 
     def save(self, model: Any, path: Path, **extra: Any) -> Path:
         return save_policy(model, path, self.metadata(model, **extra))
+
+    def log_eval(self, n: int, results: dict[str, dict[str, float]], mean: float,
+                 **extra: Any) -> dict[str, Any]:
+        """Append one evaluation to ``eval.jsonl`` and ``eval.csv``; returns its line."""
+        line = {"num_timesteps": n, "mean_efficiency": mean, "wall_time": self.elapsed(),
+                "eval_time": self.eval_time,
+                "efficiency": {k: m.get("efficiency", 0.0) for k, m in results.items()},
+                **extra}
+        with open(self.out_dir / "eval.jsonl", "a") as f:
+            f.write(json.dumps(line) + "\n")
+        _append_eval_csv(self.out_dir / "eval.csv", line)
+        return line
 
     def close(self) -> None:
         if self._eval_env is not None:
@@ -1277,19 +1362,22 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
                       f"({ckpt.steps} steps)", flush=True)
         else:
             model = _build_model(algo, venv, hp, seed, tb)
-        AtomicCheckpoint, ScenarioEval = _sb3_callbacks()
+        AtomicCheckpoint, ScenarioEval, EpisodeMetrics = _sb3_callbacks()
         ck_cb = AtomicCheckpoint(run, checkpoint_freq or timesteps + 1)
         ev_cb = ScenarioEval(run, eval_freq or timesteps + 1)
+        ep_cb = EpisodeMetrics(run)
         remaining = timesteps - model.num_timesteps
         if remaining > 0:
-            model.learn(remaining, callback=CallbackList([ck_cb, ev_cb]),
+            model.learn(remaining, callback=CallbackList([ck_cb, ev_cb, ep_cb]),
                         reset_num_timesteps=ckpt is None, progress_bar=progress_bar,
                         tb_log_name=algo)
         else:
             ck_cb.init_callback(model)
             ev_cb.init_callback(model)
-        results = run.evaluate(model)
+        results = run.evaluate(model, progress=verbose > 0 and progress_bar)
         mean = mean_efficiency(results)
+        if run.last_eval is None or run.last_eval.get("num_timesteps") != model.num_timesteps:
+            run.last_eval = run.log_eval(int(model.num_timesteps), results, mean, final=True)
         if run.best_efficiency is None or mean > run.best_efficiency:
             run.best_efficiency = mean
             run.save(model, out / "best_model.zip", eval_results=results,

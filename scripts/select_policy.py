@@ -45,7 +45,7 @@ def suite(controller: str, policy: Path | None = None) -> dict[tuple[str, float]
     from agents.evaluate import compare
 
     rows, _ = compare([controller], policy_path=None if policy is None else str(policy))
-    return {(r["surface"], float(r["initial_speed"])): r for r in rows}
+    return {(r["surface"], float(r["initial_speed_kmh"])): r for r in rows}
 
 
 def score(rows: dict, rule: dict) -> dict[str, Any]:

@@ -17,7 +17,7 @@ SURFACES = ["dry_asphalt", "wet_asphalt", "snow"]
 @pytest.fixture(scope="module")
 def suite() -> dict[tuple, dict]:
     rows, _ = compare(CONTROLLERS, SURFACES, (50.0, 100.0), ("estimated",))
-    return {(r["controller"], r["surface"], r["initial_speed"]): r for r in rows}
+    return {(r["controller"], r["surface"], r["initial_speed_kmh"]): r for r in rows}
 
 
 def test_oracle_beats_everyone_and_full_brake_is_worst(suite: dict) -> None:
@@ -89,7 +89,7 @@ def test_compare_command_writes_json_csv_and_plots(tmp_path, capsys) -> None:
                    "--csv", str(tmp_path / "r.csv"), "--plots", str(tmp_path / "plots")])
     assert rc == 0
     rows = json.loads((tmp_path / "r.json").read_text())
-    for key in ("controller", "surface", "initial_speed", "observation", "stopping_distance_m",
+    for key in ("controller", "surface", "initial_speed_kmh", "observation", "stopping_distance_m",
                 "ideal_distance_m", "efficiency", "adhesion_utilization", "lock_time_s",
                 "slip_rmse"):
         assert key in rows[0]

@@ -550,7 +550,8 @@ def retrain_load(vehicle: str | VehicleParams, *, sample_rate_hz: float = 1000.0
 
 def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEED,
                       plots_dir: str | Path | None = None, sweep_rates: Sequence[float] = SWEEP_RATES,
-                      settings: CampaignSettings | None = None) -> dict[str, Any]:
+                      settings: CampaignSettings | None = None, fmt: str = "png",
+                      dpi: int | None = None) -> dict[str, Any]:
     """The paper's trailer study end to end; returns the JSON-ready report.
 
     With ``plots_dir``, also the Fig. 11-style error histograms, a Fig. 6-style
@@ -595,7 +596,7 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
         out.mkdir(parents=True, exist_ok=True)
         sweep = sample_rate_sweep(rates=sweep_rates, seed=seed)
         report["sample_rate_sweep"] = sweep
-        report["plots"] = [str(p) for p in make_plots(study, sweep, out)]
+        report["plots"] = [str(p) for p in make_plots(study, sweep, out, fmt=fmt, dpi=dpi)]
     report["wall_time_s"] = time.perf_counter() - t0
     return report
 
@@ -630,12 +631,13 @@ def sample_rate_sweep(*, rates: Sequence[float] = SWEEP_RATES, seed: int = DEFAU
     return out
 
 
-def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path) -> list[Path]:
-    """Write the report's figures as PNG files into ``out``; returns their paths."""
-    import matplotlib
+def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path, *,
+               fmt: str = "png", dpi: int | None = None) -> list[Path]:
+    """Write the report's figures into ``out`` (PNG, SVG or PDF); returns their paths."""
+    from tire_env import _plotting
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _plotting.pyplot()
+    dpi = dpi or _plotting.DEFAULT_DPI
 
     paths: list[Path] = []
     # Fig. 11: error histograms, training and validation (per revolution, tests marked)
@@ -653,9 +655,7 @@ def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path) ->
         ax.set_ylabel("count")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(out / "fig11_error_histograms.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_plotting.save(fig, out / "fig11_error_histograms", fmt, dpi))
     # Fig. 6: radial and circumferential acceleration over one revolution
     val = study.campaigns["validation"]
     run = val.runs[len(val.runs) // 2]
@@ -677,9 +677,7 @@ def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path) ->
                           f"{val.sample_rate_hz:g} Hz; L = {est.length[k] * 1e3:.1f} mm",
                           fontsize=9)
         fig.tight_layout()
-        paths.append(out / "fig6_revolution.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(_plotting.save(fig, out / "fig6_revolution", fmt, dpi))
     # Fig. 9: length parameter against load, by speed, with the network
     camp = study.campaigns["train"]
     rv = camp.revolutions()
@@ -700,9 +698,7 @@ def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path) ->
     ax.set_title(f"training campaign, {camp.sample_rate_hz:g} Hz", fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(out / "fig9_length_vs_load.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    paths.append(_plotting.save(fig, out / "fig9_length_vs_load", fmt, dpi))
     if sweep:
         fig, ax = plt.subplots(figsize=(6.5, 4.5))
         r = sweep["sample_rate_hz"]
@@ -718,9 +714,7 @@ def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path) ->
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         fig.tight_layout()
-        paths.append(out / "error_vs_sample_rate.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(_plotting.save(fig, out / "error_vs_sample_rate", fmt, dpi))
     return paths
 
 

@@ -61,28 +61,18 @@ def format_table(rows: list[dict[str, float | str]]) -> str:
     return "\n".join(lines)
 
 
-def plot_curves(path: str | Path) -> Path:
-    """PNG of every catalogue curve (solid) over its Burckhardt reference (dashed)."""
-    from tire_env._plotting import pyplot
+def plot_curves(path: str | Path, *, fmt: str | None = None, dpi: int | None = None) -> Path:
+    """A figure of every catalogue curve (solid) over its Burckhardt reference (dashed);
+    the format from ``fmt`` or the path's ending (PNG if neither)."""
+    from tire_env import _plotting
 
-    plt = pyplot()
     car = get_vehicle("passenger_car")
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for name, surf in SURFACES.items():
-        mu = -mu_slip_curve(surf, -BRAKE_SLIP, normal_load=car.normal_load,
-                            speed=CALIBRATION_SPEED, tire=car.tire)
-        (line,) = ax.plot(BRAKE_SLIP, mu, label=name)
-        if surf.reference is not None:
-            ax.plot(BRAKE_SLIP, surf.reference.mu(BRAKE_SLIP), "--", color=line.get_color(),
-                    lw=1)
-    ax.set_xlabel("brake slip −κ [-]")
-    ax.set_ylabel("|μ| = |Fx|/Fz [-]")
-    ax.set_title(f"Brush tire (solid) vs Burckhardt (dashed), passenger car, "
-                 f"{CALIBRATION_SPEED:g} m/s")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return out
+    curves = [{"label": name, "slip": BRAKE_SLIP,
+               "mu": -mu_slip_curve(surf, -BRAKE_SLIP, normal_load=car.normal_load,
+                                    speed=CALIBRATION_SPEED, tire=car.tire),
+               "ref_mu": None if surf.reference is None else surf.reference.mu(BRAKE_SLIP)}
+              for name, surf in SURFACES.items()]
+    fig = _plotting.curves_figure(
+        curves, title=f"Brush tire (solid) vs Burckhardt (dashed), passenger car, "
+                      f"{CALIBRATION_SPEED:g} m/s")
+    return _plotting.save(fig, path, fmt, dpi or _plotting.DEFAULT_DPI)

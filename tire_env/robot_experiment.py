@@ -120,59 +120,55 @@ def figures(tr: dict[str, np.ndarray]) -> dict[str, float]:
     }
 
 
-def plots(tr: dict[str, np.ndarray], out_dir: str | Path) -> list[Path]:
-    """Fig. 12 (R·ω measured vs estimated), Fig. 13 (speed), Fig. 14 (μ̂ vs κ̂)."""
-    from tire_env._plotting import pyplot
+def plots(tr: dict[str, np.ndarray], out_dir: str | Path, *, fmt: str = "png",
+          dpi: int | None = None) -> list[Path]:
+    """Fig. 12 (R·ω measured vs estimated), Fig. 13 (speed), each with its residual
+    panel, and Fig. 14 (μ̂ vs κ̂ over the true curve)."""
+    from tire_env import _plotting
 
-    plt = pyplot()
+    dpi = dpi or _plotting.DEFAULT_DPI
     robot = get_vehicle("robot")
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     re = robot.rolling_radius
+    surface = str(tr["surface"])
     paths = []
-    for name, (a, b, la, lb, yl) in {
-        "fig12_wheel_speed.png": (re * tr["omega"], re * tr["omega_est"], "measured R·ω",
-                                  "estimated R·ω̂", "wheel speed R·ω [m/s]"),
-        "fig13_speed.png": (tr["speed"], tr["speed_est"], "true v", "estimated v̂",
-                            "longitudinal speed [m/s]"),
+    for name, (a, b, la, lb, yl, title) in {
+        "fig12_wheel_speed": (re * tr["omega"], re * tr["omega_est"], "measured R·ω",
+                              "estimated R·ω̂", "wheel speed R·ω [m/s]",
+                              f"Fig. 12: wheel speed, robot on {surface}"),
+        "fig13_speed": (tr["speed"], tr["speed_est"], "true v", "estimated v̂",
+                        "longitudinal speed [m/s]",
+                        f"Fig. 13: vehicle speed, robot on {surface}"),
     }.items():
-        fig, ax = plt.subplots(figsize=(7, 4))
-        ax.plot(tr["t"], a, label=la)
-        ax.plot(tr["t"], b, "--", label=lb)
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(yl)
-        ax.grid(alpha=0.3)
-        ax.legend()
-        fig.savefig(out / name, dpi=110, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(out / name)
-    surf = get_surface(str(tr["surface"]))
+        fig = _plotting.estimate_figure(tr["t"], a, b, title=title, ylabel=yl, true_label=la,
+                                        est_label=lb)
+        paths.append(_plotting.save(fig, out / name, fmt, dpi))
+    surf = get_surface(surface)
     brake = (tr["phase"] == 1) & (tr["speed"] > 0.05)
+    plt = _plotting.pyplot()
     fig, ax = plt.subplots(figsize=(7, 4))
     ax.plot(-tr["slip_est"][brake], -tr["mu_est"][brake], ".", ms=3, label="estimated (κ̂, μ̂)")
     k = np.linspace(0, 1, 201)
     v_med = float(np.median(tr["speed"][brake])) if np.any(brake) else 1.0
     ax.plot(k, -mu_slip_curve(surf, -k, normal_load=robot.normal_load, speed=v_med,
-                              tire=robot.tire), "k-", label=f"true curve ({surf.name})")
-    ax.set_xlabel("brake slip −κ [-]")
-    ax.set_ylabel("−μ [-]")
-    ax.set_xlim(0, 1)
-    ax.grid(alpha=0.3)
+                              tire=robot.tire), "k-",
+            label=f"true curve ({surf.name}, {v_med:.2f} m/s, Fz {robot.normal_load:.0f} N)")
+    ax.set(xlabel="brake slip −κ [-]", ylabel="−μ [-]", xlim=(0, 1),
+           title=f"Fig. 14: estimated friction against slip, robot on {surface}")
     ax.legend()
-    fig.savefig(out / "fig14_mu_slip.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    paths.append(out / "fig14_mu_slip.png")
+    paths.append(_plotting.save(fig, out / "fig14_mu_slip", fmt, dpi))
     return paths
 
 
 def reproduce(surface: str = "wet_asphalt", seed: int = 0, json_path: str | None = None,
-              plots_dir: str | None = None) -> dict[str, Any]:
-    """Run, compute the figures, optionally write JSON and plots."""
+              plots_dir: str | None = None, *, fmt: str = "png",
+              dpi: int | None = None) -> dict[str, Any]:
+    """Run, compute the figures, optionally write JSON and plots (as ``fmt``)."""
     tr = run(surface, seed)
     figs = {"surface": surface, "seed": seed, **figures(tr)}
     if json_path:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(figs, indent=2))
     if plots_dir:
-        figs["plots"] = [str(p) for p in plots(tr, plots_dir)]
+        figs["plots"] = [str(p) for p in plots(tr, plots_dir, fmt=fmt, dpi=dpi)]
     return figs
