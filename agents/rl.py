@@ -56,6 +56,7 @@ import json
 import math
 import os
 import re
+import sys
 import time
 import zipfile
 from collections.abc import Callable, Sequence
@@ -1127,14 +1128,17 @@ class _Run:
             self.eval_env)
         out: dict[str, dict[str, float]] = {}
         n = len(self.scenarios)
+        tty = progress and sys.stdout.isatty()
+        if progress and not tty:
+            print(f"final evaluation: {n} held-out scenarios ...", flush=True)
         for i, sc in enumerate(self.scenarios):
-            if progress:
-                print(f"\rfinal evaluation: scenario {i + 1}/{n} ({sc.label})".ljust(60),
+            if tty:
+                print(f"\rfinal evaluation: scenario {i + 1}/{n} ({sc.label})".ljust(64),
                       end="", flush=True)
             out.update(run_scenarios(policy, self.eval_env, [sc], seed=10_000 + self.seed + i))
         if progress:
-            print(f"\rfinal evaluation: {n} scenarios in {time.perf_counter() - t0:.1f} s"
-                  .ljust(60), flush=True)
+            print(f"{chr(13) if tty else ''}final evaluation: {n} scenarios in "
+                  f"{time.perf_counter() - t0:.1f} s".ljust(64), flush=True)
         self.eval_time += time.perf_counter() - t0
         return out
 
@@ -1410,13 +1414,24 @@ def format_eval(results: dict[str, dict[str, float]], *others: tuple[str, dict[s
     head = "| scenario | " + " | ".join(f"{n} eff | {n} d [m]" for n, _ in cols) + " |"
     rule = "|---|" + "---|---|" * len(cols)
     rows = [head, rule]
+    unfinished = False
     for label in results:
         cells = []
         for _, res in cols:
             m = res.get(label, {})
             eff = m.get("efficiency", math.nan)
             d = m.get("stopping_distance", m.get("launch_time", math.nan))
-            cells.append(f"{eff:.3f} | {d:.1f}")
+            # run_scenarios scores an episode the time limit cut with efficiency 0
+            done = bool(m) and m.get("finished", not m.get("truncated", False)) \
+                and eff != 0.0
+            unfinished |= not done
+            d_cell = f"{d:.1f}" if done and isinstance(d, int | float) and math.isfinite(d) \
+                and d >= 0 else "not ended"
+            e_cell = f"{eff:.3f}" if isinstance(eff, int | float) and math.isfinite(eff) else "–"
+            cells.append(f"{e_cell} | {d_cell}")
         rows.append(f"| {label} | " + " | ".join(cells) + " |")
     rows.append("| mean | " + " | ".join(f"{mean_efficiency(r):.3f} | " for _, r in cols) + " |")
+    if unfinished:
+        rows.append("\nnot ended: the time limit cut the episode before the stop (or the "
+                    "launch) ended; it scores efficiency 0")
     return "\n".join(rows)

@@ -227,7 +227,6 @@ class WheelEnv(gym.Env):
         self.last_action = -1.0
         self._wheel_accel = 0.0
         self._started = True
-        self._steps = 0
         self._task_reset()
         self._est = self.sensing.initial_estimate()
         info = self._info()
@@ -266,10 +265,7 @@ class WheelEnv(gym.Env):
             reward = float(self.reward_fn(info))
             if not np.isfinite(reward):
                 raise ValueError(f"reward_fn returned a non-finite reward {reward!r}")
-        self._steps += 1
-        limit = self.spec.max_episode_steps if self.spec is not None else None
-        if terminated or (limit is not None and self._steps >= limit):
-            # also on the last step before the registered time limit truncates the episode
+        if terminated:
             info["episode_metrics"] = self._episode_metrics()
         if self._traces is not None:
             self._traces.record(info)
