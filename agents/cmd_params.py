@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
     if args.dump:
         print(f"wrote {pf.dump(obj, args.dump)}")
     else:
-        sys.stdout.write(pf.to_toml(pf.to_dict(obj)))
+        sys.stdout.write(pf.to_toml(pf.to_dict(obj), docs=pf.field_docs(obj)))
     return 0
 
 

@@ -45,6 +45,7 @@ CSV cell), never a number."""
 METRIC_KEYS = ROW_KEYS[7:]
 ESTIMATOR_KEYS = ("speed_rmse_mps", "mu_rmse", "load_error_pct")
 
+
 def parse_surface(label: str, initial_speed: float = 100 / 3.6,
                   vehicle: str = "passenger_car") -> Road:
     """``name`` → uniform road; ``A->B`` → μ-jump from A to B (see :data:`JUMP_AT`)."""

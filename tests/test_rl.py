@@ -472,7 +472,7 @@ def test_compare_feeds_the_estimated_policy_true_states(capsys) -> None:
     assert by_obs["true"]["stopping_distance_m"] != by_obs["estimated"]["stopping_distance_m"]
     rc = cli.main(["compare", "--controllers", "ppo", "--observations", "true",
                    "--surfaces", "dry_asphalt", "--speeds", "50"])
-    assert rc == 0 and "| ppo | dry_asphalt | 50 | true |" in capsys.readouterr().out
+    assert rc == 0 and "| ppo | dry_asphalt | 50 | true* |" in capsys.readouterr().out
 
 
 @pytest.mark.slow

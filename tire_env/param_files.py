@@ -310,18 +310,41 @@ def _is_table_list(value: Any) -> bool:
     return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
 
 
-def to_toml(table: dict[str, Any], prefix: str = "") -> str:
-    """A table as TOML text (scalars first, then sub-tables and arrays of tables)."""
-    lines = [f"{k} = {_toml_value(v)}" for k, v in table.items()
-             if not isinstance(v, dict) and not _is_table_list(v)]
+def field_docs(obj: Any) -> dict[str, Any]:
+    """The ``doc`` (unit and meaning) of each field of a dataclass, nested like
+    :func:`to_dict` (for the comments of a TOML dump)."""
+    if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
+        return {}
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = field_docs(value)
+        elif f.metadata.get("doc"):
+            out[f.name] = f.metadata["doc"]
+    return out
+
+
+def to_toml(table: dict[str, Any], prefix: str = "", docs: dict[str, Any] | None = None) -> str:
+    """A table as TOML text (scalars first, then sub-tables and arrays of tables); with
+    ``docs`` (:func:`field_docs`) each value carries its unit and meaning as a comment."""
+    docs = docs or {}
+    lines = []
+    for k, v in table.items():
+        if isinstance(v, dict) or _is_table_list(v):
+            continue
+        note = docs.get(k)
+        lines.append(f"{k} = {_toml_value(v)}" + (f"  # {note}" if isinstance(note, str)
+                                                  else ""))
     for k, v in table.items():
         name = f"{prefix}.{k}" if prefix else k
         if isinstance(v, dict):
-            lines += ["", f"[{name}]", to_toml(v, name).strip("\n")]
+            sub = docs.get(k) if isinstance(docs.get(k), dict) else None
+            lines += ["", f"[{name}]", to_toml(v, name, sub).strip("\n")]
         elif _is_table_list(v):
             for item in v:
                 lines += ["", f"[[{name}]]", to_toml(item, name).strip("\n")]
-    return "\n".join(line for line in lines if line is not None).strip("\n") + "\n"
+    return "\n".join(lines).strip("\n") + "\n"
 
 
 def dump(obj: Any, path: PathLike) -> Path:
@@ -336,7 +359,7 @@ def dump(obj: Any, path: PathLike) -> Path:
     else:
         kind = type(obj).__name__
         text = f"# {kind} for tire-env (SI units); load with tire_env.param_files.load\n" + \
-            to_toml(data)
+            to_toml(data, docs=field_docs(obj))
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(text, encoding="utf-8")
     return p
