@@ -1268,11 +1268,12 @@ def _sb3_callbacks() -> Any:
             return mean
 
     class EpisodeMetrics(BaseCallback):
-        """Every finished training episode's ``info["episode_metrics"]`` (terminated or
-        cut by the time limit): the mean of each figure over the episodes of a logging
-        interval as TensorBoard scalars ``episode/<name>`` (with ``episode/truncated``,
-        the share cut by the time limit), and one CSV row per episode in
-        ``DIR/episodes.csv``. A figure the env marks as not computed (−1) is left out."""
+        """Every training episode's ``info["episode_metrics"]`` (the envs give them when
+        the episode ends; not when the time limit cuts it): the mean of each figure over
+        the episodes of a logging interval as TensorBoard scalars ``episode/<name>``,
+        ``episode/truncated`` the share of all episodes the time limit cut, and one CSV
+        row per episode with metrics in ``DIR/episodes.csv``. A figure the env marks as
+        not computed (−1) is left out."""
 
         def __init__(self, run: _Run):
             super().__init__()
@@ -1284,11 +1285,13 @@ def _sb3_callbacks() -> Any:
             if infos is None or dones is None:
                 return True
             for i, done in enumerate(dones):
-                metrics = infos[i].get("episode_metrics") if done else None
-                if not metrics:
+                if not done:
                     continue
                 truncated = bool(infos[i].get("TimeLimit.truncated", False))
                 self.logger.record_mean("episode/truncated", float(truncated))
+                metrics = infos[i].get("episode_metrics")
+                if not metrics:  # the envs report metrics of the episodes that ended
+                    continue
                 for k, v in metrics.items():
                     if isinstance(v, int | float) and math.isfinite(v) and v >= 0:
                         self.logger.record_mean(f"episode/{k}", float(v))

@@ -1,7 +1,7 @@
 """Training you can watch: a short `tire-env train` run's TensorBoard event files hold
 every episode's domain metrics and the held-out evaluation (read back with
 tensorboard's EventAccumulator), the CSVs hold them too, and `tire-env plot` writes the
-learning curves; a truncated episode's info carries its metrics."""
+learning curves."""
 
 from __future__ import annotations
 
@@ -9,8 +9,6 @@ import csv
 import json
 from pathlib import Path
 
-import gymnasium as gym
-import numpy as np
 import pytest
 
 import tire_env  # noqa: F401
@@ -92,17 +90,6 @@ def test_learning_curves_draw_the_evaluations_and_the_references() -> None:
     ys = [list(ln.get_ydata()) for ln in ax_a.get_lines()]
     assert [0.4, 0.6] in ys and [0.9, 0.9] in ys  # the policy and the oracle's level
     assert [0.925, 0.925] in [list(ln.get_ydata()) for ln in mean_ax.get_lines()]
-
-
-def test_a_truncated_episode_carries_its_metrics() -> None:
-    env = gym.make("tire_env/ABS-v0", max_episode_steps=7)
-    env.reset(seed=0)
-    for _ in range(7):
-        _, _, term, trunc, info = env.step(np.array([-1.0], dtype=np.float32))
-    assert trunc and not term
-    m = info["episode_metrics"]
-    assert m["stopping_distance"] == pytest.approx(info["distance"])
-    assert m["stopping_time"] == pytest.approx(0.07)
 
 
 def test_format_eval_says_not_ended_instead_of_nan() -> None:

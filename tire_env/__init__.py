@@ -27,16 +27,11 @@ def register_envs() -> None:
         "tire_env/ABS-v0": "tire_env.envs.vector:ABSVectorEnv",
         "tire_env/Traction-v0": "tire_env.envs.vector:TractionVectorEnv",
     }
-    from gymnasium.envs.registration import WrapperSpec
-
-    # outside the TimeLimit: a truncated episode's last info holds its episode_metrics
-    metrics = WrapperSpec("EpisodeMetricsOnTruncation",
-                          "tire_env.envs.wrappers:EpisodeMetricsOnTruncation", {})
     for env_id, entry in specs.items():
         if env_id in gym.registry:
             continue
         gym.register(id=env_id, entry_point=entry, max_episode_steps=MAX_EPISODE_STEPS,
-                     vector_entry_point=vector[env_id], additional_wrappers=(metrics,))
+                     vector_entry_point=vector[env_id])
 
 
 register_envs()
