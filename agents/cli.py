@@ -2,11 +2,13 @@
 
     tire-env curves [--plot PATH]            μ–slip table of the surface catalogue
     tire-env compare [...]                   the controller comparison (``make demo``)
-    tire-env demo                            the default comparison on the shipped defaults
+    tire-env compare --task traction [...]   the traction launches (TCS, slip controllers, PPO)
+    tire-env demo                            both default comparisons on the shipped defaults
     tire-env reproduce robot|trailer [...]   the paper's experiments
     tire-env train / plot RUN_DIR            training and its learning curves
     tire-env params --vehicle NAME --dump F  a preset as a TOML/JSON file to start from
     tire-env retrain-load / estimate-load / bench
+    tire-env report [--quick] [--check]      regenerate (or check) every published table
 
 Every sub-command's ``--help`` says what it writes and shows the defaults; commands that
 write figures take ``--format png|svg|pdf`` and ``--dpi``. A bad flag value prints one
@@ -20,6 +22,7 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 from agents import _argtypes as at
 from agents._argtypes import seed
@@ -40,18 +43,21 @@ def _curves(args: argparse.Namespace) -> int:
     return 0
 
 
-def _default_controllers() -> list[str]:
-    from agents.rl import DEFAULT_POLICY
+def _default_controllers(task: str = "abs") -> list[str]:
+    from agents.evaluate import get_suite
+    from agents.rl import default_policy
 
-    names = ["full_brake", "rule_based", "pid_slip", "adaptive_slip", "oracle"]
-    return names + ["ppo"] if DEFAULT_POLICY.is_file() else names
+    suite = get_suite(task)
+    names = list(suite.controllers)
+    return names + ["ppo"] if default_policy(suite.env_id).is_file() else names
 
 
 def _surface_label(text: str) -> str:
+    """A scenario label of either task (the task's own check follows in compare)."""
     from agents.evaluate import parse_surface
 
     try:
-        parse_surface(text)
+        parse_surface(text, task="traction" if "@" in text else "abs")
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
     return text
@@ -62,9 +68,9 @@ def _speed_kmh(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not 5.0 <= value <= 250.0:  # also refuses nan
-        raise argparse.ArgumentTypeError(f"speed {text!r} km/h is out of range; allowed 5 "
-                                         "to 250")
+    if not 0.0 <= value <= 250.0:  # also refuses nan; the task's range is checked next
+        raise argparse.ArgumentTypeError(f"speed {text!r} km/h is out of range; allowed 0 "
+                                         "to 250 (abs: 5 to 250)")
     return value
 
 
@@ -79,17 +85,20 @@ def _controller(text: str) -> str:
 
 
 def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
-    from agents.evaluate import DEFAULT_SPEEDS_KMH, DEFAULT_SURFACES
-
-    p.add_argument("--controllers", nargs="+", metavar="NAME", type=_controller,
-                   default=_default_controllers(),
-                   help="controllers: full_brake rule_based pid_slip adaptive_slip oracle ppo "
-                        "(ppo when its policy is shipped in agents/data/)")
-    p.add_argument("--surfaces", nargs="+", metavar="NAME", type=_surface_label,
-                   default=list(DEFAULT_SURFACES),
-                   help="surface names or FROM->TO μ-jumps (at min(20 m, 0.4·d* of FROM))")
-    p.add_argument("--speeds", nargs="+", type=_speed_kmh, metavar="KMH",
-                   default=list(DEFAULT_SPEEDS_KMH), help="initial speeds [km/h], 5 to 250")
+    if not demo:
+        p.add_argument("--task", choices=["abs", "traction"], default="abs",
+                       help="abs: stops of tire_env/ABS-v0; traction: launches of "
+                            "tire_env/Traction-v0")
+    p.add_argument("--controllers", nargs="+", metavar="NAME", default=None, type=_controller,
+                   help="controllers: full_brake rule_based tcs pid_slip adaptive_slip oracle "
+                        "ppo (default: the task's all; ppo when its policy is shipped in "
+                        "agents/data/; rule_based is the TCS on the traction task, full_brake "
+                        "full throttle)")
+    p.add_argument("--surfaces", nargs="+", metavar="NAME", default=None, type=_surface_label,
+                   help="surface names or FROM->TO μ-jumps (at min(20 m, 0.4·d* of FROM); "
+                        "default: the task's suite)")
+    p.add_argument("--speeds", nargs="+", type=_speed_kmh, metavar="KMH", default=None,
+                   help="initial speeds [km/h] (default: 50 100 for abs, 0 20 for traction)")
     p.add_argument("--observations", nargs="+", choices=["estimated", "true", "both"],
                    default=["estimated"],
                    help="observation modes (with 'true', ppo — trained on estimates — is fed "
@@ -114,23 +123,61 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
     p.add_argument("--verbose", action="store_true", help="a line per episode")
 
 
-COMPARE_WRITES = ("Prints a Markdown table (mean ± s.d. over --episodes; 'stopped' = "
-                  "episodes that ended at standstill). Writes --json/--csv rows and, with "
-                  "--plots DIR, DIR/summary_<observation>.<format> (stopping distance with "
-                  "d* marked and efficiency, grouped bars) and a figure per scenario "
-                  "(speed, slip, μ true and estimated, κ*, the μ-jump, the μ–slip curve).")
+COMPARE_WRITES = ("Prints a Markdown table (mean ± s.d. over --episodes; 'ended' = "
+                  "episodes that ended before the time limit). Writes --json/--csv rows and, "
+                  "with --plots DIR, DIR/summary_<observation>.<format> (stopping distance "
+                  "with d* marked, or launch time with T*, and efficiency, grouped bars) and "
+                  "a figure per scenario (speed, slip, μ true and estimated, κ*, the μ-jump, "
+                  "the μ–slip curve).")
+
+
+def _with_task_defaults(args: argparse.Namespace, task: str) -> argparse.Namespace:
+    from agents.evaluate import get_suite
+
+    suite = get_suite(task)
+    out = argparse.Namespace(**vars(args))
+    out.task = task
+    out.controllers = args.controllers or _default_controllers(task)
+    out.surfaces = args.surfaces or list(suite.surfaces)
+    out.speeds = args.speeds or list(suite.speeds_kmh)
+    return out
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from agents.evaluate import run_compare
-    from agents.rl import DEFAULT_POLICY
+    from agents.evaluate import get_suite, parse_surface, run_compare
+    from agents.rl import default_policy
 
-    if "ppo" not in args.controllers and not DEFAULT_POLICY.is_file() and args.policy is None:
-        print(f"(no PPO policy at {DEFAULT_POLICY}; comparing the classical controllers)")
+    args = _with_task_defaults(args, args.task)
+    policy = default_policy(get_suite(args.task).env_id)
+    if "ppo" not in args.controllers and not policy.is_file() and args.policy is None:
+        print(f"(no PPO policy at {policy}; comparing the classical controllers)")
+
+    for s in args.surfaces:
+        parse_surface(s, task=args.task)
     rc = run_compare(args)
     if args.plots:
         print(f"figures are in {args.plots}/")
     return rc
+
+
+def _demo(args: argparse.Namespace) -> int:
+    """Both tasks' default comparisons: ABS stops, then traction launches (their JSON, CSV
+    and plots under demo_output/, the traction ones with a traction_ prefix)."""
+    print("== ABS: stops of tire_env/ABS-v0 ==")
+    rc = _compare(_with_task_defaults(args, "abs"))
+    if rc:
+        return rc
+    print("\n== Traction: launches of tire_env/Traction-v0 ==")
+    # the traction suite's own surfaces and speeds (ABS speeds are above its target)
+    tr = _with_task_defaults(argparse.Namespace(**{**vars(args), "surfaces": None,
+                                                   "speeds": None}), "traction")
+    for key in ("json", "csv"):
+        path = getattr(tr, key)
+        if path:
+            setattr(tr, key, str(Path(path).with_name("traction_" + Path(path).name)))
+    if args.controllers is None:
+        tr.controllers = _default_controllers("traction")
+    return _compare(tr)
 
 
 def _robot(args: argparse.Namespace) -> int:
@@ -183,17 +230,21 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="compare controllers on the scenario suite",
                        description="Run every controller on every surface, speed and "
-                                   "observation mode (one ABS stop each). " + COMPARE_WRITES)
+                                   "observation mode (one ABS stop, or with --task traction "
+                                   "one launch, each). " + COMPARE_WRITES)
     _add_compare_flags(p, demo=False)
     p.set_defaults(handler=_compare)
 
-    p = sub.add_parser("demo", help="the default comparison (what `make demo` runs)",
-                       description="The default controller comparison on the shipped "
-                                   f"defaults, writing into {DEMO_DIR}/: compare.json, "
-                                   "compare.csv and plots/ (the headline summary figure and "
-                                   "one figure per scenario). Takes compare's flags.")
+    p = sub.add_parser("demo", help="the default comparisons of both tasks (what `make demo` "
+                                    "runs)",
+                       description="The default controller comparisons of both tasks (ABS "
+                                   "stops, then traction launches) on the shipped defaults, "
+                                   f"writing into {DEMO_DIR}/: compare.json, compare.csv, "
+                                   "traction_compare.json, traction_compare.csv and plots/ "
+                                   "(the headline summary figures and one figure per "
+                                   "scenario). Takes compare's flags.")
     _add_compare_flags(p, demo=True)
-    p.set_defaults(handler=_compare)
+    p.set_defaults(handler=_demo)
 
     rep = sub.add_parser("reproduce", help="the paper's experiments",
                          description="Reproduce an experiment of the paper and print its "
@@ -212,7 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     at.add_figure_flags(p)
     p.set_defaults(handler=_robot)
     for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench",
-                   "agents.cmd_params", "agents.cmd_plot"):
+                   "agents.cmd_report", "agents.cmd_params", "agents.cmd_plot"):
         _register(module, sub, rsub)
     _name_parsers(parser)
     return parser

@@ -189,9 +189,19 @@ def scenario_figure(by_controller: Mapping[str, Mapping[str, np.ndarray]], *, ti
 
 
 # ---- compare: the headline bars ------------------------------------------------------------
-def summary_figure(rows: Sequence[Mapping[str, Any]], *, title: str) -> Any:
+TRACTION_BARS = {"value_key": "launch_time_s", "ideal_key": "ideal_time_s",
+                 "value_label": "launch time T [s]", "ideal_label": "ideal T*",
+                 "efficiency_label": "efficiency T*/T [-]"}
+"""The :func:`summary_figure` keywords of the traction launches."""
+
+
+def summary_figure(rows: Sequence[Mapping[str, Any]], *, title: str,
+                   value_key: str = "stopping_distance_m", ideal_key: str = "ideal_distance_m",
+                   value_label: str = "stopping distance d [m]", ideal_label: str = "ideal d*",
+                   efficiency_label: str = "efficiency d*/d [-]") -> Any:
     """Stopping distance (with d* per scenario marked) and efficiency d*/d per controller
     and scenario as grouped bars; error bars from ``*_std`` when more than one episode.
+    (:data:`TRACTION_BARS`: launch time with T* marked.)
 
     ``rows`` are :func:`agents.evaluate.aggregate` rows of one observation mode.
     """
@@ -215,9 +225,9 @@ def summary_figure(rows: Sequence[Mapping[str, Any]], *, title: str) -> Any:
         d, e, d_sd, e_sd = [], [], [], []
         for s, v in scenarios:
             r = by.get((c, s, v), {})
-            d.append(_num(r.get("stopping_distance_m")))
+            d.append(_num(r.get(value_key)))
             e.append(_num(r.get("efficiency")))
-            d_sd.append(_num(r.get("stopping_distance_m_std"), 0.0))
+            d_sd.append(_num(r.get(f"{value_key}_std"), 0.0))
             e_sd.append(_num(r.get("efficiency_std"), 0.0))
         ax_d.bar(off, d, width, color=colours[c], label=c,
                  yerr=d_sd if any(d_sd) else None, capsize=2)
@@ -226,15 +236,15 @@ def summary_figure(rows: Sequence[Mapping[str, Any]], *, title: str) -> Any:
         ax_e.bar_label(bars, labels=["" if not np.isfinite(v) else f"{v:.2f}" for v in e],
                        fontsize=6, padding=1)
     for i, (s, v) in enumerate(scenarios):
-        ideal = [_num(by[(c, s, v)].get("ideal_distance_m")) for c in controllers
+        ideal = [_num(by[(c, s, v)].get(ideal_key)) for c in controllers
                  if (c, s, v) in by]
         ideal = [d for d in ideal if np.isfinite(d)]
         if ideal:
             ax_d.hlines(float(np.mean(ideal)), i - 0.45, i + 0.45, colors="k", lw=2.0,
-                        label="ideal d*" if i == 0 else None)
-    ax_e.axhline(1.0, color="k", lw=1.0, ls="--", label="d* (efficiency 1)")
-    ax_d.set_ylabel("stopping distance d [m]")
-    ax_e.set_ylabel("efficiency d*/d [-]")
+                        label=ideal_label if i == 0 else None)
+    ax_e.axhline(1.0, color="k", lw=1.0, ls="--", label="efficiency 1")
+    ax_d.set_ylabel(value_label)
+    ax_e.set_ylabel(efficiency_label)
     ax_e.set_ylim(0, 1.1)
     ax_e.set_xticks(x, [f"{s}\n{v:.0f} km/h" for s, v in scenarios], rotation=30,
                     ha="right", fontsize=8)
