@@ -283,6 +283,16 @@ def _ratios(out: dict[str, Any]) -> None:
         out["ppo_vector_256_vs_single"] = p256 / ps
 
 
+GOALS = (
+    ("vector_4096_estimated_steps_per_s", ">=", 1_000_000.0),
+    ("vector_4096_estimated_vs_physics_ceiling", ">=", 0.5),
+    ("ppo_vector_256_steps_per_s", ">=", 15_000.0),
+    ("peak_memory_mb_4096", "<=", 300.0),
+)
+"""The project's performance targets (the benchmarks page's table, agents/experiments.py);
+``tire-env bench`` itself prints the figures and their references only."""
+
+
 def format_report(out: dict[str, Any]) -> str:
     """The figures as a table: steps per second with the CartPole reference beside each
     (× CartPole), the peak memory and the ratios between configurations."""
