@@ -39,6 +39,7 @@ class Mutation:
     new: str
     what: str  # the bug, in words
     tests: tuple[str, ...]  # the test(s) expected to catch it (-k expressions)
+    profile: str = "dev"  # the hypothesis profile (tests/conftest.py) of the run
 
 
 MUTATIONS: tuple[Mutation, ...] = (
@@ -107,21 +108,24 @@ MUTATIONS: tuple[Mutation, ...] = (
              '"normal_load": load, "mu": fx / max(1.05 * load, 1e-9), "slip": slip,',
              "μ̂ divided by a load 5 % high",
              ("",)),
-    Mutation("test_properties", "tire_env/envs/abs_env.py",
-             "            self._stop_within_step = self.stop_speed\n",
-             "            pass\n",
-             "multibody ABS episode no longer ends at the physics step of the stop",
-             ("test_random_configurations_keep_every_invariant",
-              "test_the_multibody_hub_does_not_roll_back_after_a_stop")),
+    Mutation("test_envs", "estimators/pipeline.py",
+             '"normal_load": load, "mu": fx / max(load, 1e-9), "slip": slip,',
+             '"normal_load": load, "mu": fx / max(1.05 * load, 1e-9), "slip": slip,',
+             "μ̂ divided by a load 5 % high",
+             ("test_the_friction_estimate_follows_the_true_mu_through_a_stop",)),
+    Mutation("test_properties", "tire_env/physics/wheel.py",
+             "        v_new = v_raw if v_raw > 0.0 else 0.0\n",
+             "        v_new = v_raw\n",
+             "the fused quasi-static step lets the body speed go negative",
+             ("test_random_configurations_keep_every_invariant",), profile="ci"),
     Mutation("test_reliability", "tire_env/envs/faults.py",
              "a[on] = np.clip(a[on] + f.bias, -self.accel_range, self.accel_range)",
              "a[on] = np.clip(a[on], -self.accel_range, self.accel_range)",
              "bias-step fault injects nothing",
              ("",)),
-    Mutation("test_rl", "agents/rl.py",
-             "level = np.array([floor ** (0.5 * (1.0 - v)) for v in x.tolist()], dtype=np.float64)",
-             "level = np.array([floor ** (0.5 * (1.0 - v)) ** 1.01 for v in x.tolist()], "
-             "dtype=np.float64)",
+    Mutation("test_rl", "tire_env/envs/options.py",
+             "level = [floor ** (0.5 * (1.0 - v)) for v in x.tolist()]",
+             "level = [floor ** (0.5 * (1.0 - v)) ** 1.01 for v in x.tolist()]",
              "log action mapping slightly off",
              ("test_log_action",)),
     Mutation("test_references", "tire_env/envs/abs_env.py",
@@ -179,7 +183,7 @@ def run_one(m: Mutation, *, full: bool, timeout: float) -> dict[str, object]:
         ks = [k for k in m.tests if k]
         if ks and not full:
             cmd += ["-k", " or ".join(ks)]
-        env = dict(os.environ, PYTHONPATH=str(work), HYPOTHESIS_PROFILE="dev")
+        env = dict(os.environ, PYTHONPATH=str(work), HYPOTHESIS_PROFILE=m.profile)
         t0 = time.monotonic()
         try:
             res = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True,

@@ -191,6 +191,23 @@ def test_mu_jump_is_seen_in_info_and_followed_by_the_estimate() -> None:
         assert np.mean(mu_est[w]) == pytest.approx(np.mean(mu_true[w]), rel=0.15), w0
 
 
+@pytest.mark.parametrize("surface", ["dry_asphalt", "ice"])
+def test_the_friction_estimate_follows_the_true_mu_through_a_stop(surface: str) -> None:
+    # A slip-controlled stop from 20 m/s (pid_slip on the estimates): after the first
+    # 0.3 s, the mean of μ̂ = F̂x/F̂z within 3 % of the mean true μ (measured 0.7-1.3 %
+    # over four surfaces and two seeds: the load network reads ~1 % low).
+    from agents.classical import make_controller
+
+    env = gym.make("tire_env/ABS-v0", surface=surface, initial_speed=20.0)
+    ctrl = make_controller("pid_slip", env)
+    _, infos = run(env, ctrl.act, max_steps=300)
+    after = [i for i in infos[1:] if i["time"] > 0.3]
+    assert len(after) > 100
+    mu_true = np.mean([i["true"]["mu"] for i in after])
+    assert abs(mu_true) > 0.8 * abs(infos[-1]["true"]["mu_peak"])  # braking near the peak
+    assert np.mean([i["estimated"]["mu"] for i in after]) == pytest.approx(mu_true, rel=0.03)
+
+
 def test_nan_action_raises_and_out_of_range_is_clipped() -> None:
     env = gym.make("tire_env/ABS-v0", observation="true")
     env.reset(seed=0)

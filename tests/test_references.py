@@ -65,10 +65,12 @@ def _stop(env: gym.Env, ctrl, *, seed: int = 0, options=None):
 
 
 # ---- the reward identity ---------------------------------------------------------------------
-REWARD_TOL = 5e-4
-"""|return − identity| allowed: the Riemann sum of Δv/a_max(v at the step's start) against the
-trapezoid integral of the ideal-time table; measured ≤ 2.4e-4 on dry asphalt (the peak
-moves most with speed there), ≤ 1e-5 on snow, 1e-15 on ice (a speed-independent peak)."""
+REWARD_TOL = {"cobblestone_dry": 1e-3}
+"""|return − identity| allowed (5e-4 where not listed): the Riemann sum of Δv/a_max(v at the
+step's start) against the trapezoid integral of the ideal-time table, so it grows with how
+fast the peak moves with speed; measured 5.4e-4 on dry cobblestone (its peak falls from
+1.24 at rest to 0.98 at 100 km/h), ≤ 2.4e-4 on asphalt and concrete, ≤ 1e-5 on snow,
+1e-15 on ice (a speed-independent peak)."""
 
 
 def _reward_identity(surface: str, controller: str, kmh: float, lock_penalty: float = 0.1
@@ -100,7 +102,7 @@ def _reward_identity(surface: str, controller: str, kmh: float, lock_penalty: fl
 def test_the_return_is_one_minus_d_over_d_star_minus_the_lock_penalty(
         surface: str, controller: str, kmh: float, lock_penalty: float) -> None:
     ret, identity = _reward_identity(surface, controller, kmh, lock_penalty)
-    assert ret == pytest.approx(identity, abs=REWARD_TOL)
+    assert ret == pytest.approx(identity, abs=REWARD_TOL.get(surface, 5e-4))
 
 
 @pytest.mark.slow
@@ -111,7 +113,7 @@ def test_the_return_is_one_minus_d_over_d_star_minus_the_lock_penalty(
 def test_the_reward_identity_on_every_surface_controller_and_speed(
         surface: str, controller: str, kmh: float) -> None:
     ret, identity = _reward_identity(surface, controller, kmh)
-    assert ret == pytest.approx(identity, abs=REWARD_TOL)
+    assert ret == pytest.approx(identity, abs=REWARD_TOL.get(surface, 5e-4))
 
 
 # ---- the oracle against the best constant slip -------------------------------------------------
