@@ -9,7 +9,9 @@ the peak slip — and the estimators' errors. ``traction``: each episode is one 
 the launch time, the ideal time T* (:func:`tire_env.metrics.ideal_launch`), efficiency
 T*/T and what spinning costs (time and distance beyond the peak slip, the longest run
 beyond it, the energy dissipated in the contact). Output: a terminal table, JSON/CSV
-rows, PNG plots.
+rows (:data:`ROW_KEYS`, :data:`TRACTION_ROW_KEYS`; a figure that does not apply is
+``None`` — JSON ``null``, an empty CSV cell — never a number), and figures (one per
+scenario and the headline summary, :mod:`tire_env._plotting`) as PNG, SVG or PDF.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import CONTROLLERS, make_controller
+from agents.scoring import score_episode
 from tire_env.metrics import ideal_launch, ideal_stopping_distance
 from tire_env.surfaces import SURFACES, Road
 
@@ -39,14 +42,18 @@ JUMP_AT = 20.0
 """μ-jumps happen this far into the stop (launch) [m] — or at 40 % of the ideal stop
 (launch) on the first surface if that is shorter, so the jump always falls inside it."""
 
-ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
-            "stopping_distance_m", "ideal_distance_m", "efficiency", "adhesion_utilization",
-            "lock_time_s", "max_lock_duration_s", "slip_rmse", "speed_rmse_mps", "mu_rmse",
-            "load_error_pct", "stopping_time_s")
-TRACTION_ROW_KEYS = ("controller", "surface", "initial_speed", "observation", "episode",
-                     "launch_time_s", "ideal_time_s", "efficiency", "distance_m",
+HEAD_KEYS = ("controller", "surface", "initial_speed_kmh", "observation", "observes",
+             "episode", "finished")
+"""The scenario columns of a row: ``observes`` says what the controller reads (the
+observation mode, or the true state for the oracle), ``finished`` whether the episode
+ended (stopped, or reached the launch target) before the time limit."""
+ROW_KEYS = (*HEAD_KEYS, "stopping_distance_m", "ideal_distance_m", "efficiency",
+            "adhesion_utilization", "lock_time_s", "max_lock_duration_s", "slip_rmse",
+            "speed_rmse_mps", "mu_rmse", "load_error_pct", "stopping_time_s")
+TRACTION_ROW_KEYS = (*HEAD_KEYS, "launch_time_s", "ideal_time_s", "efficiency", "distance_m",
                      "ideal_distance_m", "beyond_peak_time_s", "beyond_peak_distance_m",
                      "max_beyond_peak_s", "contact_energy_kj", "spin_time_s", "slip_rmse")
+ESTIMATOR_KEYS = ("speed_rmse_mps", "mu_rmse", "load_error_pct")
 TARGET_SPEED = 15.0
 """Target speed of the traction suite's launches [m/s] (the env's default)."""
 
@@ -144,39 +151,60 @@ def run_episode(env: gym.Env, actor: Any, *, seed: int, options: dict[str, Any])
     obs, info = env.reset(seed=seed, options=options)
     if hasattr(actor, "reset"):
         actor.reset()
-    keys = ("t", "v", "v_est", "w", "w_est", "slip", "slip_est", "mu", "mu_est")
+    keys = ("t", "v", "v_est", "w", "w_est", "slip", "slip_est", "mu", "mu_est", "x")
     rows: list[tuple[float, ...]] = []
     r_e = env.unwrapped.vehicle.rolling_radius
     while True:
         obs, _, term, trunc, info = env.step(actor.act(obs, info))
         t, e = info["true"], info["estimated"]
         rows.append((info["time"], t["speed"], e["speed"], r_e * t["wheel_speed"],
-                     r_e * e["wheel_speed"], t["slip"], e["slip"], t["mu"], e["mu"]))
+                     r_e * e["wheel_speed"], t["slip"], e["slip"], t["mu"], e["mu"],
+                     t["distance"]))
         if term or trunc:
             break
     traces = {k: np.array(c) for k, c in zip(keys, zip(*rows, strict=True), strict=True)}
-    m = info.get("episode_metrics") or env.unwrapped._episode_metrics()
+    m = score_episode(env, info, term)  # the scoring rl.run_scenarios uses too
     if env.unwrapped.task == "traction":
         row = {
             "launch_time_s": m["launch_time"], "ideal_time_s": m["ideal_time"],
             # a launch cut by the time limit did not reach the target: no efficiency
-            "efficiency": m["efficiency"] if term else 0.0, "distance_m": m["distance"],
+            "efficiency": m["efficiency"], "distance_m": m["distance"],
             "ideal_distance_m": m["ideal_distance"],
             "beyond_peak_time_s": m["beyond_peak_time"],
             "beyond_peak_distance_m": m["beyond_peak_distance"],
             "max_beyond_peak_s": m["max_beyond_peak_duration"],
             "contact_energy_kj": m["contact_energy"] / 1e3, "spin_time_s": m["spin_time"],
-            "slip_rmse": m["slip_rmse"], "truncated": bool(trunc and not term)}
-        return Episode(row, traces)
+            "slip_rmse": m["slip_rmse"]}
+        return Episode(_applicable(row, env, term), traces)
     row = {
         "stopping_distance_m": m["stopping_distance"], "ideal_distance_m": m["ideal_distance"],
         "efficiency": m["efficiency"], "adhesion_utilization": m["adhesion_utilization"],
         "lock_time_s": m["lock_time"], "max_lock_duration_s": m["max_lock_duration"],
         "slip_rmse": m["slip_rmse"], "speed_rmse_mps": m["speed_rmse"], "mu_rmse": m["mu_rmse"],
         "load_error_pct": m["load_error_pct"], "stopping_time_s": m["stopping_time"],
-        "truncated": bool(trunc and not term),
     }
-    return Episode(row, traces)
+    return Episode(_applicable(row, env, term), traces)
+
+
+def _applicable(row: dict[str, Any], env: gym.Env, terminated: bool) -> dict[str, Any]:
+    """None for what does not apply: the env marks a figure it could not compute with
+    −1 (all of them are ≥ 0 otherwise); the estimator errors of true observations."""
+    out = {k: (None if v is None or (isinstance(v, float) and (v < 0 or not math.isfinite(v)))
+               else v) for k, v in row.items()}
+    if env.unwrapped.observation_mode == "true":
+        out.update({k: None for k in ESTIMATOR_KEYS if k in out})
+    out["finished"] = bool(terminated)
+    return out
+
+
+def observes(name: str, actor: Any, obs_mode: str) -> str:
+    """What a controller's row observes: the env's observation mode, or what it reads
+    instead (the oracle the true state and the surface's peak; PPO fed true states)."""
+    if getattr(actor, "needs_true", False):
+        return "true state and the surface's peak slip (info['true'], privileged)"
+    if name == "ppo" and getattr(actor, "true_inputs", False):
+        return "true states in place of its estimated inputs"
+    return obs_mode
 
 
 def make_actor(name: str, env: gym.Env, policy_path: str | None = None) -> Any:
@@ -244,67 +272,106 @@ def compare(controllers: Sequence[str], surfaces: Sequence[str] | None = None,
                     for ep in range(episodes):
                         opts = {"road": road, "initial_speed": v_kmh / 3.6}
                         res = run_episode(env, actor, seed=seed + ep, options=opts)
-                        row = {"controller": c, "surface": label, "initial_speed": v_kmh,
-                               "observation": obs_mode, "episode": ep, **res.row}
+                        row = {"controller": c, "surface": label, "initial_speed_kmh": v_kmh,
+                               "observation": obs_mode,
+                               "observes": observes(c, actor, obs_mode), "episode": ep,
+                               **res.row}
+                        row = {k: row[k] for k in suite.row_keys}
                         rows.append(row)
                         if keep_traces and ep == 0:
                             traces[(c, label, v_kmh, obs_mode)] = res.traces
                         if progress:
+                            eff = row["efficiency"]
                             progress(f"{obs_mode:9s} {label:18s} {v_kmh:5.0f} km/h {c:14s} "
-                                     f"eff {row['efficiency']:.3f}")
+                                     f"eff {'-' if eff is None else f'{eff:.3f}'}"
+                                     f"{'' if row['finished'] else ' (not ended)'}")
         for env, _ in envs.values():
             env.close()
     return rows, traces
 
 
 def aggregate(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Mean over episodes per (controller, surface, speed, observation) (either task)."""
+    """Per (controller, surface, speed, observation) (either task): the mean of every
+    metric over the episodes, its sample standard deviation (``*_std``; None for one
+    episode), the number of episodes and how many of them finished. A metric no episode
+    has is None."""
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for r in rows:
-        groups.setdefault((r["controller"], r["surface"], r["initial_speed"],
+        groups.setdefault((r["controller"], r["surface"], r["initial_speed_kmh"],
                            r["observation"]), []).append(r)
     out = []
     for (c, s, v, o), rs in groups.items():
-        row: dict[str, Any] = {"controller": c, "surface": s, "initial_speed": v,
-                               "observation": o, "episodes": len(rs)}
-        keys = TRACTION_ROW_KEYS if "launch_time_s" in rs[0] else ROW_KEYS
-        for k in keys[5:]:
-            row[k] = float(np.mean([r[k] for r in rs]))
+        row: dict[str, Any] = {"controller": c, "surface": s, "initial_speed_kmh": v,
+                               "observation": o, "observes": rs[0]["observes"],
+                               "episodes": len(rs),
+                               "finished": sum(bool(r["finished"]) for r in rs)}
+        keys = (TRACTION_ROW_KEYS if "launch_time_s" in rs[0] else ROW_KEYS)[len(HEAD_KEYS):]
+        for k in keys:
+            vals = [float(r[k]) for r in rs if r[k] is not None]
+            row[k] = float(np.mean(vals)) if vals else None
+        for k in keys:
+            vals = [float(r[k]) for r in rs if r[k] is not None]
+            row[f"{k}_std"] = float(np.std(vals, ddof=1)) if len(vals) > 1 else None
         out.append(row)
     return out
 
 
+def _cell(r: dict[str, Any], key: str, fmt: str, *, spread: bool = False) -> str:
+    value = r.get(key)
+    if value is None:
+        return "–"
+    text = format(value, fmt)
+    sd = r.get(f"{key}_std")
+    return f"{text} ± {format(sd, fmt)}" if spread and sd is not None else text
+
+
+def _obs(r: dict[str, Any]) -> str:
+    return r["observation"] if r["observes"] == r["observation"] else f"{r['observation']}*"
+
+
+def _notes(rows: list[dict[str, Any]]) -> list[str]:
+    notes = sorted({(r["controller"], r["observes"]) for r in rows
+                    if r["observes"] != r["observation"]})
+    return ([""] if notes else []) + [f"* {c} observes the {what}" for c, what in notes]
+
+
 def format_table(rows: list[dict[str, Any]]) -> str:
-    """Markdown table of the aggregated rows (either task)."""
+    """Markdown table of the aggregated rows (either task): means over the episodes, d
+    and efficiency ± their standard deviation; – where a figure does not apply;
+    "ended" = episodes that ended before the time limit."""
     if rows and "launch_time_s" in rows[0]:
         return format_traction_table(rows)
-    head = ("| controller | surface | v0 km/h | obs | d [m] | d* [m] | efficiency | ε | "
-            "lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n|---|---|---|---|---|---|---|---|---|---"
-            "|---|---|")
+    head = ("| controller | surface | v0 km/h | obs | ended | d [m] | d* [m] | efficiency | "
+            "ε | lock [s] | slip RMSE | v̂ RMSE | μ̂ RMSE |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         lines.append(
-            f"| {r['controller']} | {r['surface']} | {r['initial_speed']:.0f} | "
-            f"{r['observation']} | {r['stopping_distance_m']:.2f} | {r['ideal_distance_m']:.2f} "
-            f"| {r['efficiency']:.3f} | {r['adhesion_utilization']:.3f} | "
-            f"{r['lock_time_s']:.2f} | {r['slip_rmse']:.3f} | {r['speed_rmse_mps']:.3f} | "
-            f"{r['mu_rmse']:.3f} |")
-    return "\n".join(lines)
+            f"| {r['controller']} | {r['surface']} | {r['initial_speed_kmh']:.0f} | {_obs(r)} | "
+            f"{r['finished']}/{r['episodes']} | "
+            f"{_cell(r, 'stopping_distance_m', '.2f', spread=True)} | "
+            f"{_cell(r, 'ideal_distance_m', '.2f')} | "
+            f"{_cell(r, 'efficiency', '.3f', spread=True)} | "
+            f"{_cell(r, 'adhesion_utilization', '.3f')} | {_cell(r, 'lock_time_s', '.2f')} | "
+            f"{_cell(r, 'slip_rmse', '.3f')} | {_cell(r, 'speed_rmse_mps', '.3f')} | "
+            f"{_cell(r, 'mu_rmse', '.3f')} |")
+    return "\n".join(lines + _notes(rows))
 
 
 def format_traction_table(rows: list[dict[str, Any]]) -> str:
     """Markdown table of aggregated traction rows."""
-    lines = ["| controller | surface | v0 km/h | obs | T [s] | T* [s] | efficiency | "
+    lines = ["| controller | surface | v0 km/h | obs | ended | T [s] | T* [s] | efficiency | "
              "beyond peak [s] | beyond peak [m] | longest [s] | contact energy [kJ] | "
-             "slip RMSE |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "slip RMSE |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
-            f"| {r['controller']} | {r['surface']} | {r['initial_speed']:.0f} | "
-            f"{r['observation']} | {r['launch_time_s']:.2f} | {r['ideal_time_s']:.2f} | "
-            f"{r['efficiency']:.3f} | {r['beyond_peak_time_s']:.2f} | "
-            f"{r['beyond_peak_distance_m']:.1f} | {r['max_beyond_peak_s']:.2f} | "
-            f"{r['contact_energy_kj']:.1f} | {r['slip_rmse']:.3f} |")
-    return "\n".join(lines)
+            f"| {r['controller']} | {r['surface']} | {r['initial_speed_kmh']:.0f} | {_obs(r)} | "
+            f"{r['finished']}/{r['episodes']} | {_cell(r, 'launch_time_s', '.2f', spread=True)} | "
+            f"{_cell(r, 'ideal_time_s', '.2f')} | {_cell(r, 'efficiency', '.3f', spread=True)} | "
+            f"{_cell(r, 'beyond_peak_time_s', '.2f')} | "
+            f"{_cell(r, 'beyond_peak_distance_m', '.1f')} | {_cell(r, 'max_beyond_peak_s', '.2f')} | "
+            f"{_cell(r, 'contact_energy_kj', '.1f')} | {_cell(r, 'slip_rmse', '.3f')} |")
+    return "\n".join(lines + _notes(rows))
 
 
 def write_json(rows: list[dict[str, Any]], path: str | Path) -> Path:
@@ -324,55 +391,88 @@ def write_csv(rows: list[dict[str, Any]], path: str | Path) -> Path:
     return p
 
 
-def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Path,
-                   vehicle: str = "passenger_car", task: str = "abs") -> list[Path]:
-    """Per scenario: speed, wheel speed and slip traces of every controller, and the
-    μ–slip operating points over the true curve (brake slip for ``abs``, drive slip for
-    ``traction``)."""
-    from tire_env._plotting import pyplot
+def reference_curves(label: str, initial_speed_kmh: float, vehicle: str = "passenger_car",
+                     *, task: str = "abs") -> list[dict[str, Any]]:
+    """The μ–slip curve of each surface of a scenario at its mid speed (v₀/2 for a stop,
+    halfway to the target for a launch) and the static load, with its peak slip κ*,
+    labelled with both (for the figures)."""
+    from tire_env.metrics import peak_at
     from tire_env.params import get_vehicle
     from tire_env.physics.tire import mu_slip_curve
+    from tire_env.surfaces import get_surface
 
-    plt = pyplot()
+    braking = task == "abs"
+    car = get_vehicle(vehicle)
+    v0 = initial_speed_kmh / 3.6
+    v = v0 / 2.0 if braking else (v0 + TARGET_SPEED) / 2.0
+    k = np.linspace(0.0, 1.0, 801)
+    out = []
+    for name in split_grade(label)[0].split("->"):
+        surf = get_surface(name)
+        mu = np.abs(mu_slip_curve(surf, -k if braking else k, normal_load=car.normal_load,
+                                  speed=v, tire=car.tire))
+        _, k_pk = peak_at(surf, car, v, car.normal_load, braking=braking)
+        out.append({"label": f"{name}, {3.6 * v:.0f} km/h, Fz {car.normal_load:.0f} N",
+                    "slip": k, "mu": mu, "k_peak": abs(k_pk)})
+    return out
+
+
+def scenario_file(label: str, speed_kmh: float, obs: str, task: str = "abs") -> str:
+    """The file name (without ending) of one scenario's figure."""
+    prefix = "" if task == "abs" else "traction_"
+    stem = label.replace("->", "_to_").replace("@", "_up_").replace("%", "pct")
+    return f"{prefix}{stem}_{speed_kmh:.0f}kmh_{obs}"
+
+
+def plot_scenarios(traces: dict[tuple, dict[str, np.ndarray]], out_dir: str | Path,
+                   vehicle: str = "passenger_car", task: str = "abs", *, fmt: str = "png",
+                   dpi: int | None = None) -> list[Path]:
+    """Per scenario a figure (:func:`tire_env._plotting.scenario_figure`): a row per
+    controller with speed, slip and μ, true and estimated (dashed), κ* and the μ-jump
+    position, and the operating points over the labelled reference curve (brake slip
+    for ``abs``, drive slip for ``traction``)."""
+    from tire_env import _plotting
+
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     scen: dict[tuple, dict[str, dict[str, np.ndarray]]] = {}
     for (c, s, v, o), tr in traces.items():
         scen.setdefault((s, v, o), {})[c] = tr
-    car = get_vehicle(vehicle)
-    sign = -1.0 if task == "abs" else 1.0
     paths = []
+    what = "" if task == "abs" else "launch, "
     for (s, v, o), by_c in scen.items():
-        fig, axes = plt.subplots(2, 2, figsize=(12, 8))
-        for c, tr in by_c.items():
-            (ln,) = axes[0, 0].plot(tr["t"], tr["v"], label=c)
-            axes[0, 0].plot(tr["t"], tr["w"], ":", color=ln.get_color(), lw=1)
-            axes[0, 1].plot(tr["t"], tr["slip"], color=ln.get_color(), label=c)
-            axes[1, 0].plot(tr["t"], tr["mu"], color=ln.get_color(), label=c)
-            axes[1, 1].plot(sign * tr["slip"], sign * tr["mu"], ".", ms=2,
-                            color=ln.get_color(), label=c)
-        k = np.linspace(0, 1, 201)
-        v_curve = v / 3.6 / 2 if task == "abs" else (v / 3.6 + TARGET_SPEED) / 2
-        for name in split_grade(s)[0].split("->"):
-            axes[1, 1].plot(k, sign * mu_slip_curve(name, sign * k, normal_load=car.normal_load,
-                                                    speed=v_curve, tire=car.tire), "k-", lw=1)
-        axes[0, 0].set(xlabel="t [s]", ylabel="v (solid), R·ω (dotted) [m/s]")
-        axes[0, 1].set(xlabel="t [s]", ylabel="slip κ [-]",
-                       ylim=(-1.05, 0.05) if task == "abs" else (-0.05, 1.05))
-        axes[1, 0].set(xlabel="t [s]", ylabel="μ [-]")
-        axes[1, 1].set(xlabel="brake slip −κ [-]" if task == "abs" else "drive slip κ [-]",
-                       ylabel="−μ [-]" if task == "abs" else "μ [-]", xlim=(0, 1))
-        for ax in axes.flat:
-            ax.grid(alpha=0.3)
-        axes[0, 0].legend(fontsize=8)
-        what = "" if task == "abs" else "launch, "
-        fig.suptitle(f"{what}{s}, {v:.0f} km/h, {o} observations")
-        prefix = "" if task == "abs" else "traction_"
-        stem = s.replace("->", "_to_").replace("@", "_up_").replace("%", "pct")
-        name = f"{prefix}{stem}_{v:.0f}kmh_{o}.png"
-        fig.savefig(out / name, dpi=90, bbox_inches="tight")
-        plt.close(fig)
-        paths.append(out / name)
+        road = parse_surface(split_grade(s)[0], v / 3.6, vehicle, task)
+        jump = road.starts[1] if len(road.starts) > 1 else None
+        fig = _plotting.scenario_figure(
+            by_c, title=f"{what}{s}, {v:.0f} km/h, {o} observations: true (solid), "
+                        f"estimated (dashed)",
+            references=reference_curves(s, v, vehicle, task=task), jump_at=jump,
+            braking=task == "abs")
+        paths.append(_plotting.save(fig, out / scenario_file(s, v, o, task), fmt,
+                                    dpi or _plotting.DEFAULT_DPI))
+    return paths
+
+
+def plot_summary(agg: list[dict[str, Any]], out_dir: str | Path, *, fmt: str = "png",
+                 dpi: int | None = None) -> list[Path]:
+    """The headline figure per observation mode: stopping distance with d* marked (launch
+    time with T* for traction) and efficiency, per controller and scenario (grouped
+    bars)."""
+    from tire_env import _plotting
+
+    paths = []
+    traction = bool(agg) and "launch_time_s" in agg[0]
+    for obs in dict.fromkeys(r["observation"] for r in agg):
+        rows = [r for r in agg if r["observation"] == obs]
+        n = max(r["episodes"] for r in rows)
+        what = "Launch time" if traction else "Stopping distance"
+        fig = _plotting.summary_figure(
+            rows, title=f"{what} and efficiency, {obs} observations "
+                        f"({n} episode{'s' if n > 1 else ''} per bar"
+                        f"{', mean ± s.d.' if n > 1 else ''})",
+            **(_plotting.TRACTION_BARS if traction else {}))
+        name = f"{'traction_' if traction else ''}summary_{obs}"
+        paths.append(_plotting.save(fig, Path(out_dir) / name, fmt,
+                                    dpi or _plotting.DEFAULT_DPI))
     return paths
 
 
@@ -380,9 +480,10 @@ def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     """The ``tire-env compare`` command (args from :mod:`agents.cli`)."""
     t0 = time.perf_counter()
     task = getattr(args, "task", "abs")
+    vehicle = getattr(args, "vehicle", None) or "passenger_car"
     rows, traces = compare(args.controllers, args.surfaces, args.speeds, args.observations,
                            episodes=args.episodes, seed=args.seed, policy_path=args.policy,
-                           keep_traces=bool(args.plots),
+                           vehicle=vehicle, keep_traces=bool(args.plots),
                            progress=(lambda s: out("  " + s)) if args.verbose else None,
                            task=task)
     agg = aggregate(rows)
@@ -392,7 +493,10 @@ def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     if args.csv:
         out(f"wrote {write_csv(agg, args.csv)}")
     if args.plots:
-        paths = plot_scenarios(traces, args.plots, task=task)
-        out(f"wrote {len(paths)} plots to {args.plots}/")
+        fmt, dpi = getattr(args, "format", "png"), getattr(args, "dpi", None)
+        for p in plot_summary(agg, args.plots, fmt=fmt, dpi=dpi):
+            out(f"wrote {p}")
+        paths = plot_scenarios(traces, args.plots, vehicle, task, fmt=fmt, dpi=dpi)
+        out(f"wrote {len(paths)} scenario figures to {args.plots}/")
     out(f"({len(rows)} episodes in {time.perf_counter() - t0:.1f} s)")
     return 0

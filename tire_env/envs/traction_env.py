@@ -27,6 +27,13 @@ def beyond_peak_slip(slip_peak: Any) -> Any:
     return slip_peak + np.maximum(BEYOND_PEAK_SHARE * slip_peak, BEYOND_PEAK_MIN)
 
 
+def check_launch_speed(initial_speed: float, target_speed: float) -> None:
+    """A launch starts below its target speed (else it would end at once, efficiency 1)."""
+    if initial_speed >= target_speed:
+        raise ValueError(f"initial_speed={initial_speed!r} m/s must be below "
+                         f"target_speed={target_speed!r} m/s (the launch would end at once)")
+
+
 class TractionEnv(WheelEnv):
     """Traction control of one driven wheel, observed through the intelligent tire.
 
@@ -101,6 +108,7 @@ class TractionEnv(WheelEnv):
 
     def _task_reset(self) -> None:
         sc = self.scenario
+        check_launch_speed(sc.initial_speed, self.target_speed)
         # the multibody half car: its mass, the rear wheel, the grade (LaunchBody)
         self._launch_body = LaunchBody.for_world(self.world, sc.normal_load) \
             if self.world_kind == "multibody" else None

@@ -72,10 +72,15 @@ from gymnasium.vector.utils import batch_space
 
 from estimators.batch import BatchEstimatorPipeline
 from tire_env.envs import options as opt
-from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv
+from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv, stop_time_limit
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
-from tire_env.envs.traction_env import SPIN_SLIP, TractionEnv, beyond_peak_slip
+from tire_env.envs.traction_env import (
+    SPIN_SLIP,
+    TractionEnv,
+    beyond_peak_slip,
+    check_launch_speed,
+)
 from tire_env.metrics import (
     SPEED_GRID,
     _peak_table,
@@ -154,9 +159,16 @@ class _OneBlasThread:
 _BLAS1 = _OneBlasThread()
 
 
+MAX_NUM_ENVS = 1 << 20
+"""Most envs in one vector env (~1 M: each holds ~2 kB of state and its sensor rows, so
+this is already ~GBs; beyond it numpy's MemoryError would be the message)."""
+
+
 def _check_num_envs(num_envs: Any) -> int:
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-        raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or not (
+            1 <= num_envs <= MAX_NUM_ENVS):
+        raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}], got "
+                         f"{num_envs!r}")
     return int(num_envs)
 
 
@@ -548,6 +560,7 @@ class WheelVectorEnv(VectorEnv):
         self._out = {k: z.copy() for k in ("fz", "fx", "mu", "slip", "half_length",
                                            "wheel_torque", "rolling_radius")}
         self.n_step = np.zeros(n, dtype=np.int64)
+        self._time_limit = np.full(n, np.inf)  # the task's own truncation time [s]
         self.level = z.copy()
         self.last_action = np.full(n, -1.0)
         self.wheel_accel = z.copy()
@@ -609,7 +622,17 @@ class WheelVectorEnv(VectorEnv):
             if len(seed) != n:
                 raise ValueError(f"seed must be None, an int or a list of num_envs={n} seeds, "
                                  f"got a list of {len(seed)}")
-            return [None if s is None else int(s) for s in seed]
+            out: list[int | None] = []
+            for i, s in enumerate(seed):
+                if s is None:
+                    out.append(None)
+                elif isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0:
+                    # as the single env: no floats (1.5 is not 1), no strings, no NaN
+                    raise ValueError(f"seed[{i}]={s!r} is not valid; each seed must be None "
+                                     f"or an integer >= 0")
+                else:
+                    out.append(int(s))
+            return out
         raise ValueError(f"seed must be None, an int or a list of {n} ints, got "
                          f"{type(seed).__name__}")
 
@@ -692,7 +715,21 @@ class WheelVectorEnv(VectorEnv):
             return self._reset_some(indices, options)
 
     def _reset_some(self, indices: Any, options: Any) -> np.ndarray:
-        idx = np.arange(self.num_envs)[np.asarray(indices)].reshape(-1)
+        n = self.num_envs
+        sel = np.asarray(indices)
+        if sel.dtype == np.bool_:
+            if sel.shape != (n,):
+                raise ValueError(f"indices as a mask must have shape ({n},), got {sel.shape}")
+            idx = np.flatnonzero(sel)
+        elif sel.dtype.kind in "iu" and sel.ndim <= 1:
+            idx = sel.reshape(-1).astype(np.int64)
+            bad = idx[(idx < 0) | (idx >= n)]
+            if bad.size:
+                raise ValueError(f"indices {bad[:10].tolist()} are out of range for "
+                                 f"num_envs={n} (allowed 0 to {n - 1})")
+        else:
+            raise ValueError(f"indices must be env indices (integers 0 to {n - 1}) or a bool "
+                             f"mask of shape ({n},), got {indices!r}")
         if isinstance(options, list | tuple):
             if len(options) != idx.size:
                 raise ValueError(f"options must hold one dict per index ({idx.size}), got "
@@ -797,6 +834,10 @@ class WheelVectorEnv(VectorEnv):
     # ---- stepping -----------------------------------------------------------------------------
     def _check_actions(self, actions: Any) -> np.ndarray:
         n = self.num_envs
+        kind = np.asarray(actions).dtype.kind
+        if kind not in "fiu":
+            raise ValueError(f"actions must be numbers (a float or integer array), got dtype "
+                             f"{np.asarray(actions).dtype} ({type(actions).__name__})")
         if self.action_type == "continuous":
             a = np.asarray(actions, dtype=np.float64)
             if a.shape not in ((n, 1), (n,)):
@@ -873,6 +914,8 @@ class WheelVectorEnv(VectorEnv):
         reward, terminated = self._task_step(prev)
         truncated = np.zeros(n, dtype=bool) if self.max_episode_steps is None else \
             self.n_step >= self.max_episode_steps
+        # the task's own time limit (ABS: scaled from each stop's bound; else +inf)
+        truncated = (truncated | (self.time >= self._time_limit - 1e-9)) & ~terminated
         info = None
         if self.reward_fn is not None:
             info = self._info(None)
@@ -883,8 +926,8 @@ class WheelVectorEnv(VectorEnv):
         reward = np.where(resetting, 0.0, reward)
         terminated = terminated & live
         truncated = truncated & live
-        metrics = self._episode_metrics(np.flatnonzero(terminated)) if terminated.any() else None
         done = terminated | truncated
+        metrics = self._episode_metrics(np.flatnonzero(done)) if done.any() else None
         final = None
         if mode == AutoresetMode.SAME_STEP and done.any():
             final_info = info if info is not None else self._info(None)
@@ -1290,6 +1333,7 @@ class ABSVectorEnv(WheelVectorEnv):
             self.ideal_distance[i], self.ideal_time[i] = ideal_stop(
                 sc.initial_speed, sc.road, self.vehicle, sc.normal_load,
                 mass=sc.mass or None, load_transfer=lt)
+            self._time_limit[i] = stop_time_limit(self.ideal_distance[i], sc.initial_speed)
         for k, arr in self._acc.items():
             arr[idx] = math.nan if k in ("win_t0", "win_t1") else 0.0
 
@@ -1356,16 +1400,21 @@ class ABSVectorEnv(WheelVectorEnv):
         n = self.num_envs
         acc = self._acc
         d = self.state.x
+        tmpl_stop = self._tmpl.stop_speed
         with np.errstate(invalid="ignore", divide="ignore"):
             have = ~np.isnan(acc["win_t1"]) & (acc["win_n"] > 0)
             mean_decel = (acc["win_v0"] - acc["win_v1"]) / (acc["win_t1"] - acc["win_t0"])
             eps = np.where(have, mean_decel / (acc["win_amax"] / acc["win_n"]), np.nan)
             k = np.maximum(acc["est_n"], 1)
             est = acc["est_n"] > 0
+            finished = self.state.v <= tmpl_stop
             out = {
-                "stopping_distance": d, "ideal_distance": self.ideal_distance,
-                "efficiency": np.where(d > 0, self.ideal_distance / d, 0.0),
-                "stopping_time": self.time, "ideal_time": self.ideal_time,
+                "stopping_distance": np.where(finished, d, np.nan),
+                "ideal_distance": self.ideal_distance,
+                "efficiency": np.where(finished, np.where(d > 0, self.ideal_distance / d, 0.0),
+                                       np.nan),
+                "stopping_time": np.where(finished, self.time, np.nan),
+                "ideal_time": self.ideal_time,
                 "adhesion_utilization": eps, "lock_time": acc["lock_time"],
                 "max_lock_duration": acc["lock_max"],
                 "slip_rmse": np.sqrt(acc["slip_sq"] / np.maximum(acc["slip_n"], 1)),
@@ -1373,6 +1422,7 @@ class ABSVectorEnv(WheelVectorEnv):
                 "mu_rmse": np.where(est, np.sqrt(acc["mu_sq"] / k), np.nan),
                 "load_error_pct": np.where(est, 100 * acc["load_abs"] / k, np.nan),
                 "initial_speed": self.initial_speed,
+                "finished": finished.astype(float),
             }
         mask = np.zeros(n, dtype=bool)
         mask[idx] = True
@@ -1412,6 +1462,7 @@ class TractionVectorEnv(WheelVectorEnv):
         for i in idx.tolist():
             sc = self.scenarios[i]
             assert sc is not None
+            check_launch_speed(sc.initial_speed, tmpl.target_speed)
             mass = getattr(sc, "mass", 0.0) or None  # a payload carried changes it
             self.launch_mass[i] = self.vehicle.mass if mass is None else mass
             t_star, d_star = ideal_launch(sc.initial_speed, tmpl.target_speed, sc.road,
