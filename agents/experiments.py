@@ -220,17 +220,44 @@ ROW_FIELDS = ("efficiency", "stopping_distance_m", "ideal_distance_m", "adhesion
               "max_lock_duration_s", "slip_rmse", "speed_rmse_mps", "mu_rmse")
 
 
+JOBS = 1
+"""Worker processes of the suite experiments (``tire-env report --jobs N``): scenarios are
+seeded one by one, so splitting the surfaces over processes gives the same numbers."""
+
+
 def _compare_rows(controllers: Sequence[str], surfaces: Sequence[str], speeds: Sequence[float],
-                  observations: Sequence[str]) -> Data:
+                  observations: Sequence[str], fields: Sequence[str] = ROW_FIELDS,
+                  **kwargs: Any) -> Data:
+    if JOBS > 1 and len(surfaces) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(JOBS, len(surfaces)),
+                                 mp_context=mp.get_context("spawn")) as pool:
+            parts = [pool.submit(_compare_rows_one, controllers, [s], speeds, observations,
+                                 fields, kwargs) for s in surfaces]
+            rows = [p.result() for p in parts]
+        by_obs: dict[str, Data] = {}
+        for part in rows:  # back into the order one process would give: by observation first
+            for k, v in part.items():
+                by_obs.setdefault(k.rsplit("|", 1)[1], {})[k] = v
+        return {k: v for o in observations for k, v in by_obs.get(o, {}).items()}
+    return _compare_rows_one(controllers, surfaces, speeds, observations, fields, kwargs)
+
+
+def _compare_rows_one(controllers: Sequence[str], surfaces: Sequence[str],
+                      speeds: Sequence[float], observations: Sequence[str],
+                      fields: Sequence[str], kwargs: dict[str, Any]) -> Data:
     from agents.evaluate import compare
 
     rows, _ = compare(list(controllers), list(surfaces), list(speeds), list(observations),
-                      episodes=1, seed=0)
+                      episodes=1, seed=0, **kwargs)
+
     def speed(r: dict[str, Any]) -> float:  # the row's initial speed [km/h]
         return r["initial_speed_kmh"] if "initial_speed_kmh" in r else r["initial_speed"]
 
     return {f"{r['controller']}|{r['surface']}|{speed(r):g}|{r['observation']}":
-            {k: r.get(k) for k in ROW_FIELDS} for r in rows}
+            {k: r.get(k) for k in fields} for r in rows}
 
 
 def run_compare(quick: bool) -> Data:

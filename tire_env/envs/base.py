@@ -74,6 +74,8 @@ class WheelEnv(gym.Env):
     #: speed [m/s] at which the world stops being stepped within a control step (the
     #: episode ends there); None: every substep runs. Set by the task.
     _stop_within_step: float | None = None
+    #: time [s] at which the task truncates the episode itself (set at reset); None: never
+    _time_limit: float | None = None
 
     def __init__(self, *, vehicle: Any = "passenger_car", surface: Any = None, road: Any = None,
                  initial_speed: Any = None, observation: str = "estimated",
@@ -128,6 +130,12 @@ class WheelEnv(gym.Env):
             if self.world_kind != "multibody":
                 raise ValueError("road_profile (grade, bumps, roughness) needs "
                                  "world='multibody'; the quasi-static world is flat")
+            radius = self.vehicle.tire.radius
+            for i, bump in enumerate(road_profile.bumps):
+                if abs(bump.height) > radius:
+                    raise ValueError(f"road_profile.bumps[{i}].height={bump.height!r} m is "
+                                     f"more than the wheel radius {radius:g} m; the tire "
+                                     f"model cannot roll over it (limit ±{radius:g} m)")
         self.road_profile = road_profile
         if not isinstance(load_transfer, bool):
             raise ValueError(f"load_transfer must be True or False, got {load_transfer!r}")
@@ -139,6 +147,11 @@ class WheelEnv(gym.Env):
         from tire_env.sensors.realism import get_realism
 
         self.sensor_realism = get_realism(sensor_realism)
+        if not gnss and not isinstance(self.faults, str):
+            for i, f in enumerate(self.faults):
+                if f.kind == "gnss_outage":
+                    raise ValueError(f"faults[{i}] is a 'gnss_outage', which does nothing "
+                                     f"without GNSS; pass gnss=True or drop the fault")
         if reward_fn is not None and not callable(reward_fn):
             raise ValueError("reward_fn must be a callable taking the step's info dict")
         self.reward_fn = reward_fn
@@ -146,6 +159,9 @@ class WheelEnv(gym.Env):
             raise ValueError(f"render_mode={render_mode!r} is not valid; choose one of "
                              f"{self.metadata['render_modes']} or None")
         self.render_mode = render_mode
+        # frames at the control rate: human mode and recorded videos run at real time
+        self.metadata = {**type(self).metadata,
+                         "render_fps": max(1, round(float(control_rate_hz)))}
         import inspect
 
         allowed = set(inspect.signature(self._configure_task).parameters)
@@ -186,7 +202,13 @@ class WheelEnv(gym.Env):
 
         self.scenario = opt.Scenario(self._road, self.speed_range[0], self.vehicle.normal_load)
         self._renderer: Any = None
+        self._traces: Any = None
+        if render_mode is not None:
+            from tire_env.envs.rendering import Traces
+
+            self._traces = Traces()  # sampled every control step, drawn by render()
         self._started = False
+        self._ended = False
         # (world state, scenario, surface, peak) of the last _surface_peak lookup
         self._peak_memo: tuple[Any, ...] = (None, None, None, None)
 
@@ -247,9 +269,13 @@ class WheelEnv(gym.Env):
         self.last_action = -1.0
         self._wheel_accel = 0.0
         self._started = True
+        self._ended = False
         self._task_reset()
         self._est = self.sensing.initial_estimate()
         info = self._info()
+        if self._traces is not None:
+            self._traces.clear()
+            self._traces.record(info)
         if self.render_mode == "human":
             self.render()
         return self._observation(), info
@@ -257,6 +283,12 @@ class WheelEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._started:
             raise RuntimeError("call reset() before step()")
+        if self._ended:
+            # Gymnasium: after terminated or truncated the episode is over; stepping on
+            # would integrate a stopped car and keep paying rewards. The vector env
+            # resets such an env itself (its autoreset mode).
+            raise RuntimeError("the episode has ended (terminated or truncated); call "
+                               "reset() before step()")
         self._apply_action(action)
         brake_cmd, drive_cmd = self._commands(self.level)
         s0 = self.world.state
@@ -277,16 +309,27 @@ class WheelEnv(gym.Env):
         self._wheel_accel = (float(self.world.state.omega) - w0) / self.control_dt
         self._est = self.sensing.end_step(self.world)
         reward, terminated = self._task_step(prev)
+        # the task's own time limit (ABS: scaled from the stop's bound); None: none
+        limit = self._time_limit
+        truncated = not terminated and limit is not None and self.time >= limit - 1e-9
         info = self._info()
         if self.reward_fn is not None:
-            reward = float(self.reward_fn(info))
+            value = self.reward_fn(info)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.integer
+                                                         | np.floating):
+                raise ValueError(f"reward_fn must return a real number, got {value!r} "
+                                 f"({type(value).__name__})")
+            reward = float(value)
             if not np.isfinite(reward):
                 raise ValueError(f"reward_fn returned a non-finite reward {reward!r}")
-        if terminated:
+        if terminated or truncated:
             info["episode_metrics"] = self._episode_metrics()
+            self._ended = True
+        if self._traces is not None:
+            self._traces.record(info)
         if self.render_mode == "human":
             self.render()
-        return self._observation(), float(reward), bool(terminated), False, info
+        return self._observation(), float(reward), bool(terminated), bool(truncated), info
 
     def _apply_action(self, action: Any) -> None:
         if self.action_type == "continuous":
@@ -294,6 +337,11 @@ class WheelEnv(gym.Env):
                     and action.dtype in _FLOAT_ACTIONS:
                 x = float(action[0])  # what the float64 conversion below gives
             else:
+                if isinstance(action, bool | str | bytes) or action is None or \
+                        np.asarray(action).dtype.kind not in "fiu":
+                    raise ValueError(f"action must be a number in [-1, 1] (a float or a "
+                                     f"1-element float array), got {action!r} "
+                                     f"({type(action).__name__})")
                 a = np.asarray(action, dtype=np.float64).reshape(-1)
                 if a.size != 1:
                     raise ValueError(f"action must hold one value, got shape "
