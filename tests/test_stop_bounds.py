@@ -28,7 +28,7 @@ from tire_env.physics.world import QuasiStaticWorld
 from tire_env.surfaces import Surface, get_surface
 
 CAR = get_vehicle("passenger_car")
-FLAT = Surface("flat_0.8", 0.8, 0.8, 0.8, 10.0, 1.0)  # μ independent of sliding speed
+FLAT = Surface("flat_0.8", 0.8, 0.8, 0.8, 10.0)  # μ independent of sliding speed
 UNIFORM = ("dry_asphalt", "wet_asphalt", "dry_concrete", "cobblestone_wet", "snow", "ice")
 
 
