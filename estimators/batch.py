@@ -219,6 +219,19 @@ def _peaks_batch(r: np.ndarray, jc: np.ndarray, lw: np.ndarray, sgn: int
     return i1, i2, _at(ys, i1), -_at(ys, i2)
 
 
+def _inner_level_batch(r: np.ndarray, i1: np.ndarray, i2: np.ndarray) -> np.ndarray:
+    """:func:`contact_patch._inner_level` per row."""
+    m = i2 - i1 - 1
+    k = np.maximum(m, 0) // 4
+    pos = np.arange(r.shape[1])[None, :]
+    inner = (pos >= (i1 + 1 + k)[:, None]) & (pos < (i2 - k)[:, None]) & (m >= 3)[:, None]
+    out = np.zeros(r.shape[0])
+    rows = np.flatnonzero(inner.any(axis=1))
+    if rows.size:
+        out[rows] = np.nanmedian(np.where(inner[rows], r[rows], np.nan), axis=1)
+    return out
+
+
 def _angle_at_batch(ps: np.ndarray, p: np.ndarray, lw: np.ndarray) -> np.ndarray:
     k = np.minimum(np.maximum(np.floor(p).astype(np.int64), 0), lw - 2)
     a = _at(ps, k)
@@ -533,13 +546,21 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
             eb[d] = _angle_at_batch(ps[d], ib, lw[d])
             passes[d] += 1
         p1 = w1 = p2 = w2 = None
+        level = np.zeros(r_n)  # the in-patch level beyond the frozen gravity (patch_level)
         for it in range(int(passes.max())):
             act = passes > it
-            corr = _window_batch(ps, ea, eb, cfg.edge_half_width) * step
+            win = _window_batch(ps, ea, eb, cfg.edge_half_width)
+            corr = win * (step - level[:, None])
             if boxed.any():
                 corr = _box_same(np.where(wvalid, corr, 0.0), width, wvalid)
+                win = _box_same(np.where(wvalid, win, 0.0), width, wvalid)
             r_new = r0 + corr
             ni1, ni2, nh1, nh2 = _peaks_batch(r_new, jc, lw, sgn)
+            if cfg.patch_level:
+                d = _inner_level_batch(r_new, ni1, ni2)
+                level = np.where(act, level + d, level)
+                r_new = r_new - d[:, None] * win
+                ni1, ni2, nh1, nh2 = _peaks_batch(r_new, jc, lw, sgn)
             np1, nw1 = _centroid_batch(r_new * sgn, ni1, lw, cfg.threshold)
             np2, nw2 = _centroid_batch(r_new * -sgn, ni2, lw, cfg.threshold)
             a2 = act[:, None]

@@ -104,8 +104,12 @@ class PatchConfig:
     """peaks are searched within ±this angle of the patch centre [rad]"""
     baseline_angle: float = 0.8
     """the baseline is fitted beyond ±this angle of the patch centre [rad]"""
-    min_snr: float = 8.0
-    """each peak must exceed this many noise RMS [-]"""
+    min_snr: float = 5.0
+    """each peak must exceed this many noise RMS [-]: the peaks are searched among the
+    ~22 % of a turn's samples within ±``search_angle`` (≈ 70 at 1 kHz and 25 km/h on the
+    trailer), where Gaussian noise passes 5 RMS with probability ~70·3e-7 ≈ 2e-5 per
+    revolution; a higher floor drops the real lobes of a light load at low speed (the
+    MF-Swift footprint of 2 kN at 15 mph gives peaks of ~8 RMS)"""
     max_peak_ratio: float = 4.0
     """largest allowed ratio of the two peak heights [-]"""
     gravity_iterations: int = 1
@@ -126,12 +130,23 @@ class PatchConfig:
     """moving-average width as a fraction of the samples per turn (applied from 3 samples
     on: low speeds and high rates, where a lobe spans many samples) [-]"""
 
+    patch_level: bool = True
+    """the level between the lobes is measured (the median of the middle half of the
+    samples between the peaks) and removed over the patch window, instead of taken as the
+    baseline's value at the centre: a sensor axis tilted by τ against the circumferential
+    direction reads sin τ·ω²R of the radial acceleration off the patch and nothing on the
+    flat chord, a step that otherwise widens one lobe into the patch and shortens the
+    length (a 1° tilt, within the cross-axis sensitivity of in-tire accelerometers, costs
+    ~40 % of the load without it)"""
     patch_speed: bool = False
     """the speed of eq. (1) is the mean speed over the patch crossing (the samples from
     the entry to the exit peak) instead of the revolution's: under braking the wheel slows
     within the turn, and the crossing is what the peak time measures"""
 
     def __post_init__(self) -> None:
+        if not isinstance(self.patch_level, bool):
+            raise ValueError(f"PatchConfig.patch_level={self.patch_level!r} must be True or "
+                             f"False")
         if not isinstance(self.patch_speed, bool):
             raise ValueError(f"PatchConfig.patch_speed={self.patch_speed!r} must be True or "
                              "False")
@@ -437,12 +452,21 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
             passes += 1
         else:
             edges = (float(ps[i1]), float(ps[i2]))
+        level = 0.0  # the in-patch level beyond the frozen gravity (patch_level)
         for _ in range(passes):
-            corr = _window(ps, edges, cfg.edge_half_width) * step
+            win = _window(ps, edges, cfg.edge_half_width)
+            corr = win * (step - level)
             if box is not None:
                 corr = np.convolve(corr, box, mode="same")
+                win = np.convolve(win, box, mode="same")
             r = r0 + corr
             i1, i2, h1, h2 = _peaks(r, jc, sgn)
+            if cfg.patch_level:
+                d = _inner_level(r, i1, i2)
+                if d:
+                    level += d
+                    r = r - d * win
+                    i1, i2, h1, h2 = _peaks(r, jc, sgn)
             p1, w1 = _centroid(r * sgn, i1, cfg.threshold)
             p2, w2 = _centroid(r * -sgn, i2, cfg.threshold)
             found = (p1, w1, p2, w2)
@@ -498,6 +522,16 @@ def _peaks(r: np.ndarray, jc: int, sgn: int) -> tuple[int, int, float, float]:
     if float(r[i1]) * float(r[i2]) >= 0.0:
         return i1, i2, 0.0, 0.0
     return i1, i2, abs(float(r[i1])), abs(float(r[i2]))
+
+
+def _inner_level(r: np.ndarray, i1: int, i2: int) -> float:
+    """Median of the residual between the two lobes (the middle half of the samples
+    strictly between the peaks; 0 with fewer than three there)."""
+    m = i2 - i1 - 1
+    if m < 3:
+        return 0.0
+    k = m // 4
+    return float(np.median(r[i1 + 1 + k:i2 - k]))
 
 
 def _step_edges(x: np.ndarray, full: np.ndarray, frozen: float, jc: int) -> tuple[float, float]:

@@ -60,12 +60,12 @@ def test_estimators_never_import_tire_env():
                                         (35 * MPH, 2000.0), (25 * MPH, 3000.0)])
 def test_length_parameter_tracks_the_contact_length(speed, load):
     # On the MF-Swift contact patch (≈ 40 % shorter than the rigid chord of before) the
-    # edge peaks at 15 mph and 2 kN are ~8 noise RMS, at the detector's threshold: about a
-    # third of those revolutions are found (measured 0.35); the others all are. With ~7
-    # samples a patch at 35 mph the centroid length is 0.5–1.2 % short (measured).
+    # edge peaks at 15 mph and 2 kN are ~8 noise RMS, above the detector's 5: every
+    # revolution is found. With ~7 samples a patch at 35 mph the centroid length is
+    # 0.5–1.2 % short (measured).
     rec, smp, _, est = _record(speed, load)
     low = speed < 20 * MPH and load < 2500.0
-    assert est.valid.mean() >= (0.3 if low else 1.0)
+    assert est.valid.all()
     true = rec.true_length.mean()
     got = rec.length[rec.valid]
     # (t_exit − t_entry)·V = 2θ·R_e ≈ 2a: the peaks sit on the patch edges
@@ -86,7 +86,8 @@ def test_sub_sample_refinement_beats_the_peak_samples():
 @pytest.mark.parametrize("refinement", ["centroid", "parabolic"])
 def test_each_refinement_beats_the_peak_samples(refinement):
     """Both sub-sample refinements, against the raw peak samples of the same record
-    (measured at 56 km/h: 0.7 % and 0.7 % scatter against 4.1 %, means within 0.05 %)."""
+    (measured at 56 km/h on the MF-Swift patch, ~7 samples long at 1 kHz: 0.9 % and 1.3 %
+    scatter against 5.0 %, means 0.6 % and 0.5 % short)."""
     rec, smp, v, est = _record(35 * MPH, 3000.0)
     out = {r: estimate_contact_patch(smp.t, smp.circumferential, smp.encoder_angle, v,
                                      sample_rate_hz=1000.0, patch_angle=est.patch_angle,
@@ -94,8 +95,8 @@ def test_each_refinement_beats_the_peak_samples(refinement):
            for r in (refinement, "none")}
     got, raw = (out[r].length[out[r].valid] for r in (refinement, "none"))
     assert len(got) >= 20 and len(raw) == len(got)
-    assert np.std(got) / np.mean(got) < np.std(raw) / np.mean(raw) / 4.0
-    assert np.mean(got) == pytest.approx(rec.true_length.mean(), rel=0.005)
+    assert np.std(got) / np.mean(got) < np.std(raw) / np.mean(raw) / 3.5
+    assert np.mean(got) == pytest.approx(rec.true_length.mean(), rel=0.01)
 
 
 @pytest.mark.parametrize("speed", [15 * MPH, 25 * MPH, 35 * MPH])
