@@ -530,6 +530,7 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
         noise = np.where(boxed, noise / np.sqrt(np.where(boxed, width, 1)), noise)
     sgn = cfg.entry_sign
     i1, i2, h1, h2 = _peaks_batch(r0, jc, lw, sgn)
+    u1, u2 = i1, i2  # the peak samples before the in-patch level is removed (unrefined)
     r = r0
     gstep = np.abs(coef[:, 1]) * np.sin(np.minimum(0.5 * np.abs(_at(ps, i2) - _at(ps, i1)), 1.5))
     cen = cfg.refinement == "centroid"
@@ -556,6 +557,7 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
                 win = _box_same(np.where(wvalid, win, 0.0), width, wvalid)
             r_new = r0 + corr
             ni1, ni2, nh1, nh2 = _peaks_batch(r_new, jc, lw, sgn)
+            u1, u2 = np.where(act, ni1, u1), np.where(act, ni2, u2)
             if cfg.patch_level:
                 d = _inner_level_batch(r_new, ni1, ni2)
                 level = np.where(act, level + d, level)
@@ -615,7 +617,7 @@ def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: n
         v_bar = (_at(cum, i2) - _at(cum, i1) + _at(vw, i1)) / (i2 - i1 + 1)
         out["speed"][rows] = np.where(status == OK, v_bar, out["speed"][rows])
     length = (tx - te) * v_bar
-    raw = (_at(ts, i2) - _at(ts, i1)) * v_bar
+    raw = (_at(ts, u2) - _at(ts, u1)) * v_bar
     status = np.where((status == OK) & ~((length > 0.0) & np.isfinite(length)), NO_PEAKS, status)
     code[rows] = status
     good = status == OK
@@ -908,7 +910,7 @@ class BatchPatchTracker:
                 envs.append(over)
                 rounds.append(np.full(over.size, rnd))
                 parts.append(self._too_long_buffer(over))
-                stats.append(np.zeros((over.size, 4)))
+                stats.append(np.zeros((over.size, 6)))
                 self._pool.drop_front(over, self._pool.length[over] - 1)
                 self._has_rev[over] = False
                 self._first_phi[over] = self._pool.gather(over, np.zeros(over.size, np.int64),

@@ -47,7 +47,8 @@ Per revolution (a window of one turn of the encoder centred on the contact patch
      neighbours.
    * ``"none"``: the peak sample's own time.
 
-   The unrefined length is always returned as well (``length_unrefined``).
+   The unrefined length is always returned as well (``length_unrefined``: the peak
+   samples as found before the in-patch level is removed, the paper's peak picking).
 5. V_average is the mean of the revolution's speed samples: the window is centred on the
    patch, so under a steady acceleration or deceleration this is the speed at the patch,
    and it averages the speed sensor's noise over the whole turn. With ``patch_speed`` it
@@ -436,6 +437,7 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
         noise /= math.sqrt(width)
     sgn = cfg.entry_sign
     i1, i2, h1, h2 = _peaks(r0, jc, sgn)
+    u1, u2 = i1, i2  # the peak samples before the in-patch level is removed (unrefined)
     r = r0
     gstep = abs(float(coef[1])) * math.sin(min(0.5 * abs(float(ps[i2] - ps[i1])), 1.5))
     cen = cfg.refinement == "centroid"
@@ -461,6 +463,7 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
                 win = np.convolve(win, box, mode="same")
             r = r0 + corr
             i1, i2, h1, h2 = _peaks(r, jc, sgn)
+            u1, u2 = i1, i2
             if cfg.patch_level:
                 d = _inner_level(r, i1, i2)
                 if d:
@@ -503,7 +506,7 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
     if cfg.patch_speed:  # the speed while the sensor crosses the patch
         v_bar = float(speed[js + i1:js + i2 + 1].sum()) / (i2 - i1 + 1)
     length = (tx - te) * v_bar
-    raw = (float(ts[i2]) - float(ts[i1])) * v_bar
+    raw = (float(ts[u2]) - float(ts[u1])) * v_bar
     if not (length > 0.0 and math.isfinite(length)):
         return _invalid(revolution, t0, t1, n, NO_PEAKS, noise, v_bar)
     return RevolutionEstimate(revolution, t0, t1, te, tx, length, raw, v_bar, float(r[i1]),

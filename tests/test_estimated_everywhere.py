@@ -18,8 +18,9 @@ from tire_env.params import get_vehicle
 TINY = CampaignSettings(revolutions=6, settle_revolutions=1)
 
 
-def _steady_load_error(rate: float, seed: int) -> tuple[float, int]:
-    """Relative load error after 1.5 s of free rolling at 50 km/h, revolutions used."""
+def _steady_load(rate: float, seed: int) -> tuple[float, int, bool]:
+    """Relative load error after 1.5 s of free rolling at 50 km/h, revolutions used,
+    whether the load came from the tire."""
     control = 50.0 if rate == 250.0 else 100.0  # the sensor rate is a multiple of it
     env = gym.make("tire_env/ABS-v0", initial_speed=50 / 3.6, sensor_rate_hz=rate,
                    control_rate_hz=control)
@@ -28,23 +29,34 @@ def _steady_load_error(rate: float, seed: int) -> tuple[float, int]:
         obs, _, term, trunc, info = env.step(np.array([-1.0], dtype=np.float32))  # no brake
         assert not (term or trunc)
     est = info["estimated"]
-    return est["normal_load"] / info["true"]["normal_load"] - 1.0, est["revolutions"]
+    return (est["normal_load"] / info["true"]["normal_load"] - 1.0, est["revolutions"],
+            est["valid_load"])
 
 
-# the goal is 5 % (10 % at 250 Hz); on the MF-Swift footprint (2a ≈ 0.12 m for the car)
-# a patch crossing at 50 km/h lasts 2.1 samples at 250 Hz and 4.3 at 500 Hz, and the
-# family's networks there reach only what is held here (docs/intelligent-tire.md)
-TOLERANCE = {250.0: 0.25, 500.0: 0.25, 2000.0: 0.05, 5000.0: 0.05, 20000.0: 0.05}
+# The goal is 5 % (10 % at 250 Hz). On the MF-Swift footprint (2a ≈ 0.12 m for the car) a
+# patch crossing at 50 km/h lasts 4.3 samples at 500 Hz, where the family's network reaches
+# 9.4 % (measured over seeds 0-2: −7.7, −2.0, −9.4 %); docs/intelligent-tire.md.
+TOLERANCE = {500.0: 0.10, 2000.0: 0.05, 5000.0: 0.05, 20000.0: 0.05}
 
 
 @pytest.mark.parametrize("rate", sorted(TOLERANCE))
 def test_estimated_load_at_every_rate(rate):
     """The shipped family covers 250 Hz–20 kHz: gym.make works at each rate and the load
     of a steady 50 km/h run comes from the tire, on the "paper" sensor."""
-    for seed in (0, 1):
-        err, revs = _steady_load_error(rate, seed)
-        assert revs >= 1, (rate, seed)
+    for seed in (0, 1, 2):
+        err, revs, valid = _steady_load(rate, seed)
+        assert revs >= 1 and valid, (rate, seed)
         assert abs(err) <= TOLERANCE[rate], (rate, seed, err)
+
+
+def test_at_250_hz_a_50_kmh_patch_is_too_short_and_says_so():
+    """At 250 Hz the car's patch crossing at 50 km/h lasts 2.2 samples: the 250 Hz
+    network was trained where a crossing spans three or more (up to 11 m/s), so the
+    estimator keeps the prior and flags it instead of reporting an extrapolated load."""
+    for seed in (0, 1):
+        err, revs, valid = _steady_load(250.0, seed)
+        assert revs >= 1 and not valid, seed
+        assert err == pytest.approx(0.0, abs=1e-12)  # the prior: the nominal load
 
 
 def test_the_family_member_is_the_nearest_in_log_rate():

@@ -192,7 +192,11 @@ def test_shipped_weights_load_for_every_preset(name):
 
 def test_shipped_weights_refuse_another_rate_or_tire():
     with pytest.raises(ValueError, match="no shipped load network"):
-        load_shipped("trailer", 4000.0)
+        load_shipped("trailer", 4000.0, family=False)  # that rate exactly: none ships
+    with pytest.raises(ValueError, match="no shipped load network"):
+        load_shipped("bus", 1000.0)  # no member for an unknown tire
+    # the family lookup takes the nearest member in log-rate that ships
+    assert load_shipped("trailer", 4000.0).sample_rate_hz == 5000.0
     other = tire_fingerprint(get_vehicle("passenger_car").tire)
     with pytest.raises(ValueError, match="do not match the tire in use"):
         load_shipped("trailer", 1000.0, tire_fingerprint=other)

@@ -66,8 +66,11 @@ _PARAMS: dict[str, dict[str, Any]] = {
 }
 _SENSORS_OF = {"dropout": SENSORS, "saturation": ("tire_accel", "chassis_accel"),
                "delay": SENSORS + ("all",)}
-SATURATION_LIMIT = {"tire_accel": 10 * 9.81, "chassis_accel": 0.4 * 9.81}
-"""Default clip level of a saturation fault by sensor [m/s^2]."""
+SATURATION_LIMIT = {"tire_accel": 5 * 9.81, "chassis_accel": 0.4 * 9.81}
+"""Default clip level of a saturation fault by sensor [m/s^2]: a range set too low. The
+in-tire level is below the car tire's circumferential edge peaks at braking speeds (on
+the MF-Swift footprint ≈ 8–9 g at 85 km/h, ≈ 4 g at 50 km/h), the chassis level below a
+dry-road stop's deceleration."""
 MAX_DELAY = 1000
 """Largest delay [samples]."""
 

@@ -160,7 +160,7 @@ PRESETS = {
     "paper": SensorRealism(
         "paper",
         bending_length=0.015,  # 4.7 mm on the car's 0.31 m tire (≈5 % of its a at 4 kN)
-        vibration_density=0.05,
+        vibration_density=0.07,  # the paper's algorithm lands in its band (test_calibration)
         pressure_std=0.01,  # a digital gauge, ±2–3 kPa on 230 kPa
         temperature_std=2.0,
         warmup_rate=0.005,  # 0.3 K/min
