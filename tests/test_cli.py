@@ -11,6 +11,7 @@ import pytest
 from agents import cli
 from tire_env import param_files as pf
 from tire_env.params import VEHICLES
+from tire_env.surfaces import SURFACES
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -114,7 +115,11 @@ def test_params_dump_and_check(tmp_path: Path, capsys) -> None:
     printed = capsys.readouterr().out
     assert "[tire]" in printed and "total_mass = 1500.0" in printed
     assert cli.main(["params", "--surface", "ice", "--dump", str(tmp_path / "ice.json")]) == 0
-    assert json.loads((tmp_path / "ice.json").read_text())["mu_static"] == 0.05
+    # the catalogue's fitted ice (scripts/fit_surfaces.py), field by field and round trip
+    dumped = json.loads((tmp_path / "ice.json").read_text())
+    assert dumped["mu_static"] == SURFACES["ice"].mu_static
+    assert dumped["stribeck_speed"] == SURFACES["ice"].stribeck_speed
+    assert pf.load_surface(tmp_path / "ice.json") == SURFACES["ice"]
     assert cli.main(["params", "--tire", "robot", "--dump", str(tmp_path / "t.toml")]) == 0
     assert pf.load_tire(tmp_path / "t.toml") == VEHICLES["robot"].tire
 

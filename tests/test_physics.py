@@ -196,8 +196,15 @@ def test_robot_wheel_stays_at_rest_at_coarse_steps() -> None:
         assert r["speed"][-1] == 0.0 and r["wheel_speed"][-1] == 0.0
 
 
+# 95 % of the torque that holds the peak force at the start (27.78 m/s): the peak μ of
+# the speed-extended friction rises as the car slows (docs/physics.md, "Surfaces"), so a
+# torque below it at the start stays below it all the way down.
+_HOLD = 0.95 * float(T.effective_radius(CAR.normal_load, 27.78, CAR.tire)) * T.peak(
+    "dry_asphalt", normal_load=CAR.normal_load, speed=27.78)[1] * CAR.normal_load
+
+
 def _moderate(t: float, s: object) -> float:
-    return min(1250.0, 6000.0 * t)  # ramps, then holds near the peak
+    return min(_HOLD, 6000.0 * t)  # ramps, then holds near the peak
 
 
 @pytest.mark.parametrize("brake", [5000.0, _moderate])
@@ -212,7 +219,7 @@ def test_moderate_brake_stays_off_lock_and_beats_the_locked_wheel() -> None:
     locked = simulate("passenger_car", "dry_asphalt", 27.78, 5000.0)
     assert r["slip"][r["speed"] > 5].min() > -0.2
     assert r["distance"][-1] < 0.85 * locked["distance"][-1]
-    _, mu_pk = T.peak("dry_asphalt", normal_load=CAR.normal_load, speed=20.0)
+    _, mu_pk = T.peak("dry_asphalt", normal_load=CAR.normal_load, speed=0.0)  # highest
     bound = ideal_distance_uniform(27.78, mu_pk)
     assert r["distance"][-1] > bound  # the bound holds
 

@@ -9,6 +9,7 @@ ideal stop").
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import gymnasium as gym
@@ -84,10 +85,18 @@ def test_locked_wheel_on_ice_gets_no_rolling_resistance() -> None:
     assert r["speed"][-1] == 0.0
     mu_max = _mu_max(ice, "passenger_car", 15.0)
     assert r["distance"][-1] >= 15.0**2 / (2 * GRAVITY * mu_max)
-    # ice's μ is 0.05 at every sliding speed: the locked stop is v²/(2g·0.05) (+ the
-    # few ms before the wheel stops)
-    assert r["distance"][-1] == pytest.approx(15.0**2 / (2 * GRAVITY * ice.mu_sliding),
-                                              rel=2e-4)
+    # Locked, the whole patch slides at the body's speed: μ = λ·μ_k(v), λ = 1 + p_Dx2·dfz
+    # (1 at the car's static load), and ice's fit decays to zero, μ_k = μ_k0·e^(−v/v_St)
+    # (Burckhardt's e^(−c4·v) at s = 1). Then m·dv/dx = −λ μ_k(v) Fz/v integrates to
+    # d = v_St/(g' μ_k0)·[(v0 − v_St)·e^(v0/v_St) + v_St], g' = λ·Fz/m (+ the few ms
+    # before the wheel stops).
+    assert ice.mu_sliding == 0.0
+    p = CAR.tire
+    lam = 1.0 + p.friction_load_sensitivity * (CAR.normal_load - p.nominal_load) / p.nominal_load
+    g_eff = lam * CAR.normal_load / CAR.mass
+    vst, v0 = ice.stribeck_speed, 15.0
+    closed = vst / (g_eff * ice.mu_kinetic) * ((v0 - vst) * math.exp(v0 / vst) + vst)
+    assert r["distance"][-1] == pytest.approx(closed, rel=2e-4)
 
 
 # --- no stop beats v0²/(2g μ_max) --------------------------------------------------------
@@ -219,13 +228,10 @@ def test_half_car_ideal_matches_its_closed_form(phi: float, monkeypatch) -> None
     assert (a_front == pytest.approx(expected)) == (phi > ideal_phi)
 
 
-def test_half_car_ideal_holds_with_a_load_sensitive_tire_against_a_scalar_solution() -> None:
-    # The same balance solved here by a scalar fixed point on T.peak at each axle's load
-    # (an independent route: tire.peak, not the metrics tables), on a real surface.
-    world = MultibodyWorld(CAR, "wet_asphalt")
-    car = world.ideal_model
+def _half_car_limit(surface: str, car: HalfCar, v: float, tire=CAR.tire) -> float:
+    """a_max of the half car at speed v by a scalar fixed point on T.peak at each axle's
+    load (an independent route: tire.peak, not the metrics tables)."""
     rho, j, r, m = car.brake_ratio, car.inertia, car.rolling_radius, car.mass
-    v = 20.0
     best = math.inf
     for front in (True, False):
         a = GRAVITY
@@ -233,29 +239,57 @@ def test_half_car_ideal_holds_with_a_load_sensitive_tire_against_a_scalar_soluti
             dfz = (m * a * car.cg_height + 2 * j * a / r) / car.wheelbase
             fz_f, fz_r = car.front_load + dfz, car.rear_load - dfz
             if front:
-                fx_f = T.peak("wet_asphalt", normal_load=fz_f, speed=v, points=20001)[1] * fz_f
+                fx_f = T.peak(surface, normal_load=fz_f, speed=v, points=20001,
+                              tire=tire)[1] * fz_f
                 fx_r = rho * fx_f + (rho - 1) * j * a / r**2
             else:
-                fx_r = T.peak("wet_asphalt", normal_load=fz_r, speed=v, points=20001)[1] * fz_r
+                fx_r = T.peak(surface, normal_load=fz_r, speed=v, points=20001,
+                              tire=tire)[1] * fz_r
                 fx_f = fx_r / rho + (1 / rho - 1) * j * a / r**2
             a = (fx_f + fx_r) / m
         best = min(best, a)
+    return best
+
+
+def test_half_car_ideal_holds_with_a_load_sensitive_tire_against_a_scalar_solution() -> None:
+    # The same balance solved by the scalar fixed point, on a real surface.
     from tire_env.metrics import decel_limit
 
-    got = decel_limit(get_surface("wet_asphalt"), CAR, v, car.front_load, half_car=car)
-    assert got == pytest.approx(best, rel=2e-3)
+    car = MultibodyWorld(CAR, "wet_asphalt").ideal_model
+    got = decel_limit(get_surface("wet_asphalt"), CAR, 20.0, car.front_load, half_car=car)
+    assert got == pytest.approx(_half_car_limit("wet_asphalt", car, 20.0), rel=2e-3)
 
 
-def test_multibody_ideal_does_not_depend_on_the_payload() -> None:
-    # The stop of the half car is the same at 0.85/1/1.15 × load (a payload); so must be
-    # its d* (it was 210.6/179.1/155.7 m when d* divided Fz by the quarter-car mass).
+def _multibody_ideal(vehicle, loads: tuple[float, ...]) -> tuple[list[float], list[HalfCar]]:
     env = gym.make("tire_env/ABS-v0", world="multibody", surface="wet_asphalt",
-                   initial_speed=20.0, observation="true")
-    ideal = []
-    for k in (0.85, 1.0, 1.15):
+                   initial_speed=20.0, observation="true", vehicle=vehicle)
+    ideal, cars = [], []
+    for k in loads:
         env.reset(seed=0, options={"normal_load": k * CAR.normal_load})
         ideal.append(env.unwrapped.ideal_distance)
-    assert max(ideal) / min(ideal) < 1.03
+        cars.append(env.unwrapped.world.ideal_model)
+    return ideal, cars
+
+
+def test_multibody_ideal_follows_the_payload_only_through_the_tire() -> None:
+    # A payload scales the half car's mass and loads together (docs/physics.md, "Load
+    # randomisation"): d* was 210.6/179.1/155.7 m at 0.85/1/1.15 × load when it divided
+    # Fz by the quarter-car mass. Without load sensitivity of the tire the deceleration
+    # the axles give is the same at every payload (the brush curve's peak moves only
+    # through a²/Fz, and the wheels' spin inertia is a smaller share of a heavier car).
+    loads = (0.85, 1.0, 1.15)
+    flat = dataclasses.replace(CAR.tire, friction_load_sensitivity=0.0,
+                               stiffness_load_exponent=0.0)
+    ideal, _ = _multibody_ideal(CAR.replace(tire=flat), loads)
+    assert max(ideal) / min(ideal) < 1.01, ideal
+    # With the load-sensitive tire a payload costs friction (λ = 1 + p_Dx2·dfz at each
+    # axle's load, the front's raised further by the load transfer), as much as the
+    # scalar fixed point says: d* ∝ 1/a_max, taken at v0/√2 (half of v0² lies above it)
+    ideal, cars = _multibody_ideal(CAR, loads)
+    a = [_half_car_limit("wet_asphalt", car, 20.0 / math.sqrt(2.0)) for car in cars]
+    for i in (0, 2):
+        assert ideal[i] / ideal[1] == pytest.approx(a[1] / a[i], rel=2e-3), (ideal, a)
+    assert ideal[0] < ideal[1] < ideal[2]
     # and it is the half car's, not the quarter car's: longer than v²/(2g μ_peak)
     mu_pk = T.peak("wet_asphalt", normal_load=CAR.normal_load, speed=10.0)[1]
     assert ideal[1] > 20.0**2 / (2 * GRAVITY * mu_pk)

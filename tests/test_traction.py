@@ -20,7 +20,7 @@ import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import TCS, make_controller
 from tire_env.metrics import ideal_launch, ideal_launch_time, launch_limit
 from tire_env.params import get_vehicle
-from tire_env.physics.tire import effective_radius, mu_slip_curve
+from tire_env.physics.tire import contact_half_length, effective_radius, mu_slip_curve
 from tire_env.surfaces import SURFACES, Road
 
 CAR = get_vehicle("passenger_car")
@@ -91,10 +91,26 @@ def test_ideal_launch_across_a_mu_jump(a: str, b: str) -> None:
     assert d_star == pytest.approx(d_ref, rel=3e-3)
 
 
-def test_ideal_launch_on_ice_is_the_friction_limit_in_closed_form() -> None:
-    # ice's μ is 0.05 at every slip and speed and the car has no aero: a = μ·Fz/m
-    assert ideal_launch_time(0.0, 15.0, "ice", CAR) == pytest.approx(
-        15.0 * CAR.mass / (0.05 * CAR.normal_load), rel=1e-6)
+@pytest.mark.parametrize("payload", [1.0, 1.2])
+def test_ideal_launch_on_ice_is_the_friction_limit_in_closed_form(payload: float) -> None:
+    # Ice's fit has μ_s = μ_k0 and μ_∞ = 0: the brush curve rises to λ·μ_k(κ·v) where the
+    # whole patch slides, κ_s = 1/(θ − 1), θ = C_κ/(3 λ μ_s Fz), and falls beyond it, with
+    # λ = 1 + p_Dx2·dfz the load sensitivity and μ_k(v_s) = μ_k0·e^(−v_s/v_St). The motor
+    # does not bind and the car has no aero, so a(v) = λ μ_k0 e^(−c v)·Fz/m, c = κ_s/v_St,
+    # and T* = m/(λ μ_k0 Fz)·(e^(c·15) − 1)/c (κ_s taken at the mid speed, 7.5 m/s). A
+    # payload (mass and load × 1.2) loses friction through λ alone.
+    ice, p = SURFACES["ice"], CAR.tire
+    assert ice.mu_static == ice.mu_kinetic and ice.mu_sliding == 0.0
+    fz, m = payload * CAR.normal_load, payload * CAR.mass
+    lam = 1.0 + p.friction_load_sensitivity * (fz - p.nominal_load) / p.nominal_load
+    a = contact_half_length(fz, 7.5, p)
+    theta = 2.0 * p.tread_stiffness * a * a * np.exp(
+        p.stiffness_load_exponent * (fz - p.nominal_load) / p.nominal_load) / (
+        3.0 * lam * ice.mu_static * fz)
+    c = 1.0 / (theta - 1.0) / ice.stribeck_speed
+    closed = m / (lam * ice.mu_kinetic * fz) * (np.exp(c * 15.0) - 1.0) / c
+    assert ideal_launch_time(0.0, 15.0, "ice", CAR, fz, mass=m) == pytest.approx(
+        closed, rel=5e-5)
 
 
 def test_motor_limit_binds_on_dry_asphalt_and_the_power_curve_at_speed() -> None:
@@ -113,10 +129,13 @@ def test_motor_limit_binds_on_dry_asphalt_and_the_power_curve_at_speed() -> None
     # snow: the road binds
     assert launch_limit("snow", CAR, 5.0, fz) == pytest.approx(
         _peak_mu("snow", 5.0, fz) * fz / CAR.mass, rel=2e-3)
-    # dry cobblestone peaks at κ ≈ 0.65 at 20 m/s (a higher μ than dry asphalt's there):
-    # the best operating point trades slip for power and gets less than on asphalt
-    assert _peak_mu("cobblestone_dry", 20.0, fz) > 0.75
-    assert launch_limit("cobblestone_dry", CAR, 20.0, fz) < 0.95 * a20
+    # dry cobblestone's lower static μ saturates the brush curve at a smaller force: the
+    # power-limited force needs more slip there than on dry asphalt, so the wheel turns
+    # faster for it, P/ω gives less, and the corner accelerates less (by the independent
+    # search too)
+    a_cob = launch_limit("cobblestone_dry", CAR, 20.0, fz)
+    assert a_cob == pytest.approx(_limit("cobblestone_dry", 20.0, fz), rel=1e-3)
+    assert a_cob < a20
 
 
 def test_ideal_launch_rejects_what_cannot_be_reached() -> None:
@@ -132,7 +151,10 @@ def test_ideal_launch_rejects_what_cannot_be_reached() -> None:
 
 # ---- through the env ------------------------------------------------------------------------
 
-def _run(env: gym.Env, act: Any, options: dict[str, Any], seed: int = 0) -> dict[str, float]:
+def _run(env: gym.Env, act: Any, options: dict[str, Any], seed: int = 0,
+         truncated_ok: bool = False) -> dict[str, float]:
+    """The launch's episode metrics; with ``truncated_ok`` a launch cut by the time limit
+    gives the metrics of its part so far (``truncated`` 1.0), else it fails the test."""
     obs, info = env.reset(seed=seed, options=options)
     if hasattr(act, "reset"):
         act.reset()
@@ -140,8 +162,11 @@ def _run(env: gym.Env, act: Any, options: dict[str, Any], seed: int = 0) -> dict
         obs, _, term, trunc, info = env.step(act(obs, info) if callable(act)
                                              else act.act(obs, info))
         if term or trunc:
-            assert term, "the launch was truncated"
-            return info["episode_metrics"]
+            if term:
+                return {**info["episode_metrics"], "truncated": 0.0}
+            assert truncated_ok, "the launch was truncated"
+            # the TimeLimit wrapper cut it: the env's own account of the launch so far
+            return {**env.unwrapped._episode_metrics(), "truncated": 1.0}
 
 
 class RandomActions:
@@ -178,27 +203,38 @@ def test_no_launch_beats_the_ideal(options: dict[str, Any]) -> None:
     effs = {}
     for name in ("full_brake", "tcs", "pid_slip", "adaptive_slip", "oracle"):
         for v0 in (0.0, 3.0):
-            m = _run(env, make_controller(name, env), {**options, "initial_speed": v0})
+            # (a launch the time limit cuts has not beaten T* either: its efficiency is
+            # that of the launch so far, T*/T_limit)
+            m = _run(env, make_controller(name, env), {**options, "initial_speed": v0},
+                     truncated_ok=True)
             effs[(name, v0)] = m["efficiency"]
     for seed in range(4):
-        m = _run(env, RandomActions(seed), {**options, "initial_speed": 0.0}, seed=seed)
+        m = _run(env, RandomActions(seed), {**options, "initial_speed": 0.0}, seed=seed,
+                 truncated_ok=True)
         effs[("random", seed)] = m["efficiency"]
     assert max(effs.values()) <= 1.0, effs
 
 
 def test_spinning_is_visible_in_the_metrics() -> None:
+    # Snow's friction falls with the sliding speed toward μ_∞ (the speed-extended fit,
+    # docs/physics.md, "Surfaces"): full torque spins the wheel up to tens of m/s of
+    # sliding, so it launches at about μ_∞/μ_peak of the ideal rate and wastes energy
+    # in the contact the whole launch; the oracle holds the peak.
     env = gym.make("tire_env/Traction-v0", observation="true", target_speed=5.0)
-    spin = _run(env, make_controller("full_brake", env), {"surface": "ice"})
-    grip = _run(env, make_controller("oracle", env), {"surface": "ice"})
-    # μ of ice is flat in slip: both launch at about the same rate, but full torque spins
-    assert spin["efficiency"] == pytest.approx(grip["efficiency"], abs=0.05)
+    spin = _run(env, make_controller("full_brake", env), {"surface": "snow"})
+    grip = _run(env, make_controller("oracle", env), {"surface": "snow"})
+    snow = SURFACES["snow"]
+    ratio = snow.mu_sliding / _peak_mu("snow", 2.5, CAR.normal_load)
+    assert spin["efficiency"] < 1.2 * ratio < 0.5 * grip["efficiency"], (spin, grip)
     assert spin["beyond_peak_time"] >= 0.95 * spin["launch_time"]
     assert spin["beyond_peak_distance"] >= 0.95 * spin["distance"]
     assert spin["max_beyond_peak_duration"] == pytest.approx(spin["beyond_peak_time"])
     assert grip["beyond_peak_time"] <= 0.1
-    # the spinning wheel slides at ~ R·ω − v the whole launch, at μ = 0.05
+    # the spinning wheel slides faster than the target speed nearly the whole launch, at
+    # μ ≥ μ_∞
     assert spin["contact_energy"] > 50 * grip["contact_energy"]
-    assert spin["contact_energy"] > 0.05 * CAR.normal_load * 5.0 * spin["launch_time"]
+    assert spin["contact_energy"] > snow.mu_sliding * CAR.normal_load * 5.0 \
+        * spin["launch_time"]
 
 
 # ---- the TCS baseline ------------------------------------------------------------------------
@@ -221,16 +257,23 @@ def _falls_after_peak(surface: str) -> bool:
 def test_tcs_holds_the_peak_and_beats_full_torque(surface: str) -> None:
     env = gym.make("tire_env/Traction-v0", observation="estimated")
     tcs = _run(env, make_controller("tcs", env), {"surface": surface})
-    full = _run(env, make_controller("full_brake", env), {"surface": surface})
+    # full torque on ice spins the wheel until its sliding friction is near zero (ice's
+    # fit decays to μ_∞ = 0): it may not reach the target in the env's time limit
+    full = _run(env, make_controller("full_brake", env), {"surface": surface},
+                truncated_ok=True)
     assert tcs["max_beyond_peak_duration"] <= 0.2, tcs
     if full["beyond_peak_time"] > 0.2 and _falls_after_peak(surface):
         assert tcs["launch_time"] < full["launch_time"], (tcs, full)
 
 
 def test_surfaces_where_mu_falls_after_its_peak() -> None:
+    # the same as their speed-extended Burckhardt references say at 5 m/s: ice too, whose
+    # flat static curve falls with the sliding speed (e^(−c4·s·v))
     falling = {s for s in SURFACES if _falls_after_peak(s)}
-    assert {"snow", "wet_asphalt", "cobblestone_wet", "dry_asphalt"} <= falling
-    assert "ice" not in falling
+    ref = {s for s, surf in SURFACES.items()
+           if surf.reference.mu(1.0, 5.0) < 0.95 * surf.reference.peak(5.0)[1]}
+    assert falling == ref
+    assert {"snow", "wet_asphalt", "cobblestone_wet", "dry_asphalt", "ice"} <= falling
 
 
 # ---- the comparison suite -------------------------------------------------------------------

@@ -418,8 +418,9 @@ def launch_limit_table(surface: Surface, vehicle: VehicleParams, normal_load: fl
     resistance acts on the wheel or, as a drag f_r·Fz, on the body (the motor side's
     momentum loses f_r·Fz either way; the road side does not subtract it). The slip the
     force needs matters once the power limits: at the force it transmits the wheel turns
-    faster than the body, so P/ω gives less than P/v (on dry cobblestone, whose peak is at
-    a slip of 0.65–1, by 10–15 %). The motor's lag and the transients only lower what is
+    faster than the body, so P/ω gives less than P/v, by the factor 1/(1 + κ) (more on
+    a surface of low static μ, whose brush curve needs more slip for the same force). The
+    motor's lag and the transients only lower what is
     reachable. What the bound does not cover is a wheel driven through slip oscillations
     (the power curve is convex in ω) or used as a flywheel; the property test in
     tests/test_traction.py checks that no controller and no random action sequence
