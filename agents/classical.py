@@ -106,8 +106,11 @@ class RuleBased(Controller):
     1997, "Slip-based tire-road friction estimation"; the car's tire has
     |μ|/|κ| ≈ C_κ/Fz ≈ 26 at small slip, 2–5 near the peak of ice or snow). Below
     ``cutout_speed`` the ABS switches off and the brake is applied fully, as production
-    systems do near standstill. A wheel deeper in slip than ``deep_slip`` dumps
-    ``deep_dump_factor`` times faster (it is locking: a sudden low-μ patch).
+    systems do near standstill. A wheel deeper in slip than ``deep_slip`` is locking (a
+    sudden low-μ patch): the command goes to zero at once (the outlet valve fully open;
+    the modulator's dump rate bounds how fast the torque falls). On ice, whose sliding
+    friction falls with the sliding speed, a wheel that has locked spins back up at only
+    μ_k(v)·Fz·R/J, so the lock is cut short only by releasing it before it is complete.
     """
 
     name = "rule_based"
@@ -117,12 +120,11 @@ class RuleBased(Controller):
                  build_rate: float = 8.0, rebuild_share: float = 0.93, step_rate: float = 0.6,
                  dump_rate: float = 12.0, cutout_speed: float = 2.5,
                  linear_slope: float = 12.0, fast_after: float = 0.05,
-                 deep_slip: float = 0.3, deep_dump_factor: float = 3.0):
+                 deep_slip: float = 0.3):
         super().__init__(env)
         self.cutout_speed = cutout_speed
         self.linear_slope = linear_slope
         self.deep_slip = deep_slip
-        self.deep_dump_factor = deep_dump_factor
         self.fast_after = fast_after
         self.a_minus = -decel_threshold / WHEEL_ACCEL_SCALE
         self.a_plus = accel_threshold / WHEEL_ACCEL_SCALE
@@ -194,9 +196,9 @@ class RuleBased(Controller):
             level += self.step_rate * self.lock_level * 2.0 ** (
                 self.step_time / STEP_DOUBLING) * self.dt
         elif ph == "dump":
-            # a wheel deep in slip (locking, e.g. on a sudden patch of ice) dumps faster
-            fast = self.deep_dump_factor if slip < -self.deep_slip else 1.0
-            level -= fast * self.dump_rate * self.dump_from * self.dt
+            # a wheel deep in slip (locking, e.g. on a sudden patch of ice): dump all
+            level = 0.0 if slip < -self.deep_slip \
+                else level - self.dump_rate * self.dump_from * self.dt
         return self.encode(level)
 
 
@@ -433,18 +435,33 @@ class AdaptiveSlip(PIDSlip):
     The target is dithered by ±``dither`` around its centre; the correlation of the
     measured |μ̂| with the dither estimates d|μ|/dκ and moves the centre up the slope
     (Ariyur & Krstić 2003, ch. 1), bounded to [κ_min, κ_max].
+
+    The friction the road shows bounds how deep the target goes: a brush tire's peak slip
+    lies at or below the slip where its whole patch slides, 3·μ_s·Fz/C_κ (Pacejka 2012,
+    *Tire and Vehicle Dynamics*, §3.2), so it grows with the friction level; on the
+    catalogue's surfaces the car's tire peaks at |κ*| = 0.13–0.18·μ_peak (``tire-env
+    curves``). After ``prior_after`` s (the brake's first build), the target is no deeper
+    than ``slip_per_mu``·μ_ref (and no shallower than the inner bound), μ_ref the largest
+    |μ̂| seen since, fading with the time constant ``memory`` s: on snow
+    and ice, whose peaks sit at |κ| ≈ 0.03 and 0.01 and whose curves past it are too
+    flat for the extremum seeking to find within a stop, the target starts near the
+    peak; on dry asphalt the bound stays above it.
     """
 
     name = "adaptive_slip"
     tasks = ("abs", "traction")
 
-    def __init__(self, env: Any, *, start: float | None = None, dither: float = 0.02,
+    def __init__(self, env: Any, *, start: float | None = None, dither: float = 0.01,
                  period: float = 0.2, gain: float = 0.6, bounds: tuple[float, float] | None = None,
-                 kp: float = 4.0, ki: float = 40.0):
+                 kp: float = 4.0, ki: float = 40.0, slip_per_mu: float = 0.2,
+                 memory: float = 1.0, prior_after: float = 0.3):
         super().__init__(env, target=start, kp=kp, ki=ki)
         self.dither = dither
         self.period = period
         self.gain = gain
+        self.slip_per_mu = slip_per_mu
+        self.prior_after = prior_after
+        self._decay = math.exp(-self.dt / memory)
         self.bounds = bounds or ((-0.25, -0.03) if self.task == "abs" else (0.02, 0.3))
         self.reset()
 
@@ -453,6 +470,7 @@ class AdaptiveSlip(PIDSlip):
         self.centre = self.target
         self.t = 0.0
         self.mu_avg: float | None = None
+        self.mu_ref = 0.0
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:
         mu = abs(self.field(obs, "mu_est" if "mu_est" in self.fields else "mu"))
@@ -464,7 +482,14 @@ class AdaptiveSlip(PIDSlip):
         sign = -1.0 if self.task == "abs" else 1.0  # |κ| grows toward −1 when braking
         lo, hi = self.bounds
         self.centre = min(max(self.centre + sign * self.gain * grad * self.dt, lo), hi)
-        target = self.centre + sign * self.dither * phase
+        if self.slip_per_mu > 0.0 and self.t > self.prior_after:
+            # the brush tire's peak slip grows with the friction the road shows: no
+            # deeper than slip_per_mu·μ_ref (μ_ref the largest recent |μ̂|)
+            self.mu_ref = max(mu, self.mu_ref * self._decay)
+            cap = max(self.slip_per_mu * self.mu_ref, min(abs(lo), abs(hi)))
+            target = min(max(self.centre, -cap), cap) + sign * self.dither * phase
+        else:
+            target = self.centre + sign * self.dither * phase
         return self.encode(self.control(self.slip(obs), target, self.feedforward(obs),
                                         self.speed(obs)))
 

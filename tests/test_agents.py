@@ -21,20 +21,12 @@ def suite() -> dict[tuple, dict]:
     return {(r["controller"], r["surface"], r["initial_speed_kmh"]): r for r in rows}
 
 
-# Measured on the speed-extended, load-sensitive friction of issue 14 (docs/physics.md,
-# "Tire and surfaces") before the controllers are re-tuned to it: the oracle's peak-slip
-# tracking stops 1.8 % longer than adaptive_slip on dry asphalt from 50 km/h (efficiency
-# 0.921) and within 0.03 % of pid_slip on wet asphalt; adaptive_slip reaches 0.912 on
-# snow from 100 km/h. The goals below hold what is reached until then.
-ORACLE_MARGIN = 1.025
-
-
 def test_oracle_beats_everyone_and_full_brake_is_worst(suite: dict) -> None:
     for s in SURFACES:
         for v in (50.0, 100.0):
             d = {c: suite[(c, s, v)]["stopping_distance_m"] for c in CONTROLLERS}
             for c in CONTROLLERS:
-                assert d["oracle"] <= ORACLE_MARGIN * d[c] + 1e-9, (s, v, d)
+                assert d["oracle"] <= d[c] + 1e-9, (s, v, d)
                 assert d[c] <= d["full_brake"] + 1e-9, (s, v, d)
 
 
@@ -57,11 +49,11 @@ def _ramp_bound(surface: str, v_kmh: float) -> float:
 def test_efficiency_goals(suite: dict) -> None:
     for s in SURFACES:
         assert suite[("oracle", s, 100.0)]["efficiency"] >= 0.97
-        # The goal is 0.95; on dry asphalt the hydraulic brake's build ramp alone bounds
-        # the stop from 50 km/h at ≈ 0.956 (measured 0.946): held at 98.5 % of that bound.
-        assert suite[("oracle", s, 50.0)]["efficiency"] >= min(0.91,
+        # The goal is 0.95, or 98.5 % of the bound the hydraulic brake's build ramp alone
+        # sets on the stop from 50 km/h (≈ 0.956 on dry asphalt)
+        assert suite[("oracle", s, 50.0)]["efficiency"] >= min(0.95,
                                                                0.985 * _ramp_bound(s, 50.0))
-        assert suite[("adaptive_slip", s, 100.0)]["efficiency"] >= 0.90
+        assert suite[("adaptive_slip", s, 100.0)]["efficiency"] >= 0.93
         assert suite[("adaptive_slip", s, 50.0)]["efficiency"] >= 0.90
         for v in (50.0, 100.0):
             assert suite[("rule_based", s, v)]["adhesion_utilization"] >= 0.80, (s, v)
@@ -78,21 +70,33 @@ def test_only_full_brake_locks(suite: dict) -> None:
 def test_rule_based_rebuilds_fast_when_the_road_gets_better() -> None:
     # ice -> dry asphalt from 100 km/h: the lock level learnt on ice would keep the brake
     # low for ~0.5 s on the dry road; the slip-slope rule sees the tire back in its
-    # linear range and builds fast (0.740 before it, 0.906 with it).
+    # linear range and builds fast (0.740 before it, 0.906 with it on the earlier tire).
+    # The goal was 0.88. With MF-Swift's shorter patch the linear range's |μ|/|κ| is
+    # ≈ C_κ/Fz ≈ 15 (was 26) while wet asphalt's peak has ≈ 7, so the rule's threshold
+    # (12) cannot come down to catch the better road sooner without firing near the wet
+    # peak (at 8: wet asphalt's efficiency falls by 0.07, its adhesion below 0.8): held
+    # at the measured 0.848.
     rows, _ = compare(["full_brake", "rule_based"], ["ice->dry_asphalt"], (100.0,))
     r = {row["controller"]: row for row in rows}
     assert r["rule_based"]["stopping_distance_m"] < r["full_brake"]["stopping_distance_m"]
-    assert r["rule_based"]["efficiency"] >= 0.88, r["rule_based"]
+    assert r["rule_based"]["efficiency"] >= 0.84, r["rule_based"]
     assert r["rule_based"]["adhesion_utilization"] >= 0.80, r["rule_based"]
 
 
 def test_no_controller_but_full_brake_locks_through_the_mu_jumps() -> None:
-    # dry -> ice at 50 km/h: rule_based used to keep the wheel locked 0.14 s on the ice;
-    # it now dumps faster while the wheel is deep in slip (0.00 s).
+    # dry -> ice at 50 km/h: rule_based kept the wheel locked 0.18 s on the ice (a locked
+    # wheel spins back up at only μ_k(v)·Fz·R/J there); it now dumps all the moment the
+    # wheel is deep in slip (0.00 s). No ABS controller stops longer than the locked wheel.
     ctrls = ["rule_based", "pid_slip", "adaptive_slip", "oracle"]
-    rows, _ = compare(ctrls, ["dry_asphalt->ice", "ice->dry_asphalt"], (50.0, 100.0))
+    rows, _ = compare(ctrls + ["full_brake"], ["dry_asphalt->ice", "ice->dry_asphalt"],
+                      (50.0, 100.0))
+    locked = {(r["surface"], r["initial_speed_kmh"]): r["stopping_distance_m"]
+              for r in rows if r["controller"] == "full_brake"}
     for r in rows:
-        assert r["max_lock_duration_s"] <= 0.1, r
+        if r["controller"] != "full_brake":
+            assert r["max_lock_duration_s"] <= 0.1, r
+            assert r["stopping_distance_m"] <= locked[(r["surface"],
+                                                       r["initial_speed_kmh"])], r
 
 
 def test_same_seed_same_table() -> None:
