@@ -580,3 +580,56 @@ register(Experiment(
     name="bench", title="Benchmarks", run=run_bench, tables={"figures": table_bench},
     checked=False, page=None, command="tire-env bench --json bench.json",
     tolerances=[("*", None)]))
+
+
+# --- traction launches ------------------------------------------------------------------------
+
+TRACTION_QUICK = (("snow", "wet_asphalt"), (0.0,), ("tcs", "oracle"))
+TRACTION_FIELDS = ("efficiency", "launch_time_s", "ideal_time_s", "beyond_peak_time_s",
+                   "max_beyond_peak_s", "contact_energy_kj")
+
+
+def run_traction(quick: bool) -> Data:
+    from agents.evaluate import compare, get_suite
+    from agents.rl import default_policy
+
+    suite = get_suite("traction")
+    names = list(suite.controllers) + (["ppo"] if default_policy(suite.env_id).is_file()
+                                       else [])
+    surfaces, speeds, names = TRACTION_QUICK if quick else (suite.surfaces, suite.speeds_kmh,
+                                                            names)
+    rows, _ = compare(list(names), list(surfaces), list(speeds), ["estimated"], episodes=1,
+                      seed=0, task="traction")
+    return {"seed": 0, "controllers": list(names),
+            "rows": {f"{r['controller']}|{r['surface']}|{r['initial_speed']:g}|estimated":
+                     {k: r[k] for k in TRACTION_FIELDS} for r in rows}}
+
+
+def table_traction(d: Mapping[str, Data]) -> str:
+    data = d["traction"]
+    names = data["controllers"]
+    keys: dict[tuple[str, str], None] = {}
+    for k in data["rows"]:
+        _, s, v, _ = k.split("|")
+        keys.setdefault((s, v), None)
+    out = []
+    for s, v in keys:
+        cells = [f"{s} from {v} km/h"]
+        for c in names:
+            r = data["rows"].get(f"{c}|{s}|{v}|estimated")
+            cells.append("–" if r is None else
+                         f"{f(r['efficiency'])} ({f(r['beyond_peak_time_s'], 2)} s)")
+        out.append(cells)
+    return md_table(["launch to 15 m/s", *names], out)
+
+
+register(Experiment(
+    name="traction", title="Traction controllers on the launch suite",
+    run=run_traction, tables={"efficiency": table_traction},
+    command="tire-env compare --task traction",
+    description="The passenger car launching to 15 m/s with estimated observations, one "
+                "launch per scenario (seed 0). Efficiency = T*/T, T* the ideal launch of "
+                "this wheel and its motor (docs/traction.md); in brackets the time beyond "
+                "the peak slip. full_brake is full throttle, rule_based the TCS; a launch "
+                "cut by the 60 s limit has efficiency 0.",
+    tolerances=[("*efficiency", 0.002), ("*_s", 0.02), ("*_kj", 0.5), ("*", 1e-9)]))
