@@ -590,7 +590,7 @@ TRACTION_FIELDS = ("efficiency", "launch_time_s", "ideal_time_s", "beyond_peak_t
 
 
 def run_traction(quick: bool) -> Data:
-    from agents.evaluate import compare, get_suite
+    from agents.evaluate import get_suite
     from agents.rl import default_policy
 
     suite = get_suite("traction")
@@ -598,11 +598,9 @@ def run_traction(quick: bool) -> Data:
                                        else [])
     surfaces, speeds, names = TRACTION_QUICK if quick else (suite.surfaces, suite.speeds_kmh,
                                                             names)
-    rows, _ = compare(list(names), list(surfaces), list(speeds), ["estimated"], episodes=1,
-                      seed=0, task="traction")
-    return {"seed": 0, "controllers": list(names),
-            "rows": {f"{r['controller']}|{r['surface']}|{r['initial_speed']:g}|estimated":
-                     {k: r[k] for k in TRACTION_FIELDS} for r in rows}}
+    rows = _compare_rows(names, surfaces, speeds, ["estimated"], TRACTION_FIELDS,
+                         task="traction")
+    return {"seed": 0, "controllers": list(names), "rows": rows}
 
 
 def table_traction(d: Mapping[str, Data]) -> str:
