@@ -12,9 +12,14 @@ TORCH_INDEX ?=
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DOCS_STAMP := $(VENV)/.installed-docs
+# the second environment: the [ray] extra in its own clean venv (ray[rllib] pins
+# gymnasium==1.2.2, so this is also the package on that Gymnasium; docs/distributed.md)
+RAY_VENV ?= .venv-ray
+RAY_BIN := $(RAY_VENV)/bin
+RAY_STAMP := $(RAY_VENV)/.installed
 TORCH_INDEX_FLAG := $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX),)
 
-.PHONY: demo test venv lint docs results-check clean
+.PHONY: demo test test-ray venv lint docs results-check clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -27,6 +32,13 @@ $(DOCS_STAMP): $(STAMP)
 	$(BIN)/python -m pip install -e ".[docs]"
 	touch $(DOCS_STAMP)
 
+$(RAY_STAMP): pyproject.toml
+	test -x $(RAY_BIN)/python || $(PYTHON) -m venv $(RAY_VENV)
+	$(RAY_BIN)/python -m pip install --upgrade pip
+	$(RAY_BIN)/python -m pip install "torch==$(TORCH_VERSION)" $(TORCH_INDEX_FLAG)
+	$(RAY_BIN)/python -m pip install -e ".[ray]" "pytest>=7" "hypothesis>=6"
+	touch $(RAY_STAMP)
+
 venv: $(STAMP)
 
 lint: $(STAMP)
@@ -35,6 +47,12 @@ lint: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+
+# the Ray tests (RLlib training, compare --ray, the sweep) on a local 2-CPU Ray instance,
+# and a smoke of the package on the Gymnasium ray[rllib] pins
+test-ray: $(RAY_STAMP)
+	$(RAY_BIN)/python -c "import gymnasium, ray; print('gymnasium', gymnasium.__version__, '/ ray', ray.__version__)"
+	$(RAY_BIN)/python -m pytest -q tests/test_ray.py tests/test_ray_env.py tests/test_envs.py
 
 demo: $(STAMP)
 	$(BIN)/tire-env demo
@@ -48,4 +66,4 @@ results-check: $(STAMP)
 	$(BIN)/tire-env report --quick --check
 
 clean:
-	rm -rf $(VENV) build site *.egg-info
+	rm -rf $(VENV) $(RAY_VENV) build site *.egg-info

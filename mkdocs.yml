@@ -62,6 +62,7 @@ nav:
   - Testing: testing.md
   - Results: results.md
   - Benchmarks: benchmarks.md
+  - Distributed (Ray): distributed.md
   - Architecture: architecture.md
   - Changelog: changelog.md
   - API reference:

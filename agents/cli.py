@@ -121,6 +121,12 @@ def _add_compare_flags(p: argparse.ArgumentParser, *, demo: bool) -> None:
                         "scenario into DIR")
     at.add_figure_flags(p)
     p.add_argument("--verbose", action="store_true", help="a line per episode")
+    p.add_argument("--ray", action="store_true",
+                   help="run the grid as Ray tasks (the [ray] extra; the same rows as the "
+                        "serial run; docs/distributed.md)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="with --ray: the Ray cluster (auto, or host:port of `ray start "
+                        "--head`); default: a local Ray instance on this machine's CPUs")
 
 
 COMPARE_WRITES = ("Prints a Markdown table (mean ± s.d. over --episodes; 'ended' = "
@@ -263,7 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     at.add_figure_flags(p)
     p.set_defaults(handler=_robot)
     for module in ("agents.cmd_trailer", "agents.cmd_train", "agents.cmd_bench",
-                   "agents.cmd_report", "agents.cmd_params", "agents.cmd_plot"):
+                   "agents.cmd_report", "agents.cmd_params", "agents.cmd_plot",
+                   "agents.ray_sweep"):
         _register(module, sub, rsub)
     _name_parsers(parser)
     return parser

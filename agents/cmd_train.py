@@ -4,6 +4,8 @@
     tire-env train ... --resume          # continue a killed run from its last checkpoint
     tire-env train ... --num-envs 64     # 64 envs in one native batched env
     tire-env plot runs/ppo               # its learning curves
+    tire-env train --backend rllib --algo ppo --env tire_env/ABS-v0 --env-runners 2 \
+        --num-envs 64 --timesteps 300000 --out runs/rllib   # RLlib (pip install 'tire-env[ray]')
 
 A bad flag value prints one line naming it and exits with code 2. Also runnable alone:
 ``python -m agents.cmd_train --algo ppo ...``.
@@ -100,7 +102,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--num-envs", type=_int_at_least(1), default=None, metavar="N",
                    help="training envs (8 when not given); with --num-envs alone they run in "
                         "one native batched env (agents/sb3_vec.py: the same training "
-                        "problem, cheaper env steps)")
+                        "problem, cheaper env steps); --backend rllib: envs per env runner, "
+                        "in one native vector env (default 64)")
     p.add_argument("--vec-env", choices=("auto", "dummy", "subproc", "native"), default=None,
                    help="how the envs run: native (the batched env; the default with "
                         "--num-envs), auto or dummy (single envs in process; the default "
@@ -117,7 +120,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="allow --resume of a SAC/TD3/DQN run from a checkpoint with a replay "
                         "buffer: stable-baselines3 stores it as a pickle, and loading a "
                         "pickle runs any code its author put in it; use only on runs you "
-                        "made yourself (model files are always read as data)")
+                        "made yourself (model files are always read as data); with --backend "
+                        "rllib every --resume needs it (Ray's checkpoints are pickles)")
     p.add_argument("--eval-scenarios", type=_labels, default=None, metavar="LABELS",
                    help="comma-separated held-out scenario labels (default: all), "
                         "e.g. dry_asphalt@50,snow@100")
@@ -134,6 +138,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (nor the final evaluation's progress line)")
     p.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    p.add_argument("--backend", choices=("sb3", "rllib"), default="sb3",
+                   help="sb3: stable-baselines3 on this machine (default); rllib: Ray RLlib's "
+                        "PPO with --env-runners env runners of --num-envs native vector envs "
+                        "each (the [ray] extra; docs/distributed.md)")
+    p.add_argument("--env-runners", type=_int_at_least(0), default=2, metavar="K",
+                   help="rllib: env runners (Ray actors, one CPU each; 0: sample in the "
+                        "driver; default 2)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="rllib: the Ray cluster to run on (auto, or host:port of `ray start "
+                        "--head`); default: a local Ray instance")
+    p.add_argument("--num-cpus", type=_int_at_least(1), default=None, metavar="N",
+                   help="rllib: CPUs of the local Ray instance (default: the machine's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -154,6 +170,8 @@ def run(args: argparse.Namespace) -> int:
     env_kwargs: dict[str, Any] = {"observation": args.observation}
     if args.vehicle is not None:
         env_kwargs["vehicle"] = args.vehicle
+    if args.backend == "rllib":
+        return _run_rllib(args, prog, env_kwargs)
     try:
         from agents import rl
 
@@ -184,10 +202,62 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_rllib(args: argparse.Namespace, prog: str, env_kwargs: dict[str, Any]) -> int:
+    """``train --backend rllib``: PPO on Ray RLlib (:mod:`agents.ray_train`)."""
+    if args.algo != "ppo":
+        print(f"{prog}: error: --backend rllib trains ppo only, got --algo {args.algo}",
+              file=sys.stderr)
+        return 2
+    for flag, given in (("--vec-env", args.vec_env is not None),
+                        ("--n-envs", args.n_envs is not None)):
+        if given:
+            print(f"{prog}: error: {flag} applies to --backend sb3; with rllib give "
+                  f"--env-runners K --num-envs N", file=sys.stderr)
+            return 2
+    if args.address is not None and args.num_cpus is not None:
+        print(f"{prog}: error: --num-cpus sizes a local Ray instance; a cluster "
+              f"(--address) has its own CPUs", file=sys.stderr)
+        return 2
+    try:
+        from agents import ray_train, rl
+
+        result = ray_train.train(args.env, args.timesteps, args.out, seed=args.seed,
+                                 env_runners=args.env_runners, num_envs=args.num_envs or 64,
+                                 address=args.address, num_cpus=args.num_cpus,
+                                 env_kwargs=env_kwargs, eval_freq=args.eval_freq,
+                                 checkpoint_freq=args.checkpoint_freq, resume=args.resume,
+                                 trust_pickle=args.trust_pickle, hyperparams=dict(args.hp),
+                                 mu_jump_prob=args.mu_jump_prob,
+                                 surface_alpha=args.surface_alpha,
+                                 action_rate_penalty=args.action_rate_penalty,
+                                 eval_scenarios=args.eval_scenarios,
+                                 verbose=0 if args.no_progress else 1)
+    except (ValueError, TypeError, FileNotFoundError) as err:
+        print(f"{prog}: error: {err}", file=sys.stderr)
+        return 2
+    except ImportError as err:
+        print(f"{prog}: error: --backend rllib needs the [ray] extra (pip install "
+              f"'tire-env[ray]'): {err}", file=sys.stderr)
+        return 2
+    except ConnectionError as err:
+        print(f"{prog}: error: cannot reach the Ray cluster at --address {args.address}: "
+              f"{err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; continue with the same command and --resume "
+              f"--trust-pickle", file=sys.stderr)
+        return 130
+    print(rl.format_eval(result.eval, name="ppo"))
+    print(f"model: {result.model_path}  best: {result.best_model_path}  "
+          f"steps: {result.num_timesteps}  wall time: {result.wall_time:.1f} s")
+    return 0
+
+
 def register(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``train`` to the ``tire-env`` sub-parsers; returns its parser."""
     p = subparsers.add_parser(
-        "train", help="train an RL agent (PPO, SAC, TD3, DQN) with stable-baselines3",
+        "train", help="train an RL agent (PPO, SAC, TD3, DQN) with stable-baselines3, or "
+                      "PPO with Ray RLlib (--backend rllib)",
         description="Train PPO/SAC/TD3/DQN on a tire-env id with domain randomisation, "
                     "atomic checkpoints (--resume) and a held-out evaluation that keeps the "
                     "best model. Writes into --out DIR: model.zip/.json (final policy), "

@@ -481,11 +481,24 @@ def run_compare(args: Any, out: Callable[[str], None] = print) -> int:
     t0 = time.perf_counter()
     task = getattr(args, "task", "abs")
     vehicle = getattr(args, "vehicle", None) or "passenger_car"
-    rows, traces = compare(args.controllers, args.surfaces, args.speeds, args.observations,
-                           episodes=args.episodes, seed=args.seed, policy_path=args.policy,
-                           vehicle=vehicle, keep_traces=bool(args.plots),
-                           progress=(lambda s: out("  " + s)) if args.verbose else None,
-                           task=task)
+    run: Callable[..., Any] = compare
+    extra: dict[str, Any] = {}
+    if getattr(args, "ray", False):
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ValueError("--ray needs the [ray] extra (pip install 'tire-env[ray]')"
+                             ) from None
+        from agents.ray_compare import compare_ray
+
+        run, extra = compare_ray, {"address": getattr(args, "address", None)}
+    elif getattr(args, "address", None) is not None:
+        raise ValueError("--address applies to --ray only")
+    rows, traces = run(args.controllers, args.surfaces, args.speeds, args.observations,
+                       episodes=args.episodes, seed=args.seed, policy_path=args.policy,
+                       vehicle=vehicle, keep_traces=bool(args.plots),
+                       progress=(lambda s: out("  " + s)) if args.verbose else None,
+                       task=task, **extra)
     agg = aggregate(rows)
     out(format_table(agg))
     if args.json:
