@@ -30,17 +30,17 @@ def test_check_passes_on_fresh_results_and_fails_when_a_published_number_is_edit
 
     path = tmp_path / "docs" / "results" / "curves.json"
     doc = json.loads(path.read_text())
-    original = doc["data"]["surfaces"]["dry_asphalt"]["peak_mu"]
-    doc["data"]["surfaces"]["dry_asphalt"]["peak_mu"] = original + 1e-5  # within tolerance
+    original = doc["data"]["surfaces"]["dry_asphalt@20"]["peak_mu"]
+    doc["data"]["surfaces"]["dry_asphalt@20"]["peak_mu"] = original + 1e-5  # within tolerance
     path.write_text(json.dumps(doc))
     rc, out = _check(tmp_path, capsys)
     assert rc == 0, out
 
-    doc["data"]["surfaces"]["dry_asphalt"]["peak_mu"] = original + 0.01
+    doc["data"]["surfaces"]["dry_asphalt@20"]["peak_mu"] = original + 0.01
     path.write_text(json.dumps(doc))
     rc, out = _check(tmp_path, capsys)
     assert rc == 1
-    assert "surfaces/dry_asphalt/peak_mu" in out and "tolerance" in out
+    assert "surfaces/dry_asphalt@20/peak_mu" in out and "tolerance" in out
 
 
 def test_check_fails_when_a_generated_table_is_edited_by_hand(tmp_path, capsys):
