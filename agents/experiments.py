@@ -596,11 +596,11 @@ def run_traction(quick: bool) -> Data:
     suite = get_suite("traction")
     names = list(suite.controllers) + (["ppo"] if default_policy(suite.env_id).is_file()
                                        else [])
-    surfaces, speeds, names = TRACTION_QUICK if quick else (suite.surfaces, suite.speeds_kmh,
-                                                            names)
-    rows = _compare_rows(names, surfaces, speeds, ["estimated"], TRACTION_FIELDS,
+    surfaces, speeds, run = TRACTION_QUICK if quick else (suite.surfaces, suite.speeds_kmh,
+                                                          names)
+    rows = _compare_rows(run, surfaces, speeds, ["estimated"], TRACTION_FIELDS,
                          task="traction")
-    return {"seed": 0, "controllers": list(names), "rows": rows}
+    return {"seed": 0, "controllers": list(names), "rows": rows}  # the table's columns
 
 
 def table_traction(d: Mapping[str, Data]) -> str:
