@@ -29,6 +29,11 @@ import numpy as np
 
 from agents import evaluate
 
+TASKS_PER_CPU = 16
+"""Tasks per CPU before units are chunked: a task costs its env and controllers (the
+worker process, and its imports, are reused by the next task), and a stop lasts from
+~1 s (dry asphalt, 50 km/h) to a minute (ice, 100 km/h), so small tasks keep the CPUs
+busy to the end."""
 Unit = tuple[str, str, float]
 """(observation mode, surface label, initial speed [km/h])."""
 
@@ -96,7 +101,8 @@ def compare_ray(controllers: Sequence[str], surfaces: Sequence[str] | None = Non
         progress: called with one line per finished chunk.
         address: the Ray cluster ("auto" or host:port); None: a local instance with
             ``num_cpus`` CPUs (None: all) — or the instance this process already runs.
-        chunk: units per task (None: about four tasks per CPU of the instance).
+        chunk: units per task (None: one, up to :data:`TASKS_PER_CPU` tasks per CPU of
+            the instance; more units are shared out into that many tasks).
     """
     from agents.ray_train import init_ray
 
@@ -122,7 +128,7 @@ def compare_ray(controllers: Sequence[str], surfaces: Sequence[str] | None = Non
         import ray
 
         cpus = max(int(ray.cluster_resources().get("CPU", 1)), 1)
-        size = chunk or max(1, math.ceil(len(grid) / (4 * cpus)))
+        size = chunk or max(1, math.ceil(len(grid) / (TASKS_PER_CPU * cpus)))
         remote = ray.remote(num_cpus=1)(run_units)
         policy_ref = ray.put(policy)
         parts = chunks(grid, size)

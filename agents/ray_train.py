@@ -395,7 +395,6 @@ def train(env_id: str, timesteps: int, out_dir: str | os.PathLike, *, seed: int 
         run.last_eval = ckpt.state.get("last_eval")
         run.elapsed_before = float(ckpt.state.get("wall_time", 0.0))
         run.eval_time = float(ckpt.state.get("eval_time", 0.0))
-    out.mkdir(parents=True, exist_ok=True)
 
     import torch
 
@@ -404,6 +403,7 @@ def train(env_id: str, timesteps: int, out_dir: str | os.PathLike, *, seed: int 
     algo = None
     try:
         _check_cpus(env_runners)
+        out.mkdir(parents=True, exist_ok=True)
         if ckpt is not None:
             from ray.rllib.algorithms.algorithm import Algorithm
 

@@ -1,7 +1,8 @@
 """The figures of docs/distributed.md, printed as JSON (needs the [ray] extra).
 
     python scripts/ray_bench.py --json docs/results/distributed.json            # ~10 min
-    python scripts/ray_bench.py --train 200000 --json docs/results/distributed.json
+    python scripts/ray_bench.py --skip rllib sb3 compare --train 120000 \
+        --json docs/results/distributed_train.json
 
 On one local Ray instance of ``--num-cpus`` CPUs (default 2):
 
@@ -12,7 +13,8 @@ On one local Ray instance of ``--num-cpus`` CPUs (default 2):
 * ``sb3``: the SB3 route on the same machine for the same number of env steps (PPO,
   one native batched env of 64, ``agents.rl.default_hyperparams(native=True)``);
 * ``compare``: the default ``tire-env compare`` suite serial and as Ray tasks
-  (agents/ray_compare.py), wall time of each and whether the rows are identical;
+  (agents/ray_compare.py; ``--compare-speeds`` runs it at those speeds only), wall time
+  of each and whether the rows are identical;
 * ``train`` (with ``--train T``): an RLlib PPO run of T env steps (2 env runners × 64
   envs) evaluated on dry asphalt from 100 km/h every ``--eval-freq`` steps: the held-out
   efficiency against env steps and wall time.
@@ -96,8 +98,9 @@ def sb3_throughput(timesteps: int, num_envs: int = 64) -> dict[str, Any]:
             "train_env_steps_per_s": round(steps / wall, 1)}
 
 
-def compare_wall_time() -> dict[str, Any]:
-    """The default ``tire-env compare`` suite, serial and as Ray tasks."""
+def compare_wall_time(speeds_kmh: list[float] | None = None) -> dict[str, Any]:
+    """The default ``tire-env compare`` suite (its controllers and surfaces; ``speeds_kmh``
+    None: its speeds too), serial and as Ray tasks."""
     import ray
 
     from agents.cli import _default_controllers
@@ -106,12 +109,13 @@ def compare_wall_time() -> dict[str, Any]:
 
     controllers = _default_controllers("abs")
     t0 = time.perf_counter()
-    serial, _ = compare(controllers)
+    serial, _ = compare(controllers, speeds_kmh=speeds_kmh)
     t_serial = time.perf_counter() - t0
     t0 = time.perf_counter()
-    remote, _ = compare_ray(controllers)
+    remote, _ = compare_ray(controllers, speeds_kmh=speeds_kmh)
     t_ray = time.perf_counter() - t0
     return {"controllers": controllers, "episodes": len(serial),
+            "speeds_kmh": sorted({r["initial_speed_kmh"] for r in serial}),
             "cpus": int(ray.cluster_resources().get("CPU", 0)),
             "serial_s": round(t_serial, 1), "ray_s": round(t_ray, 1),
             "speed_up": round(t_serial / t_ray, 2), "rows_identical": remote == serial}
@@ -143,6 +147,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train", type=int, default=0, metavar="T",
                    help="also an RLlib PPO run of T env steps on dry asphalt at 100 km/h")
     p.add_argument("--eval-freq", type=int, default=25_000)
+    p.add_argument("--compare-speeds", nargs="+", type=float, default=None, metavar="KMH",
+                   help="speeds of the compare suite (default: the suite's, 50 and 100)")
     p.add_argument("--skip", nargs="*", default=[], choices=["rllib", "sb3", "compare"])
     p.add_argument("--json", metavar="PATH", help="also write the JSON here")
     args = p.parse_args(argv)
@@ -164,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
                 if "rllib" in out else 8192
             out["sb3"] = sb3_throughput(steps)
         if "compare" not in args.skip:
-            out["compare"] = compare_wall_time()
+            out["compare"] = compare_wall_time(args.compare_speeds)
         if args.train:
             out["train"] = train_curve(args.train, args.eval_freq)
     finally:

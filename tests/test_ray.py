@@ -77,6 +77,14 @@ def test_resume_refuses_other_settings(run_dir, capsys):
     assert "env_runners=2" in capsys.readouterr().err
 
 
+def test_more_env_runners_than_cpus_is_refused(local_ray, tmp_path, capsys):
+    rc = main([*TRAIN[:8], "3", *TRAIN[9:], "--timesteps", "10", "--out",
+               str(tmp_path / "run")])
+    assert rc == 2
+    assert "env_runners=3 needs 3 CPUs" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+
+
 def test_exported_policy_is_the_rllib_module(run_dir):
     """The policy file acts as RLlib's module does with explore=False: the Gaussian's mean,
     clipped to the action space (read back through the safe loader)."""

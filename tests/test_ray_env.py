@@ -91,3 +91,24 @@ def test_autoreset_draws_the_next_road_as_the_sb3_route_does():
     _, rew_a, _, _, _ = ours.step(act2)
     _, rew_b, _, _ = sb3.step(act2)
     np.testing.assert_allclose(rew_a, rew_b, rtol=1e-6, atol=1e-7)
+
+
+def test_the_ray_commands_name_the_missing_extra(capsys, tmp_path):
+    """Without Ray installed (the default environment) each Ray command fails with one
+    line naming the [ray] extra, before any work."""
+    import importlib.util
+
+    from agents.cli import main
+
+    if importlib.util.find_spec("ray") is not None:
+        pytest.skip("ray is installed here")
+    out = tmp_path / "run"
+    assert main(["train", "--backend", "rllib", "--algo", "ppo", "--env", "tire_env/ABS-v0",
+                 "--timesteps", "10", "--out", str(out)]) == 2
+    assert "tire-env[ray]" in capsys.readouterr().err and not out.exists()
+    for argv in (["compare", "--ray", "--controllers", "pid_slip"],
+                 ["sweep", "--grid", "kp=1,2"]):
+        with pytest.raises(SystemExit) as exc:
+            main(argv)
+        assert exc.value.code == 2
+        assert "tire-env[ray]" in capsys.readouterr().err
