@@ -134,3 +134,15 @@ def test_retrain_load_flags_for_a_users_tire(tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["retrain-load", "--vehicle-file", str(bad)])
     assert "--vehicle-file" in capsys.readouterr().err
+
+
+def test_a_renamed_vehicle_on_a_presets_tire_takes_that_tires_network():
+    base = get_vehicle("passenger_car")
+    mine = dataclasses.replace(base, name="loaded_car", total_mass=1800.0)
+    net = gym.make("tire_env/ABS-v0", vehicle=mine).unwrapped.sensing.load_net
+    shipped = gym.make("tire_env/ABS-v0", vehicle=base).unwrapped.sensing.load_net
+    assert net.arrays()["w1"].tobytes() == shipped.arrays()["w1"].tobytes()
+    # a tire of its own still needs its own network
+    other = dataclasses.replace(mine, tire=dataclasses.replace(base.tire, radius=0.33))
+    with pytest.raises(ValueError, match="retrain-load"):
+        gym.make("tire_env/ABS-v0", vehicle=other)

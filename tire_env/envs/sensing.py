@@ -270,14 +270,18 @@ def _find_network(vehicle: VehicleParams, rate: float) -> LoadNetwork:
     else the one ``tire-env retrain-load`` cached for this tire, else a ValueError naming
     the command that makes it."""
     from tire_env.calibration import tire_fingerprint
+    from tire_env.params import VEHICLES
 
     fp = tire_fingerprint(vehicle.tire)
-    try:
-        net = load_shipped(vehicle.name, rate)
-    except ValueError:
-        net = None
-    if net is not None and _mismatch(net, vehicle) == []:
-        return net
+    # the vehicle's own name first, then any preset whose tire it has (a renamed or
+    # re-massed vehicle on a preset's tire: the network depends on the tire alone)
+    for name in (vehicle.name, *(n for n in VEHICLES if n != vehicle.name)):
+        try:
+            net = load_shipped(name, rate)
+        except ValueError:
+            continue
+        if _mismatch(net, vehicle) == []:
+            return net
     cached = find_cached(vehicle.name, fp, rate)
     if cached is not None:
         return LoadNetwork.load(cached)
