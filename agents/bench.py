@@ -11,8 +11,12 @@ Figures (env steps per second unless named otherwise; keys of the JSON):
 * ``cartpole_vector_1024_steps_per_s`` — Gymnasium's native vector CartPole, N = 1024.
 * ``single_{estimated,true}_steps_per_s`` — ``gym.make("tire_env/ABS-v0")``.
 * ``vector_{N}_{estimated,true}_steps_per_s`` — the native batched ABS env.
-* ``physics_ceiling_4096_steps_per_s`` — only :func:`tire_env.physics.wheel.step` on
-  4096 wheels, ten physics steps per env step: what the batched env cannot beat.
+* ``physics_ceiling_4096_steps_per_s`` — only the physics kernel
+  (:func:`tire_env.core.wheel.advance_batch`) on 4096 wheels, ten physics steps per env
+  step: what the batched env cannot beat.
+* ``first_step_{cold,warm}_s`` — wall time of a fresh interpreter that imports tire_env,
+  makes the default env, resets it and takes one step [s]: cold with an empty numba cache
+  (every kernel compiles, as on a machine's first import), warm with the cache filled.
 * ``ppo_{single,vector_64,vector_256}_steps_per_s`` — stable-baselines3 PPO training
   (collection and updates) through ``DummyVecEnv`` of one env, or through
   :func:`agents.sb3_vec.make_sb3_vec_env`.
@@ -136,23 +140,28 @@ def measure(name: str, quick: bool = False) -> dict[str, float]:
 
 
 def _physics_ceiling(batch: int, min_time: float) -> float:
+    """Control steps of ``batch`` wheels through the physics kernel alone (ten 1 ms
+    substeps each, what the native vector env's physics runs), no sensors or estimators."""
     import numpy as np
 
-    from tire_env.physics.wheel import WheelModel, _FrictionArrays, initial_state, step
+    from tire_env.core import wheel as kw
+    from tire_env.core.layout import friction_constants
+    from tire_env.physics.wheel import WheelModel, initial_state, wheel_constants
     from tire_env.surfaces import get_surface
 
     model = WheelModel.from_vehicle("passenger_car")
-    surf = get_surface("dry_asphalt")
-    fr = _FrictionArrays(*(np.full(batch, getattr(surf, k)) for k in _FrictionArrays._fields))
+    c = np.broadcast_to(wheel_constants(model, 1e-3), (batch, 27))
+    fc = np.broadcast_to(friction_constants(get_surface("dry_asphalt")), (batch, 5))
     rng = np.random.default_rng(0)
     brake = rng.uniform(0.0, model.brake_max, batch)
-    state = {"s": initial_state(np.full(batch, 100 / 3.6), model)}
+    drive = np.zeros(batch)
+    fz_in = np.full(batch, -1.0)
+    st = np.array(initial_state(np.full(batch, 100 / 3.6), model))
+    out = np.zeros((7, batch))
+    rec = np.zeros((5, 0, 0))
 
     def control_step() -> None:
-        s = state["s"]
-        for _ in range(10):
-            s, _ = step(s, brake, 0.0, model, fr, 1e-3)
-        state["s"] = s
+        kw.advance_batch(st, out, c, fc, brake, drive, fz_in, 10, rec)
 
     control_step()
     n, dt = _timed_loop(control_step, 5, min_time)
@@ -219,18 +228,49 @@ def figure_names(quick: bool = False, ppo: bool = True) -> list[str]:
         names.append(f"vector_{n}_estimated")
     names += [f"vector_{n}_true" for n in VECTOR_SIZES]
     names.append("physics_ceiling_4096")
+    names += ["first_step_cold", "first_step_warm"]
     if ppo:
         names.append("ppo_single")
         names += [f"ppo_vector_{n}" for n in PPO_SIZES]
     return names
 
 
-def run_child(name: str, quick: bool, timeout: float = 900.0) -> dict[str, float]:
-    """Measure one figure in a fresh interpreter; returns its figures."""
+_FIRST_STEP = ("import gymnasium as gym, numpy as np, tire_env; "
+               "env = gym.make('tire_env/ABS-v0'); env.reset(seed=0); "
+               "env.step(np.array([0.5], dtype=np.float32))")
+
+
+def first_step_seconds(cold: bool) -> float:
+    """Wall time [s] of a fresh interpreter importing tire_env and taking the default
+    env's first step; ``cold``: with an empty numba cache (a temporary NUMBA_CACHE_DIR)."""
+    import tempfile
+
+    env = _child_env()
+    with tempfile.TemporaryDirectory() as tmp:
+        if cold:
+            env["NUMBA_CACHE_DIR"] = tmp
+        else:  # fill the cache first
+            subprocess.run([sys.executable, "-c", _FIRST_STEP], env=env, check=True,
+                           capture_output=True, timeout=900)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", _FIRST_STEP], env=env, check=True,
+                       capture_output=True, timeout=900)
+        return time.perf_counter() - t0
+
+
+def _child_env() -> dict[str, str]:
     env = dict(os.environ)
     env.setdefault("OMP_NUM_THREADS", "1")
     root = str(Path(__file__).resolve().parents[1])
     env["PYTHONPATH"] = root + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def run_child(name: str, quick: bool, timeout: float = 900.0) -> dict[str, float]:
+    """Measure one figure in a fresh interpreter; returns its figures."""
+    if name.startswith("first_step_"):
+        return {f"{name}_s": first_step_seconds(cold=name.endswith("cold"))}
+    env = _child_env()
     cmd = [sys.executable, "-m", "agents.bench", "--child", name] + (["--quick"] if quick
                                                                        else [])
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
@@ -248,7 +288,8 @@ def run(quick: bool = False, ppo: bool = True, names: Sequence[str] | None = Non
     for name in names or figure_names(quick, ppo):
         res = run_child(name, quick)
         for key, val in res.items():
-            figures[key if key.startswith("peak_memory") else f"{key}_steps_per_s"] = val
+            figures[key if key.startswith(("peak_memory", "first_step")) else
+                    f"{key}_steps_per_s"] = val
         if progress is not None:
             progress(name, res)
     out = dict(figures)
@@ -288,6 +329,7 @@ GOALS = (
     ("vector_4096_estimated_vs_physics_ceiling", ">=", 0.5),
     ("ppo_vector_256_steps_per_s", ">=", 15_000.0),
     ("peak_memory_mb_4096", "<=", 300.0),
+    ("first_step_warm_s", "<=", 2.0),
 )
 """The project's performance targets (the benchmarks page's table, agents/experiments.py);
 ``tire-env bench`` itself prints the figures and their references only."""
@@ -307,6 +349,10 @@ def format_report(out: dict[str, Any]) -> str:
     if mem:
         lines += ["", f"{'peak memory':44s} {'MB':>14s}"]
         lines += [f"{k.removeprefix('peak_memory_mb_'):44s} {out[k]:>14,.1f}" for k in mem]
+    firsts = [k for k, v in out.items() if k.startswith("first_step") and isinstance(v, float)]
+    if firsts:
+        lines += ["", f"{'import + first step':44s} {'s':>14s}"]
+        lines += [f"{k.removesuffix('_s'):44s} {out[k]:>14.2f}" for k in firsts]
     ratios = [k for k, v in out.items() if "_vs_" in k and not k.endswith("_vs_cartpole")
               and isinstance(v, int | float)]
     if ratios:

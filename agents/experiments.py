@@ -540,6 +540,9 @@ BENCH_ROWS: tuple[tuple[str, str, Callable[[float], str]], ...] = (
     ("ppo_vector_64_steps_per_s", "PPO training, native N = 64", lambda x: f"{x / 1e3:.1f} k/s"),
     ("ppo_vector_256_steps_per_s", "PPO training, native N = 256", lambda x: f"{x / 1e3:.1f} k/s"),
     ("peak_memory_mb_4096", "peak memory, N = 4096 estimated", lambda x: f"{x:.0f} MB"),
+    ("first_step_cold_s", "import + first step, cold (empty numba cache: compiles)",
+     lambda x: f"{x:.1f} s"),
+    ("first_step_warm_s", "import + first step, warm (cached kernels)", lambda x: f"{x:.1f} s"),
 )
 
 

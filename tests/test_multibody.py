@@ -459,10 +459,10 @@ def test_quick_brake_without_lag_locks_at_once() -> None:
 
 
 @pytest.mark.parametrize("speed", [20.0, 3.0])  # 3 m/s: with the low-speed carcass damping
-def test_fused_wheel_step_equals_the_single_wheel_functions(speed) -> None:
-    """The multibody step inlines actuators, tire_forces and spin_update on floats; the
-    numbers must be the unfused functions' bit for bit (here on a rough road, braking)."""
-    from tire_env.physics.wheel import (
+def test_multibody_wheel_step_equals_the_numpy_reference(speed) -> None:
+    """The multibody step calls the core's wheel kernel; its numbers must be the numpy
+    reference's (tests/numpy_reference.py) to round-off (here on a rough road, braking)."""
+    from numpy_reference import (
         actuators,
         contact_damping,
         rolling_moment,
@@ -491,6 +491,8 @@ def test_fused_wheel_step_equals_the_single_wheel_functions(speed) -> None:
         m_rr = rolling_moment(out.fz, omega, tf.rolling_radius, tire.rolling_resistance)
         w_new, torque = spin_update(omega, d, b, tf.fx, tf.rolling_radius, model.inertia, dt,
                                     m_rr)
-        assert (state.brake, state.drive, state.omega, out.wheel_torque) == (b, d, w_new, torque)
-        assert (out.fx, out.half_length, out.rolling_radius) == (
-            tf.fx, tf.half_length, tf.rolling_radius)
+        got = (state.brake, state.drive, state.omega, out.wheel_torque, out.fx,
+               out.half_length, out.rolling_radius)
+        want = tuple(float(x) for x in (b, d, w_new, torque, tf.fx, tf.half_length,
+                                        tf.rolling_radius))
+        assert got == pytest.approx(want, rel=1e-11, abs=1e-9)

@@ -85,15 +85,17 @@ def test_contact_length_grows_with_load_and_shrinks_with_speed_and_pressure() ->
 
 def test_tire_properties_do_not_change_with_the_surface() -> None:
     # relaxation length, slip stiffness and patch are the tire's: the same on every road
-    from tire_env.physics.wheel import tire_forces
+    from tire_env.core.layout import friction_constants, tire_constants
+    from tire_env.core.tire import transient
     from tire_env.surfaces import SURFACES
 
     for veh in ("passenger_car", "trailer", "robot"):
         p = get_vehicle(veh)
-        forces = [tire_forces(10.0, 10.0 / p.rolling_radius, 0.0, p.normal_load, p.tire, s)
+        forces = [transient(p.normal_load, 10.0, 10.0 / p.rolling_radius, 0.0, 0.0,
+                            tire_constants(p.tire), friction_constants(s))
                   for s in SURFACES.values()]
-        sigma = {f.relaxation for f in forces}
-        assert len(sigma) == 1 and len({f.half_length for f in forces}) == 1, veh
+        sigma = {f[2] for f in forces}
+        assert len(sigma) == 1 and len({f[0] for f in forces}) == 1, veh
         a = T.contact_half_length(p.normal_load, 10.0, p.tire)
         expected = T.slip_stiffness(a, p.normal_load, p.tire) / p.tire.carcass_stiffness
         assert sigma.pop() == pytest.approx(expected, rel=1e-12)
@@ -114,42 +116,30 @@ def test_friction_falls_with_load_and_slip_stiffness_grows_less_than_linearly() 
     assert 1.0 < c15 / c0 < 1.5
 
 
-def test_load_sensitivity_acts_in_every_copy_of_the_tire() -> None:
-    # the array tire (vector env, simulate_batch), the float tire (multibody world) and the
-    # fused float loop (single env) give the same, load-dependent friction
-    from tire_env.physics.wheel import (
-        advance_float,
-        float_constants,
-        friction_constants,
-        tire_float,
-        tire_forces,
-    )
+def test_load_sensitivity_acts_in_the_kernel_and_its_numpy_reference() -> None:
+    # the kernel (one wheel of floats and a batch of arrays through wheel.step) and the
+    # numpy reference of the tests give the same, load-dependent friction
+    import numpy_reference as ref
 
-    model = WheelModel.from_vehicle("passenger_car")
-    dry = "dry_asphalt"
     from tire_env.surfaces import get_surface
 
-    surf = get_surface(dry)
-    c, fc = float_constants(model, 1e-3), friction_constants(surf)
+    model = WheelModel.from_vehicle("passenger_car")
+    surf = get_surface("dry_asphalt")
     v, u = 20.0, -0.004
     mus = []
     for fz in (CAR.tire.nominal_load, 1.5 * CAR.tire.nominal_load):
         w = 0.9 * v / T.effective_radius(fz, v, CAR.tire)
-        arr = tire_forces(np.array([v]), np.array([w]), np.array([u]), np.array([fz]),
-                          CAR.tire, surf, contact_damping_of(model))
-        flt = tire_float(fz, v, w, u, c, fc)
+        arr = ref.tire_forces(np.array([v]), np.array([w]), np.array([u]), np.array([fz]),
+                              CAR.tire, surf, ref.contact_damping(model, 1e-3))
         s0 = initial_state(v, model)._replace(omega=w, u=u)
-        _, out, _ = advance_float(s0, 0.0, 0.0, c, fc, 1e-3, 1, 0.0, normal_load=fz)
-        assert flt[4] == pytest.approx(float(arr.mu[0]), rel=1e-12)
-        assert out.mu == flt[4]
-        mus.append(flt[4])
+        _, out = step(s0, 0.0, 0.0, model, surf, 1e-3, normal_load=fz)
+        sb = initial_state(np.array([v, v]), model)._replace(omega=np.full(2, w),
+                                                             u=np.full(2, u))
+        _, out_b = step(sb, 0.0, 0.0, model, surf, 1e-3, normal_load=fz)
+        assert out.mu == pytest.approx(float(arr.mu[0]), rel=1e-12)
+        assert np.all(out_b.mu == out.mu)
+        mus.append(out.mu)
     assert abs(mus[1]) < 0.97 * abs(mus[0])
-
-
-def contact_damping_of(model: WheelModel) -> float:
-    from tire_env.physics.wheel import contact_damping
-
-    return contact_damping(model, 1e-3)
 
 
 def test_locked_wheel_stops_in_v2_over_2g_mu() -> None:
@@ -327,7 +317,7 @@ def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -
     # A locked (or spinning) wheel slides over the whole patch: the brush force no longer
     # depends on u, so u is held at the full-slide deflection instead of winding up to
     # κ·σ_κ (several times what the carcass can hold) — and the force is the same.
-    from tire_env.physics.wheel import tire_forces
+    from numpy_reference import tire_forces
 
     surf = Surface("dry", 1.2, 1.0, 0.7, 15.0)
     model = WheelModel.from_vehicle("passenger_car")._replace(inertia=1e15)
@@ -356,7 +346,7 @@ def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -
                                                     ("passenger_car", True), ("robot", False),
                                                     ("trailer", True)])
 def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer: bool) -> None:
-    """QuasiStaticWorld.advance (the fused loop of advance_float) gives the states, outputs,
+    """QuasiStaticWorld.advance (n steps in one kernel call) gives the states, outputs,
     time and sensing rows of as many QuasiStaticWorld.step calls, to the last bit: braking
     to a lock and to rest, releasing, driving, on several surfaces."""
     from tire_env.physics.world import QuasiStaticWorld

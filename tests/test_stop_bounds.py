@@ -19,11 +19,13 @@ from hypothesis import strategies as st
 
 import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import make_controller
+from tire_env.core import wheel as kw
+from tire_env.core.layout import F_R, WHEEL_FIELDS
 from tire_env.metrics import HalfCar, ideal_stop, ideal_stopping_distance
 from tire_env.params import GRAVITY, get_vehicle
 from tire_env.physics import tire as T
 from tire_env.physics.multibody import MultibodyWorld
-from tire_env.physics.wheel import rolling_moment, simulate
+from tire_env.physics.wheel import simulate
 from tire_env.physics.world import QuasiStaticWorld
 from tire_env.surfaces import Surface, get_surface
 
@@ -62,6 +64,13 @@ def test_free_rolling_coast_down_is_f_r_fz_over_m_plus_j_over_r2(vehicle: str) -
     # the moment leaves a shear at the patch: Fx = −m·decel (not zero, not f_r·Fz)
     fx = float(np.mean(r["friction_force"][k]))
     assert fx == pytest.approx(-p.mass * expected, rel=0.02)
+
+
+def rolling_moment(fz: float, omega: float, r_e: float, f_r: float) -> float:
+    """The kernel's rolling-resistance moment with the coefficient f_r."""
+    c = np.zeros(len(WHEEL_FIELDS))
+    c[F_R] = f_r
+    return kw.rolling_moment(fz, omega, r_e, c)
 
 
 def test_rolling_moment_fades_to_zero_at_standstill_and_is_none_locked() -> None:

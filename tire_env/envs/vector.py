@@ -6,8 +6,10 @@ returns an :class:`ABSVectorEnv` (``TractionVectorEnv`` for the traction id); ev
 keyword of the single env is a keyword here too and means the same (the single env
 validates them). The batch runs what N single envs run, on arrays:
 
-* the same physics functions (:func:`tire_env.physics.wheel.step` on (N,) arrays, the
-  surface under each wheel looked up per physics step, as the single world does);
+* the same physics kernels (:func:`tire_env.core.wheel.advance_batch` runs the single
+  world's :func:`~tire_env.core.wheel.substep` for each wheel, the surface under each
+  wheel looked up per physics step on a road of several surfaces, as the single world
+  does);
 * the same sensors: the in-tire accelerometer through
   :func:`~tire_env.sensors.intelligent_tire.liner_acceleration` on (N, samples) arrays, its
   band-limit filter, ADC and the encoder, the chassis accelerometer and torque sensor;
@@ -71,6 +73,8 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from estimators.batch import BatchEstimatorPipeline
+from tire_env.core import wheel as kw
+from tire_env.core.layout import friction_constants
 from tire_env.envs import options as opt
 from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv, stop_time_limit
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
@@ -90,7 +94,14 @@ from tire_env.metrics import (
     launch_limit_table,
 )
 from tire_env.physics.tire import contact_geometry
-from tire_env.physics.wheel import WheelModel, WheelState, _FrictionArrays, initial_state, step
+from tire_env.physics.wheel import (
+    WheelModel,
+    WheelOutputs,
+    WheelState,
+    _FrictionArrays,
+    initial_state,
+    wheel_constants,
+)
 from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
 from tire_env.sensors.intelligent_tire import (
     _SMALL_N,
@@ -127,6 +138,7 @@ _EST_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", "sli
              "valid_load", "valid", "revolutions", "standstill", "gnss_fix",
              "load_speed_change")
 _FRICTION = _FrictionArrays._fields
+_NO_RECORD = np.zeros((5, 0, 0))
 _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
 _CHUNK = 512  # envs per chunk of the accelerometer emulation (keeps temporaries in cache)
@@ -573,9 +585,10 @@ class WheelVectorEnv(VectorEnv):
     def _init_state(self) -> None:
         n = self.num_envs
         z = np.zeros(n)
-        self.state = WheelState(*(z.copy() for _ in WheelState._fields))
-        self._out = {k: z.copy() for k in ("fz", "fx", "mu", "slip", "half_length",
-                                           "wheel_torque", "rolling_radius")}
+        self._set_arrays(np.zeros((len(WheelState._fields), n)),
+                         np.zeros((len(WheelOutputs._fields), n)))
+        self._C = wheel_constants(self.model, self.dt)
+        self._fz_in = np.full(n, -1.0)  # the quasi-static load of each wheel
         self.n_step = np.zeros(n, dtype=np.int64)
         self._time_limit = np.full(n, np.inf)  # the task's own truncation time [s]
         self.level = z.copy()
@@ -584,6 +597,7 @@ class WheelVectorEnv(VectorEnv):
         self.initial_speed = z.copy()
         self.normal_load = np.full(n, self.vehicle.normal_load)
         self._fric = self._roads.friction(np.zeros(n, dtype=np.int64))
+        self._FC = friction_constants(self._fric)
         self._task_init()
 
     def _init_sensing(self) -> None:
@@ -635,7 +649,8 @@ class WheelVectorEnv(VectorEnv):
         self._last_a = np.zeros((n, 1))
         self._last_t = np.zeros((n, 1))
         k1 = self.substeps + 1
-        self._rec = {k: np.zeros((n, k1)) for k in ("angle", "omega", "half", "ax", "torque")}
+        self._rec_arr = np.zeros((5, n, k1))  # what the kernel records, as below
+
         self.pipeline = BatchEstimatorPipeline(n, sens.pipeline.config, sens.load_net)
 
     # ---- seeding and reset ---------------------------------------------------------------
@@ -832,6 +847,8 @@ class WheelVectorEnv(VectorEnv):
         self.wheel_accel[idx] = 0.0
         seg = self._roads.segment(self.state.x)
         self._fric = self._roads.friction(seg)
+        self._FC = friction_constants(self._fric)
+        self._C = wheel_constants(self.model, self.dt)
         if self.estimate:
             self._reset_sensing(idx, gens)
         self._task_reset(idx)
@@ -997,31 +1014,38 @@ class WheelVectorEnv(VectorEnv):
         return self._ctrl_time[n_step]
 
     def _physics(self, brake_cmd: Any, drive_cmd: Any) -> None:
-        """The substeps of one control step (QuasiStaticWorld.step), recording the states
-        the sensors need."""
-        s = self.state
-        rec = self._rec if self.estimate else None
-        if rec is not None:
-            for arr in rec.values():
-                arr[:, 0] = arr[:, -1]
+        """The substeps of one control step (QuasiStaticWorld.advance: the kernel
+        :func:`tire_env.core.wheel.advance_batch` over all wheels), recording the states
+        the sensors need. The state and outputs are new arrays after every step (the
+        info dicts already returned keep their values)."""
+        n = self.num_envs
+        st = np.array(self.state, dtype=np.float64)
+        out = np.array([self._out[k] for k in WheelOutputs._fields], dtype=np.float64)
+        b = np.ascontiguousarray(np.broadcast_to(np.asarray(brake_cmd, dtype=np.float64), (n,)))
+        d = np.ascontiguousarray(np.broadcast_to(np.asarray(drive_cmd, dtype=np.float64), (n,)))
+        rec = self._rec_arr if self.estimate else _NO_RECORD
+        if self.estimate:
+            rec[:, :, 0] = rec[:, :, -1]
         roads = self._roads
-        out = None
-        for k in range(self.substeps):
-            fric = self._fric if roads.uniform else roads.friction(roads.segment(s.x))
-            s, out = step(s, brake_cmd, drive_cmd, self.model, fric, self.dt)
-            if rec is not None:
-                rec["angle"][:, k + 1] = s.angle
-                rec["omega"][:, k + 1] = s.omega
-                rec["half"][:, k + 1] = out.half_length
-                rec["ax"][:, k + 1] = s.ax
-                rec["torque"][:, k + 1] = out.wheel_torque
-        assert out is not None
-        self.state = s
-        o = self._out
-        o["fz"] = np.broadcast_to(out.fz, (self.num_envs,)).astype(float)
-        o["fx"], o["mu"], o["slip"] = out.fx, out.mu, out.slip
-        o["half_length"], o["wheel_torque"] = out.half_length, out.wheel_torque
-        o["rolling_radius"] = out.rolling_radius
+        if roads.uniform:
+            kw.advance_batch(st, out, self._C, self._FC, b, d, self._fz_in, self.substeps, rec)
+        else:
+            for k in range(self.substeps):
+                fc = friction_constants(roads.friction(roads.segment(st[5])))
+                kw.advance_batch(st, out, self._C, fc, b, d, self._fz_in, 1,
+                                 rec[:, :, k:k + 2] if self.estimate else rec)
+        self._set_arrays(st, out)
+
+    @property
+    def _rec(self) -> dict[str, np.ndarray]:
+        """The sensor records by name: rows of ``_rec_arr`` (a property, so that they stay
+        views of it after unpickling)."""
+        return dict(zip(("angle", "omega", "half", "ax", "torque"), self._rec_arr, strict=True))
+
+    def _set_arrays(self, st: np.ndarray, out: np.ndarray) -> None:
+        """``state`` and ``_out`` become the rows of the (8, N) state and (7, N) outputs."""
+        self.state = WheelState._make(st)
+        self._out = dict(zip(WheelOutputs._fields, out, strict=True))
 
     # ---- sensors ------------------------------------------------------------------------
     def _sense(self) -> None:

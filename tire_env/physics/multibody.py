@@ -33,9 +33,8 @@ the same symplectic Euler pymunk uses for its own springs):
 * ``Fz = k_z(v)·δ + c_t·δ̇`` along the road normal, never negative, zero when
   the tire lifts off (δ ≤ 0), where everything downstream stays finite;
 * the brush tire, actuators, wheel spin and tire transient are the single-wheel world's
-  pure functions (:func:`~tire_env.physics.wheel.tire_forces`,
-  :func:`~tire_env.physics.wheel.actuators`, :func:`~tire_env.physics.wheel.spin_update`,
-  :func:`~tire_env.physics.wheel.deflection_update`) with v the hub's speed along the
+  kernels (:func:`tire_env.core.wheel.wheel` before pymunk's step,
+  :func:`tire_env.core.wheel.deflection` after it) with v the hub's speed along the
   road tangent; the half-length a from that Fz is the one the accelerometer sees;
 * forces on the hub at its centre: Fx along the road tangent and Fz along the normal.
   The road force acts at the contact patch, R_l below the hub: the wheel's spin
@@ -86,11 +85,13 @@ import numpy as np
 import pymunk
 
 from tire_env._validation import bounded, check_real, validate_fields
+from tire_env.core.layout import RADIUS, friction_constants
+from tire_env.core.wheel import deflection as _deflection
+from tire_env.core.wheel import wheel as _wheel_kernel
 from tire_env.params import GRAVITY, VehicleParams, get_vehicle
 from tire_env.physics.road_profile import RoadProfile, as_profile
-from tire_env.physics.tire import _TINY, SPEED_EPS, contact_half_length, effective_radius
+from tire_env.physics.tire import SPEED_EPS, contact_half_length, effective_radius
 from tire_env.physics.wheel import (
-    ROLLING_SPEED,
     TRACE_KEYS,
     Torque,
     WheelModel,
@@ -98,9 +99,7 @@ from tire_env.physics.wheel import (
     WheelState,
     _check_command,
     _torque_fn,
-    float_constants,
-    friction_constants,
-    tire_float,
+    wheel_constants,
 )
 from tire_env.surfaces import Road, Surface, as_road
 
@@ -116,7 +115,6 @@ _get_angle = _lib.cpBodyGetAngle
 _get_omega = _lib.cpBodyGetAngularVelocity
 _new = tuple.__new__
 _sqrt = math.sqrt
-_copysign = math.copysign
 
 __all__ = [
     "ChassisState",
@@ -270,7 +268,7 @@ class _Wheel:
 
     def __init__(self, model: WheelModel, x_axle: float, dt: float):
         self.model = model
-        self.consts = float_constants(model, dt)
+        self.consts = wheel_constants(model, dt)
         self.x_axle = x_axle
         self.omega = self.u = self.brake = self.drive = self.angle = 0.0
         self.delta = self.road_h = 0.0
@@ -404,7 +402,7 @@ class MultibodyWorld:
         self._front = _Wheel(front_model, 0.0, self.dt)
         self._rear = _Wheel(rear_model, -L, self.dt)
         self._fc_surface: Any = None
-        self._fc: tuple = ()
+        self._fc: Any = None
         self._kz0, self._kzv = tire.pressure_stiffness, tire.speed_stiffening
         self._c_t = p.suspension.tire_damping
         self._aero = 0.5 * p.air_density * p.drag_area / (p.wheels // 2)
@@ -485,17 +483,13 @@ class MultibodyWorld:
     def _wheel(self, w: _Wheel, px: float, pz: float, vx: float, vz: float,
                brake_cmd: float, drive_cmd: float, body_ptr: Any
                ) -> tuple[float, float, float, float, float, float, float, float, float,
-                          float, float, float, float]:
+                          float, float, float]:
         """Contact, tire and spin of one wheel; applies the hub force. Returns the chassis
         torque share and what the post-step update needs.
 
-        The single-wheel world's :func:`~tire_env.physics.wheel.actuators`,
-        :func:`~tire_env.physics.wheel.tire_forces` and
-        :func:`~tire_env.physics.wheel.spin_update` on floats, fused like
-        :func:`~tire_env.physics.wheel.step_float`: the same operations in the same order,
-        so the numbers are bit-identical (tests/test_multibody.py holds them to the
-        unfused functions); the per-call overhead of the generic functions was most of
-        the step's time."""
+        Actuators, tire and spin are the single-wheel world's kernel
+        :func:`tire_env.core.wheel.wheel` (tests/test_multibody.py holds this step to the
+        numpy reference of the tests)."""
         dt, c = self.dt, w.consts
         # Where pymunk will evaluate: it moves positions with the old velocity first.
         x, z = px + vx * dt, pz + vz * dt
@@ -503,7 +497,7 @@ class MultibodyWorld:
         n = _sqrt(1.0 + s * s) if s != 0.0 else 1.0
         loaded = (z - h) / n
         vt = (vx + s * vz) / n  # along the road tangent t = (1, s)/n
-        delta = c.radius - loaded
+        delta = c[RADIUS] - loaded
         if delta > 0.0:
             # Fz = k_z(v)·δ + c_t·δ̇, δ̇ = −(normal hub speed)
             fz = self._kz0 * (1.0 + self._kzv * abs(vt)) * delta - self._c_t * (vz - s * vx) / n
@@ -511,44 +505,18 @@ class MultibodyWorld:
         else:
             delta, fz = 0.0, 0.0
         w.delta, w.road_h = delta, h
-        omega, u, brake, drive = w.omega, w.u, w.brake, w.drive
-
-        # actuators: lags (exact), brake rate limit, commands clipped to the limits
-        brake_max, rate, dump = c.brake_max, c.brake_rate, c.brake_dump
-        b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
-        b_step = (b_cmd if c.brake_lag < 0.0 else brake + (b_cmd - brake) * c.brake_lag) - brake
-        brake = brake + (-dump if b_step < -dump else (rate if b_step > rate else b_step))
-        aw = abs(omega)
-        d_cap = c.motor_power / (aw if aw > 1e-3 else 1e-3)
-        d_lim = c.motor_max if c.motor_max < d_cap else d_cap
-        d_cmd = -d_lim if drive_cmd < -d_lim else (d_lim if drive_cmd > d_lim else drive_cmd)
-        drive = d_cmd if c.motor_lag < 0.0 else drive + (d_cmd - drive) * c.motor_lag
-
-        # tire forces: contact geometry, brush model at the transient slip u/σ_κ
+        # actuators, the brush tire at the transient slip, the wheel spin with the
+        # rolling-resistance moment and the brake as Coulomb friction: the kernel
         surface = self._surface_fn(x)
         if surface is not self._fc_surface:
             self._fc_surface, self._fc = surface, friction_constants(surface)
-        a, r_e, sigma, theta, mu = tire_float(fz, vt, omega, u, c, self._fc)
-        fx = mu * fz
-        tm1 = theta - 1.0
-
+        brake, drive, a, r_e, sigma, theta, mu, fx, w_new, torque = _wheel_kernel(
+            w.omega, w.u, w.brake, w.drive, brake_cmd, drive_cmd, fz, vt, c, self._fc)
         _set_force(body_ptr, ((fx - fz * s) / n, (fx * s + fz) / n))
-        # wheel spin with the rolling-resistance moment (wheel.rolling_moment), the brake
-        # as Coulomb friction resolved within the step (wheel.spin_update)
-        inertia = c.inertia
-        rho = r_e * omega / ROLLING_SPEED
-        m_rr = c.rolling_resistance * fz * r_e * (
-            -1.0 if rho < -1.0 else (1.0 if rho > 1.0 else rho))
-        rfx = r_e * fx
-        w_free = omega + dt * (drive - rfx - m_rr) / inertia
-        w_cap = dt * brake / inertia
-        w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
-        torque = inertia * (w_new - omega) / dt + rfx + m_rr
         w.brake, w.drive = brake, drive
         # Chassis share of the contact moment (docstring): the reaction τ of brake and
         # drive plus (R_l − R_e)·Fx; the rolling-resistance moment is the wheel's.
-        return (torque + loaded * fx - r_e * fx, fx, mu, a, r_e, sigma,
-                -sigma / (1.0 + theta), sigma / (tm1 if tm1 > _TINY else _TINY),
+        return (torque + loaded * fx - r_e * fx, fx, mu, a, r_e, sigma, theta,
                 fz, w_new, torque, s, n)
 
     def step(self, brake_cmd: float, drive_cmd: float = 0.0) -> tuple[WheelState, WheelOutputs]:
@@ -570,16 +538,13 @@ class MultibodyWorld:
         _space_step(self._cp_space, dt)
         self.time += dt
         self._kin = kin = self._read_kin()
-        for w, (_, fx, mu, a, r_e, sigma, lo, hi, fz, w_new, torque, s, n), v_old, \
+        for w, (_, fx, mu, a, r_e, sigma, theta, fz, w_new, torque, s, n), v_old, \
                 (vx, vz), px in (
-                (f, out_f, (fvx + out_f[11] * fvz) / out_f[12], kin[5], kin[4][0]),
-                (r, out_r, (rvx + out_r[11] * rvz) / out_r[12], kin[7], kin[6][0])):
+                (f, out_f, (fvx + out_f[10] * fvz) / out_f[11], kin[5], kin[4][0]),
+                (r, out_r, (rvx + out_r[10] * rvz) / out_r[11], kin[7], kin[6][0])):
             v_new = (vx + s * vz) / n
-            # deflection, relaxation implicit (wheel.deflection_update, fused)
-            av = abs(v_new)
-            u_new = (w.u + dt * (r_e * w_new - v_new)) / (
-                1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
-            w.u = u_new = lo if u_new < lo else (hi if u_new > hi else u_new)
+            # the deflection from the new speeds, relaxation implicit (the kernel)
+            w.u = u_new = _deflection(w.u, v_new, w_new, r_e, sigma, theta, w.consts)
             w.angle += 0.5 * dt * (w.omega + w_new)
             w.omega = w_new
             w.state = _new(WheelState, (v_new, w_new, u_new, w.brake, w.drive, px,

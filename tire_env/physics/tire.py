@@ -35,11 +35,9 @@ Transient. The contact deflection u [m] relaxes with the relaxation length
 speed, its steady state is κ' = V_s/max(|v|, v_ε) — the slip definition above — and
 at standstill it simply relaxes, so a wheel held at rest stays at rest.
 
-The same formulas exist three times, bit-identical on floats: here (arrays and floats,
-used by :func:`~tire_env.physics.wheel.tire_forces`), in
-:func:`~tire_env.physics.wheel.tire_float` (the multibody world) and inlined in
-:func:`~tire_env.physics.wheel.advance_float` (the single env); tests/test_physics.py
-holds them equal.
+The formulas are written once, as the scalar kernels of :mod:`tire_env.core.tire`
+(compiled with numba); the functions here are their numpy-facing form, and the wheel
+step, the vector env and the multibody world call the kernels themselves.
 
 All functions broadcast over numpy arrays and also take plain floats.
 """
@@ -51,13 +49,16 @@ from typing import Any, Protocol
 import numpy as np
 
 from tire_env._validation import check_real
+from tire_env.core import tire as kt
+from tire_env.core.layout import friction_constants, tire_constants
+from tire_env.core.tire import LOAD_FACTOR_FLOOR, SPEED_EPS, TINY
 from tire_env.params import TireParams, VehicleParams, get_vehicle
-from tire_env.physics._ops import ops_for
 
-SPEED_EPS = 0.5
-"""v_ε [m/s]: the speed floor of the slip definition and of the relaxation."""
+__all__ = ["LOAD_FACTOR_FLOOR", "SPEED_EPS", "Friction", "brush_mu", "contact_geometry",
+           "contact_half_length", "effective_radius", "friction_load_factor", "mu_slip_curve",
+           "peak", "slip_stiffness", "vertical_stiffness"]
 
-_TINY = 1e-9
+_TINY = TINY
 
 
 class Friction(Protocol):
@@ -70,15 +71,40 @@ class Friction(Protocol):
     stribeck_speed: Any
 
 
+_TIRE_CONSTANTS: dict[int, tuple[TireParams, np.ndarray]] = {}
+
+
+def _constants(tire: TireParams) -> np.ndarray:
+    hit = _TIRE_CONSTANTS.get(id(tire))
+    if hit is not None and hit[0] is tire:
+        return hit[1]
+    if len(_TIRE_CONSTANTS) >= 64:
+        _TIRE_CONSTANTS.clear()
+    c = tire_constants(tire)
+    _TIRE_CONSTANTS[id(tire)] = (tire, c)
+    return c
+
+
+def _flat(*xs: Any) -> tuple[tuple[int, ...], list[np.ndarray]]:
+    arrs = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in xs))
+    return arrs[0].shape, [np.ascontiguousarray(a).reshape(-1) for a in arrs]
+
+
+def _shaped(row: np.ndarray, shape: tuple[int, ...]) -> Any:
+    return float(row[0]) if shape == () else row.reshape(shape)
+
+
+def _geometry(normal_load: Any, speed: Any, tire: TireParams) -> tuple[np.ndarray, tuple]:
+    shape, (fz, v) = _flat(normal_load, speed)
+    out = np.empty((5, fz.size))
+    kt.geometry_many(fz, v, _constants(tire), out)
+    return out, shape
+
+
 def vertical_stiffness(speed: Any, tire: TireParams) -> Any:
     """k_z(v, p) [N/m]: pressure stiffening and centrifugal (speed) stiffening."""
-    return tire.pressure_stiffness * (1.0 + tire.speed_stiffening * abs(speed))
-
-
-def deflection(normal_load: Any, speed: Any, tire: TireParams) -> Any:
-    """Vertical deflection δ = Fz / k_z(v, p) [m], kept below the radius."""
-    d = normal_load / vertical_stiffness(speed, tire)
-    return ops_for(d).clip(d, 0.0, 0.9 * tire.radius)
+    out, shape = _geometry(0.0, speed, tire)
+    return _shaped(out[2], shape)
 
 
 def contact_geometry(normal_load: Any, speed: Any, tire: TireParams) -> tuple[Any, Any]:
@@ -90,54 +116,49 @@ def contact_geometry(normal_load: Any, speed: Any, tire: TireParams) -> tuple[An
 
         a = R0 · ( q_ra2 · δ/R0 + q_ra1 · √(δ/R0) )
 
-    with δ = Fz / k_z(v, p) the vertical deflection, so the patch grows with the load and
-    shrinks with the inflation pressure and the speed (centrifugal stiffening) through
-    k_z. q_ra1, q_ra2 are :attr:`TireParams.contact_length_sqrt` and
-    :attr:`TireParams.contact_length_linear` (0.671, 0.733 by default, the values of
-    the MF-Swift 6.1 example tyre). R_e ≈ R − δ/3 (Pacejka 2012, §7.2.2 for radial tires).
+    with δ = Fz / k_z(v, p) the vertical deflection (kept in [0, 0.9 R0]), so the patch
+    grows with the load and shrinks with the inflation pressure and the speed
+    (centrifugal stiffening) through k_z. q_ra1, q_ra2 are
+    :attr:`TireParams.contact_length_sqrt` and :attr:`TireParams.contact_length_linear`
+    (0.671, 0.733 by default, the values of the MF-Swift 6.1 example tyre).
+    R_e ≈ R − δ/3 (Pacejka 2012, §7.2.2 for radial tires). Kernel:
+    :func:`tire_env.core.tire.contact_geometry`.
     """
-    d = normal_load / (tire.pressure_stiffness * (1.0 + tire.speed_stiffening * abs(speed)))
-    xp = ops_for(d)
-    d = xp.clip(d, 0.0, 0.9 * tire.radius)
-    x = d / tire.radius
-    a = tire.radius * (tire.contact_length_linear * x + tire.contact_length_sqrt * xp.sqrt(x))
-    return a, tire.radius - d / 3.0
+    out, shape = _geometry(normal_load, speed, tire)
+    return _shaped(out[0], shape), _shaped(out[1], shape)
 
 
 def contact_half_length(normal_load: Any, speed: Any, tire: TireParams) -> Any:
     """Contact half-length a [m] by MF-Swift's contact-length law (:func:`contact_geometry`)."""
-    return contact_geometry(normal_load, speed, tire)[0]
+    out, shape = _geometry(normal_load, speed, tire)
+    return _shaped(out[0], shape)
 
 
 def effective_radius(normal_load: Any, speed: Any, tire: TireParams) -> Any:
     """Effective rolling radius R_e ≈ R − δ/3 [m] (Pacejka 2012, §7.2.2 for radial tires)."""
-    return contact_geometry(normal_load, speed, tire)[1]
+    out, shape = _geometry(normal_load, speed, tire)
+    return _shaped(out[1], shape)
 
 
-def relative_load(normal_load: Any, tire: TireParams) -> Any:
-    """dfz = (Fz − Fz0)/Fz0, the normalised load change of the Magic Formula (Pacejka
-    2012, eq. 4.E2a), Fz0 = :attr:`TireParams.nominal_load`."""
-    return (normal_load - tire.nominal_load) / tire.nominal_load
+def _stiffness(half_length: Any, normal_load: Any, tire: TireParams) -> tuple[np.ndarray, tuple]:
+    shape, (a, fz) = _flat(half_length, normal_load)
+    out = np.empty((2, fz.size))
+    kt.stiffness_many(a, fz, _constants(tire), out)
+    return out, shape
 
 
 def slip_stiffness(half_length: Any, normal_load: Any, tire: TireParams) -> Any:
-    """Longitudinal slip stiffness C_κ = 2·c_p·a²·exp(p_Kx3·dfz) [N].
+    """Longitudinal slip stiffness C_κ = 2·c_p·a²·exp(p_Kx3·dfz) [N], dfz = (Fz − Fz0)/Fz0.
 
     2·c_p·a² is the brush model's (Pacejka 2012, eq. 3.10) with the tire's own tread
     stiffness c_p and contact half-length a. With MF-Swift's patch, a² grows slightly
     faster than the load; a real tire's slip stiffness grows less than linearly
     (Pacejka 2012, eq. 4.E15, K_xκ = Fz (p_Kx1 + p_Kx2 dfz) exp(p_Kx3 dfz)), so the
     tread stiffness softens with the load by the Magic Formula's exponential factor,
-    p_Kx3 = :attr:`TireParams.stiffness_load_exponent`.
+    p_Kx3 = :attr:`TireParams.stiffness_load_exponent` (Fz0 = :attr:`TireParams.nominal_load`).
     """
-    xp = ops_for(normal_load)
-    dfz = relative_load(normal_load, tire)
-    return (2.0 * tire.tread_stiffness * half_length * half_length
-            * xp.exp(tire.stiffness_load_exponent * dfz))
-
-
-LOAD_FACTOR_FLOOR = 0.1
-"""Lowest friction load factor λ(Fz) (reached only far beyond any load of the presets)."""
+    out, shape = _stiffness(half_length, normal_load, tire)
+    return _shaped(out[0], shape)
 
 
 def friction_load_factor(normal_load: Any, tire: TireParams) -> Any:
@@ -148,58 +169,31 @@ def friction_load_factor(normal_load: Any, tire: TireParams) -> Any:
     §4.3.2) with p_Dx2/p_Dx1 = :attr:`TireParams.friction_load_sensitivity`: μ_s and
     μ_k of the surface both scale by λ, so the whole curve falls as the load rises.
     """
-    xp = ops_for(normal_load)
-    return xp.maximum(1.0 + tire.friction_load_sensitivity * relative_load(normal_load, tire),
-                      LOAD_FACTOR_FLOOR)
-
-
-def relaxation_length(cx: Any, tire: TireParams) -> Any:
-    """Longitudinal relaxation length σ_κ = C_κ/k_x [m] (Pacejka 2012, eq. 7.14)."""
-    xp = ops_for(cx)
-    return xp.maximum(cx / tire.carcass_stiffness, 1e-4)
-
-
-def kinetic_friction(slide_speed: Any, f: Friction) -> Any:
-    """μ_k(v_s) = μ_∞ + (μ_k0 − μ_∞)·exp(−v_s/v_St): Stribeck-like decay with sliding speed."""
-    xp = ops_for(slide_speed)
-    return f.mu_sliding + (f.mu_kinetic - f.mu_sliding) * xp.exp(-abs(slide_speed) / f.stribeck_speed)
+    out, shape = _stiffness(0.0, normal_load, tire)
+    return _shaped(out[1], shape)
 
 
 def brush_mu(slip: Any, normal_load: Any, cx: Any, slide_speed: Any, f: Friction,
              load_factor: Any = 1.0) -> Any:
-    """Signed μ = Fx/Fz of the brush model at slip κ (module docstring).
+    """Signed μ = Fx/Fz of the brush model at slip κ (module docstring; kernel
+    :func:`tire_env.core.tire.brush_mu`).
 
     Args:
         slip: κ (steady state) or the transient slip κ' = u/σ_κ [-].
         normal_load: Fz [N].
         cx: slip stiffness C_κ [N].
         slide_speed: sliding speed |R_e ω − v| [m/s] for the kinetic friction.
-        f: surface friction parameters.
+        f: surface friction parameters (fields of floats, or arrays of the inputs' shape).
         load_factor: λ(Fz) that scales μ_s and μ_k (:func:`friction_load_factor`).
     """
-    return brush_mu_at(slip, adhesion_parameter(cx, normal_load, f, load_factor), slide_speed,
-                       f, load_factor)
-
-
-def adhesion_parameter(cx: Any, normal_load: Any, f: Friction, load_factor: Any = 1.0) -> Any:
-    """θ = C_κ/(3 λ μ_s Fz) of the brush model (floored away from 0/0)."""
-    xp = ops_for(normal_load)
-    return xp.maximum(cx, _TINY) / (3.0 * f.mu_static * load_factor
-                                    * xp.maximum(normal_load, _TINY))
-
-
-def brush_mu_at(slip: Any, theta: Any, slide_speed: Any, f: Friction,
-                load_factor: Any = 1.0) -> Any:
-    """:func:`brush_mu` given the adhesion parameter θ (:func:`adhesion_parameter`)."""
-    xp = ops_for(slip)
-    t_abs = theta * abs(slip)
-    # s = min(1, θ|κ|/(1+κ)) without dividing by zero at lock (κ = −1): when
-    # 1 + κ <= θ|κ| the whole patch slides.
-    s = t_abs / xp.maximum(1.0 + slip, xp.maximum(t_abs, _TINY))
-    lam = 1.0 - s
-    mu_k = kinetic_friction(slide_speed, f)
-    mu = load_factor * (3.0 * f.mu_static * s * lam * lam + mu_k * s * s * (3.0 - 2.0 * s))
-    return xp.copysign(mu, slip)
+    shape, (k, fz, c, vs, lf) = _flat(slip, normal_load, cx, slide_speed, load_factor)
+    fc = friction_constants(f).reshape(-1, 5)
+    if fc.shape[0] > 1:
+        fc = np.ascontiguousarray(np.broadcast_to(fc.reshape(np.shape(f.mu_static) + (5,)),
+                                                  shape + (5,))).reshape(-1, 5)
+    out = np.empty(k.size)
+    kt.brush_many(k, fz, c, vs, lf, fc, out)
+    return _shaped(out, shape)
 
 
 def mu_slip_curve(surface: Friction, slip: Any, *, normal_load: float, speed: float,

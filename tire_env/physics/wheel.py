@@ -15,7 +15,7 @@ Vehicles*, 4th ed., §1.2 "Rolling resistance of tires"; Gillespie 1992, *Fundam
 Vehicle Dynamics*, ch. 4 "Road loads"), not a force on the body: it slows the wheel, and
 the tire's shear then slows the body, so a free wheel coasts down at f_r·Fz/(m + J/R_e²). The moment fades linearly to 0
 below the rolling speed ROLLING_SPEED (at standstill it is 0, and a locked, sliding tire,
-ω = 0, has none); :func:`rolling_moment`.
+ω = 0, has none); :func:`tire_env.core.wheel.rolling_moment`.
 
 Integration (fixed step dt, default 1 ms): semi-implicit Euler — the force from the
 current deflection, then v and ω, then u from the new speeds with its relaxation term
@@ -27,9 +27,11 @@ distance is the exact v²/(2|a|) of that step. The actuators are first-order lag
 discretised exactly, the brake's with separate rate limits while it builds and while it
 dumps (:class:`~tire_env.params.BrakeParams`).
 
-Everything is a pure function of (state, input, model, dt) that broadcasts over a
-leading batch axis and also runs on plain floats (see ``_ops``); the single env, the
-vector env and :func:`simulate` call the same functions.
+The step is written once, as the scalar kernels of :mod:`tire_env.core.wheel` (compiled
+with numba); this module holds the model's constants, the state types and the
+numpy-facing :func:`step` (one wheel of floats or a batch of arrays), :func:`simulate` and
+:func:`simulate_batch`. The single env, the vector env and the multibody world call the
+same kernels.
 """
 
 from __future__ import annotations
@@ -41,22 +43,17 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tire_env._validation import check_real
-from tire_env.params import VehicleParams, get_vehicle
-from tire_env.physics._ops import FLOAT, ops_for
-from tire_env.physics.tire import (
-    _TINY,
-    LOAD_FACTOR_FLOOR,
-    SPEED_EPS,
-    Friction,
-    adhesion_parameter,
-    brush_mu_at,
-    contact_geometry,
-    contact_half_length,
-    effective_radius,
-    friction_load_factor,
-    relaxation_length,
-    slip_stiffness,
+from tire_env.core import wheel as kw
+from tire_env.core.layout import (
+    FRICTION_FIELDS,
+    RECORD_FIELDS,
+    TIRE_FIELDS,
+    WHEEL_FIELDS,
+    friction_constants,
+    tire_constants,
 )
+from tire_env.params import VehicleParams, get_vehicle
+from tire_env.physics.tire import SPEED_EPS, Friction, contact_half_length, effective_radius
 from tire_env.surfaces import Road, as_road
 
 
@@ -135,22 +132,6 @@ class WheelModel(NamedTuple):
         )
 
 
-ROLLING_SPEED = 0.1
-"""[m/s]: below this rolling speed R_e·|ω| the rolling-resistance moment fades linearly to
-0 (:func:`rolling_moment`); small beside every speed a stop is judged at, and large
-enough that the moment, a damper of f_r·Fz·R_e²/ROLLING_SPEED on the spin there, stays
-stable at the coarsest physics step (dt·f_r·Fz·R_e²/(ROLLING_SPEED·J) ≈ 0.003 for the
-car, 0.3 for the robot at 10 ms)."""
-
-
-def rolling_moment(fz: Any, omega: Any, r_e: Any, f_r: Any) -> Any:
-    """M_rr = f_r·Fz·R_e·clip(R_e·ω/ROLLING_SPEED, −1, 1) [N m], the rolling-resistance
-    moment against the wheel's rolling (module docstring): the full f_r·Fz·R_e while it
-    rolls, linearly to 0 at standstill, none on a locked wheel."""
-    xp = ops_for(omega)
-    return f_r * fz * r_e * xp.clip(r_e * omega / ROLLING_SPEED, -1.0, 1.0)
-
-
 def initial_state(speed: Any, model: WheelModel, *, omega: Any = None) -> WheelState:
     """Free rolling at ``speed``: R_e·ω = v, no deflection, actuators at rest."""
     zero = speed * 0.0
@@ -158,50 +139,6 @@ def initial_state(speed: Any, model: WheelModel, *, omega: Any = None) -> WheelS
         omega = speed / effective_radius(model.normal_load + zero, speed, model.tire)
     return WheelState(v=speed + zero, omega=omega + zero, u=zero, brake=zero, drive=zero,
                       x=zero, ax=zero, angle=zero)
-
-
-def _lag(actual: Any, command: Any, time_constant: float, dt: float) -> Any:
-    """Exact step of a first-order lag toward a held command."""
-    if time_constant <= 0.0:
-        return command
-    return actual + (command - actual) * (1.0 - math.exp(-dt / time_constant))
-
-
-def actuators(brake: Any, drive: Any, brake_cmd: Any, drive_cmd: Any, omega: Any,
-              model: WheelModel, dt: float) -> tuple[Any, Any]:
-    """Brake and drive torques after one step: first-order lags (exact), the brake's rise
-    limited to its build rate and its fall to its dump rate, commands clipped to
-    [0, τ_max] (brake) and to the motor's torque and power (drive)."""
-    xp = ops_for(brake)
-    b_cmd = xp.clip(brake_cmd, 0.0, model.brake_max)
-    b_step = _lag(brake, b_cmd, model.brake_time_constant, dt) - brake
-    brake_new = brake + xp.clip(b_step, -model.brake_dump_rate * dt, model.brake_rate * dt)
-    d_max = xp.minimum(model.motor_max, model.motor_power / xp.maximum(abs(omega), 1e-3))
-    drive_new = _lag(drive, xp.clip(drive_cmd, -d_max, d_max), model.motor_time_constant, dt)
-    return brake_new, drive_new
-
-
-class TireForces(NamedTuple):
-    """The brush tire's output at one instant (see :func:`tire_forces`)."""
-
-    fx: Any
-    """longitudinal force on the body [N]"""
-    mu: Any
-    """Fx/Fz [-]"""
-    half_length: Any
-    """contact half-length a [m]"""
-    rolling_radius: Any
-    """R_e [m]"""
-    relaxation: Any
-    """relaxation length σ_κ [m]"""
-    slide_braking: Any
-    """deflection at which the whole patch slides, braking: −σ_κ/(1 + θ) [m] (< 0)"""
-    slide_driving: Any
-    """the same, driving: σ_κ/(θ − 1) [m] (> 0; very large when θ ≤ 1)"""
-
-
-LOW_SPEED = 5.0
-"""[m/s]: the contact damping of :func:`contact_damping` fades out between 0 and this speed."""
 
 
 def contact_damping(model: WheelModel, dt: float) -> Any:
@@ -219,72 +156,48 @@ def contact_damping(model: WheelModel, dt: float) -> Any:
     LOW_SPEED, and capped at 0.5/(Ω² dt) so that the explicit force stays stable at
     coarse physics steps.
     """
-    xp = ops_for(model.mass)
     tire = model.tire
     omega2 = tire.carcass_stiffness * (tire.radius * tire.radius / model.inertia
-                                       + 1.0 / model.mass)
-    return xp.minimum(2.0 / xp.sqrt(omega2), 0.5 / (omega2 * dt))
+                                       + 1.0 / np.asarray(model.mass, dtype=float))
+    return np.minimum(2.0 / np.sqrt(omega2), 0.5 / (omega2 * dt))
 
 
-def tire_forces(v: Any, omega: Any, u: Any, fz: Any, tire: Any, f: Friction,
-                damping: Any = 0.0) -> TireForces:
-    """Fx from the transient slip κ' = u/σ_κ (damped at low speed by ``damping`` τ_c, see
-    :func:`contact_damping`); one contact half-length sets stiffness, relaxation length
-    and the patch the sensor sees."""
-    xp = ops_for(fz)
-    a, r_e = contact_geometry(fz, v, tire)
-    cx = slip_stiffness(a, fz, tire)
-    lf = friction_load_factor(fz, tire)
-    sigma = relaxation_length(cx, tire)
-    vs = r_e * omega - v
-    av = abs(v)
-    sp = xp.minimum(av / LOW_SPEED, 1.0)
-    win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
-    u_rate = vs - xp.maximum(av, SPEED_EPS) * u / sigma
-    theta = adhesion_parameter(cx, fz, f, lf)
-    mu = brush_mu_at((u + damping * win * u_rate) / sigma, theta, vs, f, lf)
-    return TireForces(fx=mu * fz, mu=mu, half_length=a, rolling_radius=r_e, relaxation=sigma,
-                      slide_braking=-sigma / (1.0 + theta),
-                      slide_driving=sigma / xp.maximum(theta - 1.0, _TINY))
+def _lag_factor(time_constant: float, dt: float) -> float:
+    """1 − exp(−dt/T) of an exact first-order lag, −1 for none (T = 0)."""
+    return 1.0 - math.exp(-dt / time_constant) if time_constant > 0.0 else -1.0
 
 
-def spin_update(omega: Any, drive: Any, brake: Any, fx: Any, r_e: Any, inertia: Any,
-                dt: float, m_rr: Any = 0.0) -> tuple[Any, Any]:
-    """Wheel speed after one step and the net torque drive and brake put on the wheel
-    (what a torque sensor at the hub reads: the rolling-resistance moment ``m_rr``, which
-    acts at the road, is not in it).
-
-    J·ω̇ = τ_drive − τ_brake·sgn(ω) − R_e·Fx − M_rr, with the brake as Coulomb friction
-    resolved within the step: if its impulse can stop the wheel, the wheel stops and is
-    held.
-    """
-    xp = ops_for(omega)
-    w_free = omega + dt * (drive - r_e * fx - m_rr) / inertia
-    w_cap = dt * brake / inertia
-    w_new = xp.where(abs(w_free) <= w_cap, 0.0 * w_free, w_free - xp.copysign(w_cap, w_free))
-    return w_new, inertia * (w_new - omega) / dt + r_e * fx + m_rr
+_CONSTANTS: dict[tuple[int, float], tuple[WheelModel, np.ndarray]] = {}
 
 
-def deflection_update(u: Any, v: Any, omega: Any, r_e: Any, sigma: Any, dt: float,
-                      lower: Any, upper: Any) -> Any:
-    """Tire deflection after one step, u̇ = V_s − max(|v|, v_ε)·u/σ_κ, with the new speeds
-    and the relaxation term implicit (stable at any speed), kept within [lower, upper], the
-    deflections at which the whole patch slides (:class:`TireForces`).
-
-    Beyond those the brush force no longer depends on u (the patch slides at μ_k), so the
-    bound leaves every force unchanged; what it removes is deflection the real carcass
-    cannot hold: without it a locked slide winds u up to −σ_κ, several times the elastic
-    deflection at full sliding, and that stored energy spins a wheel released near
-    standstill forward past rolling and then backwards against its brake.
-    """
-    xp = ops_for(u)
-    u_new = (u + dt * (r_e * omega - v)) / (1.0 + dt * xp.maximum(abs(v), SPEED_EPS) / sigma)
-    return xp.clip(u_new, lower, upper)
+def wheel_constants(model: WheelModel, dt: float) -> np.ndarray:
+    """The constants vector of (model, dt) the kernels read
+    (:data:`tire_env.core.layout.WHEEL_FIELDS`): one vector, or one row per wheel when
+    the model's mass or static load are arrays. Vectors of float models are cached."""
+    scalar = np.ndim(model.mass) == 0 and np.ndim(model.normal_load) == 0
+    if scalar:
+        hit = _CONSTANTS.get((id(model), dt))
+        if hit is not None and hit[0] is model:
+            return hit[1]
+    wheel = (model.normal_load, model.load_transfer_gain, model.brake_max,
+             _lag_factor(model.brake_time_constant, dt), model.brake_rate * dt,
+             model.brake_dump_rate * dt, model.motor_max, model.motor_power,
+             _lag_factor(model.motor_time_constant, dt), model.drag_coef, model.mass,
+             model.inertia, contact_damping(model, dt), dt, 0.5 * dt)
+    cols = np.broadcast_arrays(*(np.asarray(x, dtype=np.float64) for x in wheel))
+    tire = np.broadcast_to(tire_constants(model.tire), cols[0].shape + (len(TIRE_FIELDS),))
+    c = np.ascontiguousarray(np.concatenate([tire, np.stack(cols, axis=-1)], axis=-1))
+    if scalar:
+        if len(_CONSTANTS) >= 64:
+            _CONSTANTS.clear()
+        _CONSTANTS[(id(model), dt)] = (model, c)
+    return c
 
 
 def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Friction,
          dt: float, normal_load: Any = None) -> tuple[WheelState, WheelOutputs]:
-    """Advance one physics step of the quasi-static world.
+    """Advance one physics step of the quasi-static world (the kernel
+    :func:`tire_env.core.wheel.substep`), for one wheel of floats or a batch of arrays.
 
     Args:
         s: state before the step.
@@ -297,277 +210,38 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
             minus load transfer from the last step's acceleration.
 
     Returns:
-        (state after the step, forces of the step).
+        (state after the step, forces of the step): floats for a float state, else
+        arrays of the batch's shape.
     """
-    xp = ops_for(s.v)
-    if xp is FLOAT:
-        return step_float(s, brake_cmd, drive_cmd, model, f, dt, normal_load)
-    tire = model.tire
-    v, w = s.v, s.omega
-    if normal_load is None:
-        fz = xp.maximum(model.normal_load - model.load_transfer_gain * s.ax, 0.0)
-    else:
-        fz = normal_load
-
-    brake, drive = actuators(s.brake, s.drive, brake_cmd, drive_cmd, w, model, dt)
-    tf = tire_forces(v, w, s.u, fz, tire, f, contact_damping(model, dt))
-    r_e = tf.rolling_radius
-
-    # Body: the contact shear and aero (rolling resistance is a moment on the wheel).
-    ax = (tf.fx - model.drag_coef * v * v) / model.mass
-    v_raw = v + dt * ax
-    v_new = xp.maximum(v_raw, 0.0)
-    # A step that would reverse the body ends at rest, its distance the exact v²/(2|a|).
-    dx = xp.where(v_raw < 0.0, v * v / (2.0 * xp.maximum(-ax, 1e-12)), 0.5 * dt * (v + v_new))
-
-    m_rr = rolling_moment(fz, w, r_e, tire.rolling_resistance)
-    w_new, torque = spin_update(w, drive, brake, tf.fx, r_e, model.inertia, dt, m_rr)
-    u_new = deflection_update(s.u, v_new, w_new, r_e, tf.relaxation, dt, tf.slide_braking,
-                              tf.slide_driving)
-
-    slip = (r_e * w_new - v_new) / xp.maximum(v_new, SPEED_EPS)
-    state = WheelState(v=v_new, omega=w_new, u=u_new, brake=brake, drive=drive, x=s.x + dx,
-                       ax=(v_new - v) / dt, angle=s.angle + 0.5 * dt * (w + w_new))
-    return state, WheelOutputs(fz=fz, fx=tf.fx, mu=tf.mu, slip=slip,
-                               half_length=tf.half_length, wheel_torque=torque,
-                               rolling_radius=r_e)
+    if np.ndim(s.v) == 0:
+        st = np.array(s, dtype=np.float64)
+        out = np.empty(len(WheelOutputs._fields))
+        fz_in = -1.0 if normal_load is None else float(normal_load)
+        kw.advance(st, out, wheel_constants(model, dt), friction_constants(f).reshape(-1),
+                   float(brake_cmd), float(drive_cmd), fz_in, 1, 0.0, _NO_ROWS)
+        return WheelState._make(st.tolist()), WheelOutputs._make(out.tolist())
+    shape = np.shape(s.v)
+    n = int(np.prod(shape))
+    st = np.stack([np.broadcast_to(np.asarray(x, dtype=np.float64), shape).reshape(n)
+                   for x in s])
+    out = np.empty((len(WheelOutputs._fields), n))
+    c = wheel_constants(model, dt).reshape(-1, len(WHEEL_FIELDS))
+    fc = friction_constants(f).reshape(-1, len(FRICTION_FIELDS))
+    fz_in = np.full(n, -1.0) if normal_load is None else normal_load
+    kw.advance_batch(st, out, np.broadcast_to(c, (n, c.shape[1])),
+                     np.broadcast_to(fc, (n, fc.shape[1])), _flat(brake_cmd, shape),
+                     _flat(drive_cmd, shape), _flat(fz_in, shape), 1, _NO_BATCH_ROWS)
+    return (WheelState._make(r.reshape(shape) for r in st),
+            WheelOutputs._make(r.reshape(shape) for r in out))
 
 
-# --- the float path, fused ---------------------------------------------------------------
-#
-# One wheel steps ten physics steps per control step, and the per-call overhead of the
-# functions above (and of ``ops_for`` in each) dominates their few float operations. The
-# same operations, in the same order (so the results are bit-identical to :func:`step` on
-# floats), inlined into one function with the step's constants computed once per
-# (model, dt). tests/test_physics.py holds this path equal to the array path.
+def _flat(x: Any, shape: tuple[int, ...]) -> np.ndarray:
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=np.float64), shape)
+                                ).reshape(-1)
 
 
-class _FloatConstants(NamedTuple):
-    normal_load: Any
-    load_transfer_gain: float
-    brake_max: float
-    brake_lag: float  # 1 − exp(−dt/T_b), or −1 for no lag
-    brake_rate: float  # build rate limit · dt
-    brake_dump: float  # dump rate limit · dt
-    motor_max: float
-    motor_power: float
-    motor_lag: float  # 1 − exp(−dt/T_m), or −1 for no lag
-    stiffness: float  # k_z(0) at the inflation pressure
-    speed_stiffening: float
-    d_max: float  # 0.9 R
-    q_sqrt: float  # q_ra1 of the contact-length law
-    radius: float
-    q_lin: float  # q_ra2 of the contact-length law
-    two_cp: float  # 2 c_p
-    carcass: float
-    rolling_resistance: float
-    drag_coef: float
-    mass: Any
-    inertia: float
-    half_dt: float
-    damping: float  # τ_c, contact_damping(model, dt)
-    fz_nominal: float  # Fz0 of the load sensitivity
-    p_dx2: float  # friction load sensitivity
-    p_kx3: float  # slip-stiffness load exponent
-
-
-def _lag_factor(time_constant: float, dt: float) -> float:
-    return 1.0 - math.exp(-dt / time_constant) if time_constant > 0.0 else -1.0
-
-
-_CONSTANTS: dict[tuple[int, float], tuple[WheelModel, _FloatConstants]] = {}
-
-
-def float_constants(model: WheelModel, dt: float) -> _FloatConstants:
-    """The constants :func:`step_float` needs, computed once per (model, dt)."""
-    hit = _CONSTANTS.get((id(model), dt))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    tire = model.tire
-    c = _FloatConstants(
-        normal_load=model.normal_load, load_transfer_gain=model.load_transfer_gain,
-        brake_max=model.brake_max, brake_lag=_lag_factor(model.brake_time_constant, dt),
-        brake_rate=model.brake_rate * dt, brake_dump=model.brake_dump_rate * dt,
-        motor_max=model.motor_max,
-        motor_power=model.motor_power, motor_lag=_lag_factor(model.motor_time_constant, dt),
-        stiffness=tire.pressure_stiffness, speed_stiffening=tire.speed_stiffening,
-        d_max=0.9 * tire.radius, q_sqrt=tire.contact_length_sqrt, radius=tire.radius,
-        q_lin=tire.contact_length_linear, two_cp=2.0 * tire.tread_stiffness,
-        carcass=tire.carcass_stiffness, rolling_resistance=tire.rolling_resistance,
-        drag_coef=model.drag_coef, mass=model.mass, inertia=model.inertia, half_dt=0.5 * dt,
-        damping=contact_damping(model, dt), fz_nominal=tire.nominal_load,
-        p_dx2=tire.friction_load_sensitivity, p_kx3=tire.stiffness_load_exponent)
-    if len(_CONSTANTS) >= 64:
-        _CONSTANTS.clear()
-    _CONSTANTS[(id(model), dt)] = (model, c)
-    return c
-
-
-def friction_constants(f: Friction) -> tuple[float, float, float, float, float]:
-    """(μ_s, 3 μ_s, μ_∞, μ_k0 − μ_∞, v_St) of a surface for :func:`step_float`."""
-    mu_s = f.mu_static
-    return (mu_s, 3.0 * mu_s, f.mu_sliding, f.mu_kinetic - f.mu_sliding, f.stribeck_speed)
-
-
-_new = tuple.__new__
-_sqrt = math.sqrt
-_exp = math.exp
-_copysign = math.copysign
-
-
-def tire_float(fz: float, v: float, w: float, u: float, c: _FloatConstants,
-               fc: tuple) -> tuple[float, float, float, float, float]:
-    """:func:`tire_forces` on floats, with the constants of :func:`float_constants` and
-    :func:`friction_constants` (the same operations in the same order: bit-identical).
-    Returns (half-length a, R_e, σ_κ, θ, μ); shared by :func:`step_float` and the
-    multibody world's fused step."""
-    _, three_mu_s, mu_inf, mu_dk, v_st = fc
-    av0 = abs(v)
-    d = fz / (c.stiffness * (1.0 + c.speed_stiffening * av0))
-    d = 0.0 if d < 0.0 else (c.d_max if d > c.d_max else d)
-    xr = d / c.radius
-    a = c.radius * (c.q_lin * xr + c.q_sqrt * _sqrt(xr))
-    r_e = c.radius - d / 3.0
-    dfz = (fz - c.fz_nominal) / c.fz_nominal
-    cx = c.two_cp * a * a * _exp(c.p_kx3 * dfz)
-    lf = 1.0 + c.p_dx2 * dfz
-    lf = lf if lf > LOAD_FACTOR_FLOOR else LOAD_FACTOR_FLOOR
-    sigma = cx / c.carcass
-    if not sigma > 1e-4:
-        sigma = 1e-4
-    vs0 = r_e * w - v
-    sp = av0 / LOW_SPEED
-    sp = 1.0 if sp > 1.0 else sp
-    win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
-    u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
-    slip_t = (u + c.damping * win * u_rate) / sigma
-    theta = (cx if cx > _TINY else _TINY) / (three_mu_s * lf * (fz if fz > _TINY else _TINY))
-    t_abs = theta * abs(slip_t)
-    den = 1.0 + slip_t
-    t_floor = t_abs if t_abs > _TINY else _TINY
-    sz = t_abs / (den if den > t_floor else t_floor)
-    lam = 1.0 - sz
-    mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
-    mu = _copysign(lf * (three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz)),
-                   slip_t)
-    return a, r_e, sigma, theta, mu
-
-
-def step_float(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel,
-               f: Friction, dt: float, normal_load: Any = None,
-               c: _FloatConstants | None = None, fc: tuple | None = None
-               ) -> tuple[WheelState, WheelOutputs]:
-    """:func:`step` for one wheel of floats (bit-identical to it): one step of
-    :func:`advance_float`. ``c`` is :func:`float_constants` of (model, dt) and ``fc``
-    :func:`friction_constants` of ``f``, computed here when not given."""
-    if c is None:
-        c = float_constants(model, dt)
-    if fc is None:
-        fc = friction_constants(f)
-    state, out, _ = advance_float(s, brake_cmd, drive_cmd, c, fc, dt, 1, 0.0,
-                                  normal_load=normal_load)
-    return state, out
-
-
-def advance_float(s: WheelState, brake_cmd: float, drive_cmd: float, c: _FloatConstants,
-                  fc: tuple, dt: float, n: int, time: float,
-                  rows: list[tuple[float, ...]] | None = None, *, normal_load: Any = None
-                  ) -> tuple[WheelState, WheelOutputs, float]:
-    """``n`` steps of :func:`step` on floats (commands held; the load from the state, or
-    ``normal_load``) in one loop: the array path's operations in its order, so the same
-    floats, without per-step calls and tuples (:func:`tire_float` is inlined here for the
-    same reason). ``time`` is advanced by ``dt`` per step; with ``rows`` each step
-    appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it (what
-    :class:`~tire_env.envs.sensing.Sensing` records). Returns (state, outputs, time)."""
-    if n < 1:
-        raise ValueError(f"n must be >= 1 steps, got {n!r}")
-    (fz0, load_gain, brake_max, brake_lag, rate, dump, motor_max, motor_power, motor_lag,
-     stiffness, stiffening, d_max, q_sqrt, radius, q_lin, two_cp, carcass, f_r, drag, mass,
-     inertia, half_dt, damping, fz_nom, p_dx2, p_kx3) = c
-    _, three_mu_s, mu_inf, mu_dk, v_st = fc
-    v, w, u, brake, drive, x, s_ax, angle = s
-    b_cmd = 0.0 if brake_cmd < 0.0 else (brake_max if brake_cmd > brake_max else brake_cmd)
-    record = rows.append if rows is not None else None
-    for _ in range(n):
-        if normal_load is None:
-            fz = fz0 - load_gain * s_ax
-            if not fz > 0.0:
-                fz = 0.0
-        else:
-            fz = normal_load
-        # actuators (step_float)
-        b_step = (b_cmd if brake_lag < 0.0 else brake + (b_cmd - brake) * brake_lag) - brake
-        brake = brake + (-dump if b_step < -dump else (rate if b_step > rate else b_step))
-        aw = abs(w)
-        d_cap = motor_power / (aw if aw > 1e-3 else 1e-3)
-        d_lim = motor_max if motor_max < d_cap else d_cap
-        d_cmd = -d_lim if drive_cmd < -d_lim else (d_lim if drive_cmd > d_lim else drive_cmd)
-        drive = d_cmd if motor_lag < 0.0 else drive + (d_cmd - drive) * motor_lag
-        # tire forces (tire_float)
-        av0 = abs(v)
-        d = fz / (stiffness * (1.0 + stiffening * av0))
-        d = 0.0 if d < 0.0 else (d_max if d > d_max else d)
-        xr = d / radius
-        a = radius * (q_lin * xr + q_sqrt * _sqrt(xr))
-        r_e = radius - d / 3.0
-        dfz = (fz - fz_nom) / fz_nom
-        cx = two_cp * a * a * _exp(p_kx3 * dfz)
-        lf = 1.0 + p_dx2 * dfz
-        lf = lf if lf > LOAD_FACTOR_FLOOR else LOAD_FACTOR_FLOOR
-        sigma = cx / carcass
-        if not sigma > 1e-4:
-            sigma = 1e-4
-        vs0 = r_e * w - v
-        sp = av0 / LOW_SPEED
-        sp = 1.0 if sp > 1.0 else sp
-        win = 1.0 - sp * sp * (3.0 - 2.0 * sp)
-        u_rate = vs0 - (av0 if av0 > SPEED_EPS else SPEED_EPS) * u / sigma
-        slip_t = (u + damping * win * u_rate) / sigma
-        theta = (cx if cx > _TINY else _TINY) / (three_mu_s * lf * (fz if fz > _TINY else _TINY))
-        t_abs = theta * abs(slip_t)
-        den = 1.0 + slip_t
-        t_floor = t_abs if t_abs > _TINY else _TINY
-        sz = t_abs / (den if den > t_floor else t_floor)
-        lam = 1.0 - sz
-        mu_k = mu_inf + mu_dk * _exp(-abs(vs0) / v_st)
-        mu = _copysign(lf * (three_mu_s * sz * lam * lam + mu_k * sz * sz * (3.0 - 2.0 * sz)),
-                       slip_t)
-        fx = mu * fz
-        # body
-        ax = (fx - drag * v * v) / mass
-        v_raw = v + dt * ax
-        v_new = v_raw if v_raw > 0.0 else 0.0
-        if v_raw < 0.0:
-            neg = -ax
-            dx = v * v / (2.0 * (neg if neg > 1e-12 else 1e-12))
-        else:
-            dx = half_dt * (v + v_new)
-        # wheel spin, with the rolling-resistance moment (rolling_moment)
-        rho = r_e * w / ROLLING_SPEED
-        m_rr = f_r * fz * r_e * (-1.0 if rho < -1.0 else (1.0 if rho > 1.0 else rho))
-        rfx = r_e * fx
-        w_free = w + dt * (drive - rfx - m_rr) / inertia
-        w_cap = dt * brake / inertia
-        w_new = 0.0 * w_free if abs(w_free) <= w_cap else w_free - _copysign(w_cap, w_free)
-        torque = inertia * (w_new - w) / dt + rfx + m_rr
-        # deflection
-        av = abs(v_new)
-        vs = r_e * w_new - v_new
-        u = (u + dt * vs) / (1.0 + dt * (av if av > SPEED_EPS else SPEED_EPS) / sigma)
-        u_lo = -sigma / (1.0 + theta)
-        tm1 = theta - 1.0
-        u_hi = sigma / (tm1 if tm1 > _TINY else _TINY)
-        u = u_lo if u < u_lo else (u_hi if u > u_hi else u)
-        s_ax = (v_new - v) / dt
-        angle = angle + half_dt * (w + w_new)
-        x = x + dx
-        v, w = v_new, w_new
-        time += dt
-        if record is not None:
-            record((time, angle, w, a, s_ax, torque, v, fz))
-    slip = vs / (v if v > SPEED_EPS else SPEED_EPS)
-    return (_new(WheelState, (v, w, u, brake, drive, x, s_ax, angle)),
-            _new(WheelOutputs, (fz, fx, mu, slip, a, torque, r_e)), time)
+_NO_ROWS = np.zeros((0, len(RECORD_FIELDS)))
+_NO_BATCH_ROWS = np.zeros((5, 0, 0))
 
 
 # --- simulate ------------------------------------------------------------------------------

@@ -8,19 +8,20 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from tire_env._validation import check_real
+from tire_env.core import wheel as kw
+from tire_env.core.layout import RECORD_FIELDS, friction_constants
 from tire_env.params import VehicleParams, get_vehicle
 from tire_env.physics.tire import contact_half_length, effective_radius
 from tire_env.physics.wheel import (
     WheelModel,
     WheelOutputs,
     WheelState,
-    advance_float,
-    float_constants,
-    friction_constants,
     initial_state,
     step,
-    step_float,
+    wheel_constants,
 )
 from tire_env.surfaces import Road, Surface, as_road
 
@@ -44,7 +45,7 @@ class QuasiStaticWorld:
         self.load_transfer = bool(load_transfer)
         self.road = as_road(road)
         self.model = WheelModel.from_vehicle(self.vehicle, load_transfer=self.load_transfer)
-        # model, dt, road, their constants, the road's one surface, last surface, its constants
+        # model, dt, road, their constants, the one-surface road's friction constants
         self._fast: list | None = None
         self.time = 0.0
         self.state: WheelState = initial_state(0.0, self.model)
@@ -85,57 +86,62 @@ class QuasiStaticWorld:
 
     def step(self, brake_cmd: float, drive_cmd: float = 0.0) -> tuple[WheelState, WheelOutputs]:
         """One physics step with the given brake and drive torque commands [N m]."""
-        road, model, dt = self.road, self.model, self.dt
         s = self.state
-        if type(s.v) is float:
-            # the fused float path with the (model, dt) constants held between steps
-            fast = self._constants(s)
-            surface = fast[5]
-            self.state, self.outputs = step_float(s, brake_cmd, drive_cmd, model, surface, dt,
-                                                  None, fast[3], fast[6])
-        else:
-            self.state, self.outputs = step(s, brake_cmd, drive_cmd, model,
-                                            road.surface_at(s.x), dt)
-        self.time += dt
+        if np.ndim(s.v) == 0:
+            return self.advance(1, brake_cmd, drive_cmd)
+        self.state, self.outputs = step(s, brake_cmd, drive_cmd, self.model,
+                                        self.road.surface_at(s.x), self.dt)
+        self.time += self.dt
         return self.state, self.outputs
 
-    def _constants(self, s: WheelState) -> list:
-        """The float path's constants of (model, dt) and of the surface under the wheel,
-        held between steps: [model, dt, road, float constants, the road's one surface or
-        None, surface, its friction constants]."""
+    def _constants(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The kernel's constants of (model, dt) and, on a one-surface road, the
+        surface's friction constants (None on a road of several), held between steps."""
         road, model, dt = self.road, self.model, self.dt
         fast = self._fast
         if fast is None or fast[0] is not model or fast[1] != dt or fast[2] is not road:
             uniform = isinstance(road, Road) and len(road.segments) == 1
-            fast = self._fast = [model, dt, road, float_constants(model, dt),
-                                 road.segments[0][1] if uniform else None, None, None]
-        surface = fast[4] if fast[4] is not None else road.surface_at(s.x)
-        if surface is not fast[5]:
-            fast[5], fast[6] = surface, friction_constants(surface)
-        return fast
+            fc = friction_constants(road.segments[0][1]) if uniform else None
+            fast = self._fast = [model, dt, road, wheel_constants(model, dt), fc]
+        return fast[3], fast[4]
 
     def advance(self, n: int, brake_cmd: float, drive_cmd: float = 0.0,
-                rows: list[tuple[float, ...]] | None = None
-                ) -> tuple[WheelState, WheelOutputs]:
-        """``n`` physics steps with the commands held: the same states as ``n`` calls of
-        :meth:`step`. On a one-surface road with float states they run in one loop
-        (:func:`~tire_env.physics.wheel.advance_float`). With ``rows`` each step appends
-        (time, angle, ω, a, a_x, wheel torque, v, Fz) after it."""
-        road, s = self.road, self.state
-        if type(s.v) is float and type(brake_cmd) is float and type(drive_cmd) is float \
-                and isinstance(road, Road) and len(road.segments) == 1:
-            fast = self._constants(s)
-            self.state, self.outputs, self.time = advance_float(
-                s, brake_cmd, drive_cmd, fast[3], fast[6], self.dt, n, self.time, rows)
+                rows: list[Any] | None = None) -> tuple[WheelState, WheelOutputs]:
+        """``n`` physics steps with the commands held (the kernel
+        :func:`tire_env.core.wheel.advance`; on a road of several surfaces one step at a
+        time, the surface looked up under the wheel before each). With ``rows`` each step
+        appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it."""
+        if n < 1:
+            raise ValueError(f"n must be >= 1 steps, got {n!r}")
+        if np.ndim(self.state.v) != 0:
+            for _ in range(n):
+                self.step(brake_cmd, drive_cmd)
+                if rows is not None:
+                    s, o = self.state, self.outputs
+                    rows.append((self.time, s.angle, s.omega, o.half_length, s.ax,
+                                 o.wheel_torque, s.v, o.fz))
             return self.state, self.outputs
-        for _ in range(n):
-            self.step(brake_cmd, drive_cmd)
-            if rows is not None:
-                s, o = self.state, self.outputs
-                rows.append((self.time, s.angle, s.omega, o.half_length, s.ax,
-                             o.wheel_torque, s.v, o.fz))
+        c, fc = self._constants()
+        st = np.array(self.state, dtype=np.float64)
+        out = np.empty(len(WheelOutputs._fields))
+        rec = np.empty((n, len(RECORD_FIELDS))) if rows is not None else _NO_ROWS
+        b, d = float(brake_cmd), float(drive_cmd)
+        if fc is not None:
+            self.time = kw.advance(st, out, c, fc, b, d, -1.0, n, self.time, rec)
+        else:
+            one = rec[:0] if rows is None else None
+            for k in range(n):
+                fck = friction_constants(self.road.surface_at(float(st[5])))
+                self.time = kw.advance(st, out, c, fck, b, d, -1.0, 1, self.time,
+                                       one if one is not None else rec[k:k + 1])
+        self.state, self.outputs = WheelState._make(st.tolist()), WheelOutputs._make(out.tolist())
+        if rows is not None:
+            rows.extend(rec.tolist())
         return self.state, self.outputs
 
     def snapshot(self) -> dict[str, Any]:
         """Plain-data copy of the world's mutable state (for pickling and tests)."""
         return {"time": self.time, "state": tuple(self.state), "outputs": tuple(self.outputs)}
+
+
+_NO_ROWS = np.zeros((0, len(RECORD_FIELDS)))
