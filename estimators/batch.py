@@ -57,12 +57,10 @@ from estimators.kalman import (
     KalmanParams,
     SteadyStateKF,
     discretize,
-    kf_predict,
-    kf_update,
     measurement_model,
-    nis,
     process_offset,
 )
+from estimators.kf_kernel import kf_step_batch
 from estimators.load_net import LoadNetwork
 from estimators.pipeline import (
     _KF_FAULTS,
@@ -1041,15 +1039,17 @@ class BatchEstimates(NamedTuple):
 
 class _FullFilter:
     """The full (covariance-propagating) filter of :class:`~estimators.kalman.NumpyKF`
-    for the wheels that need it, on the functional core of :mod:`estimators.kalman`,
-    without GNSS: a missing a_x or ω sample drops that row, as NumpyKF does."""
+    for the wheels that need it, on the same kernel
+    (:func:`~estimators.kf_kernel.kf_step_batch`), without GNSS: a missing a_x or ω sample
+    drops that row, as NumpyKF does."""
 
     def __init__(self, kp: KalmanParams, n: int) -> None:
         F, B, Q = discretize(kp)
-        self.F, self.Q = F, Q
-        self.B = np.hstack([B, process_offset(kp)[:, None]])
-        H, R, offset = measurement_model(kp, gnss=False)
-        self.H, self.R, self.offset = H, R, offset
+        B = np.hstack([B, process_offset(kp)[:, None]])
+        H, R, offset = measurement_model(kp, gnss=True)  # the GNSS row is never used
+        self.offset = offset
+        # the kernel's shared model: leading axis 1
+        self.model = tuple(np.ascontiguousarray(a[None]) for a in (F, B, Q, H, np.diag(R)))
         self.P0 = _steady_covariance(kp)
         self.P = np.zeros((n, 4, 4))
         self.last_torque = np.zeros(n)
@@ -1067,22 +1067,16 @@ class _FullFilter:
         a_ok, w_ok = np.isfinite(acc), np.isfinite(om)
         valid = tau_ok & a_ok & w_ok
         u = np.stack([last, np.ones(rows.size)], axis=1)
+        used = np.stack([a_ok, w_ok, np.zeros(rows.size, dtype=bool)], axis=1)
+        z = np.stack([np.where(a_ok, acc, 0.0) - self.offset[0],
+                      np.where(w_ok, om, 0.0) - self.offset[1], np.zeros(rows.size)], axis=1)
+        x_new = np.array(x, dtype=float)
         P = self.P[rows]
-        xp, Pp = kf_predict(x, P, self.F, self.B, u, self.Q)
-        x_new, P_new = xp.copy(), Pp.copy()
-        eps = np.zeros(rows.size)
+        eps = np.empty(rows.size)
+        kf_step_batch(x_new, P, *self.model, u, z, used, eps)
+        good = eps >= 0.0
         dof = a_ok.astype(np.int64) + w_ok
-        z = np.stack([acc - self.offset[0], om - self.offset[1]], axis=1)
-        for sel, cols in (((a_ok & w_ok), [0, 1]), ((a_ok & ~w_ok), [0]), ((~a_ok & w_ok), [1])):
-            if sel.any():
-                c = np.array(cols)
-                xs, Ps, y, S = kf_update(xp[sel], Pp[sel], z[sel][:, c], self.H[c],
-                                         self.R[np.ix_(c, c)])
-                x_new[sel], P_new[sel] = xs, Ps
-                eps[sel] = np.atleast_1d(nis(y, S))
-        good = np.isfinite(x_new).all(axis=1) & np.isfinite(P_new).all(axis=(1, 2))
-        x_new = np.where(good[:, None], x_new, x)
-        self.P[rows] = np.where(good[:, None, None], P_new, P)
+        self.P[rows] = P
         self.last_torque[rows] = np.where(good, last, before)
         return x_new, valid & good, np.where(good, eps, 0.0), np.where(good, dof, 0)
 

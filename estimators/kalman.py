@@ -37,16 +37,18 @@ nilpotent (A³ = 0), so the zero-order-hold discretization is exact in closed fo
 is a polynomial in dt (see :func:`discretize`, checked against Van Loan's method in the
 tests).
 
-Four forms of the same filter, all on the matrices of :func:`discretize` and
-:func:`measurement_model`:
+The filter's step is written once, as the compiled kernel of :mod:`estimators.kf_kernel`
+(predict, then the Joseph-form update of filterpy 2.0 on the rows present), on the
+matrices of :func:`discretize` and :func:`measurement_model`:
 
-* :func:`make_filterpy_filter` / :class:`SpeedFrictionKF` — the reference, on filterpy.
-* :class:`NumpyKF` — a pure-numpy twin on :func:`kf_predict` / :func:`kf_update`
-  (same Joseph-form update as filterpy 2.0; agrees with it to round-off).
-* :class:`BatchKF` — the twin over a leading batch axis N, per-env parameters and
-  per-env missing measurements (for the vector env).
-* :class:`SteadyStateKF` — the constant-gain filter; advances a window of k samples in
-  one matrix product (for speed).
+* :class:`NumpyKF` — one filter, sample by sample (:func:`~estimators.kf_kernel.kf_step`).
+* :class:`BatchKF` — N filters, per-env parameters and per-env missing measurements
+  (:func:`~estimators.kf_kernel.kf_step_batch`).
+* :class:`SteadyStateKF` — the constant-gain form of the same filter; advances a window
+  of k samples in one matrix product (for speed).
+
+filterpy's ``KalmanFilter`` configured on the same matrices is the tests' reference
+(tests/filterpy_reference.py); the package does not import it.
 
 Observability (read this before trusting v̂): with z = [a_x, ω] alone the body speed v
 is *not* observable. It enters neither the measurements nor the dynamics of the other
@@ -70,8 +72,9 @@ from typing import Any, Literal, NamedTuple
 
 import numpy as np
 import scipy.linalg
-from filterpy.kalman import KalmanFilter
 from numpy.typing import ArrayLike, NDArray
+
+from estimators.kf_kernel import kf_step, kf_step_batch
 
 __all__ = [
     "GRAVITY",
@@ -84,7 +87,6 @@ __all__ = [
     "STATE_NAMES",
     "KalmanParams",
     "NumpyKF",
-    "SpeedFrictionKF",
     "SteadyStateGain",
     "SteadyStateKF",
     "WindowResult",
@@ -95,9 +97,6 @@ __all__ = [
     "encoder_omega_noise_std",
     "initial_covariance",
     "initial_state",
-    "kf_predict",
-    "kf_update",
-    "make_filterpy_filter",
     "mean_nis_band",
     "measurement_model",
     "nis",
@@ -478,120 +477,7 @@ def initial_covariance(
     ])
 
 
-# --------------------------------------------------------------------------- functional core
-
-
-def kf_predict(
-    x: FloatArray, P: FloatArray, F: FloatArray, B: FloatArray, u: FloatArray, Q: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """Kalman prediction (eq. 6); broadcasts over leading batch axes.
-
-    Args:
-        x: State (..., n).
-        P: Covariance (..., n, n).
-        F: State transition (..., n, n).
-        B: Input matrix (..., n, p).
-        u: Input (..., p).
-        Q: Process noise (..., n, n).
-
-    Returns:
-        Prior x (..., n), P (..., n, n).
-    """
-    if x.ndim == 1 and F.ndim == 2 and B.ndim == 2:
-        # x = F x + B u
-        x = F @ x + B @ u
-        # P = F P F' + Q
-        P = F @ P @ F.T + Q
-        return x, P
-    # the same, batched
-    if F.ndim == 2 and B.ndim == 2:
-        x = x @ F.T + u @ B.T
-    else:
-        x = np.einsum("...ij,...j->...i", F, x) + np.einsum("...ij,...j->...i", B, u)
-    P = F @ P @ _mT(F) + Q
-    return x, P
-
-
-def _mT(a: FloatArray) -> FloatArray:
-    """Contiguous transpose of the last two axes (batched matmul is 2× faster on it)."""
-    return np.ascontiguousarray(np.swapaxes(a, -1, -2))
-
-
-def _inv_small(S: FloatArray) -> FloatArray:
-    """Batched inverse of (..., m, m), closed form (adjugate / determinant) for m <= 3."""
-    m = S.shape[-1]
-    if m == 1:
-        return 1.0 / S
-    if m == 2:
-        a, b, c, d = S[..., 0, 0], S[..., 0, 1], S[..., 1, 0], S[..., 1, 1]
-        adj = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2)
-        return adj / (a * d - b * c)[..., None, None]
-    if m == 3:
-        cof = np.empty_like(S)
-        for i in range(3):
-            for j in range(3):
-                r0, r1 = (i + 1) % 3, (i + 2) % 3
-                c0, c1 = (j + 1) % 3, (j + 2) % 3
-                cof[..., j, i] = S[..., r0, c0] * S[..., r1, c1] - S[..., r0, c1] * S[..., r1, c0]
-        det = np.sum(S[..., 0, :] * cof[..., :, 0], axis=-1)
-        return cof / det[..., None, None]
-    return np.linalg.inv(S)
-
-
-def kf_update(
-    x: FloatArray, P: FloatArray, z: FloatArray, H: FloatArray, R: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Kalman correction (eq. 7) in Joseph form, as filterpy 2.0; broadcasts over batches.
-
-    Batched inputs invert S in closed form (m <= 3) instead of LAPACK, equal to round-off.
-
-    Args:
-        x: Prior state (..., n).
-        P: Prior covariance (..., n, n).
-        z: Measurement minus its known offset (..., m).
-        H: Measurement matrix (..., m, n).
-        R: Measurement noise (..., m, m).
-
-    Returns:
-        Posterior x, posterior P, innovation y (..., m), innovation covariance S (..., m, m).
-    """
-    return _kf_update(x, P, z, H, R)[:4]
-
-
-_EYE = {n: np.eye(n) for n in range(1, 9)}
-
-
-def _kf_update(
-    x: FloatArray, P: FloatArray, z: FloatArray, H: FloatArray, R: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """:func:`kf_update`, also returning S⁻¹."""
-    n = P.shape[-1]
-    I = _EYE[n] if n in _EYE else np.eye(n)  # noqa: E741
-    if x.ndim == 1 and P.ndim == 2 and H.ndim == 2 and R.ndim == 2:
-        # y = z − H x
-        y = z - H @ x
-        PHT = P @ H.T
-        # S = H P H' + R
-        S = H @ PHT + R
-        SI = np.linalg.inv(S)
-        # K = P H' S⁻¹
-        K = PHT @ SI
-        # x = x + K y
-        x = x + K @ y
-        # P = (I − K H) P (I − K H)' + K R K'
-        I_KH = I - K @ H
-        P = I_KH @ P @ I_KH.T + K @ R @ K.T
-        return x, P, y, S, SI
-    # the same, batched (closed-form inverse of the small S)
-    y = z - np.einsum("...ij,...j->...i", H, x)
-    PHT = P @ _mT(H)
-    S = H @ PHT + R
-    SI = _inv_small(S)
-    K = PHT @ SI
-    x = x + np.einsum("...ij,...j->...i", K, y)
-    I_KH = I - K @ H
-    P = I_KH @ P @ _mT(I_KH) + K @ R @ _mT(K)
-    return x, P, y, S, SI
+# --------------------------------------------------------------------------- helpers
 
 
 def nis(innovation: ArrayLike, S: ArrayLike) -> FloatArray | float:
@@ -727,7 +613,7 @@ class BatchKFStep:
     torque_valid: NDArray[np.bool_]  # (N,)
 
 
-# --------------------------------------------------------------------------- filterpy form
+# --------------------------------------------------------------------------- the filter
 
 
 def _initial(
@@ -750,44 +636,6 @@ def _augmented_B(params: KalmanParams) -> tuple[FloatArray, FloatArray, FloatArr
     if params.accel_input:
         cols.append(accel_input_column(params)[:, None])
     return F, np.hstack(cols), Q
-
-
-def make_filterpy_filter(
-    params: KalmanParams,
-    v0: float | None,
-    omega0: float,
-    *,
-    torque0: float = 0.0,
-    P0: ArrayLike | None = None,
-    gnss: bool = True,
-) -> KalmanFilter:
-    """A ``filterpy.kalman.KalmanFilter`` configured on this model (the reference form).
-
-    filterpy has no affine terms, so: the input is ``u = [[τ], [1]]`` with
-    ``kf.B = [B | c]`` (c from :func:`process_offset`; the vehicle form appends a_x to u
-    and its column to B), and the measurement offset of
-    :func:`measurement_model` must be subtracted from z before ``kf.update`` (as
-    :class:`SpeedFrictionKF` does).
-
-    Args:
-        params: Filter parameters.
-        v0: Initial speed [m/s]; ``None`` means free rolling R·ω₀.
-        omega0: Initial wheel speed [rad/s].
-        torque0: Initial net torque [N m] (sets Fx₀ by the torque balance).
-        P0: Initial covariance (4, 4); default :func:`initial_covariance`.
-        gnss: Configure H, R with the GNSS row (dim_z = 3) or without (dim_z = 2).
-
-    Returns:
-        The configured filter.
-    """
-    x0, P = _initial(params, v0, omega0, torque0, P0)
-    H, R, _ = measurement_model(params, gnss)
-    kf = KalmanFilter(dim_x=N_STATE, dim_z=H.shape[0], dim_u=3 if params.accel_input else 2)
-    kf.F, kf.B, kf.Q = _augmented_B(params)
-    kf.H, kf.R = H, R
-    kf.x = x0[:, None].copy()
-    kf.P = P.copy()
-    return kf
 
 
 class _FilterBase:
@@ -848,16 +696,20 @@ class _FilterBase:
         return np.array([self._last_torque, 1.0]), z, bits, valid, torque_valid
 
 
-class SpeedFrictionKF(_FilterBase):
-    """The reference filter: filterpy's ``KalmanFilter`` on the model of this module.
+
+
+class NumpyKF(_FilterBase):
+    """The speed and friction filter, one wheel, sample by sample (the compiled kernel
+    :func:`~estimators.kf_kernel.kf_step`; the name is historical).
 
     ``step`` predicts with the torque, then updates with the measurements present
-    (None or NaN entries are skipped; with none, it only predicts). See the module
-    docstring for the observability of v without GNSS.
+    (None or NaN entries are skipped; with none, it only predicts). Agrees with filterpy
+    to round-off (tested to 1e-9 over long runs with dropouts and GNSS samples). See the
+    module docstring for the observability of v without GNSS.
 
     Args:
         params: Filter parameters.
-        v0: Initial speed [m/s]; ``None`` means free rolling R·ω₀ (:func:`initial_state`).
+        v0: Initial speed [m/s]; ``None`` means free rolling R·ω₀.
         omega0: Initial wheel speed [rad/s].
         torque0: Initial net torque [N m]; also the fallback for a NaN first torque.
         P0: Initial covariance (4, 4); default :func:`initial_covariance`.
@@ -873,17 +725,23 @@ class SpeedFrictionKF(_FilterBase):
         P0: ArrayLike | None = None,
     ) -> None:
         super().__init__(params, torque0)
-        self.kf = make_filterpy_filter(params, v0, omega0, torque0=torque0, P0=P0, gnss=True)
+        self._r = np.ascontiguousarray(np.diag(self._R))
+        x, P = _initial(params, v0, omega0, torque0, P0)
+        self._x, self._P = np.ascontiguousarray(x), np.ascontiguousarray(P)
 
     @property
     def x(self) -> FloatArray:
-        """Current state estimate (4,)."""
-        return self.kf.x[:, 0].copy()
+        """Current state estimate (4,); assignable (e.g. a known input applied outside)."""
+        return self._x.copy()
+
+    @x.setter
+    def x(self, value: ArrayLike) -> None:
+        self._x = np.ascontiguousarray(_state_input("x", value, (N_STATE,)))
 
     @property
     def P(self) -> FloatArray:
         """Current covariance (4, 4)."""
-        return np.array(self.kf.P, dtype=float)
+        return self._P.copy()
 
     def step(
         self,
@@ -904,88 +762,13 @@ class SpeedFrictionKF(_FilterBase):
             The posterior and the update's NIS and flags.
         """
         u, z, bits, valid, torque_valid = self._inputs(torque, accel, omega, gnss_speed)
-        rows, H, R, used = self._subsets[bits]
-        kf = self.kf
-        x_prev, P_prev = kf.x.copy(), kf.P.copy()
-        kf.predict(u=u[:, None])
-        if rows.size:
-            kf.update(z[rows][:, None], R=R, H=H)
-            eps = float(nis(kf.y, kf.S))
-        else:
-            kf.update(None)
-            eps = 0.0
-        if not math.isfinite(kf.x.sum() + kf.P.sum()):  # NaN/inf (or absurd size): reject
-            kf.x, kf.P = x_prev, P_prev
+        rows, _, _, used = self._subsets[bits]
+        eps = kf_step(self._x, self._P, self._F, self._B, u, self._Q, self._H, self._r, z,
+                      used)
+        if eps < 0.0:  # NaN/inf anywhere (or absurd size): rejected, the state held
             self._reject()
             valid, used, rows, eps = False, np.zeros(3, dtype=bool), rows[:0], 0.0
-        return KFStep(kf.x[:, 0].copy(), eps, int(rows.size), used, valid, torque_valid)
-
-
-# --------------------------------------------------------------------------- numpy twin
-
-
-class NumpyKF(_FilterBase):
-    """Pure-numpy twin of :class:`SpeedFrictionKF` (same API, same numbers).
-
-    Built on :func:`kf_predict` / :func:`kf_update`; agrees with filterpy to round-off
-    (tested to 1e-9 over long runs with dropouts and GNSS samples).
-
-    Args:
-        params: Filter parameters.
-        v0: Initial speed [m/s]; ``None`` means free rolling R·ω₀.
-        omega0: Initial wheel speed [rad/s].
-        torque0: Initial net torque [N m]; also the fallback for a NaN first torque.
-        P0: Initial covariance (4, 4); default :func:`initial_covariance`.
-    """
-
-    def __init__(
-        self,
-        params: KalmanParams,
-        v0: float | None,
-        omega0: float,
-        *,
-        torque0: float = 0.0,
-        P0: ArrayLike | None = None,
-    ) -> None:
-        super().__init__(params, torque0)
-        self._x, self._P = _initial(params, v0, omega0, torque0, P0)
-
-    @property
-    def x(self) -> FloatArray:
-        """Current state estimate (4,); assignable (e.g. a known input applied outside)."""
-        return self._x.copy()
-
-    @x.setter
-    def x(self, value: ArrayLike) -> None:
-        self._x = _state_input("x", value, (N_STATE,)).copy()
-
-    @property
-    def P(self) -> FloatArray:
-        """Current covariance (4, 4)."""
-        return self._P.copy()
-
-    def step(
-        self,
-        torque: float | None,
-        accel: float | None,
-        omega: float | None,
-        gnss_speed: float | None = None,
-    ) -> KFStep:
-        """Advance one sample; see :meth:`SpeedFrictionKF.step`."""
-        u, z, bits, valid, torque_valid = self._inputs(torque, accel, omega, gnss_speed)
-        rows, H, R, used = self._subsets[bits]
-        x, P = kf_predict(self._x, self._P, self._F, self._B, u, self._Q)
-        eps = 0.0
-        if rows.size:
-            x, P, y, _, SI = _kf_update(x, P, z[rows], H, R)
-            # ε = y' S⁻¹ y
-            eps = float(y @ SI @ y)
-        if math.isfinite(x.sum() + P.sum()):  # NaN/inf anywhere (or absurd size): reject
-            self._x, self._P = x, P
-        else:
-            self._reject()
-            valid, used, rows, eps = False, np.zeros(3, dtype=bool), rows[:0], 0.0
-        return KFStep(self._x.copy(), eps, int(rows.size), used, valid, torque_valid)
+        return KFStep(self._x.copy(), float(eps), int(rows.size), used, valid, torque_valid)
 
 
 # --------------------------------------------------------------------------- batched
@@ -1022,10 +805,10 @@ def _batch_model(params: KalmanParams) -> tuple[FloatArray, ...]:
 class BatchKF:
     """N independent filters advanced together (x (N, 4), P (N, 4, 4)).
 
-    Same equations and numbers as N :class:`NumpyKF` runs (tested to 1e-9). Parameters are
-    shared (one :class:`KalmanParams`) or per env (a sequence of N). Missing measurements
-    are per env: a NaN entry skips that row for that env only (exactly: the row of H is
-    zeroed, its innovation set to 0 and its S block to identity, so the gain column is 0).
+    The same kernel as :class:`NumpyKF` for each env
+    (:func:`~estimators.kf_kernel.kf_step_batch`). Parameters are shared (one
+    :class:`KalmanParams`) or per env (a sequence of N). Missing measurements are per env:
+    a NaN entry skips that row for that env only.
 
     Args:
         params: One KalmanParams for all envs, or a sequence of N.
@@ -1141,32 +924,23 @@ class BatchKF:
         valid = torque_valid & ~invalid_given.any(axis=-1)
 
         u = np.stack([self._last_torque, np.ones(n)], axis=-1)
-        x, P = kf_predict(self._x, self._P, self._F, self._B, u, self._Q)
-        rows = np.flatnonzero(used.any(axis=0))
-        eps = np.zeros(n)
-        if rows.size:
-            mask = used[:, rows]
-            H, r, o = self._H[..., rows, :], self._r[..., rows], self._offset[..., rows]
-            if mask.all():  # every env has the same rows: shared H, R broadcast
-                z_eff = z[:, rows] - o
-            else:  # exact masking: zero H row, zero innovation, unit S block → zero gain column
-                z_eff = np.where(mask, np.where(mask, z[:, rows], 0.0) - o, 0.0)
-                H = H * mask[..., None]
-                r = np.where(mask, r, 1.0)
-            R = r[..., None] * np.eye(rows.size)
-            x, P, y, _, SI = _kf_update(x, P, z_eff, H, R)
-            # ε = y' S⁻¹ y
-            eps = np.einsum("...i,...ij,...j->...", y, SI, y)
-        if not math.isfinite(x.sum() + P.sum()):  # some env is non-finite: keep its old state
-            good = np.isfinite(x).all(axis=-1) & np.isfinite(P).all(axis=(-1, -2))
-            x[~good], P[~good] = self._x[~good], self._P[~good]
+        z_eff = np.where(used, np.where(used, z, 0.0) - self._offset, 0.0)
+        eps = np.empty(n)
+        kf_step_batch(self._x, self._P, *self._kernel_model(), u, z_eff, used, eps)
+        good = eps >= 0.0
+        if not good.all():  # some env is non-finite: the kernel kept its old state
             self._last_torque[~good] = torque_before[~good]
             valid = valid & good
             used = used & good[:, None]
             eps = np.where(good, eps, 0.0)
-        self._x, self._P = x, P
-        return BatchKFStep(x.copy(), np.asarray(eps, dtype=float), used.sum(axis=-1),
-                           used, valid, torque_valid)
+        return BatchKFStep(self._x.copy(), eps, used.sum(axis=-1), used, valid, torque_valid)
+
+    def _kernel_model(self) -> tuple[FloatArray, ...]:
+        """F, B, Q, H, r with a leading axis of N (per-env) or 1 (shared) for the kernel."""
+        arrays = (self._F, self._B, self._Q, self._H, self._r)
+        if self._plist is None:
+            return tuple(np.ascontiguousarray(a[None]) for a in arrays)
+        return arrays
 
 
 # --------------------------------------------------------------------------- steady state
@@ -1213,14 +987,18 @@ def steady_state_gain(
     H, R, _ = _steady_measurements(params)
     nz = H.shape[0]
     if method == "iterate":
-        P = initial_covariance(params, 0.0)
+        P = np.ascontiguousarray(initial_covariance(params, 0.0))
         K_old = np.zeros((N_STATE, nz))
-        zeros = np.zeros(N_STATE)
+        # the filter's own step (the kernel) propagates P; x stays 0 without inputs
+        H3, R3, _ = measurement_model(params, gnss=True)
+        r3 = np.ascontiguousarray(np.diag(R3))
+        used = np.array([not params.accel_input, True, False])
+        x0, b0, u0, z0 = np.zeros(N_STATE), np.zeros((N_STATE, 1)), np.zeros(1), np.zeros(3)
         for it in range(1, max_iter + 1):
-            P = F @ P @ F.T + Q
-            _, P_post, _, S = kf_update(zeros, P, np.zeros(nz), H, R)
-            K = P @ H.T @ np.linalg.inv(S)
-            P = P_post
+            Pp = F @ P @ F.T + Q
+            S = H @ Pp @ H.T + R
+            K = Pp @ H.T @ np.linalg.inv(S)
+            kf_step(x0, P, F, b0, u0, Q, H3, r3, z0, used)
             if np.max(np.abs(K - K_old) / np.maximum(np.abs(K), 1e-300)) < tol:
                 return SteadyStateGain(K, S, it)
             K_old = K

@@ -64,7 +64,7 @@ later the steady-state path takes over again. Without a fault none of this chang
 number of the estimates (tested against ``detect_faults=False``); it costs ≈10 µs per
 control step.
 
-Depends on numpy, filterpy (through the Kalman module) and the exported load-network
+Depends on numpy, scipy and numba (through the Kalman module) and the exported load-network
 weights only; it never imports ``tire_env``, so it runs on logged data.
 """
 

@@ -1,7 +1,8 @@
 """Benchmark the Kalman filter forms of estimators/kalman.py.
 
-Prints µs per filter step (median over repeats) for the filterpy reference, the numpy
-twin, the steady-state window path (per sample, window of k), and the batched forms at
+Prints µs per filter step (median over repeats) for the filterpy reference of the tests
+(tests/filterpy_reference.py; needs the dev extra), the compiled filter, the steady-state
+window path (per sample, window of k), and the batched forms at
 N envs (per batch call, per env-sample and per env control step of k samples).
 
     python scripts/bench_kalman.py [--n-env 4096] [--window 10] [--repeats 7] [--json PATH]
@@ -13,6 +14,7 @@ import argparse
 import json
 import platform
 import statistics
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,10 +25,12 @@ from estimators.kalman import (
     BatchKF,
     KalmanParams,
     NumpyKF,
-    SpeedFrictionKF,
     SteadyStateKF,
     initial_state,
 )
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from filterpy_reference import SpeedFrictionKF  # noqa: E402  (the tests' reference)
 
 PARAMS = KalmanParams(mass=375.0, radius=0.31, inertia=1.2, resistive_force=44.1)
 
@@ -88,7 +92,7 @@ def main(argv: list[str] | None = None) -> None:
     res = run(args.n_env, args.window, args.repeats)
     lines = [
         ("filterpy (SpeedFrictionKF.step)", res["filterpy_us_per_step"], "µs/step"),
-        ("NumpyKF.step", res["numpy_us_per_step"], "µs/step"),
+        ("NumpyKF.step (the compiled kernel)", res["numpy_us_per_step"], "µs/step"),
         (f"SteadyStateKF window of {args.window}", res["steady_state_us_per_window"],
          "µs/window"),
         ("SteadyStateKF per sample", res["steady_state_us_per_sample"], "µs/sample"),

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import scipy.linalg
+from filterpy_reference import SpeedFrictionKF, make_filterpy_filter
 from numpy.typing import NDArray
 
 from estimators.kalman import (
@@ -25,7 +26,6 @@ from estimators.kalman import (
     BatchKF,
     KalmanParams,
     NumpyKF,
-    SpeedFrictionKF,
     SteadyStateKF,
     continuous_model,
     discretize,
@@ -33,7 +33,6 @@ from estimators.kalman import (
     encoder_omega_noise_std,
     initial_covariance,
     initial_state,
-    make_filterpy_filter,
     mean_nis_band,
     measurement_model,
     nis,

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from filterpy_reference import SpeedFrictionKF
 
 from estimators.kalman import (
     KalmanParams,
     NumpyKF,
-    SpeedFrictionKF,
     SteadyStateKF,
     steady_state_gain,
 )

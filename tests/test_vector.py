@@ -9,13 +9,14 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from filterpy_reference import SpeedFrictionKF
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 
 import tire_env  # noqa: F401  (registers the ids)
 from estimators.batch import BatchPatchTracker, estimate_revolutions
 from estimators.contact_patch import REASONS, ContactPatchTracker
-from estimators.kalman import BatchKF, KalmanParams, SpeedFrictionKF, SteadyStateKF
+from estimators.kalman import BatchKF, KalmanParams, SteadyStateKF
 from tire_env.envs.vector import ABSVectorEnv, TractionVectorEnv, WheelVectorEnv
 from tire_env.surfaces import Road
 

@@ -1,32 +1,9 @@
-"""The one compilation switch of the core: :func:`njit`.
-
-Every kernel of :mod:`tire_env.core` is plain scalar Python compiled by numba with
-``njit(cache=True, nogil=True)`` (no ``fastmath``: the kernels keep IEEE semantics, so a
-compiled and an uncompiled run give the same floats up to the libm of the platform).
-Compiled code is cached next to the sources (``__pycache__``), so only the first import on
-a machine pays the compilation (docs/benchmarks.md, "Import and first step").
-
-Where numba is not installed, or with ``NUMBA_DISABLE_JIT=1`` (numba's own switch), the
-same functions run as ordinary Python: slowly, with the same results.
-"""
+"""The core's compilation switch: :func:`estimators._jit.njit` (the estimators' kernels
+and the simulator's are compiled the same way; ``estimators`` never imports ``tire_env``,
+so the switch lives there)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from estimators._jit import JIT, njit
 
-try:  # pragma: no cover - exercised by the environment, not by a branch of the tests
-    import numba as _numba
-except ImportError:  # pragma: no cover
-    _numba = None
-
-JIT = _numba is not None and not _numba.config.DISABLE_JIT
-"""True when the kernels are compiled (numba importable and not disabled)."""
-
-
-def njit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Compile ``fn`` with ``numba.njit(cache=True, nogil=True)``, or return it unchanged
-    where numba is missing (numba itself honours ``NUMBA_DISABLE_JIT``)."""
-    if _numba is None:  # pragma: no cover
-        return fn
-    return _numba.njit(cache=True, nogil=True)(fn)
+__all__ = ["JIT", "njit"]
