@@ -1067,7 +1067,8 @@ class WheelVectorEnv(VectorEnv):
         real = not self._real.ideal
         if real and self._real.vibration_density:
             names = self._roads.surface_names(self._roads.segment(self.state.x))
-            self._texture = np.array([texture_of(nm) for nm in names.tolist()]) \
+            uniq, inv = np.unique(names, return_inverse=True)  # a few surfaces, N wheels
+            self._texture = np.array([texture_of(nm) for nm in uniq.tolist()])[inv] \
                 * tire_vibration_factor(self.vehicle.tire.radius)
         for g, rows in groups:
             phi, w = rec["angle"][rows], rec["omega"][rows]
