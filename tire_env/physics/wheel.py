@@ -46,7 +46,6 @@ from tire_env._validation import check_real
 from tire_env.core import wheel as kw
 from tire_env.core.layout import (
     FRICTION_FIELDS,
-    RECORD_FIELDS,
     TIRE_FIELDS,
     WHEEL_FIELDS,
     friction_constants,
@@ -214,12 +213,13 @@ def step(s: WheelState, brake_cmd: Any, drive_cmd: Any, model: WheelModel, f: Fr
         arrays of the batch's shape.
     """
     if np.ndim(s.v) == 0:
-        st = np.array(s, dtype=np.float64)
-        out = np.empty(len(WheelOutputs._fields))
         fz_in = -1.0 if normal_load is None else float(normal_load)
-        kw.advance(st, out, wheel_constants(model, dt), friction_constants(f).reshape(-1),
-                   float(brake_cmd), float(drive_cmd), fz_in, 1, 0.0, _NO_ROWS)
-        return WheelState._make(st.tolist()), WheelOutputs._make(out.tolist())
+        (v, w, u, brake, drive, x, ax, angle, fz, fx, mu, a, torque, r_e) = kw.substep(
+            *map(float, s), float(brake_cmd), float(drive_cmd), fz_in,
+            wheel_constants(model, dt), _friction_vector(f))
+        slip = (r_e * w - v) / (v if v > SPEED_EPS else SPEED_EPS)
+        return (WheelState(v, w, u, brake, drive, x, ax, angle),
+                WheelOutputs(fz, fx, mu, slip, a, torque, r_e))
     shape = np.shape(s.v)
     n = int(np.prod(shape))
     st = np.stack([np.broadcast_to(np.asarray(x, dtype=np.float64), shape).reshape(n)
@@ -240,7 +240,24 @@ def _flat(x: Any, shape: tuple[int, ...]) -> np.ndarray:
                                 ).reshape(-1)
 
 
-_NO_ROWS = np.zeros((0, len(RECORD_FIELDS)))
+_FRICTION: dict[int, tuple[Any, np.ndarray]] = {}
+
+
+def _friction_vector(f: Friction) -> np.ndarray:
+    """:func:`~tire_env.core.layout.friction_constants` of one surface, cached per object
+    (surfaces are frozen; a tuple of arrays is not cached)."""
+    if isinstance(f, tuple):
+        return friction_constants(f).reshape(-1)
+    hit = _FRICTION.get(id(f))
+    if hit is not None and hit[0] is f:
+        return hit[1]
+    vec = friction_constants(f).reshape(-1)
+    if len(_FRICTION) >= 256:
+        _FRICTION.clear()
+    _FRICTION[id(f)] = (f, vec)
+    return vec
+
+
 _NO_BATCH_ROWS = np.zeros((5, 0, 0))
 
 

@@ -19,6 +19,7 @@ from tire_env.physics.wheel import (
     WheelModel,
     WheelOutputs,
     WheelState,
+    _friction_vector,
     initial_state,
     step,
     wheel_constants,
@@ -131,7 +132,7 @@ class QuasiStaticWorld:
         else:
             one = rec[:0] if rows is None else None
             for k in range(n):
-                fck = friction_constants(self.road.surface_at(float(st[5])))
+                fck = _friction_vector(self.road.surface_at(float(st[5])))
                 self.time = kw.advance(st, out, c, fck, b, d, -1.0, 1, self.time,
                                        one if one is not None else rec[k:k + 1])
         self.state, self.outputs = WheelState._make(st.tolist()), WheelOutputs._make(out.tolist())
