@@ -184,6 +184,23 @@ def advance(s: np.ndarray, o: np.ndarray, c: np.ndarray, fc: np.ndarray, brake_c
 
 
 @njit
+def advance_one(v: float, w: float, u: float, brake: float, drive: float, x: float,
+                ax: float, angle: float, brake_cmd: float, drive_cmd: float, fz_in: float,
+                n: int, time: float, c: np.ndarray, fc: np.ndarray, rec: np.ndarray
+                ) -> tuple[float, float, float, float, float, float, float, float, float,
+                           float, float, float, float, float, float, float]:
+    """:func:`advance` on a state passed and returned as floats (what the single env's
+    world holds): returns the state (:data:`~tire_env.core.layout.STATE_FIELDS`), the
+    outputs (:data:`~tire_env.core.layout.OUTPUT_FIELDS`) and the advanced time."""
+    s = np.empty(8)
+    o = np.empty(7)
+    s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7] = v, w, u, brake, drive, x, ax, angle
+    time = advance(s, o, c, fc, brake_cmd, drive_cmd, fz_in, n, time, rec)
+    return (s[0], s[1], s[2], s[3], s[4], s[5], s[6], s[7], o[0], o[1], o[2], o[3], o[4],
+            o[5], o[6], time)
+
+
+@njit
 def advance_batch(s: np.ndarray, o: np.ndarray, c: np.ndarray, fc: np.ndarray,
                   brake_cmd: np.ndarray, drive_cmd: np.ndarray, fz_in: np.ndarray, n: int,
                   rec: np.ndarray) -> None:

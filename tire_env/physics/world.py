@@ -114,7 +114,8 @@ class QuasiStaticWorld:
         appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it."""
         if n < 1:
             raise ValueError(f"n must be >= 1 steps, got {n!r}")
-        if np.ndim(self.state.v) != 0:
+        v0 = self.state.v
+        if type(v0) is not float and np.ndim(v0) != 0:  # a batch of arrays: step by step
             for _ in range(n):
                 self.step(brake_cmd, drive_cmd)
                 if rows is not None:
@@ -123,19 +124,19 @@ class QuasiStaticWorld:
                                  o.wheel_torque, s.v, o.fz))
             return self.state, self.outputs
         c, fc = self._constants()
-        st = np.array(self.state, dtype=np.float64)
-        out = np.empty(len(WheelOutputs._fields))
         rec = np.empty((n, len(RECORD_FIELDS))) if rows is not None else _NO_ROWS
         b, d = float(brake_cmd), float(drive_cmd)
+        s = tuple(map(float, self.state))
         if fc is not None:
-            self.time = kw.advance(st, out, c, fc, b, d, -1.0, n, self.time, rec)
+            r = kw.advance_one(*s, b, d, -1.0, n, self.time, c, fc, rec)
         else:
-            one = rec[:0] if rows is None else None
             for k in range(n):
-                fck = _friction_vector(self.road.surface_at(float(st[5])))
-                self.time = kw.advance(st, out, c, fck, b, d, -1.0, 1, self.time,
-                                       one if one is not None else rec[k:k + 1])
-        self.state, self.outputs = WheelState._make(st.tolist()), WheelOutputs._make(out.tolist())
+                fck = _friction_vector(self.road.surface_at(s[5]))
+                r = kw.advance_one(*s, b, d, -1.0, 1, self.time, c, fck,
+                                   _NO_ROWS if rows is None else rec[k:k + 1])
+                s, self.time = r[:8], r[15]
+        self.state, self.outputs = _state(r[:8]), _outputs(r[8:15])
+        self.time = r[15]
         if rows is not None:
             rows.extend(rec.tolist())
         return self.state, self.outputs
@@ -146,3 +147,5 @@ class QuasiStaticWorld:
 
 
 _NO_ROWS = np.zeros((0, len(RECORD_FIELDS)))
+_state = WheelState._make
+_outputs = WheelOutputs._make
