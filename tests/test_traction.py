@@ -309,3 +309,32 @@ def test_compare_task_traction_rejects_speeds_above_the_target(capsys: Any) -> N
         main(["compare", "--task", "traction", "--speeds", "60"])
     assert err.value.code == 2
     assert "speed 60.0 km/h is not valid for the traction task" in capsys.readouterr().err
+
+
+def test_a_truncated_launch_carries_its_episode_metrics() -> None:
+    """Full throttle on ice spins (μ falls with the sliding speed) and never reaches the
+    target: the env truncates the launch at its own time limit, and the last info holds
+    the episode metrics (in the vector env too)."""
+    from tire_env.envs.traction_env import LAUNCH_TIME_LIMIT
+
+    env = gym.make("tire_env/Traction-v0", surface="ice", observation="true")
+    assert env.spec.max_episode_steps is None  # the task's own limit, not a wrapper's
+    env.reset(seed=0)
+    steps, info, trunc, term = 0, {}, False, False
+    while not (term or trunc):
+        _, _, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
+        steps += 1
+        if not (term or trunc):
+            assert "episode_metrics" not in info
+    assert trunc and not term
+    assert steps == round(LAUNCH_TIME_LIMIT * 100)  # 100 Hz control steps
+    m = info["episode_metrics"]
+    assert m["beyond_peak_time"] > 0.9 * LAUNCH_TIME_LIMIT  # spinning all along
+    venv = gym.make_vec("tire_env/Traction-v0", num_envs=2,
+                        vectorization_mode="vector_entry_point",
+                        surface="ice", observation="true")
+    venv.reset(seed=0)
+    for k in range(steps):
+        _, _, term_v, trunc_v, info_v = venv.step(np.ones((2, 1), dtype=np.float32))
+        assert not term_v.any() and trunc_v.all() == (k == steps - 1)
+    assert "episode_metrics" in info_v

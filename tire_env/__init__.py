@@ -11,12 +11,12 @@ import gymnasium as gym
 
 __version__ = "0.1.0"
 
-MAX_EPISODE_STEPS = 6000
-"""Registered time limit of ``tire_env/Traction-v0``: 60 s at the default control rate of
-100 Hz. ``tire_env/ABS-v0`` registers none: a stop ends itself at standstill or at its
-own time limit, scaled from the stop's physical bound (:data:`tire_env.envs.abs_env.
-STOP_TIME_FACTOR`), so a real stop is never cut at a fixed 60 s."""
-REGISTERED_STEPS = {"tire_env/ABS-v0": None, "tire_env/Traction-v0": MAX_EPISODE_STEPS}
+REGISTERED_STEPS = {"tire_env/ABS-v0": None, "tire_env/Traction-v0": None}
+"""Registered ``max_episode_steps`` of each id: none. Each task truncates itself, so the
+last step's ``info["episode_metrics"]`` is there when it does: a stop at its own time
+limit, scaled from the stop's physical bound (:data:`tire_env.envs.abs_env.
+STOP_TIME_FACTOR`), so a real stop is never cut at a fixed 60 s; a launch after
+:data:`tire_env.envs.traction_env.LAUNCH_TIME_LIMIT` (60 s)."""
 
 ENV_IDS = ("tire_env/ABS-v0", "tire_env/Traction-v0")
 

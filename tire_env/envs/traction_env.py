@@ -11,6 +11,9 @@ from tire_env._validation import check_real
 from tire_env.envs.base import WheelEnv
 from tire_env.metrics import LaunchBody, ideal_launch, launch_limit, peak_at
 
+LAUNCH_TIME_LIMIT = 60.0
+"""A launch not at the target speed after this long is truncated [s] (what the 6000
+registered steps were at the default 100 Hz; now at any control rate)."""
 SPIN_SLIP = 0.5
 """A driven wheel with slip above this is counted as spinning (the reward's penalty)."""
 BEYOND_PEAK_SHARE = 0.5
@@ -77,7 +80,8 @@ class TractionEnv(WheelEnv):
     (κ > κ*(v) + max(κ*/2, 0.05), :func:`beyond_peak_slip`), the
     longest run beyond it, and the energy dissipated in the contact ∫|Fx·(R_e·ω − v)| dt
     (sampled at the control rate; on a real car lost lateral grip and tread wear).
-    Truncated by ``max_episode_steps`` (6000 steps: 60 s at the default control rate).
+    Truncated by the env itself after :data:`LAUNCH_TIME_LIMIT` (60 s), with
+    ``info["episode_metrics"]`` of the unfinished launch (no efficiency).
 
     ## Arguments
     As ``tire_env/ABS-v0`` (defaults: surface "snow", initial_speed 0), plus
@@ -119,6 +123,7 @@ class TractionEnv(WheelEnv):
                                       self._launch_mass)
         self.ideal_time = max(t_star, self.control_dt)
         self.ideal_distance = d_star
+        self._time_limit = LAUNCH_TIME_LIMIT
         self._acc = {"spin_time": 0.0, "slip_sq": 0.0, "slip_n": 0, "beyond_time": 0.0,
                      "beyond_distance": 0.0, "beyond_run": 0.0, "beyond_max": 0.0,
                      "contact_energy": 0.0}

@@ -80,6 +80,7 @@ from tire_env.envs.abs_env import LOCK_MIN_SPEED, LOCK_SLIP, ABSEnv, stop_time_l
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import ENCODER_COUNTS, OFF_ESTIMATE
 from tire_env.envs.traction_env import (
+    LAUNCH_TIME_LIMIT,
     SPIN_SLIP,
     TractionEnv,
     beyond_peak_slip,
@@ -499,8 +500,9 @@ class WheelVectorEnv(VectorEnv):
 
     Args:
         num_envs: number of envs N (>= 1).
-        max_episode_steps: truncation after this many steps (the registered 6000 when
-            made through ``gym.make_vec``; None: no time limit).
+        max_episode_steps: truncation after this many steps, besides the task's own time
+            limit (``gym.make_vec`` passes the registered value: none; None: the task's
+            limit only).
         autoreset_mode: ``AutoresetMode`` (or its value): NEXT_STEP (default), SAME_STEP
             or DISABLED.
         **kwargs: the single env's keywords (``tire_env/ABS-v0`` docstring).
@@ -1567,6 +1569,7 @@ class TractionVectorEnv(WheelVectorEnv):
             sc = self.scenarios[i]
             assert sc is not None
             check_launch_speed(sc.initial_speed, tmpl.target_speed)
+            self._time_limit[i] = LAUNCH_TIME_LIMIT
             mass = getattr(sc, "mass", 0.0) or None  # a payload carried changes it
             self.launch_mass[i] = self.vehicle.mass if mass is None else mass
             t_star, d_star = ideal_launch(sc.initial_speed, tmpl.target_speed, sc.road,
