@@ -47,7 +47,8 @@ ENV_CASES = [
     ({"sensor_rate_hz": 30000.0}, ValueError, "sensor_rate_hz"),
     ({"world": None}, ValueError, "world"),
     ({"load_transfer": "no"}, ValueError, "load_transfer"),
-    ({"vehicle": CAR.replace(name="my_car")}, ValueError, "vehicle"),
+    ({"vehicle": CAR.replace(name="my_car", tire=TireParams(radius=0.35))}, ValueError,
+     "vehicle"),  # a tire of its own has no network (a renamed car keeps the car's)
     ({"vehicle": CAR.replace(tire=TireParams(radius=0.35))}, ValueError, "radius"),
     ({"load_network": "/nonexistent/weights.npz"}, ValueError, "load network"),
     ({"stop_speed": 5.0}, ValueError, "stop_speed"),
