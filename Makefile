@@ -36,7 +36,7 @@ $(RAY_STAMP): pyproject.toml
 	test -x $(RAY_BIN)/python || $(PYTHON) -m venv $(RAY_VENV)
 	$(RAY_BIN)/python -m pip install --upgrade pip
 	$(RAY_BIN)/python -m pip install "torch==$(TORCH_VERSION)" $(TORCH_INDEX_FLAG)
-	$(RAY_BIN)/python -m pip install -e ".[ray]" "pytest>=7" "hypothesis>=6"
+	$(RAY_BIN)/python -m pip install -e ".[ray,render]" "pytest>=7" "hypothesis>=6"
 	touch $(RAY_STAMP)
 
 venv: $(STAMP)
