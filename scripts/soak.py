@@ -15,7 +15,8 @@ covers those).
 Invariants, at every step of every env: no exception; observation finite and inside its
 space; reward finite; every number in ``info`` finite (estimates, truth, episode
 metrics); vehicle speed ≥ 0 (multibody: ≥ −0.05 m/s, its hub rolls back a little as
-the chassis pitches back after a stop); under braking (ABS) the wheel never spins
+the chassis pitches back after a stop; a launch on a rising road: no faster backwards
+than its energy allows, :class:`RollBack`); under braking (ABS) the wheel never spins
 backwards (multibody: round-off, −1e-9 rad/s); estimated speed ≥ 0.
 
 Memory: the resident set size is sampled every ``--report`` steps; after a warm-up (the
@@ -50,6 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 SURFACES = ("dry_asphalt", "wet_asphalt", "dry_concrete", "cobblestone_dry",
             "cobblestone_wet", "snow", "ice")
 MULTIBODY_SPEED_FLOOR = -0.05
+GRAVITY = 9.81  # [m/s²]
 MULTIBODY_OMEGA_FLOOR = -1e-9
 MAX_EPISODE = 1500  # control steps per episode (truncated beyond)
 VECTOR_BUDGET = 2400  # env steps per vector-env run (8 envs × 300 steps)
@@ -190,10 +192,47 @@ def _bad_numbers(x: Any, where: str, out: list[str]) -> None:
         out.append(where)
 
 
+class RollBack:
+    """How fast a launch may roll back on a rising road. Only gravity and the rebound of
+    what the car ran into drive it backwards (the drive torque is forward), so its energy
+    per unit mass, e = v²/2 + g·h, never exceeds the highest it has had: back through a
+    point at height h it is at most v = √(2 (e_top − g h)) (less: the wheels' spin, the
+    rolling resistance, the dampers and the drive take their share). A wheel of radius R
+    at x rests on the highest road within x ± R (on a kerb's flank the contact is ahead
+    of the hub), which is the height taken for e_top.
+
+    A half car launched at 2.4 m/s against a 0.25 m kerb with random throttle rolls back
+    off it at −0.96 m/s (with a weak steady throttle at −2.56) — physics, where a floor
+    of −0.05 m/s called it a violation. Braking (ABS) has no such allowance: a
+    braked wheel holds the car."""
+
+    def __init__(self, profile: Any, radius: float):
+        self.profile, self.radius, self.e_top = profile, radius, -math.inf
+
+    @staticmethod
+    def applies(profile: Any) -> bool:
+        """Whether the road rises anywhere (a bump up, a rough section, an uphill)."""
+        return profile is not None and (profile.grade > 0.0 or bool(profile.rough)
+                                        or any(b.height > 0.0 for b in profile.bumps))
+
+    def _height(self, x: float, radius: float) -> float:
+        xs = x + radius * np.linspace(-1.0, 1.0, 41)
+        return float(np.max(self.profile.height(xs) + self.profile.grade / 100.0 * xs))
+
+    def floor(self, distance: float, speed: float) -> float:
+        """The lowest speed allowed at this distance along the road [m/s]."""
+        self.e_top = max(self.e_top, 0.5 * speed * speed
+                         + GRAVITY * self._height(distance, self.radius))
+        e_here = GRAVITY * self._height(distance, 0.0)
+        return MULTIBODY_SPEED_FLOOR - math.sqrt(2.0 * max(self.e_top - e_here, 0.0))
+
+
 def check_step(space: Any, obs: np.ndarray, reward: float, info: dict, *, multibody: bool,
-               abs_task: bool, worst: dict[str, float] | None = None) -> list[str]:
+               abs_task: bool, worst: dict[str, float] | None = None,
+               rollback: RollBack | None = None) -> list[str]:
     """The invariants broken by one step of one env (names); ``worst`` keeps the lowest
-    speed and (under braking) wheel speed seen."""
+    speed and (under braking) wheel speed seen; ``rollback``: a launch on a rising road
+    may roll back as fast as gravity allows (:class:`RollBack`)."""
     bad: list[str] = []
     if not np.all(np.isfinite(obs)):
         bad.append("obs_not_finite")
@@ -210,7 +249,10 @@ def check_step(space: Any, obs: np.ndarray, reward: float, info: dict, *, multib
         if abs_task:
             worst["wheel_speed"] = min(worst.get("wheel_speed", math.inf),
                                        float(t["wheel_speed"]))
-    if t["speed"] < (MULTIBODY_SPEED_FLOOR if multibody else 0.0):
+    floor = MULTIBODY_SPEED_FLOOR if multibody else 0.0
+    if rollback is not None:
+        floor = rollback.floor(float(t["distance"]), float(t["speed"]))
+    if t["speed"] < floor:
         bad.append("negative_speed")
     if abs_task and t["wheel_speed"] < (MULTIBODY_OMEGA_FLOOR if multibody else 0.0):
         bad.append("wheel_backwards_under_braking")
@@ -264,14 +306,17 @@ def _single_episode(sc: dict[str, Any], seed: int, rng: np.random.Generator,
         obs, info = env.reset(seed=seed)
         drv.reset()
         worst: dict[str, float] = {}
+        profile = sc["kwargs"].get("road_profile")
+        rollback = RollBack(profile, base.vehicle.tire.radius) \
+            if multibody and not abs_task and RollBack.applies(profile) else None
         bad = check_step(env.observation_space, obs, 0.0, info, multibody=multibody,
-                         abs_task=abs_task, worst=worst)
+                         abs_task=abs_task, worst=worst, rollback=rollback)
         n = 0
         while n < budget:
             obs, r, term, trunc, info = env.step(drv.act(obs, info))
             n += 1
             bad += check_step(env.observation_space, obs, r, info, multibody=multibody,
-                              abs_task=abs_task, worst=worst)
+                              abs_task=abs_task, worst=worst, rollback=rollback)
             if term or trunc:
                 break
         return n, sorted(set(bad)) + ([f"worst:{worst}"] if bad else [])

@@ -268,6 +268,40 @@ def test_the_multibody_hub_does_not_roll_back_after_a_stop() -> None:
             break
 
 
+def test_a_launch_against_a_kerb_rolls_back_no_faster_than_its_energy_allows() -> None:
+    # Found by scripts/soak.py (--replay 673228719:66): a half car launched at 2.4 m/s
+    # against a 0.25 m kerb with random throttle rolls back off it (−0.96 m/s). That is
+    # physics — the soak's floor is now the energy bound (soak.RollBack) — and this checks
+    # the car does roll back, within that bound, and that the bound is not slack: the
+    # rollback takes most of the energy it allows.
+    import importlib.util
+    from pathlib import Path
+
+    from tire_env.physics.road_profile import Bump, RoadProfile
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
+    spec = importlib.util.spec_from_file_location("soak", path)
+    soak = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(soak)
+    profile = RoadProfile(bumps=(Bump(position=1.3, height=0.25, length=0.69),))
+    assert soak.RollBack.applies(profile) and not soak.RollBack.applies(RoadProfile())
+    assert not soak.RollBack.applies(RoadProfile(grade=-5.0))
+    env = gym.make("tire_env/Traction-v0", world="multibody", road_profile=profile,
+                   initial_speed=2.4, observation="true")
+    _, info = env.reset(seed=0)
+    rollback, worst = soak.RollBack(profile, env.unwrapped.vehicle.tire.radius), (0.0, 0.0)
+    for _ in range(400):
+        _, _, term, trunc, info = env.step(np.array([-0.9], dtype=np.float32))
+        t = info["true"]
+        floor = rollback.floor(t["distance"], t["speed"])
+        assert t["speed"] >= floor, (t["speed"], floor)
+        worst = min(worst, (t["speed"], floor))
+        if term or trunc:
+            break
+    speed, floor = worst
+    assert speed < -1.0 and speed < 0.5 * floor, worst  # it rolled back, near the bound
+
+
 # Whole stops over class H (off-road: flanks steeper than 60°) break the braked-wheel
 # invariant — the point-contact tire is driven backwards at a landing load 5× static — so
 # they are outside the model's validity (docs/reliability.md); class H is in the short
