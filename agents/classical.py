@@ -505,10 +505,17 @@ class Oracle(PIDSlip):
     tasks = ("abs", "traction")
     needs_true = True
 
-    def __init__(self, env: Any, *, kp: float = 1.0, ki: float = 10.0, ff_share: float = 0.93,
-                 lead: bool = True):
+    def __init__(self, env: Any, *, kp: float = 1.0, ki: float = 10.0,
+                 ff_share: float | None = None, lead: bool = True):
         super().__init__(env, kp=kp, ki=ki)
-        self.ff_share = ff_share
+        # the share of the peak-holding torque fed forward: 0.93 under braking, where the
+        # brake's lag and rate limits make an overshoot past the peak a lock-up the slip
+        # loop cannot take back within a step; all of it under drive, where the motor
+        # answers within the step (measured, wet asphalt from rest, estimated
+        # observations: 0.93 → efficiency 0.960, 1.0 → 0.974 — with less, the slip loop
+        # spends the first second below the peak)
+        self.ff_share = (0.93 if self.task == "abs" else 1.0) if ff_share is None \
+            else float(ff_share)
         self.lead = lead
 
     def act(self, obs: np.ndarray, info: dict[str, Any]) -> Any:

@@ -215,6 +215,17 @@ def test_no_launch_beats_the_ideal(options: dict[str, Any]) -> None:
     assert max(effs.values()) <= 1.0, effs
 
 
+@pytest.mark.parametrize("surface", UNIFORM)
+def test_the_oracle_launches_within_3_percent_of_the_ideal(surface: str) -> None:
+    # The goal of the traction task's reference: efficiency ≥ 0.97 from rest to 15 m/s
+    # (the compare suite's launch) on every uniform surface, estimated observations
+    # beside its privileged truth. Measured: wet asphalt 0.974 (0.960 when it fed
+    # forward 93 % of the peak-holding torque, as under braking), wet cobblestone 0.983.
+    env = gym.make("tire_env/Traction-v0", observation="estimated")
+    m = _run(env, make_controller("oracle", env), {"surface": surface, "initial_speed": 0.0})
+    assert m["efficiency"] >= 0.97, m
+
+
 def test_spinning_is_visible_in_the_metrics() -> None:
     # Snow's friction falls with the sliding speed toward μ_∞ (the speed-extended fit,
     # docs/physics.md, "Surfaces"): full torque spins the wheel up to tens of m/s of
