@@ -1,13 +1,11 @@
 """Estimators on the multibody half car: the filter's vehicle form, the tilted chassis
 accelerometer, and the figures of ``scripts/multibody_estimates.py`` they reach.
 
-Figures guarded here (measured with ``scripts/multibody_estimates.py``, seed 0, default
-noise; README "The multibody world"): oracle ABS stops of the half car, largest speed
-error 0.13 m/s (0.5 % of v₀ from 100 km/h; it was the whole speed before the vehicle
-form: v̂ reached 0 with the car still moving), μ error RMS 0.11 dry / 0.04 wet / 0.03
-snow from 100 km/h. Per-revolution load against the true load at the patch: RMS 102 N
-over the 3 cm × 2 m bump, 122 N on the class-B road (309 N and 277 N against the
-revolution means: the tire samples the load once a revolution, in the patch).
+The figures of ``scripts/multibody_estimates.py`` (seed 0, default noise; README "The
+multibody world") are held to stated goals (the "figures" section): oracle ABS stops of
+the half car with the speed within 1 % of v₀ (it was the whole speed before the vehicle
+form: v̂ reached 0 with the car still moving), μ within 0.05 and the load within 5 % RMS;
+the per-revolution load within 3 % of the load at the patch over a bump and a rough road.
 """
 
 from __future__ import annotations
@@ -117,31 +115,71 @@ def test_chassis_accelerometer_reads_the_dive() -> None:
 
 # --- figures -------------------------------------------------------------------------------
 
-# (surface, km/h): measured largest speed error [m/s], μ RMS, load RMS [N]
-#   dry 100: 0.126, 0.114, 572 · wet 100: 0.129, 0.041, 193 · snow 100: 0.133, 0.029, 79
-#   dry 50: 0.092, 0.124, 636; thresholds ≈1.5× (the quasi-static world: ≤0.035 m/s,
-#   μ RMS ≤ 0.017, load RMS ≤ 56 N)
-STOPS = [("dry_asphalt", 100.0, 0.2, 0.17, 850.0), ("wet_asphalt", 100.0, 0.2, 0.065, 300.0),
-         # snow's load: 151 N measured on the shorter MF-Swift contact patch (was < 120)
-         ("snow", 100.0, 0.2, 0.045, 165.0), ("dry_asphalt", 50.0, 0.15, 0.19, 950.0)]
+# The goals of an oracle ABS stop of the half car, estimated against true, while moving:
+# the speed within 1 % of v₀ at every step (the paper's speed figure is 2 % RMS), μ within
+# 0.05 RMS (its 5 % on the friction force) and the load within 5 % of the static load RMS
+# (its 3 % is for steady runs; a stop's load moves by 40 % in 0.3 s). Measured (seed 0):
+#   dry 100: 0.127 m/s (0.46 %), μ 0.104, load 523 N · wet 100: 0.127, 0.029, 130 N
+#   snow 100: 0.125, 0.029, 88 N · dry 50: 0.071 (0.51 %), 0.072, 390 N
+# Dry asphalt misses the μ and load goals: its front load overshoots to 6.35 kN (1.6×
+# static) in the first 0.3 s — beyond the calibration campaign's ×1.4, and faster than a
+# once-per-revolution reading follows — then settles at 1.37× static, where the network
+# reads 5 % low under full braking. Those cases are strict xfails (an improvement shows
+# as a failure to update), and test_dry_stop_estimates_do_not_regress guards the figures.
+STATIC_LOAD = 3961.7  # [N] the half car's static front corner load (multibody_estimates)
+STOPS = [pytest.param("dry_asphalt", 100.0, id="dry100"),
+         pytest.param("wet_asphalt", 100.0, id="wet100"),
+         pytest.param("snow", 100.0, id="snow100"),
+         pytest.param("dry_asphalt", 50.0, id="dry50")]
 
 
-@pytest.mark.parametrize(("surface", "kmh", "dv_max", "mu_rms", "fz_rms"), STOPS)
-def test_multibody_stop_estimates(surface: str, kmh: float, dv_max: float, mu_rms: float,
-                                  fz_rms: float) -> None:
-    f = mbe.stop_figures("multibody", surface, kmh)
-    assert f["speed_error_max"] < dv_max, f
-    assert f["mu_error_rms"] < mu_rms, f
-    assert f["load_error_rms"] < fz_rms, f
+@pytest.fixture(scope="module")
+def stops() -> dict[tuple[str, float], dict[str, float]]:
+    return {(s, k): mbe.stop_figures("multibody", s, k)
+            for s, k in [("dry_asphalt", 100.0), ("wet_asphalt", 100.0), ("snow", 100.0),
+                         ("dry_asphalt", 50.0)]}
 
 
-# measured (N): bump 102 vs the patch / 309 vs the revolution mean; rough 122 / 277
-@pytest.mark.parametrize(("kind", "patch_rms", "mean_rms"), [("bump", 160.0, 450.0),
-                                                              ("rough", 180.0, 420.0)])
-def test_estimated_load_follows_the_road_revolution_by_revolution(
-        kind: str, patch_rms: float, mean_rms: float) -> None:
+@pytest.mark.parametrize(("surface", "kmh"), STOPS)
+def test_multibody_stop_speed_within_1_percent(stops: dict, surface: str, kmh: float) -> None:
+    f = stops[(surface, kmh)]
+    assert f["speed_error_max_pct_v0"] <= 1.0, f
+
+
+DRY_MISSES = pytest.mark.xfail(strict=True, reason="goal not reached on dry asphalt: the "
+                               "load overshoot of the first 0.3 s and a 5 % low reading at "
+                               "1.37x static load under full braking (see above)")
+
+
+@pytest.mark.parametrize(("surface", "kmh"), [
+    pytest.param("dry_asphalt", 100.0, id="dry100", marks=DRY_MISSES),
+    pytest.param("wet_asphalt", 100.0, id="wet100"),
+    pytest.param("snow", 100.0, id="snow100"),
+    pytest.param("dry_asphalt", 50.0, id="dry50", marks=DRY_MISSES)])
+def test_multibody_stop_mu_and_load_goals(stops: dict, surface: str, kmh: float) -> None:
+    f = stops[(surface, kmh)]
+    assert f["mu_error_rms"] <= 0.05, f
+    assert f["load_error_rms"] <= 0.05 * STATIC_LOAD, f
+
+
+def test_dry_stop_estimates_do_not_regress(stops: dict) -> None:
+    # the measured dry figures (above) with 10 % for the seed-to-seed spread of a run
+    for kmh, mu, load in ((100.0, 0.104, 523.0), (50.0, 0.072, 390.0)):
+        f = stops[("dry_asphalt", kmh)]
+        assert f["mu_error_rms"] <= 1.1 * mu and f["load_error_rms"] <= 1.1 * load, f
+
+
+@pytest.mark.parametrize("kind", ["bump", "rough"])
+def test_estimated_load_follows_the_road_revolution_by_revolution(kind: str) -> None:
+    # The tire reads the load once a revolution, in the patch. Goal: within 3 % of the
+    # static load RMS of the load at that instant (the paper's 3 %); measured 65 N (1.6 %)
+    # over the 3 cm × 2 m bump and 67 N (1.7 %) on the class-B road. Against the
+    # revolution's mean load the once-a-revolution sample itself errs (its RMS from the
+    # true loads alone: the sampling error); the estimate adds no more than the goal to it.
     f = mbe.load_tracking(kind)
     assert f["revolutions"] >= 25
     assert f["true_excursion_pct"] > 25.0  # there is an excursion to follow
-    assert f["rms_error_vs_patch_instant"] < patch_rms, f
-    assert f["rms_error"] < mean_rms, f
+    assert f["rms_error_vs_patch_instant"] <= 0.03 * f["static_load"], f
+    est, mean, instant = np.array(f["per_revolution"]).T
+    sampling = float(np.sqrt(np.mean((instant - mean) ** 2)))
+    assert f["rms_error"] <= math.hypot(sampling, 0.03 * f["static_load"]), (f, sampling)
