@@ -35,23 +35,21 @@ def test_robot_experiment_meets_the_goals(robot_runs: dict, surface: str) -> Non
 
 
 def test_robot_filter_consistency(robot_runs: dict) -> None:
-    # Mean NIS of the moving run against the 95 % chi-square band for 2 measurements over
-    # its samples (≈ 220–265 control steps: [1.74, 2.26] for 221). With rolling
-    # resistance a moment on the wheel (a known input of the filter's ω row, as in the
-    # physics) the lock-up spikes shrank (max per-step NIS on wet 221 → 126) and the wet
-    # run was inside the band (measured 1.99 on the ideal sensor; 1.74 on the "paper"
-    # one, a hair under the band's 1.746), snow inside (1.87), dry just below (1.66): the
-    # filter is conservative while the motor holds the speed (NIS ≈ 1.37 over those
-    # 2.5 s, the same before the change), which the braking spikes used to hide.
-    # Guarded: none overconfident (above the band); none more conservative than measured.
+    # Mean NIS of the moving run inside the 95 % chi-square band for 2 measurements over
+    # its samples (≈ 220–270 control steps: [1.75, 2.26] for 221). Measured: wet 2.00,
+    # dry 1.92, snow 2.16, with the manoeuvre's μ-jerk PSD (robot_experiment.MU_JERK_PSD;
+    # with the default, tuned on ABS cycling, 1.74 / 1.66 / 1.87: below the band, the
+    # filter expecting more motion of μ than the held speed had). Rolling resistance is a
+    # moment on the wheel, a known input of the filter's ω row as in the physics, which
+    # took the lock-up spikes that used to push wet above the band (max per-step NIS
+    # 221 → 126).
     from scipy.stats import chi2
 
     for surface in ("wet_asphalt", "dry_asphalt", "snow"):
         f = robot_runs[surface]
         n = f["nis_samples"]
         low, high = chi2.ppf([0.025, 0.975], 2 * n) / n
-        assert f["nis_mean"] <= high, (surface, f["nis_mean"], high)
-        assert f["nis_mean"] >= 1.6, (surface, f["nis_mean"])
+        assert low <= f["nis_mean"] <= high, (surface, f["nis_mean"], low, high)
 
 
 def _stop(gnss: bool, seed: int = 0) -> tuple[float, float]:

@@ -30,6 +30,13 @@ TARGET_RPM = 95.0
 HOLD_TIME = 2.0
 SPEED_KP = 0.3  # [N m / (rad/s)] the wheel-speed loop (stable: K·Δt/J < 1)
 BRAKE_RAMP = 100.0  # [N m/s] "applied gradually": past the dry peak in ~0.12 s
+MU_JERK_PSD = 5.0e3
+"""The filter's PSD of d²μ/dt² for this manoeuvre [1/s³]: a tenth of the default
+(estimators.kalman.MU_JERK_PSD, tuned on a car's ABS cycling), for μ here only moves
+as the brake ramps in gradually. Chosen as a Kalman filter's process noise is: the mean
+NIS of the run inside its 95 % χ² band (measured, seed 0, "paper" sensor: wet 2.00,
+dry 1.92, snow 2.16 — with the default 1.74, 1.66, 1.87, below the band: the filter
+expected more motion of μ than there was while the motor held the speed)."""
 
 
 def run(surface: str = "wet_asphalt", seed: int = 0, *, control_rate_hz: float = 100.0,
@@ -42,7 +49,7 @@ def run(surface: str = "wet_asphalt", seed: int = 0, *, control_rate_hz: float =
     sub = int(round(1000.0 / control_rate_hz))
     sensing = Sensing(robot, physics_dt=1e-3, sensor_rate_hz=1000.0, samples_per_step=sub,
                       noise=1.0, gnss=False, estimate=True, track_nis=True,
-                      realism=sensor_realism)
+                      realism=sensor_realism, mu_jerk_psd=MU_JERK_PSD)
     rng = np.random.default_rng(seed)
     rpm = TARGET_RPM + float(rng.uniform(-5.0, 5.0))  # the paper: 95 ± 5 rpm
     w_target = rpm * 2.0 * math.pi / 60.0

@@ -25,7 +25,7 @@ from estimators.kalman import KalmanParams
 from estimators.load_net import LoadNetwork, cache_dir, find_cached, load_shipped
 from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples
 from tire_env.envs.faults import FaultInjector, FaultSpec
-from tire_env.params import VehicleParams
+from tire_env.params import GRAVITY, VehicleParams
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.intelligent_tire import IntelligentTire, default_accelerometer
 from tire_env.sensors.realism import get_realism, texture_of
@@ -90,7 +90,7 @@ class Sensing:
                  load_network: LoadNetwork | None = None, track_nis: bool = False,
                  faults: FaultSpec = (), world: str = "quasi_static",
                  nominal_load: float | None = None, all_axes: bool = False,
-                 realism: Any = None):
+                 realism: Any = None, mu_jerk_psd: float | None = None):
         self.vehicle = vehicle
         self.dt = physics_dt
         self.rate = sensor_rate_hz
@@ -125,6 +125,10 @@ class Sensing:
             omega_noise_std=OMEGA_NOISE_STD, omega_lag=0.5 / sensor_rate_hz,
             omega_model_psd=max(1e-2, (self.torque_params.noise_std * noise) ** 2
                                 / sensor_rate_hz / vehicle.wheel.inertia**2),
+            # how fast μ may move: the filter's default (kalman.MU_JERK_PSD) unless the
+            # manoeuvre's own is known (the robot experiment's gradual brake ramp)
+            jerk_psd=None if mu_jerk_psd is None
+            else (vehicle.mass * GRAVITY) ** 2 * float(mu_jerk_psd),
             # the half car's chassis a_x is both axles' deceleration, not this wheel's
             # Fx/m: the filter's vehicle form takes it as the speed's input (kalman.py)
             accel_input=world == "multibody",
