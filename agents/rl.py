@@ -167,9 +167,17 @@ def check_algo(algo: Any) -> str:
 
 def default_env_kwargs(env_id: str, algo: str = "ppo") -> dict[str, Any]:
     """Training env keywords: domain randomisation of surface and load, a speed range,
-    estimated observations and the action type the algorithm needs."""
+    estimated observations and the action type the algorithm needs.
+
+    The drawn load is downforce (``load_model="downforce"``), not a payload: the Kalman
+    filter takes the corner's nominal mass (the paper's m_b), and a payload it is not
+    told of contradicts it — measured over drawn payloads of ±15 %, ABS stops on
+    estimated observations had speed errors of 0.4–1.5 m/s RMS (0.02–0.08 with
+    downforce) and some never finished under a slip controller (docs/intelligent-tire.md,
+    "A payload the filter is not told of").
+    """
     check_env_id(env_id)
-    return {"observation": "estimated", "randomize": True,
+    return {"observation": "estimated", "randomize": True, "load_model": "downforce",
             "initial_speed": TRAIN_SPEED_RANGE[env_id],
             "action_type": "discrete" if check_algo(algo) in DISCRETE_ALGOS else "continuous"}
 

@@ -146,3 +146,39 @@ def test_a_renamed_vehicle_on_a_presets_tire_takes_that_tires_network():
     other = dataclasses.replace(mine, tire=dataclasses.replace(base.tire, radius=0.33))
     with pytest.raises(ValueError, match="retrain-load"):
         gym.make("tire_env/ABS-v0", vehicle=other)
+
+
+def _pid_stops(load_model: str, seeds: range) -> list[dict[str, float]]:
+    """pid_slip stops on randomised scenarios (surface, μ-jumps, a load ±15 %)."""
+    env = gym.make("tire_env/ABS-v0", observation="both", randomize=True,
+                   initial_speed=(11.1, 33.3), load_model=load_model)
+    out = []
+    for seed in seeds:
+        c = make_controller("pid_slip", env)
+        obs, info = env.reset(seed=seed)
+        c.reset()
+        while True:
+            obs, _, term, trunc, info = env.step(c.act(obs, info))
+            if term or trunc:
+                break
+        out.append({**info["episode_metrics"], "finished": float(term),
+                    "mass": float(env.unwrapped.scenario.mass or 0.0)})
+    return out
+
+
+def test_a_drawn_downforce_keeps_the_estimates() -> None:
+    # The training envs draw the load as downforce (agents.rl.default_env_kwargs): the
+    # filter's nominal mass stays right and the estimates hold (measured 0.02–0.08 m/s).
+    for m in _pid_stops("downforce", range(4)):
+        assert m["finished"] and m["speed_rmse"] < 0.15, m
+
+
+@pytest.mark.xfail(strict=True, reason="the Kalman filter takes the nominal mass: a payload "
+                   "it is not told of drifts v (docs/intelligent-tire.md, 'A payload the "
+                   "filter is not told of')")
+def test_a_drawn_payload_keeps_the_estimates() -> None:
+    # Measured (seeds 0-3, ±15 % payloads): speed RMSE 1.47, 0.39, 0.61, 0.46 m/s and the
+    # first two stops never finish. Passes once the filter weighs the corner (m̂ = F̂z/g
+    # from the tire, or the payload given to it).
+    for m in _pid_stops("payload", range(4)):
+        assert m["finished"] and m["speed_rmse"] < 0.15, m
