@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import shutil
 import sys
@@ -70,17 +71,22 @@ def score(rows: dict, rule: dict) -> dict[str, Any]:
     met, margins = [], []
     for s in task["surfaces"]:
         for v, goal in task["goal"].items():
-            margin = rows[(s, v)]["efficiency"] - goal
+            margin = (rows[(s, v)]["efficiency"] or 0.0) - goal
             margins.append(margin)
             if margin >= 0:
                 met.append(f"{s}@{v:.0f}")
     cost = task["cost"]
+
+    def _cost(r: dict) -> float:  # a stop or launch that never ended costs the most
+        return math.inf if r[cost] is None else float(r[cost])
+
     if TASK == "abs":
         longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items()
-                  if r[cost] >= rule[(s, v)][cost]]
+                  if _cost(r) >= _cost(rule[(s, v)])]
     else:
-        longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items() if r[cost] > rule[(s, v)][cost]]
-    effs = [r["efficiency"] for r in rows.values()]
+        longer = [f"{s}@{v:.0f}" for (s, v), r in rows.items()
+                  if _cost(r) > _cost(rule[(s, v)])]
+    effs = [r["efficiency"] or 0.0 for r in rows.values()]
     return {"met": met, "min_margin": min(margins), "longer_than_rule_based": longer,
             "mean_efficiency": sum(effs) / len(effs)}
 

@@ -484,3 +484,29 @@ def test_shipped_policy_figures() -> None:
         if not label.startswith(("ice@", "cobblestone")):
             assert m["stopping_distance"] < rule[label]["stopping_distance"], label
     assert rl.mean_efficiency(res) >= 0.95
+
+
+def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> None:
+    # scripts/select_policy.py on the traction suite: the hill start on snow ends for the
+    # oracle only (the others' launch time is null); an unfinished launch is slower than
+    # any finished one, two unfinished ones tie, and its efficiency counts as 0.
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "select_policy.py"
+    spec = importlib.util.spec_from_file_location("select_policy", path)
+    sel = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sel)
+    sel.TASK = "traction"
+
+    def row(eff: float | None, t: float | None) -> dict:
+        return {"efficiency": eff, "launch_time_s": t}
+
+    rule = {("snow", 0.0): row(0.90, 9.0), ("wet_asphalt", 0.0): row(0.88, 2.2),
+            ("snow@5%", 0.0): row(None, None), ("ice", 0.0): row(0.8, 38.0)}
+    rows = {("snow", 0.0): row(0.97, 8.3), ("wet_asphalt", 0.0): row(0.93, 2.1),
+            ("snow@5%", 0.0): row(None, None), ("ice", 0.0): row(None, None)}
+    s = sel.score(rows, rule)
+    assert s["met"] == ["snow@0"] and s["longer_than_rule_based"] == ["ice@0"], s
+    assert s["min_margin"] == pytest.approx(0.93 - 0.95)
+    assert s["mean_efficiency"] == pytest.approx((0.97 + 0.93) / 4)
