@@ -91,6 +91,11 @@ def score(rows: dict, rule: dict) -> dict[str, Any]:
             "mean_efficiency": sum(effs) / len(effs)}
 
 
+def _fmt(x: float | None, spec: str) -> str:
+    """``x`` formatted, or "-" for null (an episode that never ended)."""
+    return "-".rjust(int(spec.split(".")[0] or 1)) if x is None else format(x, spec)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("run", type=Path, help="training output directory (its best_model.json "
@@ -148,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
         ok = not sc["longer_than_rule_based"] and set(ref["met"]) <= set(sc["met"])
         print(f"{n:8d}  goals {len(sc['met']):2d}  min margin {sc['min_margin']:+.3f}  "
               f"mean {sc['mean_efficiency']:.3f}  {'qualifies' if ok else 'no'}  "
-              + " ".join(f"{rows[(s, v)]['efficiency']:.3f}" for s in goal_surfaces
+              + " ".join(_fmt(rows[(s, v)]['efficiency'], '.3f') for s in goal_surfaces
                          for v in goals)
               + (f"  longer: {sc['longer_than_rule_based']}" if sc["longer_than_rule_based"]
                  else ""), flush=True)
@@ -161,10 +166,12 @@ def main(argv: list[str] | None = None) -> int:
                                                  t[3]["mean_efficiency"]))
     print(f"best: {n} steps, {len(sc['met'])} goals (reference {len(ref['met'])})")
     cost = TASKS[TASK]["cost"]
+
     for (s, v), r in rows.items():
-        print(f"  {s:18s} {v:5.0f}  ppo {r['efficiency']:.3f}  {r[cost]:7.2f}"
-              f"  rule_based {rule[(s, v)]['efficiency']:.3f} {rule[(s, v)][cost]:7.2f}"
-              f"  ({cost})")
+        b = rule[(s, v)]
+        print(f"  {s:18s} {v:5.0f}  ppo {_fmt(r['efficiency'], '5.3f')}  "
+              f"{_fmt(r[cost], '7.2f')}  rule_based {_fmt(b['efficiency'], '5.3f')} "
+              f"{_fmt(b[cost], '7.2f')}  ({cost})")
     if args.ship:
         if len(sc["met"]) <= len(ref["met"]) and ref_path.is_file():
             print("not shipped: it meets no more goals than the reference")

@@ -510,3 +510,4 @@ def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> No
     assert s["met"] == ["snow@0"] and s["longer_than_rule_based"] == ["ice@0"], s
     assert s["min_margin"] == pytest.approx(0.93 - 0.95)
     assert s["mean_efficiency"] == pytest.approx((0.97 + 0.93) / 4)
+    assert sel._fmt(None, "7.2f") == "      -" and sel._fmt(2.104, "7.2f") == "   2.10"
