@@ -61,7 +61,8 @@ def test_every_trained_policy_carries_its_env(tmp_path: Path) -> None:
                    eval_scenarios=["snow@50"], verbose=0)
     meta = json.loads(res.model_path.with_suffix(".json").read_text())
     assert meta["env_kwargs"] == {"observation": "true", "action_type": "continuous",
-                                  "randomize": False, "action_scale": "log"}
+                                  "randomize": False, "action_scale": "log",
+                                  "load_model": "downforce"}
     assert meta["training"]["env_kwargs"]["randomize"] is True
     (sc,) = rl.select_scenarios("tire_env/ABS-v0", ["snow@50"])
     m = plain_sb3_stop(res.model_path, sc.options, seed=10_000)
