@@ -303,7 +303,12 @@ def _single_episode(sc: dict[str, Any], seed: int, rng: np.random.Generator,
         base = env.unwrapped
         multibody, abs_task = base.world_kind == "multibody", base.task == "abs"
         drv = Driver(sc["driver"], env, rng)
-        obs, info = env.reset(seed=seed)
+        try:
+            obs, info = env.reset(seed=seed)
+        except ValueError as e:  # a hill the tire cannot climb: refused, with its reason
+            if "cannot accelerate" not in str(e):
+                raise
+            return 0, []
         drv.reset()
         worst: dict[str, float] = {}
         profile = sc["kwargs"].get("road_profile")

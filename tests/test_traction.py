@@ -149,6 +149,25 @@ def test_ideal_launch_rejects_what_cannot_be_reached() -> None:
         ideal_launch(0.0, 40.0, "dry_asphalt", weak)
 
 
+def test_a_hill_the_tire_cannot_climb_is_refused_with_its_grade() -> None:
+    # Found by scripts/soak.py: a hill start on ice up a 5 % grade (the multibody half car)
+    # cannot be made, and its T* table had 0·inf = NaN at rest beside the clear refusal.
+    import warnings
+
+    from tire_env.physics.road_profile import RoadProfile
+
+    env = gym.make("tire_env/Traction-v0", world="multibody", surface="ice",
+                   road_profile=RoadProfile(grade=5.0), observation="true")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        with pytest.raises(ValueError, match=r"on ice up a 5 % grade .*and the grade"):
+            env.reset(seed=0)
+    env = gym.make("tire_env/Traction-v0", world="multibody", surface="snow",
+                   road_profile=RoadProfile(grade=5.0), observation="true")
+    env.reset(seed=0)  # snow at 5 % can: the suite's hill start
+    assert 30.0 < env.unwrapped.ideal_time < 40.0
+
+
 # ---- through the env ------------------------------------------------------------------------
 
 def _run(env: gym.Env, act: Any, options: dict[str, Any], seed: int = 0,

@@ -484,8 +484,9 @@ def _launch_table(surface: Surface, vehicle: VehicleParams, normal_load: float,
         inv = np.where(a_max > 0.0, 1.0 / np.maximum(a_max, 1e-300), np.inf)
     du = np.diff(LAUNCH_GRID)
     t_tab = np.concatenate([[0.0], np.cumsum(0.5 * (inv[1:] + inv[:-1]) * du)])
-    d_tab = np.concatenate([[0.0], np.cumsum(0.5 * (LAUNCH_GRID[1:] * inv[1:]
-                                                    + LAUNCH_GRID[:-1] * inv[:-1]) * du)])
+    # u/a_max: +inf where the corner cannot accelerate, at rest too (not 0·inf = NaN)
+    u_inv = np.where(np.isinf(inv), np.inf, LAUNCH_GRID * np.where(np.isinf(inv), 0.0, inv))
+    d_tab = np.concatenate([[0.0], np.cumsum(0.5 * (u_inv[1:] + u_inv[:-1]) * du)])
     for arr in (a_max, t_tab, d_tab):
         arr.setflags(write=False)
     return a_max, t_tab, d_tab
@@ -523,9 +524,11 @@ def ideal_launch(initial_speed: float, target_speed: float, road: str | Surface 
         t_end, d_end = float(np.interp(v_t, LAUNCH_GRID, t_tab)), \
             float(np.interp(v_t, LAUNCH_GRID, d_tab))
         if not math.isfinite(t_end):
+            up = f" up a {body.grade:g} % grade" if body is not None and body.grade > 0 else ""
             raise ValueError(f"the corner cannot accelerate to target_speed={v_t:g} m/s on "
-                             f"{surf.name} (its friction or motor limit is used up by "
-                             f"rolling resistance and aero before that)")
+                             f"{surf.name}{up} (its friction or motor limit is used up by "
+                             f"rolling resistance, aero{' and the grade' if up else ''} "
+                             f"before that)")
         length = starts[i + 1] - x
         if d_end - d0 <= length:
             return t + t_end - t0, x + d_end - d0
