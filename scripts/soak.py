@@ -51,7 +51,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 SURFACES = ("dry_asphalt", "wet_asphalt", "dry_concrete", "cobblestone_dry",
             "cobblestone_wet", "snow", "ice")
 MULTIBODY_SPEED_FLOOR = -0.05
-GRAVITY = 9.81  # [m/s²]
 MULTIBODY_OMEGA_FLOOR = -1e-9
 MAX_EPISODE = 1500  # control steps per episode (truncated beyond)
 VECTOR_BUDGET = 2400  # env steps per vector-env run (8 envs × 300 steps)
@@ -207,7 +206,9 @@ class RollBack:
     braked wheel holds the car."""
 
     def __init__(self, profile: Any, radius: float):
-        self.profile, self.radius, self.e_top = profile, radius, -math.inf
+        from tire_env.params import GRAVITY
+
+        self.profile, self.radius, self.e_top, self.g = profile, radius, -math.inf, GRAVITY
 
     @staticmethod
     def applies(profile: Any) -> bool:
@@ -215,15 +216,15 @@ class RollBack:
         return profile is not None and (profile.grade > 0.0 or bool(profile.rough)
                                         or any(b.height > 0.0 for b in profile.bumps))
 
-    def _height(self, x: float, radius: float) -> float:
-        xs = x + radius * np.linspace(-1.0, 1.0, 41)
-        return float(np.max(self.profile.height(xs) + self.profile.grade / 100.0 * xs))
+    def _road(self, xs: np.ndarray) -> np.ndarray:
+        """Road height above the start's level at ``xs`` [m], the grade included."""
+        return self.profile.height(xs) + self.profile.grade / 100.0 * xs
 
     def floor(self, distance: float, speed: float) -> float:
         """The lowest speed allowed at this distance along the road [m/s]."""
-        self.e_top = max(self.e_top, 0.5 * speed * speed
-                         + GRAVITY * self._height(distance, self.radius))
-        e_here = GRAVITY * self._height(distance, 0.0)
+        under = float(np.max(self._road(distance + self.radius * np.linspace(-1.0, 1.0, 41))))
+        self.e_top = max(self.e_top, 0.5 * speed * speed + self.g * under)
+        e_here = self.g * float(self._road(np.asarray(distance, dtype=float)))
         return MULTIBODY_SPEED_FLOOR - math.sqrt(2.0 * max(self.e_top - e_here, 0.0))
 
 
