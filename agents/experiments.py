@@ -634,3 +634,80 @@ register(Experiment(
                 "the peak slip. full_brake is full throttle, rule_based the TCS; a launch "
                 "cut by the 60 s limit has efficiency 0.",
     tolerances=[("*efficiency", 0.002), ("*_s", 0.02), ("*_kj", 0.5), ("*", 1e-9)]))
+
+
+# --- the soak (a reliability run: published, never checked) -----------------------------------
+
+SOAK_STEPS = 1_000_000
+SOAK_WORKERS = 2
+
+
+def run_soak(quick: bool) -> Data:
+    """``scripts/soak.py`` in a subprocess (its workers are spawned processes, which need
+    the script as their main module), 10⁶ steps on two workers (quick: 2·10⁴)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import tempfile
+
+    steps = 20_000 if quick else SOAK_STEPS
+    load_before = os.getloadavg()[0]
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "soak.json"
+        cmd = [sys.executable, str(ROOT / "scripts" / "soak.py"), "--steps", str(steps),
+               "--workers", str(SOAK_WORKERS), "--report", str(steps // SOAK_WORKERS // 5),
+               "--json", str(out)]
+        subprocess.run(cmd, cwd=ROOT, check=False)  # exit code 1: violations, published
+        if not out.is_file():
+            raise RuntimeError(f"{' '.join(cmd)} wrote no summary (see its output above)")
+        s = json.loads(out.read_text())
+    keep = ("steps", "episodes", "workers", "wall_seconds", "wall_seconds_per_1e5_steps",
+            "seconds_per_1e5_steps_per_worker", "steps_by_kind", "vector_env",
+            "violation_count", "violation_counts", "rss_mb", "rss_growth_mb", "peak_rss_mb")
+    data = {k: s[k] for k in keep}
+    data["violations"] = [{k: v[k] for k in ("broken", "replay", "scenario")}
+                          for v in s["violations"][:20]]
+    data["load_average"] = [load_before, os.getloadavg()[0]]
+    data["cpus"] = os.cpu_count()
+    return data
+
+
+def table_soak(d: Mapping[str, Data]) -> str:
+    s = d["soak"]
+    kinds = s["steps_by_kind"]
+    total = max(sum(kinds.values()), 1)
+    share = " / ".join(f"{100 * kinds[k] / total:.0f} %" for k in
+                       ("single_quasi_static", "single_multibody", "vector"))
+    rss = "; ".join(", ".join(f"{x:.0f}" for x in w) for w in s["rss_mb"])
+    growth = ", ".join(f"{g:+.1f}" for g in s["rss_growth_mb"])
+    load = s.get("load_average") or [None, None]
+    rows = [
+        ["control steps", f"{s['steps']:,}".replace(",", " ")],
+        ["episodes", s["episodes"]],
+        ["worker processes", f"{s['workers']} (on {s.get('cpus', '?')} CPUs"
+         + (f", load average {load[0]:.1f} before, {load[1]:.1f} after)"
+            if None not in load else ")")],
+        ["wall time", f"{s['wall_seconds']:.0f} s ({s['wall_seconds_per_1e5_steps']:.0f} s "
+         f"per 10⁵ steps; {s['seconds_per_1e5_steps_per_worker']:.0f} s per 10⁵ in one "
+         "process)"],
+        ["steps: quasi-static / multibody / native vector env", share],
+        ["**invariant violations**", f"**{s['violation_count']}**"
+         + (f" {s['violation_counts']}" if s["violation_count"] else "")],
+        ["RSS per worker at each checkpoint [MB]", rss],
+        ["RSS growth, first to last checkpoint [MB]", growth],
+        ["peak RSS per worker [MB]", ", ".join(f"{x:.0f}" for x in s["peak_rss_mb"])],
+    ]
+    text = md_table(["soak", "measured"], rows)
+    for v in s["violations"][:10]:
+        text += f"\n- `{v['broken']}` — `{v['replay']}` ({v['scenario']})"
+    return text + ("\n" if s["violations"] else "")
+
+
+register(Experiment(
+    name="soak", title="Soak", run=run_soak, tables={"table": table_soak},
+    command="python scripts/soak.py --steps 1000000 --workers 2 --json soak.json",
+    checked=False, page=None, tolerances=[("*", None)],
+    description="Randomised episodes over both worlds, every preset, controller and "
+                "random drivers, faults, GNSS and road profiles, every invariant checked "
+                "at every step (docs/reliability.md, Soak)."))

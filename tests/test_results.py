@@ -107,3 +107,26 @@ def test_registering_a_name_twice_is_refused():
     results.experiments()
     with pytest.raises(ValueError, match="twice"):
         results.register(exp)
+
+
+def test_the_soak_table_shows_its_violations_and_memory():
+    from agents.experiments import table_soak
+
+    soak = {"steps": 1000, "episodes": 3, "workers": 2, "wall_seconds": 12.0,
+            "wall_seconds_per_1e5_steps": 1200.0, "seconds_per_1e5_steps_per_worker": 2400.0,
+            "steps_by_kind": {"single_quasi_static": 500, "single_multibody": 300,
+                              "vector": 200},
+            "vector_env": "included", "violation_count": 1,
+            "violation_counts": {"speed<0": 1}, "rss_mb": [[100.0, 101.0], [99.0, 99.5]],
+            "rss_growth_mb": [1.0, 0.5], "peak_rss_mb": [101.0, 99.5],
+            "violations": [{"broken": ["speed<0"], "replay": "python scripts/soak.py "
+                            "--replay 7:2", "scenario": "ice"}],
+            "load_average": [0.5, 1.9], "cpus": 2}
+    text = table_soak({"soak": soak})
+    assert "**1** {'speed<0': 1}" in text
+    assert "50 % / 30 % / 20 %" in text
+    assert "100, 101; 99, 100" in text and "+1.0, +0.5" in text
+    assert "--replay 7:2" in text
+    clean = table_soak({"soak": dict(soak, violation_count=0, violation_counts={},
+                                     violations=[])})
+    assert "**0**" in clean and "--replay" not in clean
