@@ -711,3 +711,64 @@ register(Experiment(
     description="Randomised episodes over both worlds, every preset, controller and "
                 "random drivers, faults, GNSS and road profiles, every invariant checked "
                 "at every step (docs/reliability.md, Soak)."))
+
+
+# --- the in-tire load estimate in the envs -----------------------------------------------------
+
+SENSING_SEEDS = 4
+
+
+def run_sensing(quick: bool) -> Data:
+    mod = _script("sensing_figures")
+    rates = (1000.0,) if quick else mod.RATES
+    seeds = range(1 if quick else SENSING_SEEDS)
+    out: Data = {"sensor_realism": "paper", "rates": {}, "abs_stop": {}}
+    for rate in rates:
+        runs = [mod.steady_run(rate, s) for s in seeds]
+        errs = [100.0 * r["error"] for r in runs]
+        out["rates"][f"{rate:g}"] = {
+            "network_rate_hz": mod.family_rate(rate),
+            "errors_pct": {f"seed{s}": e for s, e in zip(seeds, errs, strict=True)},
+            "from_the_tire": sum(r["valid"] for r in runs), "runs": len(runs),
+            "max_abs_error_pct": max(abs(e) for e in errs)}
+    for s in seeds:
+        out["abs_stop"][f"seed{s}"] = mod.abs_stop(s)
+    return out
+
+
+def table_sensing_rates(d: Mapping[str, Data]) -> str:
+    rows = []
+    for rate, r in d["sensing"]["rates"].items():
+        errs = " ".join(f"{e:+.2f}" for e in r["errors_pct"].values())
+        src = ("tire" if r["from_the_tire"] == r["runs"] else
+               "prior (flagged not valid)" if r["from_the_tire"] == 0 else
+               f"tire in {r['from_the_tire']} of {r['runs']}")
+        rows.append([rate, f"{r['network_rate_hz']:g}", src, f(r["max_abs_error_pct"], 2),
+                     errs])
+    return md_table(["sample rate [Hz]", "network [Hz]", "load from", "largest error, magnitude %",
+                     "error % per seed"], rows)
+
+
+def table_sensing_abs(d: Mapping[str, Data]) -> str:
+    rows = []
+    for seed, r in d["sensing"]["abs_stop"].items():
+        rows.append([seed.removeprefix("seed"), f"{r['first_revolution_step']} of {r['steps']}",
+                     f"{100 * r['coverage_after_first']:.0f} %", f(r["median_error_pct"], 2),
+                     f(r["p90_error_pct"], 2), f(r["largest_speed_change"], 2)])
+    return md_table(["seed", "first revolution (control step)",
+                     "steps with a tire load after it", "median error %", "p90 error %",
+                     "largest speed change of a revolution used"], rows)
+
+
+register(Experiment(
+    name="sensing", title="Intelligent tire: the load estimate in the envs",
+    run=run_sensing, tables={"rates": table_sensing_rates, "abs_stop": table_sensing_abs},
+    command="python scripts/sensing_figures.py --json sensing.json",
+    description="The `\"paper\"` sensor. Sample rates: the passenger car rolling freely at "
+                "50 km/h for 1.5 s (control at 50 Hz for 250 Hz, else 100 Hz), the load "
+                "estimate at the end against the true load, with the shipped family's "
+                "network nearest in log-rate. ABS stops: pid_slip from 50 km/h on dry "
+                "asphalt, estimated observations; the load error over the control steps "
+                "after the first revolution.",
+    tolerances=[("*_pct*", 0.01), ("*coverage*", 1e-6), ("*speed_change", 1e-4),
+                ("*", 0.0)]))

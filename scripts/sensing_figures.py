@@ -30,8 +30,9 @@ from estimators.load_net import family_rate
 RATES = (250.0, 500.0, 1000.0, 2000.0, 5000.0, 10000.0, 20000.0)
 
 
-def steady_error(rate: float, seed: int, *, realism: str = "paper") -> float:
-    """Relative load error [-] after 1.5 s of free rolling at 50 km/h."""
+def steady_run(rate: float, seed: int, *, realism: str = "paper") -> dict[str, float]:
+    """Free rolling at 50 km/h for 1.5 s: the relative load error [-] at the end, the
+    revolutions used and whether the load came from the tire (else: the prior)."""
     control = 50.0 if rate == 250.0 else 100.0
     env = gym.make("tire_env/ABS-v0", initial_speed=50 / 3.6, sensor_rate_hz=rate,
                    control_rate_hz=control, sensor_realism=realism)
@@ -39,7 +40,14 @@ def steady_error(rate: float, seed: int, *, realism: str = "paper") -> float:
     for _ in range(int(1.5 * control)):
         _, _, _, _, info = env.step(np.array([-1.0], dtype=np.float32))
     env.close()
-    return float(info["estimated"]["normal_load"] / info["true"]["normal_load"] - 1.0)
+    est = info["estimated"]
+    return {"error": float(est["normal_load"] / info["true"]["normal_load"] - 1.0),
+            "revolutions": int(est["revolutions"]), "valid": bool(est["valid_load"])}
+
+
+def steady_error(rate: float, seed: int, *, realism: str = "paper") -> float:
+    """Relative load error [-] after 1.5 s of free rolling at 50 km/h."""
+    return steady_run(rate, seed, realism=realism)["error"]
 
 
 def abs_stop(seed: int) -> dict[str, float]:
