@@ -726,11 +726,12 @@ def run_sensing(quick: bool) -> Data:
     for rate in rates:
         runs = [mod.steady_run(rate, s) for s in seeds]
         errs = [100.0 * r["error"] for r in runs]
+        # per seed only: the quick run's numbers must be a subset of the full run's
         out["rates"][f"{rate:g}"] = {
             "network_rate_hz": mod.family_rate(rate),
             "errors_pct": {f"seed{s}": e for s, e in zip(seeds, errs, strict=True)},
-            "from_the_tire": sum(r["valid"] for r in runs), "runs": len(runs),
-            "max_abs_error_pct": max(abs(e) for e in errs)}
+            "from_the_tire": {f"seed{s}": int(r["valid"]) for s, r in
+                              zip(seeds, runs, strict=True)}}
     for s in seeds:
         out["abs_stop"][f"seed{s}"] = mod.abs_stop(s)
     return out
@@ -739,12 +740,12 @@ def run_sensing(quick: bool) -> Data:
 def table_sensing_rates(d: Mapping[str, Data]) -> str:
     rows = []
     for rate, r in d["sensing"]["rates"].items():
-        errs = " ".join(f"{e:+.2f}" for e in r["errors_pct"].values())
-        src = ("tire" if r["from_the_tire"] == r["runs"] else
-               "prior (flagged not valid)" if r["from_the_tire"] == 0 else
-               f"tire in {r['from_the_tire']} of {r['runs']}")
-        rows.append([rate, f"{r['network_rate_hz']:g}", src, f(r["max_abs_error_pct"], 2),
-                     errs])
+        errs = list(r["errors_pct"].values())
+        n, tire = len(errs), sum(r["from_the_tire"].values())
+        src = ("tire" if tire == n else "prior (flagged not valid)" if tire == 0 else
+               f"tire in {tire} of {n}")
+        rows.append([rate, f"{r['network_rate_hz']:g}", src,
+                     f(max(abs(e) for e in errs), 2), " ".join(f"{e:+.2f}" for e in errs)])
     return md_table(["sample rate [Hz]", "network [Hz]", "load from", "largest error, magnitude %",
                      "error % per seed"], rows)
 
