@@ -279,6 +279,21 @@ class StepSamples(NamedTuple):
     """GNSS speed [m/s] where a fix arrives, NaN elsewhere (or None: no GNSS)"""
 
 
+def standstill_offset(accel: np.ndarray) -> float:
+    """The accelerometer offset from samples taken at rest [m/s^2]: their mean (missing
+    samples skipped; 0 when none is finite).
+
+    At a standstill the chassis accelerometer reads the specific force of gravity along
+    its axis, g·sin(grade), plus its own bias — the reading a hill-start assistant
+    takes while the brake holds the car. Subtracted from a_x afterwards
+    (:meth:`EstimatorPipeline.reset`), it leaves the vehicle's acceleration; without it
+    the speed estimate of a launch up a 5 % grade gains 0.49 m/s every second.
+    """
+    a = np.asarray(accel, dtype=float).reshape(-1)
+    a = a[np.isfinite(a)]
+    return float(a.mean()) if a.size else 0.0
+
+
 ESTIMATE_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", "slip",
                  "contact_length", "wheel_accel", "torque", "nis")
 
@@ -318,10 +333,23 @@ class EstimatorPipeline:
         self.reset(0.0)
 
     # ------------------------------------------------------------------------------------
-    def reset(self, omega0: float, torque0: float = 0.0) -> dict[str, Any]:
-        """Start an episode from free rolling at wheel speed ``omega0`` [rad/s]."""
+    def reset(self, omega0: float, torque0: float = 0.0, accel_offset: float = 0.0
+              ) -> dict[str, Any]:
+        """Start an episode from free rolling at wheel speed ``omega0`` [rad/s].
+
+        ``accel_offset`` [m/s^2]: what the chassis accelerometer reads with the vehicle
+        at rest (:func:`standstill_offset`) — a road grade's g·sin(grade) and the sensor's
+        bias, which the accelerometer cannot tell from acceleration. The filter takes
+        a_x − offset; the load transfer keeps the raw reading (the grade's gravity
+        shifts the load as an acceleration would).
+        """
         if not math.isfinite(omega0):
             raise ValueError(f"omega0 must be finite, got {omega0!r}")
+        if isinstance(accel_offset, bool) or not isinstance(accel_offset, int | float) \
+                or not math.isfinite(accel_offset):
+            raise ValueError(f"accel_offset must be a finite number [m/s^2], got "
+                             f"{accel_offset!r}")
+        self.accel_offset = float(accel_offset)
         self.x = initial_state(float(omega0), self.radius, torque0).astype(float)
         self._full = None
         self._last_torque = float(torque0) if math.isfinite(torque0) else 0.0
@@ -444,7 +472,7 @@ class EstimatorPipeline:
                 finite_in = False
                 self._choose_filter(False, len(s.t))
         kp = self.config.kalman
-        accel = np.asarray(s.accel, dtype=float)
+        accel = np.asarray(s.accel, dtype=float) - self.accel_offset
         # the known net torque τ − M_rr; the encoder's ω is late by omega_lag: its known
         # torque term (kalman.py)
         tau_in = np.asarray(s.torque, dtype=float) - m_rr

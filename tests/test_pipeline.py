@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from estimators.kalman import KalmanParams
-from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples
+from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples, standstill_offset
 from tire_env import robot_experiment
 
 
@@ -138,3 +138,30 @@ def test_steady_state_path_equals_the_full_filter_once_converged() -> None:
         b = full.update(s._replace(gnss=np.full(10, np.nan)))  # full filter, no fixes
     assert a["friction_force"] == pytest.approx(b["friction_force"], rel=1e-6)
     assert a["wheel_speed"] == pytest.approx(b["wheel_speed"], rel=1e-9)
+
+
+@pytest.mark.parametrize("accel_input", [False, True])
+def test_an_accelerometer_offset_read_at_rest_is_taken_out_of_a_x(accel_input: bool) -> None:
+    """Samples carrying a constant 0.49 m/s² (g·sin of a 5 % grade) with that offset
+    given at reset give the estimates of the samples without it."""
+    kp = KalmanParams(mass=375.0, radius=0.305, inertia=1.2, accel_input=accel_input)
+    cfg = PipelineConfig(kalman=kp, nominal_load=3679.0)
+    plain, offset = EstimatorPipeline(cfg), EstimatorPipeline(cfg)
+    plain.reset(90.0)
+    offset.reset(90.0, accel_offset=0.49)
+    rng = np.random.default_rng(1)
+    for j in range(30):
+        a = -0.1 + 0.05 * rng.standard_normal(10)
+        e0 = plain.update(_samples(10, 0.01 * j, accel=a))
+        e1 = offset.update(_samples(10, 0.01 * j, accel=a + 0.49))
+    for k in ("speed", "friction_force", "mu", "slip"):
+        assert e1[k] == pytest.approx(e0[k], rel=1e-9, abs=1e-9), k
+
+
+def test_standstill_offset_and_its_bad_input() -> None:
+    assert standstill_offset(np.array([0.4, 0.6, np.nan])) == pytest.approx(0.5)
+    assert standstill_offset(np.array([np.nan])) == 0.0
+    p = EstimatorPipeline(_config())
+    for bad in (float("nan"), True, "0.3", None):
+        with pytest.raises(ValueError, match="accel_offset"):
+            p.reset(90.0, accel_offset=bad)

@@ -9,6 +9,7 @@ launch beats T*.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -18,6 +19,7 @@ from scipy.integrate import solve_ivp
 
 import tire_env  # noqa: F401  (registers the ids)
 from agents.classical import TCS, make_controller
+from tire_env.envs.sensing import STANDSTILL_HOLD
 from tire_env.metrics import ideal_launch, ideal_launch_time, launch_limit
 from tire_env.params import get_vehicle
 from tire_env.physics.tire import contact_half_length, effective_radius, mu_slip_curve
@@ -368,3 +370,50 @@ def test_a_truncated_launch_carries_its_episode_metrics() -> None:
         _, _, term_v, trunc_v, info_v = venv.step(np.ones((2, 1), dtype=np.float32))
         assert not term_v.any() and trunc_v.all() == (k == steps - 1)
     assert "episode_metrics" in info_v
+
+
+def _hill_start(surface: str, grade: float, controller: str, seed: int = 0
+                ) -> tuple[float, dict[str, Any], float]:
+    """A launch from rest of the multibody half car up ``grade`` %, estimated
+    observations: (largest |v̂ − v| [m/s], episode metrics, the filter's a_x offset)."""
+    from tire_env.physics.road_profile import RoadProfile
+
+    env = gym.make("tire_env/Traction-v0", world="multibody", surface=surface,
+                   road_profile=RoadProfile(grade=grade), observation="estimated")
+    ctrl = make_controller(controller, env)
+    obs, info = env.reset(seed=seed)
+    ctrl.reset()
+    offset = env.unwrapped.sensing.pipeline.accel_offset
+    worst = 0.0
+    while True:
+        obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+        worst = max(worst, abs(info["estimated"]["speed"] - info["true"]["speed"]))
+        if term or trunc:
+            return worst, info["episode_metrics"], offset
+
+
+def test_a_hill_start_reads_the_grade_at_rest_and_the_speed_estimate_holds() -> None:
+    """Up a 5 % grade the chassis accelerometer reads g·sin(grade) = 0.49 m/s² that is
+    no acceleration: integrated, the speed estimate once ran to 30 m/s with the car at
+    5 m/s and the TCS never finished. The filter now takes the reading at rest before the
+    launch as its offset (Sensing._standstill): the estimate stays within 5 % of the
+    target speed and the TCS launches."""
+    worst, m, offset = _hill_start("snow", 5.0, "rule_based")
+    g_sin = 9.81 * math.sin(math.atan(0.05))
+    assert offset == pytest.approx(g_sin, abs=0.01)  # the grade, to the noise's mean
+    assert worst <= 0.05 * 15.0, worst
+    assert m["efficiency"] is not None and m["efficiency"] > 0.6, m
+
+
+def test_the_standstill_offset_is_noise_alone_on_a_flat_road_and_absent_when_rolling() -> None:
+    env = gym.make("tire_env/Traction-v0", world="multibody", surface="dry_asphalt",
+                   observation="estimated")
+    env.reset(seed=3)
+    sigma = env.unwrapped.sensing.chassis.noise_std
+    n = round(STANDSTILL_HOLD * env.unwrapped.sensing.rate)
+    assert 0.0 < abs(env.unwrapped.sensing.pipeline.accel_offset) < 5 * sigma / math.sqrt(n)
+    env.reset(seed=3, options={"initial_speed": 5.0})  # rolling: nothing to read at rest
+    assert env.unwrapped.sensing.pipeline.accel_offset == 0.0
+    qs = gym.make("tire_env/Traction-v0", surface="dry_asphalt", observation="estimated")
+    qs.reset(seed=3)  # the single-wheel world's a_x has no gravity in it
+    assert qs.unwrapped.sensing.pipeline.accel_offset == 0.0

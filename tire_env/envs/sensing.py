@@ -23,7 +23,7 @@ import numpy as np
 
 from estimators.kalman import KalmanParams
 from estimators.load_net import LoadNetwork, cache_dir, find_cached, load_shipped
-from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples
+from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples, standstill_offset
 from tire_env.envs.faults import FaultInjector, FaultSpec
 from tire_env.params import GRAVITY, VehicleParams
 from tire_env.sensors.encoder import Encoder
@@ -47,6 +47,11 @@ OMEGA_NOISE_STD = 0.004
 M/T speed over one sample is the mean over it, i.e. ω half a sample late — modelled in
 the filter (``omega_lag``); what remains is the edge-timer jitter and the curvature of
 ω within a sample."""
+
+STANDSTILL_HOLD = 0.5
+"""Seconds of chassis-accelerometer samples at rest the filter averages for its offset
+before a launch from rest in the multibody world (part of a hill hold's ~2 s; at the
+default noise, 0.05 m/s² white, the mean of 500 samples is good to 0.002 m/s²)."""
 
 MULTIBODY_SPEED_CHANGE = 0.5
 """Largest relative change of the wheel speed over a revolution whose contact patch is
@@ -181,9 +186,32 @@ class Sensing:
         s, o = world.state, world.outputs
         self._last = (world.time, float(s.angle), float(s.omega), float(o.half_length),
                       float(s.ax), float(o.wheel_torque), float(s.v), float(o.fz))
+        offset = 0.0
         if self.multibody:
             self._last += world.chassis_accelerometer()
-        self.pipeline.reset(float(s.omega))
+            if abs(float(s.v)) < 1e-9 and abs(float(s.omega)) < 1e-9:  # a launch from rest
+                offset = self._standstill(world, gens[1])
+        self.pipeline.reset(float(s.omega), accel_offset=offset)
+
+    def _standstill(self, world: Any, rng: np.random.Generator) -> float:
+        """The accelerometer's offset read while the car stands before a launch.
+
+        The half car's chassis accelerometer reads gravity along its axis: on a grade
+        g·sin(grade), which it cannot tell from acceleration (level_acceleration). A car
+        starting from rest has stood still first, and a hill-hold function keeps its
+        brake applied for about 2 s after the driver releases the pedal (Bosch
+        Automotive Handbook, 9th ed., brake-control systems: hill hold control); the
+        filter takes the mean of the last :data:`STANDSTILL_HOLD` s of those samples
+        (estimators.pipeline.standstill_offset), with the sensor's own bias and noise.
+        The samples come from a child of the accelerometer's generator, so every other
+        random stream is the one without the hold.
+        """
+        f0, pitch0 = world.chassis_accelerometer()
+        n = max(1, round(STANDSTILL_HOLD * self.rate))
+        hold = ChassisAccelerometer(self.accel_params, rng=rng.spawn(1)[0], scale=self.noise)
+        hold.bias = self.chassis.bias
+        return standstill_offset(level_acceleration(hold.measure(np.full(n, f0)),
+                                                    np.full(n, pitch0)))
 
     def initial_estimate(self) -> dict[str, Any]:
         """Estimates before the first step."""
