@@ -4,6 +4,7 @@
     .venv/bin/python scripts/train_ppo.py --ship               # ... and ship the policy
     .venv/bin/python scripts/train_ppo.py --report-only PATH   # only the report of a policy
     .venv/bin/python scripts/train_ppo.py --num-envs 64        # the native batched route
+    .venv/bin/python scripts/train_ppo.py --ent-coef 0.005     # with an entropy bonus
 
 It runs the same training as ``tire-env train --algo ppo --env tire_env/ABS-v0
 --timesteps N --out DIR --n-envs E`` (domain randomisation over surfaces, μ-jumps,
@@ -159,7 +160,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--task", choices=sorted(TASK_ENV_IDS), default="abs",
                     help="abs (tire_env/ABS-v0, default) or traction (tire_env/Traction-v0)")
+    ap.add_argument("--ent-coef", type=float, default=0.0, metavar="C",
+                    help="PPO's entropy bonus (default 0): keeps the action noise from "
+                         "collapsing before rare, low-torque optima are found (ice)")
     args = ap.parse_args(argv)
+    if not 0.0 <= args.ent_coef <= 1.0:
+        ap.error(f"--ent-coef={args.ent_coef} is out of range; allowed [0, 1]")
     global ENV_ID
     ENV_ID = TASK_ENV_IDS[args.task]
     if args.out is None:
@@ -176,13 +182,16 @@ def main(argv: list[str] | None = None) -> int:
     result = rl.train("ppo", ENV_ID, args.timesteps, args.out, seed=args.seed,
                       n_envs=args.n_envs, vec_env=args.vec_env, eval_freq=args.eval_freq,
                       checkpoint_freq=args.checkpoint_freq, resume=args.resume,
-                      progress_bar=not args.no_progress)
+                      progress_bar=not args.no_progress,
+                      hyperparams={"ent_coef": args.ent_coef} if args.ent_coef else None)
     best = result.best_model_path or result.model_path
     print(f"training wall time {result.wall_time:.1f} s for {result.num_timesteps} steps "
           f"({args.n_envs} envs, {args.vec_env}); best mean held-out efficiency "
           f"{result.best_efficiency:.3f}")
     text, results = report(best)
     envs = f"--num-envs {args.n_envs}" if args.vec_env == "native" else f"--n-envs {args.n_envs}"
+    if args.ent_coef:
+        envs += f" --ent-coef {args.ent_coef:g}"
     text += (f"\n\nTraining: `scripts/train_ppo.py --task {args.task} --timesteps "
              f"{args.timesteps} --seed {args.seed} {envs}`; wall time {result.wall_time:.0f} s "
              f"(this call) for {result.num_timesteps} steps.\n")

@@ -487,9 +487,9 @@ def test_shipped_policy_figures() -> None:
 
 
 def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> None:
-    # scripts/select_policy.py on the traction suite: the hill start on snow ends for the
-    # oracle only (the others' launch time is null); an unfinished launch is slower than
-    # any finished one, two unfinished ones tie, and its efficiency counts as 0.
+    # scripts/select_policy.py on the traction suite: a launch that never ends has a null
+    # launch time (the hill start on snow, before the filter read the grade at rest); it
+    # is slower than any finished one, two unfinished ones tie, its efficiency counts 0.
     import importlib.util
     from pathlib import Path
 
@@ -511,3 +511,18 @@ def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> No
     assert s["min_margin"] == pytest.approx(0.93 - 0.95)
     assert s["mean_efficiency"] == pytest.approx((0.97 + 0.93) / 4)
     assert sel._fmt(None, "7.2f") == "      -" and sel._fmt(2.104, "7.2f") == "   2.10"
+
+
+def test_train_ppo_script_refuses_a_bad_entropy_bonus(capsys) -> None:
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "train_ppo.py"
+    spec = importlib.util.spec_from_file_location("train_ppo", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for bad in ("-0.1", "2"):
+        with pytest.raises(SystemExit) as err:
+            mod.main(["--ent-coef", bad, "--timesteps", "1"])
+        assert err.value.code == 2
+        assert "--ent-coef" in capsys.readouterr().err
