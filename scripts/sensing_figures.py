@@ -45,11 +45,6 @@ def steady_run(rate: float, seed: int, *, realism: str = "paper") -> dict[str, f
             "revolutions": int(est["revolutions"]), "valid": bool(est["valid_load"])}
 
 
-def steady_error(rate: float, seed: int, *, realism: str = "paper") -> float:
-    """Relative load error [-] after 1.5 s of free rolling at 50 km/h."""
-    return steady_run(rate, seed, realism=realism)["error"]
-
-
 def abs_stop(seed: int) -> dict[str, float]:
     """Tire-load coverage and error of one pid_slip stop from 50 km/h, dry asphalt."""
     env = gym.make("tire_env/ABS-v0", initial_speed=50 / 3.6, surface="dry_asphalt")
@@ -86,7 +81,7 @@ def main() -> None:
     out: dict = {"sensor_realism": "paper", "rates": [], "abs_stop": []}
     print(f"{'rate Hz':>8s} {'network Hz':>10s} {'max |err| %':>12s}  per seed %")
     for rate in RATES:
-        errs = [steady_error(rate, s) for s in seeds]
+        errs = [steady_run(rate, s)["error"] for s in seeds]
         row = {"sample_rate_hz": rate, "network_rate_hz": family_rate(rate),
                "errors_pct": [100.0 * e for e in errs],
                "max_abs_error_pct": 100.0 * max(abs(e) for e in errs)}
