@@ -183,3 +183,30 @@ def test_estimated_load_follows_the_road_revolution_by_revolution(kind: str) -> 
     est, mean, instant = np.array(f["per_revolution"]).T
     sampling = float(np.sqrt(np.mean((instant - mean) ** 2)))
     assert f["rms_error"] <= math.hypot(sampling, 0.03 * f["static_load"]), (f, sampling)
+
+
+def test_a_stop_down_and_up_a_grade_keeps_its_speed_estimate() -> None:
+    """An ABS stop of the half car from 100 km/h on wet asphalt up and down a 5 % grade
+    (pid_slip, estimated observations): the chassis accelerometer reads g·sin(grade) =
+    0.49 m/s² the whole stop. The filter takes it as its offset, read while the car
+    cruises before the episode; without it the speed estimate ran 5.96 m/s off up the
+    grade. Goal: within 1 % of v₀, as on the flat."""
+    import gymnasium as gym
+
+    from agents.classical import make_controller
+    from tire_env.physics.road_profile import RoadProfile
+
+    v0 = 100.0 / 3.6
+    for grade in (5.0, -5.0):
+        env = gym.make("tire_env/ABS-v0", world="multibody", surface="wet_asphalt",
+                       initial_speed=v0, road_profile=RoadProfile(grade=grade),
+                       observation="estimated")
+        ctrl = make_controller("pid_slip", env)
+        obs, info = env.reset(seed=0)
+        ctrl.reset()
+        worst, done = 0.0, False
+        while not done:
+            obs, _, term, trunc, info = env.step(ctrl.act(obs, info))
+            worst = max(worst, abs(info["estimated"]["speed"] - info["true"]["speed"]))
+            done = term or trunc
+        assert worst <= 0.01 * v0, (grade, worst)

@@ -372,16 +372,17 @@ def test_a_truncated_launch_carries_its_episode_metrics() -> None:
     assert "episode_metrics" in info_v
 
 
-def _hill_start(surface: str, grade: float, controller: str, seed: int = 0
-                ) -> tuple[float, dict[str, Any], float]:
-    """A launch from rest of the multibody half car up ``grade`` %, estimated
-    observations: (largest |v̂ − v| [m/s], episode metrics, the filter's a_x offset)."""
+def _hill_start(surface: str, grade: float, controller: str, seed: int = 0,
+                initial_speed: float = 0.0) -> tuple[float, dict[str, Any], float]:
+    """A launch of the multibody half car up ``grade`` % from ``initial_speed`` [m/s],
+    estimated observations: (largest |v̂ − v| [m/s], episode metrics, the filter's a_x
+    offset)."""
     from tire_env.physics.road_profile import RoadProfile
 
     env = gym.make("tire_env/Traction-v0", world="multibody", surface=surface,
                    road_profile=RoadProfile(grade=grade), observation="estimated")
     ctrl = make_controller(controller, env)
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options={"initial_speed": initial_speed})
     ctrl.reset()
     offset = env.unwrapped.sensing.pipeline.accel_offset
     worst = 0.0
@@ -405,15 +406,26 @@ def test_a_hill_start_reads_the_grade_at_rest_and_the_speed_estimate_holds() -> 
     assert m["efficiency"] is not None and m["efficiency"] > 0.6, m
 
 
-def test_the_standstill_offset_is_noise_alone_on_a_flat_road_and_absent_when_rolling() -> None:
+def test_a_rolling_hill_start_reads_the_grade_while_cruising() -> None:
+    """From 20 km/h up 5 % on snow there is no standstill: the offset is read while the
+    car cruises before the episode (true acceleration zero). Without it the speed
+    estimate ran 29.6 m/s off and no estimating controller finished."""
+    worst, m, offset = _hill_start("snow", 5.0, "rule_based", initial_speed=20 / 3.6)
+    g_sin = 9.81 * math.sin(math.atan(0.05))
+    assert offset == pytest.approx(g_sin, abs=0.01)
+    assert worst <= 0.05 * 15.0, worst
+    assert m["efficiency"] is not None and m["efficiency"] > 0.6, m
+
+
+def test_the_standstill_offset_is_noise_alone_on_a_flat_road_at_rest_and_rolling() -> None:
     env = gym.make("tire_env/Traction-v0", world="multibody", surface="dry_asphalt",
                    observation="estimated")
-    env.reset(seed=3)
-    sigma = env.unwrapped.sensing.chassis.noise_std
-    n = round(STANDSTILL_HOLD * env.unwrapped.sensing.rate)
-    assert 0.0 < abs(env.unwrapped.sensing.pipeline.accel_offset) < 5 * sigma / math.sqrt(n)
-    env.reset(seed=3, options={"initial_speed": 5.0})  # rolling: nothing to read at rest
-    assert env.unwrapped.sensing.pipeline.accel_offset == 0.0
+    for options in (None, {"initial_speed": 5.0}):  # at rest, and cruising at 18 km/h
+        env.reset(seed=3, options=options)
+        sigma = env.unwrapped.sensing.chassis.noise_std
+        n = round(STANDSTILL_HOLD * env.unwrapped.sensing.rate)
+        offset = env.unwrapped.sensing.pipeline.accel_offset
+        assert 0.0 < abs(offset) < 5 * sigma / math.sqrt(n), (options, offset)
     qs = gym.make("tire_env/Traction-v0", surface="dry_asphalt", observation="estimated")
     qs.reset(seed=3)  # the single-wheel world's a_x has no gravity in it
     assert qs.unwrapped.sensing.pipeline.accel_offset == 0.0

@@ -49,9 +49,10 @@ the filter (``omega_lag``); what remains is the edge-timer jitter and the curvat
 ω within a sample."""
 
 STANDSTILL_HOLD = 0.5
-"""Seconds of chassis-accelerometer samples at rest the filter averages for its offset
-before a launch from rest in the multibody world (part of a hill hold's ~2 s; at the
-default noise, 0.05 m/s² white, the mean of 500 samples is good to 0.002 m/s²)."""
+"""Seconds of chassis-accelerometer samples the filter averages for its offset before an
+episode of the multibody world, read at rest (part of a hill hold's ~2 s) or while the
+car cruises at a steady speed (at the default noise, 0.05 m/s² white, the mean of 500
+samples is good to 0.002 m/s²)."""
 
 MULTIBODY_SPEED_CHANGE = 0.5
 """Largest relative change of the wheel speed over a revolution whose contact patch is
@@ -189,22 +190,26 @@ class Sensing:
         offset = 0.0
         if self.multibody:
             self._last += world.chassis_accelerometer()
-            if abs(float(s.v)) < 1e-9 and abs(float(s.omega)) < 1e-9:  # a launch from rest
-                offset = self._standstill(world, gens[1])
+            offset = self._standstill(world, gens[1])
         self.pipeline.reset(float(s.omega), accel_offset=offset)
 
     def _standstill(self, world: Any, rng: np.random.Generator) -> float:
-        """The accelerometer's offset read while the car stands before a launch.
+        """The accelerometer's offset, read before the episode while the car's true
+        acceleration is zero.
 
         The half car's chassis accelerometer reads gravity along its axis: on a grade
-        g·sin(grade), which it cannot tell from acceleration (level_acceleration). A car
-        starting from rest has stood still first, and a hill-hold function keeps its
-        brake applied for about 2 s after the driver releases the pedal (Bosch
-        Automotive Handbook, 9th ed., brake-control systems: hill hold control); the
-        filter takes the mean of the last :data:`STANDSTILL_HOLD` s of those samples
-        (estimators.pipeline.standstill_offset), with the sensor's own bias and noise.
-        The samples come from a child of the accelerometer's generator, so every other
-        random stream is the one without the hold.
+        g·sin(grade), which it cannot tell from acceleration (level_acceleration). Before
+        an episode the car either stood still, and a hill-hold function keeps its brake
+        applied for about 2 s after the driver releases the pedal (Bosch Automotive
+        Handbook, 9th ed., brake-control systems: hill hold control), or cruised at a
+        steady speed, where the wheel speeds say the acceleration is zero and the
+        reading is the grade (the principle of grade estimation from a longitudinal
+        accelerometer and the wheel speeds: Lingman and Schmidtbauer, "Road slope and
+        vehicle mass estimation using Kalman filtering", Vehicle System Dynamics 37
+        suppl., 2002). The filter takes the mean of the last :data:`STANDSTILL_HOLD` s
+        of those samples (estimators.pipeline.standstill_offset), with the sensor's own
+        bias and noise. The samples come from a child of the accelerometer's generator,
+        so every other random stream is the one without the hold.
         """
         f0, pitch0 = world.chassis_accelerometer()
         n = max(1, round(STANDSTILL_HOLD * self.rate))

@@ -88,8 +88,9 @@ def level_acceleration(specific_force: np.ndarray, pitch: np.ndarray,
     1° of braking dive reads as 0.17 m/s² of extra deceleration, which the speed
     integral accumulates. With θ from ride-height sensors and a_z ≈ 0,
     a_x = (f − g sin θ)/cos θ. A road grade is not seen by ride heights: g·sin(grade)
-    stays in the result (the accelerometer cannot tell it from acceleration); a launch
-    from rest reads it at the standstill before (``Sensing._standstill``).
+    stays in the result (the accelerometer cannot tell it from acceleration); the
+    multibody world's envs read it before the episode, at rest or at a steady speed
+    (``Sensing._standstill``).
 
     Args:
         specific_force: accelerometer samples [m/s^2].
