@@ -207,7 +207,7 @@ register(Experiment(
                 "saturated μ̂ is the median of the estimate past the true curve's peak slip, "
                 "against the steady-state curve at the same slip, load and speed; the load "
                 "error is the load network's mean |F̂z/Fz − 1|. For two measurements the 95 % "
-                "band of a run's mean NIS over ~220 steps is about [1.74, 2.26].",
+                "band of a run's mean NIS over ~220 steps is about [1.74, 2.27].",
     tolerances=[("*_pct", 0.01), ("*mu_*", 0.001), ("*nis_mean", 0.02),
                 ("*nis_samples", 0.0), ("*rpm", 1e-6), ("*", 1e-3)]))
 
