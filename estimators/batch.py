@@ -5,10 +5,7 @@ leading batch axis, for the native vector env (and any logged fleet of tires):
 
 * :func:`estimate_revolutions` — :func:`~estimators.contact_patch.estimate_revolution`
   on R revolution windows at once (padded to a common length, each with its own sample
-  count). Same steps, same decisions, same numbers to round-off (tested against the
-  scalar function on thousands of windows). Configurations it does not vectorise
-  (``entry_sign=0``; a window whose angles are not sorted) fall back to the scalar
-  function row by row, so it always returns what the scalar function would.
+  count): the same compiled kernel (:mod:`estimators.patch_kernel`) row by row.
 * :class:`BatchPatchTracker` — :class:`~estimators.contact_patch.ContactPatchTracker`
   for N wheels: each wheel's samples are buffered until its encoder has turned through
   its own next revolution window, so wheels at different speeds finish revolutions at
@@ -30,28 +27,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from estimators import patch_kernel as _kernel
 from estimators.contact_patch import (
-    _FINE,
-    _KERNEL,
-    _NTAP,
-    _RAW_HALF,
-    _SS,
-    _SU,
-    _WIDE,
-    MISSING,
-    NO_PEAKS,
-    NON_FINITE,
     OK,
     REASONS,
-    SATURATED,
-    SLOW,
     TOO_FEW,
     TOO_LONG,
     TWO_PI,
     PatchConfig,
     _check_angle,
     _check_rate,
-    estimate_revolution,
+    _config_vector,
 )
 from estimators.kalman import (
     KalmanParams,
@@ -166,206 +152,13 @@ def _at(a: np.ndarray, i: np.ndarray) -> np.ndarray:
     return a[np.arange(a.shape[0]), i]
 
 
-def _masked_sum(a: np.ndarray, mask: np.ndarray) -> np.ndarray:
-    return np.where(mask, a, 0.0).sum(axis=1)
-
-
-def _solve3_batch(g00: np.ndarray, g01: np.ndarray, g02: np.ndarray, g11: np.ndarray,
-                  g12: np.ndarray, g22: np.ndarray, b0: np.ndarray, b1: np.ndarray,
-                  b2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`contact_patch._solve3` per row: (coefficients (R, 3), solvable (R,))."""
-    a, d, e, f, h, k = g00, g01, g02, g11, g12, g22
-    c00 = f * k - h * h
-    c01 = e * h - d * k
-    c02 = d * h - e * f
-    det = a * c00 + d * c01 + e * c02
-    ok = np.abs(det) > 1e-12 * (np.abs(a) * np.abs(f) * np.abs(k) + 1e-300)
-    c11 = a * k - e * e
-    c12 = d * e - a * h
-    c22 = a * f - d * d
-    with np.errstate(divide="ignore", invalid="ignore"):
-        det_s = np.where(ok, det, 1.0)
-        coef = np.stack((c00 * b0 + c01 * b1 + c02 * b2, c01 * b0 + c11 * b1 + c12 * b2,
-                         c02 * b0 + c12 * b1 + c22 * b2), axis=1) / det_s[:, None]
-    return coef, ok
-
-
-def _box_same(r: np.ndarray, width: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """``np.convolve(row, box(width), mode="same")`` of each row over its valid part
-    (zero outside), for rows with width >= 3; other rows are returned unchanged."""
-    out = r.copy()
-    for w in np.unique(width[width >= 3]):
-        rows = np.flatnonzero(width == w)
-        seg = np.where(valid[rows], r[rows], 0.0)
-        h = int(w) // 2
-        pad = np.pad(seg, ((0, 0), (h, h)))
-        inv = 1.0 / int(w)
-        acc = pad[:, 0:seg.shape[1]] * inv
-        for m in range(1, int(w)):
-            acc = acc + pad[:, m:m + seg.shape[1]] * inv
-        out[rows] = acc
-    return out
-
-
-def _peaks_batch(r: np.ndarray, jc: np.ndarray, lw: np.ndarray, sgn: int
-                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`contact_patch._peaks` per row (sgn = ±1)."""
-    pos = np.arange(r.shape[1])[None, :]
-    ys = r * sgn
-    i1 = np.where(pos < jc[:, None], ys, -np.inf).argmax(axis=1)
-    i2 = np.where((pos >= jc[:, None]) & (pos < lw[:, None]), ys, np.inf).argmin(axis=1)
-    return i1, i2, _at(ys, i1), -_at(ys, i2)
-
-
-def _inner_level_batch(r: np.ndarray, i1: np.ndarray, i2: np.ndarray) -> np.ndarray:
-    """:func:`contact_patch._inner_level` per row."""
-    m = i2 - i1 - 1
-    k = np.maximum(m, 0) // 4
-    pos = np.arange(r.shape[1])[None, :]
-    inner = (pos >= (i1 + 1 + k)[:, None]) & (pos < (i2 - k)[:, None]) & (m >= 3)[:, None]
-    out = np.zeros(r.shape[0])
-    rows = np.flatnonzero(inner.any(axis=1))
-    if rows.size:
-        out[rows] = np.nanmedian(np.where(inner[rows], r[rows], np.nan), axis=1)
-    return out
-
-
-def _angle_at_batch(ps: np.ndarray, p: np.ndarray, lw: np.ndarray) -> np.ndarray:
-    k = np.minimum(np.maximum(np.floor(p).astype(np.int64), 0), lw - 2)
-    a = _at(ps, k)
-    return a + (p - k) * (_at(ps, k + 1) - a)
-
-
-def _time_at_batch(ts: np.ndarray, p: np.ndarray, lw: np.ndarray) -> np.ndarray:
-    return _angle_at_batch(ts, p, lw)
-
-
-def _window_batch(ps: np.ndarray, a: np.ndarray, b: np.ndarray, half_width: float
-                  ) -> np.ndarray:
-    """:func:`contact_patch._window` per row (edges a, b (R,))."""
-    if half_width > 0.0:
-        eps = np.full_like(a, half_width)
-    else:
-        eps = np.maximum(0.15 * (b - a), 1e-3)
-    k = (0.5 / eps)[:, None]
-    return (np.interp((ps - (a - eps)[:, None]) * k, _SU, _SS)
-            * np.interp(((b + eps)[:, None] - ps) * k, _SU, _SS))
-
-
-def _step_edges_batch(xw: np.ndarray, full: np.ndarray, frozen: np.ndarray, jc: np.ndarray,
-                      lw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`contact_patch._step_edges` per row."""
-    r, w = xw.shape
-    e_in = (xw - frozen[:, None]) ** 2
-    e_out = (xw - full) ** 2
-    zero = np.zeros((r, 1))
-    ci = np.concatenate((zero, np.cumsum(e_in, axis=1)), axis=1)
-    co = np.concatenate((zero, np.cumsum(e_out, axis=1)), axis=1)
-    pos = np.arange(w + 1)[None, :]
-    ci_jc = _at(ci, jc)
-    co_m = _at(co, lw)
-    left = np.where(pos <= jc[:, None], co + (ci_jc[:, None] - ci), np.inf)
-    right = np.where((pos >= jc[:, None]) & (pos <= lw[:, None]),
-                     (ci - ci_jc[:, None]) + (co_m[:, None] - co), np.inf)
-    return left.argmin(axis=1).astype(float), right.argmin(axis=1).astype(float)
-
-
-def _extent_batch(y: np.ndarray, c: np.ndarray, thr: np.ndarray, lo_b: np.ndarray,
-                  hi_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`contact_patch._extent` per row: the run of ``y > thr`` containing column c,
-    within columns [lo_b, hi_b] (inclusive)."""
-    pos = np.arange(y.shape[1])[None, :]
-    inside = (pos >= lo_b[:, None]) & (pos <= hi_b[:, None])
-    stop = ~inside | (y <= thr[:, None])
-    cc = c[:, None]
-    below = np.where(stop & (pos < cc), pos, -1).max(axis=1)
-    above = np.where(stop & (pos > cc), pos, y.shape[1]).min(axis=1)
-    return np.maximum(below + 1, lo_b), np.minimum(above - 1, hi_b)
-
-
-def _centroid_batch(y: np.ndarray, i: np.ndarray, lw: np.ndarray, threshold: float
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`contact_patch._centroid` per row (positive lobe of row r at column i[r])."""
-    r_n, w_n = y.shape
-    pos_out = i.astype(float)
-    width_out = np.zeros(r_n)
-    peak = _at(y, i)
-    live = peak > 0.0
-    thr = threshold * peak
-    # samples above the threshold near the peak decide between the two methods
-    near = np.arange(-3, 4)[None, :] + i[:, None]
-    near_ok = (near >= 0) & (near < lw[:, None])
-    near_v = _take(y, np.clip(near, 0, w_n - 1))
-    wide = live & (np.sum(near_ok & (near_v > thr[:, None]), axis=1) >= _WIDE)
-    rows = np.flatnonzero(wide)
-    if rows.size:
-        rel = np.arange(-_RAW_HALF, _RAW_HALF + 1)
-        ii = i[rows]
-        cols = ii[:, None] + rel[None, :]
-        ok = (cols >= 0) & (cols < lw[rows, None])
-        vals = _take(y[rows], np.clip(cols, 0, w_n - 1))
-        lo_b = np.full(rows.size, 0)
-        hi_b = np.full(rows.size, 2 * _RAW_HALF)
-        first_ok = np.maximum(_RAW_HALF - ii, 0)
-        last_ok = np.minimum(lw[rows] - 1 - ii + _RAW_HALF, 2 * _RAW_HALF)
-        lo_b = np.maximum(lo_b, first_ok)
-        hi_b = np.minimum(hi_b, last_ok)
-        t = thr[rows]
-        lo, hi = _extent_batch(np.where(ok, vals, -np.inf), np.full(rows.size, _RAW_HALF), t,
-                               lo_b, hi_b)
-        sel = (np.arange(2 * _RAW_HALF + 1)[None, :] >= lo[:, None]) & (
-            np.arange(2 * _RAW_HALF + 1)[None, :] <= hi[:, None])
-        wv = np.where(sel, vals - t[:, None], 0.0)
-        ramp = np.arange(2 * _RAW_HALF + 1)[None, :] - lo[:, None]
-        total = wv.sum(axis=1)
-        cen = (wv * ramp).sum(axis=1) / total
-        var = (wv * (ramp * ramp)).sum(axis=1) / total - cen * cen
-        pos_out[rows] = (ii - _RAW_HALF + lo) + cen
-        width_out[rows] = np.sqrt(np.maximum(var, 0.0))
-    rows = np.flatnonzero(live & ~wide)
-    if rows.size:
-        ii = i[rows]
-        cols = ii[:, None] + np.arange(-_NTAP, _NTAP + 1)[None, :]
-        ok = (cols >= 0) & (cols < lw[rows, None])
-        seg = np.where(ok, _take(y[rows], np.clip(cols, 0, w_n - 1)), 0.0)
-        f = seg @ _KERNEL.T
-        j = f.argmax(axis=1)
-        t = threshold * _at(f, j)
-        nf = f.shape[1]
-        a, b = _extent_batch(f, j, t, np.zeros(rows.size, dtype=np.int64),
-                             np.full(rows.size, nf - 1))
-        fp = np.arange(nf)[None, :]
-        sel = (fp >= a[:, None]) & (fp <= b[:, None])
-        wv = np.where(sel, f - t[:, None], 0.0)
-        total = wv.sum(axis=1)
-        good = total > 0.0
-        with np.errstate(divide="ignore", invalid="ignore"):
-            cen = (wv * _FINE[None, :]).sum(axis=1) / total
-            var = (wv * (_FINE * _FINE)[None, :]).sum(axis=1) / total - cen * cen
-        pos_out[rows] = np.where(good, ii + cen, ii.astype(float))
-        width_out[rows] = np.where(good, np.sqrt(np.maximum(var, 0.0)), 0.0)
-    return pos_out, width_out
-
-
-def _parabolic_batch(y: np.ndarray, i: np.ndarray, lw: np.ndarray) -> np.ndarray:
-    inner = (i > 0) & (i < lw - 1)
-    w_n = y.shape[1]
-    y0 = _at(y, np.clip(i - 1, 0, w_n - 1))
-    y1 = _at(y, i)
-    y2 = _at(y, np.clip(i + 1, 0, w_n - 1))
-    d = y0 - 2.0 * y1 + y2
-    use = inner & (d < 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        off = np.minimum(np.maximum(0.5 * (y0 - y2) / np.where(use, d, -1.0), -0.5), 0.5)
-    return np.where(use, i + off, i.astype(float))
-
-
 def estimate_revolutions(t: np.ndarray, circumferential: np.ndarray,
                          position_angle: np.ndarray, speed: np.ndarray, n: np.ndarray, *,
                          sample_rate_hz: float, revolution: Any = 0,
                          full_scale: float | None = None,
                          config: PatchConfig | None = None) -> RevolutionBatch:
-    """:func:`~estimators.contact_patch.estimate_revolution` of R windows at once.
+    """:func:`~estimators.contact_patch.estimate_revolution` of R windows at once: the
+    same compiled kernel (:func:`estimators.patch_kernel.revolutions`) over the rows.
 
     Args:
         t: sample times (R, L) [s]; row r holds its window in columns [0, n[r]).
@@ -380,254 +173,35 @@ def estimate_revolutions(t: np.ndarray, circumferential: np.ndarray,
 
     Returns:
         The :class:`RevolutionBatch` (row r is what ``estimate_revolution`` gives for
-        row r's samples, to round-off).
+        row r's samples).
     """
     cfg = config or _DEFAULT
-    t = np.asarray(t, dtype=float)
-    x = np.asarray(circumferential, dtype=float)
-    psi = np.asarray(position_angle, dtype=float)
-    v = np.asarray(speed, dtype=float)
-    if t.ndim != 2 or not t.shape == x.shape == psi.shape == v.shape:
+    arrays = [np.ascontiguousarray(a, dtype=float)
+              for a in (t, circumferential, position_angle, speed)]
+    t = arrays[0]
+    if t.ndim != 2 or not all(a.shape == t.shape for a in arrays):
         raise ValueError(f"t, circumferential, position_angle and speed must be (R, L) arrays of "
-                         f"one shape, got {t.shape}, {x.shape}, {psi.shape}, {v.shape}")
+                         f"one shape, got {', '.join(str(a.shape) for a in arrays)}")
     n = np.asarray(n, dtype=np.int64).reshape(-1)
     r_n, l_n = t.shape
     if n.shape != (r_n,) or np.any(n < 0) or np.any(n > l_n):
         raise ValueError(f"n must hold R={r_n} sample counts in [0, {l_n}]")
     fs = _check_rate(sample_rate_hz)
-    rev = np.broadcast_to(np.asarray(revolution, dtype=np.int64), (r_n,)).copy()
-    out = {f: np.zeros(r_n) for f in _FLOAT_FIELDS}
-    code = np.zeros(r_n, dtype=np.int64)
     if r_n == 0:
         return RevolutionBatch.empty()
+    rev = np.broadcast_to(np.asarray(revolution, dtype=np.int64), (r_n,)).copy()
+    out = np.zeros((r_n, len(_kernel.OUT_FIELDS)))
+    code = np.zeros(r_n, dtype=np.int64)
+    _kernel.revolutions(*arrays, n, np.arange(r_n), fs,
+                        math.nan if full_scale is None else float(full_scale),
+                        _config_vector(cfg), out, code)
     last = np.maximum(n - 1, 0)
     has = n > 0
-    out["t_start"] = np.where(has, t[:, 0], 0.0)
-    out["t_end"] = np.where(has, _at(t, last), 0.0)
-    if l_n == 0:
-        code[:] = TOO_FEW
-        return _finish(rev, out, n, code)
-    cols = np.arange(l_n)[None, :]
-    valid = cols < n[:, None]
-    code[n < 16] = TOO_FEW
-    live = code == OK
-    with np.errstate(invalid="ignore", over="ignore"):
-        total = _masked_sum(x, valid) + _masked_sum(v, valid) + _masked_sum(psi, valid)
-    code[live & ~np.isfinite(total)] = NON_FINITE
-    live = code == OK
-    period = 1.0 / fs
-    nf = n.astype(float)
-    span = _at(t, last) - t[:, 0]
-    cover = _at(psi, last) - psi[:, 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gap = (span > (nf - 2.0 + cfg.max_gap) * period) | (
-            cover < cfg.min_coverage * TWO_PI * (nf - 1) / np.maximum(nf, 1.0))
-    code[live & gap] = MISSING
-    live = code == OK
-    with np.errstate(invalid="ignore", divide="ignore"):
-        v_bar = _masked_sum(v, valid) / np.maximum(nf, 1.0)
-    slow = live & (v_bar < cfg.min_speed)
-    code[slow] = SLOW
-    out["speed"][slow] = np.maximum(v_bar[slow], 0.0)
-    live = code == OK
-    # the vectorised path needs sorted angles (searchsorted) and a known entry sign
-    if cfg.entry_sign == 0:
-        scalar = live.copy()
-    else:
-        with np.errstate(invalid="ignore"):
-            d = np.diff(np.where(valid, psi, np.inf), axis=1)
-            scalar = live & np.any(d < 0.0, axis=1)
-    rows = np.flatnonzero(live & ~scalar)
-    if rows.size:
-        _heavy(rows, t, x, psi, v, n, v_bar, out, code, cfg, fs, full_scale)
-    for r in np.flatnonzero(scalar):
-        k = int(n[r])
-        e = estimate_revolution(t[r, :k], x[r, :k], psi[r, :k], v[r, :k], sample_rate_hz=fs,
-                                revolution=int(rev[r]), full_scale=full_scale, config=cfg)
-        for f in _FLOAT_FIELDS:
-            out[f][r] = getattr(e, f)
-        code[r] = REASONS.index(e.reason)
-    return _finish(rev, out, n, code)
-
-
-def _finish(rev: np.ndarray, out: dict[str, np.ndarray], n: np.ndarray, code: np.ndarray
-            ) -> RevolutionBatch:
-    bad = code != OK
-    for f in _FLOAT_FIELDS:
-        if f not in ("t_start", "t_end", "speed", "noise_rms"):
-            out[f][bad] = 0.0
-    return RevolutionBatch(rev, *(out[f] for f in _FLOAT_FIELDS), n.copy(), ~bad, code)
-
-
-def _heavy(rows: np.ndarray, t: np.ndarray, x: np.ndarray, psi: np.ndarray, v: np.ndarray,
-           n: np.ndarray, v_bar_all: np.ndarray, out: dict[str, np.ndarray],
-           code: np.ndarray, cfg: PatchConfig, fs: float, full_scale: float | None) -> None:
-    """The baseline fit, peak search and refinement of the rows that passed the checks."""
-    nn = n[rows]
-    l_n = int(nn.max())
-    t, x, psi, v = t[rows, :l_n], x[rows, :l_n], psi[rows, :l_n], v[rows, :l_n]
-    v_bar = v_bar_all[rows]
-    r_n = rows.size
-    cols = np.arange(l_n)[None, :]
-    valid = cols < nn[:, None]
-    psi_v = np.where(valid, psi, 0.0)
-    x_v = np.where(valid, x, 0.0)
-    sn = np.sin(psi_v)
-    cs = np.cos(psi_v)
-    # first harmonic c0 + c1 sin ψ + c2 cos ψ (gravity), fitted away from the patch
-    fw = (valid & (np.abs(psi_v) > cfg.baseline_angle)).astype(float)
-    ws, wc = fw * sn, fw * cs
-    g00 = fw.sum(axis=1)
-    coef, solvable = _solve3_batch(g00, (fw * sn).sum(axis=1), (fw * cs).sum(axis=1),
-                                   (ws * sn).sum(axis=1), (ws * cs).sum(axis=1),
-                                   (wc * cs).sum(axis=1), (fw * x_v).sum(axis=1),
-                                   (ws * x_v).sum(axis=1), (wc * x_v).sum(axis=1))
-    rhs0, rhs1, rhs2 = (fw * x_v).sum(axis=1), (ws * x_v).sum(axis=1), (wc * x_v).sum(axis=1)
-    c0, c1, c2 = coef[:, 0], coef[:, 1], coef[:, 2]
-    rss = ((x_v * fw) * x_v).sum(axis=1) - (c0 * rhs0 + c1 * rhs1 + c2 * rhs2)
-    noise = np.sqrt(np.maximum(rss, 0.0) / np.maximum(g00 - 3.0, 1.0))
-    status = np.where(solvable, OK, TOO_FEW)
-    noise = np.where(solvable, noise, 0.0)
-    vb = np.where(solvable, v_bar, 0.0)
-    # work near the patch only (ψ sorted: a contiguous slice [js, je))
-    js = np.sum(valid & (psi_v < -cfg.search_angle), axis=1)
-    je = np.sum(valid & (psi_v < cfg.search_angle), axis=1)
-    jc = np.sum(valid & (psi_v < 0.0), axis=1) - js
-    lw = je - js
-    few = (lw < 8) | ~((jc > 0) & (jc < lw))
-    status = np.where((status == OK) & few, TOO_FEW, status)
-    go = status == OK
-    # rows that stop here
-    for f, val in (("noise_rms", noise), ("speed", vb)):
-        out[f][rows] = val
-    code[rows] = status
-    if not go.any():
-        return
-    keep = np.flatnonzero(go)
-    rows, nn, js, jc, lw = rows[keep], nn[keep], js[keep], jc[keep], lw[keep]
-    t, x, psi_v, x_v, v = t[keep], x[keep], psi_v[keep], x_v[keep], v[keep]
-    sn, cs, coef, noise, v_bar = sn[keep], cs[keep], coef[keep], noise[keep], v_bar[keep]
-    r_n = rows.size
-    w_n = int(lw.max())
-    wpos = np.arange(w_n)[None, :]
-    wvalid = wpos < lw[:, None]
-    wcols = np.minimum(js[:, None] + wpos, x.shape[1] - 1)
-    ps = _take(psi_v, wcols)
-    xw = _take(x_v, wcols)
-    ts = _take(t, wcols)
-    c0, c1, c2 = coef[:, 0:1], coef[:, 1:2], coef[:, 2:3]
-    full = (c0 + c1 * _take(sn, wcols)) + c2 * _take(
-        cs, wcols)
-    frozen = coef[:, 0] + coef[:, 2]
-    step = full - frozen[:, None]
-    width = (np.floor(cfg.smoothing * nn).astype(np.int64)) | 1
-    boxed = width >= 3
-    r0 = np.where(wvalid, xw - full, 0.0)
-    if boxed.any():
-        r0 = _box_same(r0, width, wvalid)
-        noise = np.where(boxed, noise / np.sqrt(np.where(boxed, width, 1)), noise)
-    sgn = cfg.entry_sign
-    i1, i2, h1, h2 = _peaks_batch(r0, jc, lw, sgn)
-    u1, u2 = i1, i2  # the peak samples before the in-patch level is removed (unrefined)
-    r = r0
-    gstep = np.abs(coef[:, 1]) * np.sin(np.minimum(0.5 * np.abs(_at(ps, i2) - _at(ps, i1)), 1.5))
-    cen = cfg.refinement == "centroid"
-    found = None
-    if cfg.gravity_iterations:
-        passes = np.full(r_n, cfg.gravity_iterations)
-        dominated = np.minimum(h1, h2) < gstep
-        ea = _at(ps, i1)
-        eb = _at(ps, i2)
-        if dominated.any():
-            d = np.flatnonzero(dominated)
-            ia, ib = _step_edges_batch(xw[d], full[d], frozen[d], jc[d], lw[d])
-            ea[d] = _angle_at_batch(ps[d], ia, lw[d])
-            eb[d] = _angle_at_batch(ps[d], ib, lw[d])
-            passes[d] += 1
-        p1 = w1 = p2 = w2 = None
-        level = np.zeros(r_n)  # the in-patch level beyond the frozen gravity (patch_level)
-        for it in range(int(passes.max())):
-            act = passes > it
-            win = _window_batch(ps, ea, eb, cfg.edge_half_width)
-            corr = win * (step - level[:, None])
-            if boxed.any():
-                corr = _box_same(np.where(wvalid, corr, 0.0), width, wvalid)
-                win = _box_same(np.where(wvalid, win, 0.0), width, wvalid)
-            r_new = r0 + corr
-            ni1, ni2, nh1, nh2 = _peaks_batch(r_new, jc, lw, sgn)
-            u1, u2 = np.where(act, ni1, u1), np.where(act, ni2, u2)
-            if cfg.patch_level:
-                d = _inner_level_batch(r_new, ni1, ni2)
-                level = np.where(act, level + d, level)
-                r_new = r_new - d[:, None] * win
-                ni1, ni2, nh1, nh2 = _peaks_batch(r_new, jc, lw, sgn)
-            np1, nw1 = _centroid_batch(r_new * sgn, ni1, lw, cfg.threshold)
-            np2, nw2 = _centroid_batch(r_new * -sgn, ni2, lw, cfg.threshold)
-            a2 = act[:, None]
-            r = np.where(a2, r_new, r)
-            i1, i2 = np.where(act, ni1, i1), np.where(act, ni2, i2)
-            h1, h2 = np.where(act, nh1, h1), np.where(act, nh2, h2)
-            if p1 is None:
-                p1, w1, p2, w2 = np1, nw1, np2, nw2
-            else:
-                p1, w1 = np.where(act, np1, p1), np.where(act, nw1, w1)
-                p2, w2 = np.where(act, np2, p2), np.where(act, nw2, w2)
-            ea = np.where(act, _angle_at_batch(ps, np1, lw), ea)
-            eb = np.where(act, _angle_at_batch(ps, np2, lw), eb)
-        found = (p1, w1, p2, w2)
-    floor = np.maximum(cfg.min_snr * noise, 1e-12)
-    smaller, larger = np.minimum(h1, h2), np.maximum(h1, h2)
-    e1, e2 = _at(ps, i1), _at(ps, i2)
-    bad = ((smaller <= floor) | (larger > cfg.max_peak_ratio * smaller) | ~((e1 < 0.0) & (0.0 < e2))
-           | (np.abs(e1 + e2) > cfg.max_asymmetry * (e2 - e1)))
-    status = np.where(bad, NO_PEAKS, OK)
-    if full_scale is not None:
-        lim = full_scale * (1.0 - 1e-6)
-        nb = np.arange(-3, 4)[None, :]
-        for ii in (i1 + js, i2 + js):
-            c = ii[:, None] + nb
-            ok = (c >= 0) & (c < nn[:, None])
-            vals = _take(np.abs(x_v), np.clip(c, 0, x_v.shape[1] - 1))
-            sat = np.max(np.where(ok, vals, -np.inf), axis=1) >= lim
-            # a clipped peak is reported as clipped whatever its height (contact_patch)
-            status = np.where(sat, SATURATED, status)
-    period = 1.0 / fs
-    lobe_w = np.zeros(r_n)
-    if cen:
-        if found is None:
-            y1 = np.where((_at(r, i1) > 0.0)[:, None], r, -r)
-            p1, w1 = _centroid_batch(y1, i1, lw, cfg.threshold)
-            p2, w2 = _centroid_batch(-y1, i2, lw, cfg.threshold)
-        else:
-            p1, w1, p2, w2 = found
-        var = 0.5 * (w1 * w1 + w2 * w2) - np.where(boxed, (width * width - 1) / 12.0, 0.0)
-        lobe_w = np.sqrt(np.maximum(var, 0.0)) * period
-    elif cfg.refinement == "parabolic":
-        y1 = np.where((_at(r, i1) > 0.0)[:, None], r, -r)
-        p1, p2 = _parabolic_batch(y1, i1, lw), _parabolic_batch(-y1, i2, lw)
-    else:
-        p1, p2 = i1.astype(float), i2.astype(float)
-    te = _time_at_batch(ts, p1, lw)
-    tx = _time_at_batch(ts, p2, lw)
-    if cfg.patch_speed:  # estimate_revolution: the mean speed over the patch crossing
-        vw = np.where(wvalid, _take(v, wcols), 0.0)
-        cum = np.cumsum(vw, axis=1)
-        v_bar = (_at(cum, i2) - _at(cum, i1) + _at(vw, i1)) / (i2 - i1 + 1)
-        out["speed"][rows] = np.where(status == OK, v_bar, out["speed"][rows])
-    length = (tx - te) * v_bar
-    raw = (_at(ts, u2) - _at(ts, u1)) * v_bar
-    status = np.where((status == OK) & ~((length > 0.0) & np.isfinite(length)), NO_PEAKS, status)
-    code[rows] = status
-    good = status == OK
-    out["t_entry"][rows] = te
-    out["t_exit"][rows] = tx
-    out["length"][rows] = length
-    out["length_unrefined"][rows] = raw
-    out["entry_height"][rows] = _at(r, i1)
-    out["exit_height"][rows] = _at(r, i2)
-    out["noise_rms"][rows] = noise
-    out["gravity_step"][rows] = np.where(good, gstep, 0.0)
-    out["lobe_width"][rows] = lobe_w
+    t_start = np.where(has, t[:, 0], 0.0) if l_n else np.zeros(r_n)
+    t_end = np.where(has, _at(t, last), 0.0) if l_n else np.zeros(r_n)
+    cols = {f: out[:, k] for k, f in enumerate(_kernel.OUT_FIELDS)}
+    return RevolutionBatch(rev, t_start, t_end, *(cols[f] for f in _FLOAT_FIELDS[2:]),
+                           n.copy(), code == OK, code)
 
 
 # --- the chunked sample pool -----------------------------------------------------------
