@@ -1,10 +1,11 @@
-"""The numpy reference of the compiled core (tire_env/core): the brush tire and the wheel
-step written as broadcasting numpy expressions, the implementation the package used before
-the kernels. Tests hold the kernels to it to round-off (tests/test_core.py); nothing in
-the package imports it.
+"""The numpy reference of the compiled core (tire_env/core): the brush tire, the wheel
+step and the encoder's M/T speed written as broadcasting numpy expressions, the
+implementation the package used before the kernels. Tests hold the kernels to it to
+round-off (tests/test_core.py, tests/test_intelligent_tire.py); nothing in the package
+imports it.
 
-The equations and their sources are those of tire_env/physics/tire.py and
-tire_env/physics/wheel.py (module docstrings); the operations are written here
+The equations and their sources are those of tire_env/physics/tire.py,
+tire_env/physics/wheel.py and tire_env/sensors/encoder.py (module docstrings); the operations are written here
 independently of the kernels' scalar code.
 """
 
@@ -175,3 +176,41 @@ def step(s: Any, brake_cmd: Any, drive_cmd: Any, model: Any, f: Any, dt: float,
     out = dict(fz=fz + 0.0 * v, fx=tf.fx, mu=tf.mu, slip=slip, half_length=tf.half_length,
                wheel_torque=torque, rolling_radius=r_e)
     return state, out
+
+
+# --- the encoder ---------------------------------------------------------------------------
+
+def mt_speed(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: Any, last_a: np.ndarray,
+             hist_c: np.ndarray, hist_e: np.ndarray, res: float, timer: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """M/T speed of samples (..., n) given the last sample before them and the history
+    of the last ``window`` counts and edge times; returns (ω, new history counts, new
+    history edge times). The array form the encoder used before the kernel
+    (tire_env/core/encoder.py; the method in tire_env/sensors/encoder.py)."""
+    n = ang.shape[-1]
+    w = hist_c.shape[-1]
+    prev_c = np.concatenate((hist_c[..., -1:], c[..., :-1]), axis=-1)
+    prev_a = np.concatenate((last_a, ang[..., :-1]), axis=-1)
+    tt = np.broadcast_to(t, ang.shape)
+    prev_t = np.concatenate((np.broadcast_to(last_t, ang.shape[:-1] + (1,)), tt[..., :-1]),
+                            axis=-1)
+    cross = c != prev_c
+    boundary = np.where(c > prev_c, c, c + 1.0) * res
+    step = np.where(cross, ang - prev_a, 1.0)
+    e_new = tt - (ang - boundary) * (tt - prev_t) / step
+    if timer > 0.0:
+        e_new = np.rint(e_new * (1.0 / timer)) * timer
+    if cross.all():
+        edge = e_new
+    else:  # a sample without a new count keeps the last edge
+        idx = np.where(cross, np.arange(n), -1)
+        last = np.maximum.accumulate(idx, axis=-1)
+        edge = np.where(last >= 0, np.take_along_axis(e_new, np.maximum(last, 0), axis=-1),
+                        hist_e[..., -1:])
+    all_c = np.concatenate((hist_c, c), axis=-1)
+    all_e = np.concatenate((hist_e, edge), axis=-1)
+    dc = all_c[..., w:] - all_c[..., :-w]
+    de = all_e[..., w:] - all_e[..., :-w]
+    ok = (dc != 0.0) & (de > 0.0)
+    omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
+    return omega, all_c[..., -w:], all_e[..., -w:]

@@ -310,28 +310,47 @@ def test_encoder_speed_stays_within_the_true_speeds_through_a_lock():
 
 @pytest.mark.parametrize(("cpr", "window", "timer"), [(16384, 1e-3, 1e-6), (1024, 3e-3, 0.0),
                                                    (64, 1e-2, 1e-6)])
-def test_encoder_float_path_equals_the_array_path(cpr, window, timer):
-    # One wheel (1-D reads) goes through mt_speed_one on floats; a batch of one (2-D)
-    # through the array mt_speed the vector env uses: bit-identical, locks and reversals
-    # included, and a read with a NaN angle hands the history over to the array path.
+def test_encoder_kernel_equals_its_numpy_reference(cpr, window, timer):
+    """The M/T speed (tire_env/core/encoder.py, compiled) against the numpy form it
+    replaced (tests/numpy_reference.py), bit for bit: one wheel (1-D reads) and a batch of
+    three (2-D, the vector env's), history carried over 60 reads, locks, reversals and a
+    NaN angle included."""
+    from numpy_reference import mt_speed as reference
+
+    from tire_env.sensors.encoder import back_fill, mt_speed
+
     rng = np.random.default_rng(cpr)
     one = Encoder(cpr, sample_rate_hz=1000.0, omega_window=window, timer_resolution=timer)
-    batch = Encoder(cpr, sample_rate_hz=1000.0, omega_window=window, timer_resolution=timer)
-    t0, ang0, om0 = 0.0, 0.3, 40.0
+    res, w = one.resolution, one.window
+    t0, ang0, om0 = 0.0, np.array([0.3, 1.0, -2.0]), np.array([40.0, -5.0, 0.0])
+    state = None
+    ref_state = None
     for step in range(60):
         t = t0 + np.arange(1, 11) * 1e-3
-        om = np.zeros(10) if step % 7 == 3 else om0 + np.cumsum(rng.normal(0.0, 4.0, 10))
-        ang = ang0 + np.cumsum(om) * 1e-3
+        om = om0[:, None] + np.cumsum(rng.normal(0.0, 4.0, (3, 10)), axis=1)
+        if step % 7 == 3:
+            om[0] = 0.0  # a locked wheel
+        ang = ang0[:, None] + np.cumsum(om, axis=1) * 1e-3
         if step == 45:
-            ang[4] = np.nan
-        with np.errstate(invalid="ignore"):  # the NaN angle's count casts to int64
-            a = one.read(t, ang, true_omega=om)
-            b = batch.read(t, ang[None, :], true_omega=om[None, :])
-        for x, y in zip(a, b, strict=True):
-            assert np.array_equal(x, y[0], equal_nan=x.dtype.kind == "f"), step
+            ang[1, 4] = np.nan
+        if state is None:
+            hc, he, la, lt = back_fill(t[:1], ang[:, :1], om[:, :1], w, 1000.0, res)
+            state = (la, lt, hc, he)
+            ref_state = state
+        c = np.floor(ang * (1.0 / res))
+        with np.errstate(invalid="ignore"):
+            got = mt_speed(t, ang, c, state[1], state[0], state[2], state[3], res, timer)
+            want = reference(t, ang, c, ref_state[1], ref_state[0], ref_state[2],
+                             ref_state[3], res, timer)
+            single = one.read(t, ang[0], true_omega=om[0])
+        for x, y in zip(got, want, strict=True):
+            assert np.array_equal(x, y, equal_nan=True), step
+        assert np.array_equal(single.omega, got[0][0]), step  # the encoder's 1-D read
+        state = (ang[:, -1:], t[-1:], got[1], got[2])
+        ref_state = (ang[:, -1:], t[-1:], want[1], want[2])
         if step == 45:
-            ang[4] = 0.5 * (ang[3] + ang[5])
-        t0, ang0, om0 = t[-1], ang[-1], om[-1]
+            ang[1, 4] = 0.5 * (ang[1, 3] + ang[1, 5])
+        t0, ang0, om0 = t[-1], ang[:, -1], om[:, -1]
 
 
 def test_output_noise_has_the_statistics_of_the_oversampled_noise():

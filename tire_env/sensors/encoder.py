@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tire_env._validation import check_real
+from tire_env.core import encoder as _kernel
 
 
 class EncoderReading(NamedTuple):
@@ -74,8 +75,6 @@ class Encoder:
         self._hist_e: np.ndarray | None = None  # their latched edge times
         self._last_a: np.ndarray | None = None  # angle and time of the last sample
         self._last_t: Any = None
-        # one wheel (1-D reads): the same history as floats (counts, edges, angle, time)
-        self._one: tuple[list[float], list[float], float, float] | None = None
 
     def counts(self, angle: Any) -> np.ndarray:
         """Count at true wheel angle(s) [rad]."""
@@ -101,10 +100,6 @@ class Encoder:
             empty = np.zeros(ang.shape)
             return EncoderReading(c.astype(np.int64), empty, empty)
         w = self.window
-        if ang.ndim == 1 and (self._one is not None or self._hist_c is None):
-            omega_one = self._read_one(t, ang, c, true_omega)
-            if omega_one is not None:
-                return EncoderReading(c.astype(np.int64), c * res, omega_one)
         if self._hist_c is None:
             if true_omega is None:
                 om0 = np.gradient(ang, t, axis=-1)[..., :1] if n > 1 else np.zeros(
@@ -113,36 +108,17 @@ class Encoder:
                 om0 = np.broadcast_to(np.asarray(true_omega, dtype=float), ang.shape)[..., :1]
             self._hist_c, self._hist_e, self._last_a, self._last_t = back_fill(
                 t[..., :1], ang[..., :1], om0, w, self.sample_rate_hz, res)
-        omega, hist_c, hist_e = mt_speed(t, ang, c, self._last_t, self._last_a, self._hist_c,
-                                         self._hist_e, res, self.timer_resolution)
+        if ang.ndim == 1:  # one wheel: the kernel on this encoder's own history
+            hist_c, hist_e, omega = self._hist_c.copy(), self._hist_e.copy(), np.empty(n)
+            _kernel.mt_speed_row(t, ang, c, float(self._last_t[-1]), float(self._last_a[-1]),
+                                 hist_c, hist_e, res, self.timer_resolution, omega)
+        else:
+            omega, hist_c, hist_e = mt_speed(t, ang, c, self._last_t, self._last_a,
+                                             self._hist_c, self._hist_e, res,
+                                             self.timer_resolution)
         self._hist_c, self._hist_e = hist_c, hist_e
         self._last_a, self._last_t = ang[..., -1:], t[..., -1:]
         return EncoderReading(c.astype(np.int64), c * res, omega)
-
-    def _read_one(self, t: np.ndarray, ang: np.ndarray, c: np.ndarray, true_omega: Any
-                  ) -> np.ndarray | None:
-        """:meth:`read` of one wheel in float math (:func:`mt_speed_one`); None when the
-        samples are not all finite (the array path then handles them)."""
-        tl, al, cl = t.tolist(), ang.tolist(), c.tolist()
-        if not math.isfinite(sum(tl) + sum(al)):
-            if self._one is not None:  # hand the history to the array path
-                hc, he, la, lt = self._one
-                self._hist_c, self._hist_e = np.array(hc), np.array(he)
-                self._last_a, self._last_t = np.array([la]), np.array([lt])
-                self._one = None
-            return None
-        if self._one is None:
-            om0 = np.gradient(ang, t)[:1] if true_omega is None and len(tl) > 1 else (
-                np.zeros(1) if true_omega is None
-                else np.broadcast_to(np.asarray(true_omega, dtype=float), ang.shape)[:1])
-            pc, pe, pa, pt = back_fill(t[:1], ang[:1], om0, self.window, self.sample_rate_hz,
-                                       self.resolution)
-            self._one = (pc.tolist(), pe.tolist(), float(pa[0]), float(pt[0]))
-        hist_c, hist_e, last_a, last_t = self._one
-        omega, hist_c, hist_e = mt_speed_one(tl, al, cl, last_t, last_a, hist_c, hist_e,
-                                             self.resolution, self.timer_resolution)
-        self._one = (hist_c, hist_e, al[-1], tl[-1])
-        return np.array(omega)
 
 
 def back_fill(t0: np.ndarray, a0: np.ndarray, om0: np.ndarray, window: int, rate: float,
@@ -164,59 +140,22 @@ def mt_speed(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: Any, last_a:
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """M/T speed of samples (..., n) given the last sample before them and the history
     of the last ``window`` counts and edge times; returns (ω, new history counts, new
-    history edge times). Shared by :class:`Encoder` and the batched env."""
-    n = ang.shape[-1]
+    history edge times). The compiled kernel :func:`tire_env.core.encoder.mt_speed_rows`,
+    shared by :class:`Encoder` and the batched env."""
+    shape = ang.shape
+    n = shape[-1]
     w = hist_c.shape[-1]
-    prev_c = np.concatenate((hist_c[..., -1:], c[..., :-1]), axis=-1)
-    prev_a = np.concatenate((last_a, ang[..., :-1]), axis=-1)
-    tt = np.broadcast_to(t, ang.shape)
-    prev_t = np.concatenate((np.broadcast_to(last_t, ang.shape[:-1] + (1,)), tt[..., :-1]),
-                            axis=-1)
-    cross = c != prev_c
-    boundary = np.where(c > prev_c, c, c + 1.0) * res
-    step = np.where(cross, ang - prev_a, 1.0)
-    e_new = tt - (ang - boundary) * (tt - prev_t) / step
-    if timer > 0.0:
-        e_new = np.rint(e_new * (1.0 / timer)) * timer
-    if cross.all():
-        edge = e_new
-    else:  # a sample without a new count keeps the last edge
-        idx = np.where(cross, np.arange(n), -1)
-        last = np.maximum.accumulate(idx, axis=-1)
-        edge = np.where(last >= 0, np.take_along_axis(e_new, np.maximum(last, 0), axis=-1),
-                        hist_e[..., -1:])
-    all_c = np.concatenate((hist_c, c), axis=-1)
-    all_e = np.concatenate((hist_e, edge), axis=-1)
-    dc = all_c[..., w:] - all_c[..., :-w]
-    de = all_e[..., w:] - all_e[..., :-w]
-    ok = (dc != 0.0) & (de > 0.0)
-    omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
-    return omega, all_c[..., -w:], all_e[..., -w:]
-
-
-def mt_speed_one(t: list[float], ang: list[float], c: list[float], last_t: float,
-                 last_a: float, hist_c: list[float], hist_e: list[float], res: float,
-                 timer: float) -> tuple[list[float], list[float], list[float]]:
-    """:func:`mt_speed` of one wheel on Python floats (finite samples): the same
-    operations in the same order, so the same numbers, without ~30 numpy calls on
-    10-sample arrays."""
-    w = len(hist_c)
-    inv_timer = 1.0 / timer if timer > 0.0 else 0.0
-    pc, pa, pt, pe = hist_c[-1], last_a, last_t, hist_e[-1]
-    edges = []
-    for ti, ai, ci in zip(t, ang, c, strict=True):
-        if ci != pc:  # a new count: the time the angle crossed its boundary
-            boundary = (ci if ci > pc else ci + 1.0) * res
-            pe = ti - (ai - boundary) * (ti - pt) / (ai - pa)
-            if timer > 0.0:
-                pe = float(round(pe * inv_timer)) * timer  # np.rint: half to even
-        edges.append(pe)  # a sample without a new count keeps the last edge
-        pc, pa, pt = ci, ai, ti
-    all_c = hist_c + c
-    all_e = hist_e + edges
-    omega = []
-    for j in range(len(c)):
-        dc = all_c[j + w] - all_c[j]
-        de = all_e[j + w] - all_e[j]
-        omega.append(dc * res / de if dc != 0.0 and de > 0.0 else 0.0)
-    return omega, all_c[-w:], all_e[-w:]
+    a2 = np.ascontiguousarray(ang, dtype=float).reshape(-1, n)
+    rows = a2.shape[0]
+    t2 = np.ascontiguousarray(np.broadcast_to(t, shape), dtype=float).reshape(rows, n)
+    c2 = np.ascontiguousarray(c, dtype=float).reshape(rows, n)
+    lt = np.ascontiguousarray(np.broadcast_to(last_t, shape[:-1] + (1,)),
+                              dtype=float).reshape(rows)
+    la = np.ascontiguousarray(np.broadcast_to(last_a, shape[:-1] + (1,)),
+                              dtype=float).reshape(rows)
+    hc = np.array(np.broadcast_to(hist_c, shape[:-1] + (w,)), dtype=float).reshape(rows, w)
+    he = np.array(np.broadcast_to(hist_e, shape[:-1] + (w,)), dtype=float).reshape(rows, w)
+    omega = np.empty((rows, n))
+    _kernel.mt_speed_rows(t2, a2, c2, lt, la, hc, he, float(res), float(timer), omega)
+    return (omega.reshape(shape), hc.reshape(shape[:-1] + (w,)),
+            he.reshape(shape[:-1] + (w,)))
