@@ -362,52 +362,6 @@ def test_a_revolution_that_races_through_the_patch_does_not_break_the_smoothing(
 
 # --- the compiled kernel against its numpy reference ---------------------------------------
 
-def _recorded_windows() -> list[tuple[tuple[np.ndarray, ...], dict]]:
-    """The revolution windows the streaming tracker hands to estimate_revolution over
-    runs of the car, the trailer and the robot at crawling to highway speeds, with quiet,
-    noisy and clipping sensors and the "paper" sensor's error sources."""
-    import estimators.contact_patch as cp
-    from tire_env.sensors.encoder import Encoder
-    from tire_env.sensors.intelligent_tire import default_accelerometer
-
-    cases: list = []
-    orig = cp.estimate_revolution
-
-    def spy(*args, **kw):
-        cases.append((tuple(np.array(a) for a in args[:4]), kw))
-        return orig(*args, **kw)
-
-    cp.estimate_revolution = spy
-    try:
-        rng = np.random.default_rng(0)
-        for veh in ("passenger_car", "trailer", "robot"):
-            p = get_vehicle(veh)
-            for omega, noise, rg, real in ((2.5, 1.0, 1.0, "ideal"), (8.0, 0.2, 1.0, "paper"),
-                                           (30.0, 1.0, 1.0, "paper"), (90.0, 5.0, 0.02, "ideal"),
-                                           (60.0, 1.0, 1.0, "paper")):
-                spec = default_accelerometer(p)
-                spec = spec.replace(noise_density=spec.noise_density * noise,
-                                    range_g=spec.range_g * rg)
-                tire = IntelligentTire(p, spec, encoder=Encoder(
-                    16384, sample_rate_hz=1000.0, omega_window=1e-3),
-                    rng=int(rng.integers(1 << 30)), realism=real)
-                tracker = ContactPatchTracker(1000.0, patch_angle=0.0,
-                                              full_scale=spec.full_scale)
-                a = float(contact_half_length(p.normal_load, omega * p.rolling_radius, p.tire))
-                t, ang = 0.0, 0.0
-                while t < min(4.0, 8 * 2 * math.pi / omega):
-                    ts = t + 1e-3 * np.arange(11)
-                    ws = omega * (1.0 + 0.03 * np.sin(3.0 * ts))
-                    angs = ang + np.concatenate([[0.0], np.cumsum(0.5e-3 * (ws[1:] + ws[:-1]))])
-                    s = tire.step(ts, angs, ws, np.full(11, a))
-                    tracker.push(s.t, s.circumferential, s.encoder_angle,
-                                 p.rolling_radius * s.encoder_omega)
-                    t, ang = ts[-1], angs[-1]
-    finally:
-        cp.estimate_revolution = orig
-    return cases
-
-
 _KERNEL_CONFIGS = [
     PatchConfig(),
     PatchConfig(patch_speed=True),
@@ -425,10 +379,11 @@ def test_the_compiled_revolution_kernel_equals_its_numpy_reference() -> None:
     windows of every kind (valid, too few samples, slow, clipped, no peaks) under several
     settings."""
     from patch_reference import estimate_revolution as reference
+    from patch_windows import recorded_windows
 
     import estimators.contact_patch as cp
 
-    cases = _recorded_windows()
+    cases = [c[:2] for c in recorded_windows()]
     assert len(cases) > 60
     (t, x, psi, v), kw = next(c for c in cases if len(c[0][0]) > 100)
     bad_x = x.copy()

@@ -3,7 +3,6 @@ the batched estimators against their scalar twins, the SB3 adapter, bad input.""
 
 from __future__ import annotations
 
-import math
 import pickle
 
 import gymnasium as gym
@@ -306,48 +305,9 @@ def test_bad_actions_and_seeds() -> None:
 
 
 def test_batched_revolutions_equal_the_scalar_estimates() -> None:
-    import estimators.contact_patch as cp
+    from patch_windows import recorded_windows
 
-    cases = []
-    orig = cp.estimate_revolution
-
-    def spy(*args, **kw):  # record the scalar function's inputs and outputs
-        res = orig(*args, **kw)
-        cases.append((tuple(np.array(a) for a in args[:4]), kw, res))
-        return res
-
-    cp.estimate_revolution = spy
-    try:
-        from tire_env.params import get_vehicle
-        from tire_env.physics.tire import contact_half_length
-        from tire_env.sensors.encoder import Encoder
-        from tire_env.sensors.intelligent_tire import IntelligentTire, default_accelerometer
-
-        rng = np.random.default_rng(0)
-        for veh in ("passenger_car", "robot"):
-            p = get_vehicle(veh)
-            for omega, noise, rg in ((2.5, 1.0, 1.0), (8.0, 0.2, 1.0), (30.0, 1.0, 1.0),
-                                     (90.0, 5.0, 0.02), (60.0, 1.0, 1.0)):
-                spec = default_accelerometer(p)
-                spec = spec.replace(noise_density=spec.noise_density * noise,
-                                    range_g=spec.range_g * rg)
-                tire = IntelligentTire(p, spec, encoder=Encoder(
-                    16384, sample_rate_hz=1000.0, omega_window=1e-3),
-                    rng=int(rng.integers(1 << 30)))
-                tracker = ContactPatchTracker(1000.0, patch_angle=0.0,
-                                              full_scale=spec.full_scale)
-                a = float(contact_half_length(p.normal_load, omega * p.rolling_radius, p.tire))
-                t, ang = 0.0, 0.0
-                while t < min(8.0, 12 * 2 * math.pi / omega):
-                    ts = t + 1e-3 * np.arange(11)
-                    ws = omega * (1.0 + 0.03 * np.sin(3.0 * ts))
-                    angs = ang + np.concatenate([[0.0], np.cumsum(0.5e-3 * (ws[1:] + ws[:-1]))])
-                    s = tire.step(ts, angs, ws, np.full(11, a))
-                    tracker.push(s.t, s.circumferential, s.encoder_angle,
-                                 p.rolling_radius * s.encoder_omega)
-                    t, ang = ts[-1], angs[-1]
-    finally:
-        cp.estimate_revolution = orig
+    cases = recorded_windows(("passenger_car", "robot"), duration=8.0, turns=12)
     assert len(cases) > 80
     reasons = {c[2].reason for c in cases}
     assert "" in reasons and len(reasons) >= 3  # valid and several kinds of invalid
