@@ -192,7 +192,7 @@ def estimate_revolutions(t: np.ndarray, circumferential: np.ndarray,
     rev = np.broadcast_to(np.asarray(revolution, dtype=np.int64), (r_n,)).copy()
     out = np.zeros((r_n, len(_kernel.OUT_FIELDS)))
     code = np.zeros(r_n, dtype=np.int64)
-    _kernel.revolutions(*arrays, n, np.arange(r_n), fs,
+    _kernel.revolutions(*arrays, n, fs,
                         math.nan if full_scale is None else float(full_scale),
                         _config_vector(cfg), out, code)
     last = np.maximum(n - 1, 0)

@@ -62,6 +62,7 @@ from the first revolutions of data (:func:`locate_patch`).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
@@ -314,17 +315,11 @@ def estimate_revolution(t: np.ndarray, circumferential: np.ndarray, position_ang
                               gstep, lobe_w, n, code == OK, REASONS[code])
 
 
+@functools.lru_cache(maxsize=64)
 def _config_vector(cfg: PatchConfig) -> np.ndarray:
-    """The kernel's settings vector of ``cfg`` (kept with the frozen config)."""
-    vec = _CONFIG_VECTORS.get(id(cfg))
-    if vec is None or vec[0] is not cfg:
-        vec = (cfg, _kernel.config_vector(cfg))
-        if len(_CONFIG_VECTORS) < 256:
-            _CONFIG_VECTORS[id(cfg)] = vec
-    return vec[1]
+    """The kernel's settings vector of ``cfg`` (a frozen config: made once per config)."""
+    return _kernel.config_vector(cfg)
 
-
-_CONFIG_VECTORS: dict[int, tuple[PatchConfig, np.ndarray]] = {}
 
 _DEFAULT = PatchConfig()
 

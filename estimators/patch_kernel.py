@@ -16,6 +16,7 @@ vector (the fields of :data:`OUT_FIELDS`) and a reason code (an index into
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -66,15 +67,13 @@ _SU = np.linspace(0.0, 1.0, 65)
 _SS = _SU ** 3 * (10.0 + _SU * (6.0 * _SU - 15.0))  # quintic smootherstep, tabulated
 
 
-def config_vector(cfg: object) -> np.ndarray:
+def config_vector(cfg: Any) -> np.ndarray:
     """The settings of a ``PatchConfig`` as the kernel's float vector."""
-    g = cfg.__getattribute__
-    return np.array([g("entry_sign"), REFINEMENT_CODES[g("refinement")], g("threshold"),
-                     g("search_angle"), g("baseline_angle"), g("min_snr"),
-                     g("max_peak_ratio"), g("gravity_iterations"), g("edge_half_width"),
-                     g("max_asymmetry"), g("min_speed"), g("max_gap"), g("min_coverage"),
-                     g("smoothing"), float(g("patch_level")), float(g("patch_speed"))],
-                    dtype=float)
+    return np.array([cfg.entry_sign, REFINEMENT_CODES[cfg.refinement], cfg.threshold,
+                     cfg.search_angle, cfg.baseline_angle, cfg.min_snr, cfg.max_peak_ratio,
+                     cfg.gravity_iterations, cfg.edge_half_width, cfg.max_asymmetry,
+                     cfg.min_speed, cfg.max_gap, cfg.min_coverage, cfg.smoothing,
+                     float(cfg.patch_level), float(cfg.patch_speed)], dtype=float)
 
 
 # --- small pieces ------------------------------------------------------------------------
@@ -465,11 +464,11 @@ def revolution(t: np.ndarray, x: np.ndarray, psi: np.ndarray, speed: np.ndarray,
 
 @njit
 def revolutions(t: np.ndarray, x: np.ndarray, psi: np.ndarray, speed: np.ndarray,
-                n: np.ndarray, rows: np.ndarray, sample_rate_hz: float, full_scale: float,
-                cfg: np.ndarray, out: np.ndarray, code: np.ndarray) -> None:
-    """:func:`revolution` of the windows ``rows`` of (R, L) sample arrays, row r's window
-    in columns [0, n[r]): results into ``out[r]`` (R, len(OUT_FIELDS)) and ``code[r]``."""
-    for r in rows:
+                n: np.ndarray, sample_rate_hz: float, full_scale: float, cfg: np.ndarray,
+                out: np.ndarray, code: np.ndarray) -> None:
+    """:func:`revolution` of every window of (R, L) sample arrays, row r's window in
+    columns [0, n[r]): results into ``out[r]`` (R, len(OUT_FIELDS)) and ``code[r]``."""
+    for r in range(t.shape[0]):
         k = n[r]
         code[r] = revolution(t[r, :k], x[r, :k], psi[r, :k], speed[r, :k], sample_rate_hz,
                              full_scale, cfg, out[r])
