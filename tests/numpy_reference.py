@@ -214,3 +214,42 @@ def mt_speed(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: Any, last_a:
     ok = (dc != 0.0) & (de > 0.0)
     omega = dc * res / de if ok.all() else np.where(ok, dc * res / np.where(ok, de, 1.0), 0.0)
     return omega, all_c[..., -w:], all_e[..., -w:]
+
+
+# --- the contour of the in-tire accelerometer (tire_env/core/liner.py) -----------------
+
+THETA_MIN = 1e-4
+THETA_MAX = 1.2
+
+
+def liner(angle: Any, omega: Any, alpha: Any, half_length: Any, liner_radius: float,
+          tire_radius: float, edge_length: float, fx: Any, fz: Any
+          ) -> tuple[np.ndarray, np.ndarray]:
+    """(radial, circumferential) specific force on the liner, broadcasting: the circle
+    everywhere, the contour terms where a sample is within θ + ε of its patch centre
+    (tire_env/sensors/intelligent_tire.py, module docstring)."""
+    angle, omega, alpha, hl, fx, fz = (np.asarray(v, dtype=float) for v in np.broadcast_arrays(
+        angle, omega, alpha, half_length, fx, fz))
+    cb, sb = np.cos(angle), np.sin(angle)
+    circ = alpha * liner_radius + (fz * sb - fx * cb)
+    rad = omega * omega * liner_radius + (fx * sb + fz * cb)
+    theta = np.maximum(np.arcsin(np.clip(hl / tire_radius, 0.0, math.sin(THETA_MAX))),
+                       THETA_MIN)
+    eps = np.minimum(0.5 * edge_length / liner_radius, 0.5 * theta)
+    d_s = liner_radius * (np.sin(theta) / theta - 1.0)
+    psi = np.remainder(angle + math.pi, 2.0 * math.pi) - math.pi
+    near = np.abs(psi) < theta + eps
+    x, sg = np.abs(psi), np.sign(psi)
+    u = np.clip((theta + eps - x) * (0.5 / eps), 0.0, 1.0)
+    w = u**3 * (10.0 + u * (6.0 * u - 15.0))
+    dw = (15.0 / eps) * (u * u * (1.0 - u) ** 2)
+    s = liner_radius + w * d_s
+    ds = (sg * dw) * (-d_s)
+    sig = u**4 * (2.5 + u * (u - 3.0))
+    big_w = np.where(u >= 1.0, x, theta - (2.0 * eps) * sig)
+    turn = sg * ((x - big_w) + theta * (1.0 - w))
+    om2 = omega * omega
+    cbn, sbn = np.cos(turn), np.sin(turn)
+    circ_n = om2 * ds + alpha * s + (fz * sbn - fx * cbn)
+    rad_n = om2 * (s * ((1.0 - w) + theta * dw)) + (fx * sbn + fz * cbn)
+    return np.where(near, rad_n, rad), np.where(near, circ_n, circ)

@@ -353,6 +353,53 @@ def test_encoder_kernel_equals_its_numpy_reference(cpr, window, timer):
         t0, ang0, om0 = t[-1], ang[:, -1], om[:, -1]
 
 
+@pytest.mark.parametrize("vehicle", ["passenger_car", "trailer", "robot"])
+def test_contour_kernel_equals_its_numpy_reference(vehicle):
+    """The liner's specific force (tire_env/core/liner.py, compiled) against the
+    broadcasting numpy form it replaced (tests/numpy_reference.py) to round-off, both
+    axes: every angle of several turns (both signs, beyond ±π), patches from none to
+    beyond the largest half-angle, speeds, accelerations, hub force and grade drawn at
+    random, dense samples across the edge zones; and the public function on a batch."""
+    from numpy_reference import liner as reference
+
+    tire = get_vehicle(vehicle).tire
+    edge = EDGE_FRACTION * tire.liner_radius
+    rng = np.random.default_rng(7)
+    n = 20000
+    a_nom = float(contact_half_length(get_vehicle(vehicle).normal_load, 10.0, tire))
+    hl = np.concatenate([rng.uniform(0.0, 3.0 * a_nom, n - 4), [0.0, -1e-3, 2.0 * tire.radius,
+                                                                 1e-9]])
+    theta = np.arcsin(np.clip(hl / tire.radius, 0.0, math.sin(1.2)))
+    near = rng.uniform(-1.3, 1.3, n) * (theta + 0.5 * edge / tire.liner_radius)
+    ang = np.where(rng.random(n) < 0.5, near + 2.0 * np.pi * rng.integers(-3, 4, n),
+                   rng.uniform(-12.0, 12.0, n))
+    om, al = rng.uniform(-150.0, 150.0, n), rng.normal(0.0, 500.0, n)
+    grade = rng.uniform(-0.2, 0.2, n)
+    fx = rng.normal(0.0, 5.0, n) + GRAVITY * np.sin(grade)
+    fz = rng.normal(0.0, 2.0, n) + GRAVITY * np.cos(grade)
+    want = reference(ang, om, al, hl, tire.liner_radius, tire.radius, edge, fx, fz)
+    got = liner_acceleration(ang, om, al, hl, tire.liner_radius, tire_radius=tire.radius,
+                             edge_length=edge, grade=grade, hub_accel_x=fx - GRAVITY * np.sin(grade),
+                             hub_accel_z=fz - GRAVITY * np.cos(grade))
+    scale = np.abs(om * om * tire.liner_radius) + np.abs(al * tire.liner_radius) + 20.0
+    for g, w in zip(got, want, strict=True):
+        assert np.all(np.isfinite(g))
+        assert np.max(np.abs(g - w) / scale) < 1e-12
+    # a batch of wheels (N, samples) with per-wheel patches, and circumferential only
+    rad, circ = liner_acceleration(ang[:400].reshape(4, 100), om[:4, None], al[:4, None],
+                                   hl[:4, None], tire.liner_radius, tire_radius=tire.radius,
+                                   edge_length=edge, radial=True)
+    none, circ2 = liner_acceleration(ang[:400].reshape(4, 100), om[:4, None], al[:4, None],
+                                     hl[:4, None], tire.liner_radius, tire_radius=tire.radius,
+                                     edge_length=edge, radial=False)
+    want = reference(ang[:400].reshape(4, 100), om[:4, None], al[:4, None], hl[:4, None],
+                     tire.liner_radius, tire.radius, edge, 0.0, GRAVITY)
+    assert none is None and np.array_equal(circ, circ2)
+    assert rad.shape == circ.shape == (4, 100)
+    assert np.allclose(rad, want[0], rtol=0.0, atol=1e-9)
+    assert np.allclose(circ, want[1], rtol=0.0, atol=1e-9)
+
+
 def test_output_noise_has_the_statistics_of_the_oversampled_noise():
     """noise_draw="output" (an AR(1) process at the output rate) has the variance and the
     lag-1 and lag-2 correlation of noise_draw="grid" (white noise on the internal grid

@@ -10,9 +10,9 @@ validates them). The batch runs what N single envs run, on arrays:
   world's :func:`~tire_env.core.wheel.substep` for each wheel, the surface under each
   wheel looked up per physics step on a road of several surfaces, as the single world
   does);
-* the same sensors: the in-tire accelerometer through
-  :func:`~tire_env.sensors.intelligent_tire.liner_acceleration` on (N, samples) arrays, its
-  band-limit filter, ADC and the encoder, the chassis accelerometer and torque sensor;
+* the same sensors: the in-tire accelerometer through the contour kernel
+  :func:`~tire_env.core.liner.liner_samples` (the single env's sensor calls it too) on
+  (N, samples) arrays, its band-limit filter, ADC and the encoder, the chassis accelerometer and torque sensor;
   every wheel's noise comes from its own generators, spawned exactly as the single env
   spawns them, and is drawn ahead in blocks (a generator gives the same numbers however
   its draws are cut); of the in-tire accelerometer only the circumferential axis is
@@ -107,7 +107,7 @@ from tire_env.sensors.encoder import Encoder, back_fill, mt_speed
 from tire_env.sensors.intelligent_tire import (
     _SMALL_N,
     IntelligentTire,
-    liner_acceleration,
+    _liner,
     patch_half_angle,
 )
 from tire_env.sensors.realism import (
@@ -142,7 +142,6 @@ _FRICTION = _FrictionArrays._fields
 _NO_RECORD = np.zeros((5, 0, 0))
 _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
-_CHUNK = 512  # envs per chunk of the accelerometer emulation (keeps temporaries in cache)
 
 
 class _OneBlasThread:
@@ -1054,9 +1053,7 @@ class WheelVectorEnv(VectorEnv):
         """Sensing.end_step of every env: sensor samples of the step → estimates.
 
         Envs at different step indices can use different sample patterns (a fresh
-        episode's first step holds one sample more); each pattern is a group. The
-        accelerometer emulation is elementwise, so it runs on chunks that mix groups
-        (padded to the longest), the rest per group.
+        episode's first step holds one sample more); each pattern is a group.
         """
         n_prev = self.n_step - 1
         gids = self._sched.lookup(n_prev)
@@ -1065,7 +1062,6 @@ class WheelVectorEnv(VectorEnv):
                    else np.arange(self.num_envs)) for g in uniq.tolist()]
         rec = self._rec
         m = self._sched.m
-        interp = []
         real = not self._real.ideal
         if real and self._real.vibration_density:
             names = self._roads.surface_names(self._roads.segment(self.state.x))
@@ -1089,53 +1085,19 @@ class WheelVectorEnv(VectorEnv):
                     d["psi"] = d["psi"] + d["om"] * (self._real.jitter_std * z)
                 d["a_len"] = a_s + np.zeros_like(d["ang"])
                 d["tilt"] = c.tilt + np.zeros_like(d["ang"])
-            interp.append(d)
-        circ = self._liner_all(groups, interp)
-        for (g, rows), d, c in zip(groups, interp, circ, strict=True):
-            self._sense_group(rows, g, n_prev[rows], d, c, m)
+            self._sense_group(rows, g, n_prev[rows], d, self._circumferential(d), m)
 
-    def _liner_all(self, groups: list, interp: list[dict[str, np.ndarray]]) -> list[np.ndarray]:
-        """liner_acceleration (circumferential) of every group, in chunks of <= _CHUNK rows
-        that may span groups."""
-        out = [np.empty((rows.size, g.n_int)) for g, rows in groups]
-        pieces = [(k, c0, min(c0 + _CHUNK, rows.size)) for k, (_, rows) in enumerate(groups)
-                  for c0 in range(0, rows.size, _CHUNK)]
+    def _circumferential(self, d: dict[str, np.ndarray]) -> np.ndarray:
+        """The circumferential specific force of a group's samples (IntelligentTire._contour)."""
         spec = self.tire_spec
-        i = 0
-        while i < len(pieces):
-            batch, rows_in = [], 0
-            while i < len(pieces) and (not batch or rows_in + pieces[i][2] - pieces[i][1]
-                                       <= _CHUNK):
-                batch.append(pieces[i])
-                rows_in += pieces[i][2] - pieces[i][1]
-                i += 1
-            width = max(groups[k][0].n_int for k, _, _ in batch)
-
-            def cat(key: str, batch: list = batch, width: int = width) -> np.ndarray:
-                parts = []
-                for k, c0, c1 in batch:
-                    a = interp[k][key][c0:c1]
-                    if a.shape[1] < width:
-                        a = np.pad(a, ((0, 0), (0, width - a.shape[1])), mode="edge")
-                    parts.append(a)
-                return parts[0] if len(parts) == 1 else np.concatenate(parts)
-
-            tilted = not self._real.ideal and self._real.tilt_std > 0.0
-            rad, circ = liner_acceleration(
-                cat("psi" if "psi" in interp[0] else "ang") + self._mount, cat("om"),
-                cat("alpha"), cat("a_len"), self._liner,
-                tire_radius=self.vehicle.tire.radius, edge_length=self._edge,
-                grade=np.asarray(0.0), hub_accel_x=cat("hx"), hub_accel_z=0.0,
-                gravity=spec.gravity, radial=tilted)
-            if tilted:  # IntelligentTire._contour: the radial axis leaks in
-                tilt = cat("tilt")
-                circ = np.cos(tilt) * circ + np.sin(tilt) * rad
-            r0 = 0
-            for k, c0, c1 in batch:
-                n_int = groups[k][0].n_int
-                out[k][c0:c1] = circ[r0:r0 + c1 - c0, :n_int]
-                r0 += c1 - c0
-        return out
+        tilted = not self._real.ideal and self._real.tilt_std > 0.0
+        rad, circ = _liner(d["psi" if "psi" in d else "ang"] + self._mount, d["om"], d["alpha"],
+                           d["a_len"], self._liner, self.vehicle.tire.radius, self._edge,
+                           d["hx"], spec.gravity, tilted)
+        if tilted:  # the radial axis leaks in
+            tilt = d["tilt"]
+            circ = np.cos(tilt) * circ + np.sin(tilt) * rad
+        return circ
 
     def _sense_group(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray,
                      d: dict[str, np.ndarray], circ: np.ndarray, m: int) -> None:

@@ -62,6 +62,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from tire_env._validation import bounded, check_real, validate_fields
+from tire_env.core.liner import half_angles, liner_samples
 from tire_env.params import GRAVITY, TireParams, VehicleParams, get_vehicle
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.noise import NormalBlocks
@@ -85,8 +86,6 @@ MAX_SAMPLE_RATE = 20000.0
 EDGE_FRACTION = 0.15
 """Default edge zone length as a fraction of the liner radius [-]."""
 
-_THETA_MIN = 1e-4  # [rad] a patch narrower than this is treated as this wide
-_THETA_MAX = 1.2  # [rad] a patch wider than this is treated as this wide
 _SMALL_N = 512  # up to this many internal samples the filter is one matrix product
 _AR_MATRIX_N = 64  # up to this many output samples the output noise is one matrix product
 _NOISE_BLOCK = 640  # output-rate normals per axis drawn at once (64 steps of 10 samples)
@@ -96,10 +95,12 @@ _NOISE_BLOCK = 640  # output-rate normals per axis drawn at once (64 steps of 10
 
 
 def patch_half_angle(half_length: Any, tire_radius: float) -> Any:
-    """Half-angle θ = asin(a/R) that the contact patch subtends at the wheel centre [rad]."""
-    ratio = np.minimum(np.maximum(np.asarray(half_length, dtype=float) / tire_radius, 0.0),
-                       math.sin(_THETA_MAX))
-    return np.maximum(np.arcsin(ratio), _THETA_MIN)
+    """Half-angle θ = asin(a/R) that the contact patch subtends at the wheel centre [rad]
+    (:func:`tire_env.core.liner.half_angle` of every element)."""
+    hl = np.asarray(half_length, dtype=float)
+    out = np.empty(hl.shape)
+    half_angles(np.ascontiguousarray(hl).reshape(-1), tire_radius, out.reshape(-1))
+    return out if out.ndim else float(out)
 
 
 def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length: Any,
@@ -142,99 +143,24 @@ def liner_acceleration(position_angle: Any, omega: Any, alpha: Any, half_length:
                   edge_length, fx, fz, radial)  # type: ignore[return-value]
 
 
-def _liner(angle: np.ndarray, omega: Any, alpha: Any, half_length: np.ndarray,
-           liner_radius: float, tire_radius: float, edge_length: float, fx: Any, fz: Any,
-           radial: bool) -> tuple[np.ndarray | None, np.ndarray]:
+def _liner(angle: Any, omega: Any, alpha: Any, half_length: Any, liner_radius: float,
+           tire_radius: float, edge_length: float, fx: Any, fz: Any, radial: bool
+           ) -> tuple[np.ndarray | None, np.ndarray]:
     """:func:`liner_acceleration` from the unwrapped angle and the specific force of
     gravity and hub in the road frame (fx, fz); ``radial=False`` computes the
-    circumferential axis only (radial None).
-
-    Away from the patch and its edge zones (|ψ| ≥ θ + ε) the contour is the circle:
-    s = R_l, ds/dψ = 0, b = 1 and the tangent turns with ψ, so there the accelerations
-    are ω²R_l and α·R_l plus gravity and hub. The contour terms are evaluated only at
-    the samples within θ + ε of the widest patch of the call (at most a tenth of a
-    revolution at car loads), where the exact terms say how near each one is."""
-    cb, sb = np.cos(angle), np.sin(angle)
-    circ = alpha * liner_radius + (fz * sb - fx * cb)
-    rad = omega * omega * liner_radius + (fx * sb + fz * cb) if radial else None
-    widest = float(_max(half_length, axis=None)) if half_length.ndim else float(half_length)
-    theta_max = max(math.asin(min(max(widest / tire_radius, 0.0), math.sin(_THETA_MAX))),
-                    _THETA_MIN)
-    reach = theta_max + min(0.5 * edge_length / liner_radius, 0.5 * theta_max)
-    near = cb > math.cos(reach)  # |ψ| < θ + ε of the widest patch
-    if not near.any():
-        return rad, circ
-    shape = circ.shape
-    if rad is not None and rad.shape != shape:
-        shape = np.broadcast_shapes(shape, rad.shape)
-        rad = np.broadcast_to(rad, shape).copy()
-    if circ.shape != shape:
-        circ = np.broadcast_to(circ, shape).copy()
-    sel = np.flatnonzero(np.broadcast_to(near, shape))
-
-    def at(v: Any) -> Any:
-        a = np.asarray(v, dtype=float)
-        return a if a.ndim == 0 else np.broadcast_to(a, shape).reshape(-1)[sel]
-
-    psi = np.remainder(at(angle) + math.pi, 2.0 * math.pi) - math.pi
-    hl = at(half_length)
-    if hl.ndim == 0:  # one patch for all samples: its constants as floats
-        theta = max(math.asin(min(max(float(hl) / tire_radius, 0.0), math.sin(_THETA_MAX))),
-                    _THETA_MIN)
-        eps = min(0.5 * edge_length / liner_radius, 0.5 * theta)
-        d_s = liner_radius * (math.sin(theta) / theta - 1.0)
-    else:
-        theta, eps, d_s = _patch_terms(hl, tire_radius, liner_radius, edge_length)
-    r_near, c_near = _liner_near(psi, at(omega), at(alpha), theta, eps, d_s, liner_radius,
-                                 at(fx), at(fz), radial)
-    circ.reshape(-1)[sel] = c_near
-    if rad is not None:
-        rad.reshape(-1)[sel] = r_near
-    return rad, circ
+    circumferential axis only (radial None). The arguments broadcast; the compiled kernel
+    :func:`tire_env.core.liner.liner_samples` evaluates each sample."""
+    args = np.broadcast_arrays(angle, omega, alpha, half_length, fx, fz)
+    shape = args[0].shape
+    flat = [np.ascontiguousarray(v, dtype=float).reshape(-1) for v in args]
+    circ = np.empty(shape)
+    rad = np.empty(shape) if radial else _NO_RADIAL
+    liner_samples(*flat, liner_radius, tire_radius, edge_length, radial, rad.reshape(-1),
+                  circ.reshape(-1))
+    return (rad if radial else None), circ
 
 
-def _patch_terms(half_length: np.ndarray, tire_radius: float, liner_radius: float,
-                 edge_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Patch half-angle θ, edge half-width ε and chord speed deficit s_chord − R_l of
-    each sample."""
-    theta = patch_half_angle(half_length, tire_radius)
-    eps = np.minimum(0.5 * edge_length / liner_radius, 0.5 * theta)
-    d_s = liner_radius * (np.sin(theta) / theta - 1.0)
-    return theta, eps, d_s
-
-
-def _liner_near(psi: np.ndarray, omega: Any, alpha: Any, theta: Any, eps: Any, d_s: Any,
-                liner_radius: float, fx: Any, fz: Any, radial: bool
-                ) -> tuple[np.ndarray | None, np.ndarray]:
-    """:func:`_liner` at samples in or near the patch (the contour terms), from the
-    wrapped angle ψ and the patch terms."""
-    x = np.abs(psi)
-    sg = np.sign(psi)
-    # u: 0 on the circle side of an edge zone, 1 on the chord side
-    u = np.minimum(np.maximum((theta + eps - x) * (0.5 / eps), 0.0), 1.0)
-    u2 = u * u
-    w = u2 * u * (10.0 + u * (6.0 * u - 15.0))  # weight of the chord, S(u)
-    v = 1.0 - u
-    dw = (15.0 / eps) * (u2 * v * v)  # |dw/dψ| = S'(u)/(2ε)
-    # speed factor s(ψ) = R_l + w·(s_chord − R_l) and ds/dψ (slows at entry, speeds at exit)
-    s = liner_radius + w * d_s
-    ds = (sg * dw) * (-d_s)
-    # tangent direction γ = π − sgn(ψ)·B(|ψ|), B = ∫₀^|ψ| b = |ψ| − W + θ(1 − w), with
-    # W = ∫₀^|ψ| w = θ − 2ε·Σ(u) in and inside the zone (Σ = ∫S = u⁶ − 3u⁵ + 2.5u⁴),
-    # W = θ outside it (Σ(0) = 0)
-    sig = u2 * u2 * (2.5 + u * (u - 3.0))
-    big_w = np.where(u >= 1.0, x, theta - (2.0 * eps) * sig)
-    turn = sg * ((x - big_w) + theta * (1.0 - w))
-    om2 = omega * omega
-    circ = om2 * ds + alpha * s
-    # projected on T = (−cos B, sin B) and the inward normal N = (sin B, cos B)
-    cb, sb = np.cos(turn), np.sin(turn)
-    if not radial:
-        return None, circ + (fz * sb - fx * cb)
-    # bending rate b(ψ) = −dγ/dψ: 1 − w on the circle/flat, plus the edge kink θ·|dw/dψ|
-    b = (1.0 - w) + theta * dw
-    radial_acc = om2 * (s * b)
-    return radial_acc + (fx * sb + fz * cb), circ + (fz * sb - fx * cb)
+_NO_RADIAL = np.empty(0)  # the kernel's radial output when it is not wanted
 
 
 _sum = np.add.reduce
