@@ -108,7 +108,10 @@ from tire_env.sensors.intelligent_tire import (
     _SMALL_N,
     IntelligentTire,
     _liner,
+    adc_read,
+    ar1,
     patch_half_angle,
+    unit_ar1,
 )
 from tire_env.sensors.realism import (
     Constants,
@@ -121,6 +124,7 @@ from tire_env.sensors.realism import (
     vibration_pole,
     vibration_rms,
 )
+from tire_env.sensors.vehicle import read_acceleration, read_torque
 from tire_env.surfaces import Road
 
 __all__ = ["ABSVectorEnv", "TractionVectorEnv", "WheelVectorEnv"]
@@ -612,6 +616,7 @@ class WheelVectorEnv(VectorEnv):
         self._a = tire._a
         self._sigma_int = tire._sigma_int
         self._ar = tire._ar
+        self._adc_consts = tire._adc
         self._ar_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._mount = spec.mounting_angle
         if spec.dropout_probability > 0.0:  # pragma: no cover - no env keyword sets it
@@ -1117,17 +1122,8 @@ class WheelVectorEnv(VectorEnv):
             psi = d["psi"][:, sel] + self._mount
             gate = in_patch(psi, patch_half_angle(d["a_len"][:, sel], self.vehicle.tire.radius))
             z = self._real_stream.take(rows, n_out)
-            rho = self._vib_rho
-            x = z * math.sqrt(1.0 - rho * rho)
-            fresh = self._vib_fresh[rows]
-            x[:, 0] = np.where(fresh, z[:, 0], x[:, 0])
-            e_prev = np.where(fresh, 0.0, self._vib_e[rows])
-            mats = self._vib_mats.get(n_out)
-            if mats is None:
-                from tire_env.sensors.intelligent_tire import ar_matrices
-
-                mats = self._vib_mats[n_out] = ar_matrices(rho, n_out)
-            e = x @ mats[0] + e_prev[:, None] * mats[1]
+            e = unit_ar1(z, self._vib_fresh[rows], self._vib_e[rows], self._vib_rho,
+                         self._vib_mats)
             self._vib_e[rows] = e[:, -1]
             self._vib_fresh[rows] = False
             rms = vibration_rms(self._real, self.tire_spec.bandwidth,
@@ -1139,7 +1135,8 @@ class WheelVectorEnv(VectorEnv):
         zoh = g.zoh
         accel = self._chassis(rows, rec["ax"][rows][:, zoh], n_out)
         tau = self._torque(rows, rec["torque"][rows][:, zoh], n_out)
-        self.pipeline.update(rows, t_out, self._adc(y), enc_ang, enc_om, accel, tau)
+        y = adc_read(y, self._adc_consts, self.tire_spec.full_scale)
+        self.pipeline.update(rows, t_out, y, enc_ang, enc_om, accel, tau)
 
     def _output_noise(self, rows: np.ndarray, n_out: int) -> np.ndarray:
         """IntelligentTire._output_noise of the circumferential axis, per env."""
@@ -1153,22 +1150,9 @@ class WheelVectorEnv(VectorEnv):
                 z[:, 0] = np.where(fresh, z[:, 0] * first, z[:, 0])
             e_prev = np.where(fresh, 0.0, e_prev)
             self._noise_fresh[rows] = False
-        mats = self._ar_mats.get(n_out)
-        if mats is None:
-            from tire_env.sensors.intelligent_tire import ar_matrices
-
-            mats = self._ar_mats[n_out] = ar_matrices(rho, n_out)
-        e = z @ mats[0] + e_prev[:, None] * mats[1]
+        e = ar1(z, e_prev, rho, self._ar_mats)
         self._noise_e[rows] = e[:, -1]
         return e
-
-    def _adc(self, y: np.ndarray) -> np.ndarray:
-        spec = self.tire_spec
-        fsc = spec.full_scale
-        if spec.adc_bits:
-            lsb = spec.lsb
-            return np.minimum(np.maximum(np.round(y * (1.0 / lsb)) * lsb, -fsc), fsc - lsb)
-        return np.minimum(np.maximum(y, -fsc), fsc)
 
     def _encoder(self, rows: np.ndarray, t: np.ndarray, ang: np.ndarray, om: np.ndarray,
                  first: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1192,23 +1176,15 @@ class WheelVectorEnv(VectorEnv):
 
     def _chassis(self, rows: np.ndarray, ax: np.ndarray, k: int) -> np.ndarray:
         """ChassisAccelerometer.measure per env."""
-        p = self._accel_params
-        z = ax + self._bias[rows, None] + 0.0
-        std = p.noise_std * self._noise_scale
-        if std > 0:
-            z = z + (0.0 + std * self._accel_noise.take(rows, k))
-        z = np.clip(z, -p.range, p.range)
-        return np.round(z / p.resolution) * p.resolution if p.resolution > 0.0 else z
+        std = self._accel_params.noise_std * self._noise_scale
+        z = self._accel_noise.take(rows, k) if std > 0 else None
+        return read_acceleration(ax + self._bias[rows, None] + 0.0, z, std, self._accel_params)
 
     def _torque(self, rows: np.ndarray, tau: np.ndarray, k: int) -> np.ndarray:
         """TorqueSensor.measure per env."""
-        p = self._torque_params
-        tau = tau * (1.0 + p.relative_error)
-        std = p.noise_std * self._noise_scale
-        if std > 0:
-            tau = tau + (0.0 + std * self._torque_noise.take(rows, k))
-        tau = np.clip(tau, -p.range, p.range)
-        return np.round(tau / p.resolution) * p.resolution if p.resolution > 0.0 else tau
+        std = self._torque_params.noise_std * self._noise_scale
+        z = self._torque_noise.take(rows, k) if std > 0 else None
+        return read_torque(tau, z, std, self._torque_params)
 
     # ---- what is known ----------------------------------------------------------------------
     def _estimates(self) -> dict[str, np.ndarray]:

@@ -163,6 +163,16 @@ def _liner(angle: Any, omega: Any, alpha: Any, half_length: Any, liner_radius: f
 _NO_RADIAL = np.empty(0)  # the kernel's radial output when it is not wanted
 
 
+def adc_read(y: np.ndarray, adc: tuple[float, float, float, float] | None,
+             full_scale: float) -> np.ndarray:
+    """Saturation and quantisation of the accelerometer's output: ``adc`` is
+    (1/LSB, LSB, −full scale, full scale − LSB) of :attr:`AccelerometerSpec.lsb`, or None
+    without an ADC (saturation at ±``full_scale`` only)."""
+    if adc is not None:
+        return _minimum(_maximum(_rint(y * adc[0]) * adc[1], adc[2]), adc[3])
+    return _minimum(_maximum(y, -full_scale), full_scale)
+
+
 _sum = np.add.reduce
 _min = np.minimum.reduce
 _max = np.maximum.reduce
@@ -527,15 +537,7 @@ class IntelligentTire:
             e_prev = np.zeros(batch + (3,))
         else:
             e_prev = self._e
-        if n_out <= _AR_MATRIX_N:
-            mats = self._ar_mats.get(n_out)
-            if mats is None:
-                mats = self._ar_mats[n_out] = ar_matrices(rho, n_out)
-            e = z @ mats[0] + e_prev[..., None] * mats[1]
-        else:
-            from scipy.signal import lfilter
-
-            e, _zf = lfilter([1.0], [1.0, -rho], z, axis=-1, zi=(rho * e_prev)[..., None])
+        e = ar1(z, e_prev, rho, self._ar_mats)
         self._e = e[..., -1].copy()
         return e
 
@@ -585,22 +587,8 @@ class IntelligentTire:
         """The unit-variance AR(1) of the vibration band from the normals z (..., n)
         (realism.vibration_pole); the first sample (e_prev None) starts stationary."""
         rho = vibration_pole(self.spec.bandwidth, self.spec.sample_rate_hz)
-        n = z.shape[-1]
-        q = math.sqrt(1.0 - rho * rho)
-        x = z * q
-        if e_prev is None:
-            x[..., 0] = z[..., 0]
-            e_prev = np.zeros(z.shape[:-1])
-        if n <= _AR_MATRIX_N:
-            mats = self._vib_mats.get(n)
-            if mats is None:
-                mats = self._vib_mats[n] = ar_matrices(rho, n)
-            return x @ mats[0] + np.asarray(e_prev)[..., None] * mats[1]
-        from scipy.signal import lfilter
-
-        e, _zf = lfilter([1.0], [1.0, -rho], x, axis=-1,
-                         zi=(rho * np.asarray(e_prev, dtype=float))[..., None])
-        return e
+        fresh = e_prev is None
+        return unit_ar1(z, fresh, 0.0 if fresh else np.asarray(e_prev), rho, self._vib_mats)
 
     texture = 1.0
     """Texture factor of the surface under the wheel (realism.TEXTURE); the env sets it
@@ -740,12 +728,7 @@ class IntelligentTire:
         if self._rc is not None and n_out:
             y[..., 1, :] += self._vibration(gate[..., first_out::m], om[..., first_out::m],
                                             batch, n_out)
-        fsc = self.spec.full_scale
-        if self.spec.adc_bits:
-            lsb = self.spec.lsb
-            y = np.minimum(np.maximum(np.round(y * (1.0 / lsb)) * lsb, -fsc), fsc - lsb)
-        else:
-            y = np.minimum(np.maximum(y, -fsc), fsc)
+        y = adc_read(y, self._adc, self.spec.full_scale)
         if self.spec.dropout_probability > 0.0:
             lost = self._drop_rng.random(batch + (n_out,)) < self.spec.dropout_probability
             y = np.where(lost[..., None, :], np.nan, y)
@@ -837,12 +820,7 @@ class IntelligentTire:
             y[1] += self._vibration(gate[sel_out], om[sel_out], (), n_out)
         if not all_axes:
             y = y[1]  # the ADC and the dropouts act on each sample alone
-        adc = self._adc
-        if adc is not None:
-            y = _minimum(_maximum(_rint(y * adc[0]) * adc[1], adc[2]), adc[3])
-        else:
-            fsc = self.spec.full_scale
-            y = _minimum(_maximum(y, -fsc), fsc)
+        y = adc_read(y, self._adc, self.spec.full_scale)
         if self.spec.dropout_probability > 0.0:
             lost = self._drop_rng.random((n_out,)) < self.spec.dropout_probability
             y = np.where(lost[None, :] if all_axes else lost, np.nan, y)
@@ -971,6 +949,34 @@ def _lag_var(a: float, sigma: float, k: int) -> float:
     """Variance the lag accumulates from k white-noise innovations."""
     return (1.0 - a) ** 2 * sigma**2 * (1.0 - a ** (2 * k)) / (1.0 - a * a) if a < 1.0 \
         else 0.0
+
+
+def ar1(x: np.ndarray, e_prev: Any, rho: float,
+        cache: dict[int, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """e_k = ρ·e_{k−1} + x_k along the last axis of the innovations x (..., n), from the
+    value e_prev (...,) before the first: one matrix product up to ``_AR_MATRIX_N``
+    samples (:func:`ar_matrices`, kept in ``cache`` by n), scipy's lfilter beyond. The
+    sensor's output noise and vibration, single wheel and vector env, pass through this."""
+    n = x.shape[-1]
+    if n <= _AR_MATRIX_N:
+        mats = cache.get(n)
+        if mats is None:
+            mats = cache[n] = ar_matrices(rho, n)
+        return x @ mats[0] + np.asarray(e_prev)[..., None] * mats[1]
+    from scipy.signal import lfilter
+
+    e, _zf = lfilter([1.0], [1.0, -rho], x, axis=-1,
+                     zi=(rho * np.asarray(e_prev, dtype=float))[..., None])
+    return e
+
+
+def unit_ar1(z: np.ndarray, fresh: Any, e_prev: Any, rho: float,
+             cache: dict[int, tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """The unit-variance AR(1) e_k = ρ·e_{k−1} + √(1 − ρ²)·z_k from the normals z (..., n);
+    where ``fresh`` (a bool, or one per row) the first sample starts stationary (e = z)."""
+    x = z * math.sqrt(1.0 - rho * rho)
+    x[..., 0] = np.where(fresh, z[..., 0], x[..., 0])
+    return ar1(x, np.where(fresh, 0.0, e_prev), rho, cache)
 
 
 def ar_matrices(rho: float, n: int) -> tuple[np.ndarray, np.ndarray]:

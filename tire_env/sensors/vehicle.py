@@ -31,6 +31,26 @@ def _clip(x: np.ndarray, low: float, high: float) -> np.ndarray:
     return np.minimum(np.maximum(x, low), high)
 
 
+def read_acceleration(a: np.ndarray, normals: np.ndarray | None, std: float,
+                      params: ChassisAccelerometerParams) -> np.ndarray:
+    """The chassis accelerometer's reading of ``a`` (the true a_x plus its bias; any shape):
+    white noise σ = ``std`` from the standard ``normals`` (like ``a``), saturation,
+    quantisation. The single sensor and the vector env's wheels read through this."""
+    if std > 0:
+        a = a + (0.0 + std * normals)  # rng.normal(0, σ) is 0 + σ·z
+    return _quantise(_clip(a, -params.range, params.range), params.resolution)
+
+
+def read_torque(torque: np.ndarray, normals: np.ndarray | None, std: float,
+                params: TorqueSensorParams) -> np.ndarray:
+    """The torque sensor's reading of the true wheel torque (any shape): gain error, white
+    noise σ = ``std`` from the standard ``normals``, saturation, quantisation."""
+    tau = torque * (1.0 + params.relative_error)
+    if std > 0:
+        tau = tau + (0.0 + std * normals)
+    return _quantise(_clip(tau, -params.range, params.range), params.resolution)
+
+
 @dataclass(frozen=True)
 class ChassisAccelerometerParams:
     """Single-axis longitudinal accelerometer on the chassis (the paper's robot has one)."""
@@ -71,12 +91,9 @@ class ChassisAccelerometer:
     def measure(self, ax: np.ndarray) -> np.ndarray:
         """Samples of the true a_x → measured a_x (noise, bias, saturation, quantisation)."""
         ax = np.asarray(ax, dtype=float)
-        z = ax + self.bias + self.extra_bias
         std = self.noise_std
-        if std > 0:
-            z = z + (0.0 + std * self._normals.take(ax.size).reshape(ax.shape))
-        p = self.params
-        return _quantise(_clip(z, -p.range, p.range), p.resolution)
+        z = self._normals.take(ax.size).reshape(ax.shape) if std > 0 else None
+        return read_acceleration(ax + self.bias + self.extra_bias, z, std, self.params)
 
 
 def level_acceleration(specific_force: np.ndarray, pitch: np.ndarray,
@@ -144,12 +161,10 @@ class TorqueSensor:
 
     def measure(self, torque: np.ndarray) -> np.ndarray:
         """Samples of the true wheel torque → measured torque."""
-        p = self.params
-        tau = np.asarray(torque, dtype=float) * (1.0 + p.relative_error)
+        tau = np.asarray(torque, dtype=float)
         std = self.noise_std
-        if std > 0:
-            tau = tau + (0.0 + std * self._normals.take(tau.size).reshape(tau.shape))
-        return _quantise(_clip(tau, -p.range, p.range), p.resolution)
+        z = self._normals.take(tau.size).reshape(tau.shape) if std > 0 else None
+        return read_torque(tau, z, std, self.params)
 
 
 @dataclass(frozen=True)
