@@ -121,6 +121,13 @@ def test_equivalence_with_noiseless_sensors(noise: float) -> None:
                      noise=noise, initial_speed=(6.0, 12.0))
 
 
+@pytest.mark.parametrize("rate", [500.0, 20000.0])
+def test_equivalence_at_other_sensor_rates(rate: float) -> None:
+    # 20 kHz gives 200 output samples a control step: the AR(1) noises take lfilter there
+    run_side_by_side("tire_env/ABS-v0", 3, 80, _braking, [5, 6, 7], observation="estimated",
+                     sensor_rate_hz=rate, initial_speed=(6.0, 14.0))
+
+
 def test_equivalence_traction_and_discrete_actions() -> None:
     run_side_by_side("tire_env/Traction-v0", 5, 150,
                      lambda rng, n: rng.uniform(-1.0, 1.0, size=(n, 1)).astype(np.float32),
