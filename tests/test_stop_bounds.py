@@ -202,71 +202,133 @@ def test_quasi_static_ideal_is_v2_over_2g_mu_peak_with_or_without_payload() -> N
     assert mu_pk == pytest.approx(0.8, rel=1e-6)
 
 
-def _half_car_closed_form(mu: float, car: HalfCar) -> float:
-    """a_max of the half car for a load- and speed-independent μ on the level (derived
-    independently of tire_env.metrics): the front at its peak or the rear at its peak,
-    the other following the brake ratio ρ through τ = R·Fx + J·a/R."""
+def _half_car_balance(car: HalfCar, f_r: float, mu_f: float, mu_r: float, regime: str
+                      ) -> float:
+    """a of the half car from its force and moment balance as one linear system (derived
+    independently of tire_env.metrics), μ constant. Unknowns a, B_f, B_r, ΔFz (braking
+    forces positive). ``regime``: "front" or "rear" (that axle at μ, the other following
+    the brake ratio ρ through τ + f_r·Fz·R = R·B + J·a/R), "front_locked" or
+    "rear_locked" (that axle sliding at μ, no moment and no spin-down, the other at its
+    μ)."""
     m, rho, j, r = car.mass, car.brake_ratio, car.inertia, car.rolling_radius
-    lever = (m * car.cg_height + 2 * j / r) / car.wheelbase
-    a_front = mu * car.front_load / ((m - (rho - 1) * j / r**2) / (1 + rho) - mu * lever)
-    a_rear = mu * car.rear_load / ((m - (1 / rho - 1) * j / r**2) * rho / (1 + rho)
-                                   + mu * lever)
-    return min(a_front, a_rear)
+    h, L = car.cg_height, car.wheelbase
+    c, sn = math.cos(car.grade), math.sin(car.grade)
+    fz_f0, fz_r0, P = car.front_load * c, car.rear_load * c, m * GRAVITY * sn
+    spinning = 1 if regime.endswith("locked") else 2
+    rows = [[m, -1.0, -1.0, 0.0],  # m a − B_f − B_r = P
+            [-(m * h + spinning * j / r) / L, 0.0, 0.0, 1.0]]  # ΔFz − (m h + nJ/R)a/L = −P h/L
+    rhs = [P, -P * h / L]
+    if regime in ("front", "front_locked", "rear_locked"):
+        mu = mu_f
+        rows.append([0.0, 1.0, 0.0, -mu])  # B_f = μ_f (Fz_f0 + ΔFz)
+        rhs.append(mu * fz_f0)
+    if regime in ("rear", "front_locked", "rear_locked"):
+        mu = mu_r
+        rows.append([0.0, 0.0, 1.0, mu])  # B_r = μ_r (Fz_r0 − ΔFz)
+        rhs.append(mu * fz_r0)
+    if regime in ("front", "rear"):
+        # R B_r + J a/R − f_r (Fz_r0 − ΔFz) R = ρ (R B_f + J a/R − f_r (Fz_f0 + ΔFz) R)
+        rows.append([j / r * (1 - rho), -rho * r, r, f_r * r * (1 + rho)])
+        rhs.append(f_r * r * (fz_r0 - rho * fz_f0))
+    return float(np.linalg.solve(np.array(rows), np.array(rhs))[0])
 
 
+def _half_car_closed_form(mu: float, mu_lock: float, car: HalfCar, f_r: float) -> float:
+    """a_max for a load- and speed-independent peak μ and locked μ: the first axle to
+    reach its peak with both rolling, or that axle locked and the other at its peak."""
+    a_front = _half_car_balance(car, f_r, mu, mu, "front")
+    a_rear = _half_car_balance(car, f_r, mu, mu, "rear")
+    if a_front <= a_rear:
+        return max(a_front, _half_car_balance(car, f_r, mu_lock, mu, "front_locked"))
+    return max(a_rear, _half_car_balance(car, f_r, mu, mu_lock, "rear_locked"))
+
+
+@pytest.mark.parametrize("mu_lock", [0.55, 0.78])
+@pytest.mark.parametrize("grade", [0.0, 0.05, -0.05])
 @pytest.mark.parametrize("phi", [0.55, 0.7, 0.85])
-def test_half_car_ideal_matches_its_closed_form(phi: float, monkeypatch) -> None:
-    # The balance with a constant μ (the tire's peak replaced by 0.8 at every load and
-    # speed), against the closed form derived by hand.
+def test_half_car_ideal_matches_its_closed_form(phi: float, grade: float, mu_lock: float,
+                                               monkeypatch) -> None:
+    # The balance with a constant μ (the tire's peak replaced by 0.8 and the locked wheel's
+    # μ by mu_lock at every load and speed), against the balance solved as a linear
+    # system: rolling resistance in the torques, the grade in the loads and the push,
+    # and the locked axle where locking it lets the other reach its peak.
     import tire_env.metrics as M
 
-    monkeypatch.setattr(M, "_peak_by_load", lambda surface, tire, fz: (
-        fz * M._LOAD_STEPS, np.full((len(M._LOAD_STEPS), len(M.SPEED_GRID)), 0.8)))
-    car = MultibodyWorld(CAR, FLAT, brake_distribution=phi).ideal_model
+    def table(value: float):
+        return lambda surface, tire, fz: (
+            fz * M._LOAD_STEPS, np.full((len(M._LOAD_STEPS), len(M.SPEED_GRID)), value))
+
+    monkeypatch.setattr(M, "_peak_by_load", table(0.8))
+    monkeypatch.setattr(M, "_lock_by_load", table(mu_lock))
+    car = MultibodyWorld(CAR, FLAT, brake_distribution=phi).ideal_model._replace(
+        grade=grade, drag=0.0)
     a = M.half_car_decel_limit(FLAT, FLAT, CAR.tire, car)
-    expected = _half_car_closed_form(0.8, car)
+    expected = _half_car_closed_form(0.8, mu_lock, car, CAR.tire.rolling_resistance)
     np.testing.assert_allclose(a, expected, rtol=1e-9)
-    # a fixed distribution stops longer than μ g (the ideal distribution would reach it)
-    assert expected < 0.8 * GRAVITY
-    # which axle limits: front when φ_b is above the ideal distribution at 0.8 g
-    ideal_phi = (car.front_load + 0.8 * GRAVITY * car.mass * car.cg_height / car.wheelbase) / (
-        car.mass * GRAVITY)
-    m, rho, j, r = car.mass, car.brake_ratio, car.inertia, car.rolling_radius
-    lever = (m * car.cg_height + 2 * j / r) / car.wheelbase
-    a_front = 0.8 * car.front_load / ((m - (rho - 1) * j / r**2) / (1 + rho) - 0.8 * lever)
-    assert (a_front == pytest.approx(expected)) == (phi > ideal_phi)
+    a_front = _half_car_balance(car, CAR.tire.rolling_resistance, 0.8, 0.8, "front")
+    a_rear = _half_car_balance(car, CAR.tire.rolling_resistance, 0.8, 0.8, "rear")
+    if grade == 0.0:
+        # a fixed distribution stops longer than μ g (the ideal distribution would reach
+        # it) with both wheels rolling; the front limits when φ_b is above the ideal
+        # distribution at 0.8 g
+        assert min(a_front, a_rear) < 0.8 * GRAVITY
+        ideal_phi = (car.front_load + 0.8 * GRAVITY * car.mass * car.cg_height
+                     / car.wheelbase) / (car.mass * GRAVITY)
+        assert (a_front < a_rear) == (phi > ideal_phi)
+    # locking the axle that limits lets the other brake up to its peak: that wins where
+    # the locked μ is near the peak (snow-like), and where the distribution is far from
+    # the ideal one (φ 0.55 or 0.85) even at a locked μ well below it; near the ideal
+    # distribution (φ 0.7) on an asphalt-like curve both wheels rolling stop shorter
+    locked_wins = expected > min(a_front, a_rear) * (1 + 1e-9)
+    assert locked_wins == (not (phi == 0.7 and mu_lock == 0.55)), (expected, a_front, a_rear)
 
 
 def _half_car_limit(surface: str, car: HalfCar, v: float, tire=CAR.tire) -> float:
-    """a_max of the half car at speed v by a scalar fixed point on T.peak at each axle's
-    load (an independent route: tire.peak, not the metrics tables)."""
-    rho, j, r, m = car.brake_ratio, car.inertia, car.rolling_radius, car.mass
-    best = math.inf
-    for front in (True, False):
+    """a_max of the half car at speed v by a scalar fixed point on T.peak and the locked
+    wheel's T.mu_slip_curve at each axle's load (an independent route: the tire module,
+    not the metrics tables), level road, no aero."""
+    rho, j, r, m, f_r = car.brake_ratio, car.inertia, car.rolling_radius, car.mass, \
+        tire.rolling_resistance
+
+    def mu_peak(fz: float) -> float:
+        return T.peak(surface, normal_load=fz, speed=v, points=20001, tire=tire)[1]
+
+    def mu_lock(fz: float) -> float:
+        return abs(float(T.mu_slip_curve(surface, -1.0, normal_load=fz, speed=v, tire=tire)))
+
+    def solve(regime: str) -> float:
         a = GRAVITY
         for _ in range(80):
-            dfz = (m * a * car.cg_height + 2 * j * a / r) / car.wheelbase
+            n_spin = 1 if regime.endswith("locked") else 2
+            dfz = (m * a * car.cg_height + n_spin * j * a / r) / car.wheelbase
             fz_f, fz_r = car.front_load + dfz, car.rear_load - dfz
-            if front:
-                fx_f = T.peak(surface, normal_load=fz_f, speed=v, points=20001,
-                              tire=tire)[1] * fz_f
-                fx_r = rho * fx_f + (rho - 1) * j * a / r**2
+            if regime == "front":
+                fx_f = mu_peak(fz_f) * fz_f
+                fx_r = rho * fx_f + (rho - 1) * j * a / r**2 + f_r * (fz_r - rho * fz_f)
+            elif regime == "rear":
+                fx_r = mu_peak(fz_r) * fz_r
+                fx_f = fx_r / rho + (1 / rho - 1) * j * a / r**2 + f_r * (fz_f - fz_r / rho)
+            elif regime == "front_locked":
+                fx_f, fx_r = mu_lock(fz_f) * fz_f, mu_peak(fz_r) * fz_r
             else:
-                fx_r = T.peak(surface, normal_load=fz_r, speed=v, points=20001,
-                              tire=tire)[1] * fz_r
-                fx_f = fx_r / rho + (1 / rho - 1) * j * a / r**2
+                fx_f, fx_r = mu_peak(fz_f) * fz_f, mu_lock(fz_r) * fz_r
             a = (fx_f + fx_r) / m
-        best = min(best, a)
-    return best
+        return a
+
+    a_front, a_rear = solve("front"), solve("rear")
+    if a_front <= a_rear:
+        return max(a_front, solve("front_locked"))
+    return max(a_rear, solve("rear_locked"))
 
 
 def test_half_car_ideal_holds_with_a_load_sensitive_tire_against_a_scalar_solution() -> None:
     # The same balance solved by the scalar fixed point, on a real surface.
     from tire_env.metrics import decel_limit
 
-    car = MultibodyWorld(CAR, "wet_asphalt").ideal_model
-    got = decel_limit(get_surface("wet_asphalt"), CAR, 20.0, car.front_load, half_car=car)
-    assert got == pytest.approx(_half_car_limit("wet_asphalt", car, 20.0), rel=2e-3)
+    for surface in ("wet_asphalt", "snow", "ice"):
+        car = MultibodyWorld(CAR, surface).ideal_model._replace(drag=0.0)
+        got = decel_limit(get_surface(surface), CAR, 20.0, car.front_load, half_car=car)
+        assert got == pytest.approx(_half_car_limit(surface, car, 20.0), rel=2e-3), surface
 
 
 def _multibody_ideal(vehicle, loads: tuple[float, ...]) -> tuple[list[float], list[HalfCar]]:
@@ -304,10 +366,21 @@ def test_multibody_ideal_follows_the_payload_only_through_the_tire() -> None:
     assert ideal[1] > 20.0**2 / (2 * GRAVITY * mu_pk)
 
 
-@pytest.mark.parametrize("controller", ["full_brake", "pid_slip", "oracle"])
-def test_multibody_efficiency_is_at_most_one(controller: str) -> None:
-    env = gym.make("tire_env/ABS-v0", world="multibody", surface="wet_asphalt",
-                   initial_speed=15.0, observation="both")
+@pytest.mark.parametrize(("controller", "surface", "grade"), [
+    ("full_brake", "wet_asphalt", 0.0), ("pid_slip", "wet_asphalt", 0.0),
+    ("oracle", "wet_asphalt", 0.0), ("oracle", "wet_asphalt", 5.0),
+    ("pid_slip", "wet_asphalt", -5.0),
+    # the oracle on snow reached 1.011 from 50 km/h (1.012 from 100) while d* took the
+    # first axle's peak as the bound and left the rolling moments out of the torques
+    ("oracle", "snow", 0.0), ("full_brake", "ice", 0.0)])
+def test_multibody_efficiency_is_at_most_one(controller: str, surface: str, grade: float
+                                             ) -> None:
+    from tire_env.physics.road_profile import RoadProfile
+
+    v0 = 50 / 3.6 if surface == "snow" else 15.0
+    env = gym.make("tire_env/ABS-v0", world="multibody", surface=surface,
+                   initial_speed=v0, observation="both",
+                   road_profile=RoadProfile(grade=grade) if grade else None)
     ctrl = make_controller(controller, env)
     obs, info = env.reset(seed=0)
     ctrl.reset()

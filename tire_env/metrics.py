@@ -17,8 +17,9 @@ body and the ideal stop"):
   at the static load: with a load-sensitive tire this bounds the stop from below). On a
   uniform road with a speed-independent peak and no aero, d* = v₀²/(2g·μ_peak);
 * the half car (:class:`HalfCar`): its whole mass decelerated through both axles with
-  the fixed brake distribution it has; the first axle to reach its peak sets a_max
-  (:func:`half_car_decel_limit`).
+  the fixed brake distribution it has: the first axle to reach its peak sets a_max, or
+  that axle locked (its sliding μ) while the other is braked up to its peak, whichever
+  decelerates more (:func:`half_car_decel_limit`).
 
 The bound on a launch of the driven corner is the body accelerating at the best steady
 operating point of the road's μ–slip curve and the motor's torque and power curve
@@ -177,30 +178,61 @@ def _mu_at_load(table: tuple[np.ndarray, np.ndarray], fz: np.ndarray) -> np.ndar
     return mu[j, cols] * (1.0 - w) + mu[j + 1, cols] * w
 
 
+def _lock_by_load(surface: Surface, tire: TireParams, reference_load: float
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(loads (K,), μ of the locked wheel (K, speeds)): the steady-state |μ| at slip −1,
+    sliding at the vehicle speed, on the grid of :func:`_peak_by_load`."""
+    loads = reference_load * _LOAD_STEPS
+    mu = np.array([[abs(float(mu_slip_curve(surface, -1.0, normal_load=float(fz),
+                                            speed=float(v), tire=tire)))
+                    for v in SPEED_GRID] for fz in loads])
+    return loads, mu
+
+
 def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: HalfCar
                          ) -> np.ndarray:
     """a_max [m/s^2] of the half car at each speed of SPEED_GRID.
 
-    In braking-force magnitudes B (on the body, positive when braking): each wheel needs
-    τ = R_e·B + J·a/R_e of brake torque to decelerate with the body at a, so the fixed
-    rear/front torque ratio ρ gives B_r = ρ·B_f + (ρ − 1)·J a/R_e². The body:
+    In braking-force magnitudes B (on the body, positive when braking): a rolling wheel
+    decelerating with the body at a takes τ + f_r·Fz·R_e = R_e·B + J·a/R_e of brake torque
+    τ and rolling-resistance moment (the moment brakes too, :mod:`tire_env.physics.wheel`),
+    so the fixed rear/front torque ratio ρ gives
+    B_r = ρ·B_f + (ρ − 1)·J a/R_e² + f_r·(Fz_r − ρ·Fz_f). The body:
     m·a = B_f + B_r + P, P = m g sin θ + c_a v² (gravity uphill and aero); the loads
     Fz_f,r = Fz_f0,r0·cos θ ± ΔFz, ΔFz = ((m a − P)·h + 2 J a/R_e)/L (the pitch balance of
     body and spinning wheels about the centre of gravity). With the front at its peak,
-    B_f = μ_f·Fz_f, this is linear in a:
+    B_f = μ_f·Fz_f, this is linear in a (ℓ = (m h + 2J/R_e)/L):
 
-        a·[(m − (ρ−1)J/R_e²)/(1+ρ) − μ_f (m h + 2J/R_e)/L] = μ_f (Fz_f0 − P h/L) + P/(1+ρ)
+        a·[(m − (ρ−1)J/R_e²)/(1+ρ) − (μ_f − f_r) ℓ]
+            = μ_f Fz_f0 + f_r (Fz_r0 − ρ Fz_f0)/(1+ρ) − (μ_f − f_r) P h/L + P/(1+ρ)
 
     and with the rear at its peak, B_r = μ_r·Fz_r:
 
-        a·[(m − (1/ρ−1)J/R_e²)·ρ/(1+ρ) + μ_r (m h + 2J/R_e)/L] = μ_r (Fz_r0 + P h/L) + P ρ/(1+ρ).
+        a·[(m − (1/ρ−1)J/R_e²)·ρ/(1+ρ) + (μ_r − f_r) ℓ]
+            = μ_r Fz_r0 + f_r (ρ Fz_f0 − Fz_r0)/(1+ρ) + (μ_r − f_r) P h/L + P ρ/(1+ρ).
 
-    a_max is the smaller (the first axle to reach its peak bounds a fixed distribution).
-    μ_f,r = μ_peak(v, Fz_f,r) depend on the loads (load-sensitive tire): each case is
-    iterated on μ at the loads of its a until it changes by < 1e-12 m/s^2.
+    The smaller of the two is the most the car decelerates with both wheels rolling (the
+    first axle to reach its peak bounds a fixed distribution). Braked harder, that axle's
+    wheel runs past its peak to lock (a wheel beyond the peak under a steady torque is
+    unstable: whatever torque a cycling wheel takes above its friction it must give back
+    to spin up again, so on average the torque ratio holds); once it is locked its torque
+    no longer sets its force, and the other axle can be braked up to its own peak. With
+    the front locked (B_f = μ_l,f·Fz_f, sliding at the vehicle speed, and only the rear
+    spinning down, so the pitch lever is (m h + J/R_e)/L):
+
+        a·[m − (μ_l,f − μ_r)(m h + J/R_e)/L] = μ_l,f Fz_f0 + μ_r Fz_r0 − (μ_l,f − μ_r) P h/L + P
+
+    and with the rear locked likewise with μ_f and μ_l,r. a_max is the rolling bound or
+    the locked case of the axle that limits it, whichever is larger: on dry asphalt the
+    locked tire gives far less than its peak and the rolling bound holds; on snow and
+    ice, whose locked μ is near the peak, a front-biased car stops shorter with its
+    front locked and its rear at the peak (a lock the oracle finds). μ_f,r = μ_peak(v,
+    Fz_f,r) and μ_l = μ_lock(v, Fz) depend on the loads (load-sensitive tire): each case
+    is iterated on μ at the loads of its a until it changes by < 1e-12 m/s^2.
     """
     m, rho = car.mass, car.brake_ratio
     j, r = car.inertia, car.rolling_radius
+    f_r = tire.rolling_resistance  # the rolling wheels' moment f_r·Fz·R_e
     c, s_g = math.cos(car.grade), math.sin(car.grade)
     fz_f0, fz_r0 = car.front_load * c, car.rear_load * c
     push = m * GRAVITY * s_g + car.drag * SPEED_GRID**2
@@ -218,13 +250,16 @@ def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: H
             if front_limits:
                 fz = np.maximum(fz_f0 + dfz, 1e-6)
                 mu = _mu_at_load(tab_f, fz)
-                den = (m - (rho - 1.0) * j / r**2) / (1.0 + rho) - mu * lever
-                num = mu * (fz_f0 - push * car.cg_height / car.wheelbase) + push / (1.0 + rho)
+                den = (m - (rho - 1.0) * j / r**2) / (1.0 + rho) - (mu - f_r) * lever
+                num = mu * fz_f0 + f_r * (fz_r0 - rho * fz_f0) / (1.0 + rho) \
+                    - (mu - f_r) * push * car.cg_height / car.wheelbase + push / (1.0 + rho)
             else:
                 fz = np.maximum(fz_r0 - dfz, 1e-6)
                 mu = _mu_at_load(tab_r, fz)
-                den = (m - (1.0 / rho - 1.0) * j / r**2) * rho / (1.0 + rho) + mu * lever
-                num = mu * (fz_r0 + push * car.cg_height / car.wheelbase) \
+                den = (m - (1.0 / rho - 1.0) * j / r**2) * rho / (1.0 + rho) \
+                    + (mu - f_r) * lever
+                num = mu * fz_r0 + f_r * (rho * fz_f0 - fz_r0) / (1.0 + rho) \
+                    + (mu - f_r) * push * car.cg_height / car.wheelbase \
                     + push * rho / (1.0 + rho)
             # den ≤ 0: that axle never reaches its peak (the load it gains outruns it)
             a_new = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), np.inf)
@@ -235,10 +270,41 @@ def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: H
             a = np.where(np.isfinite(a), a, 2.0 * GRAVITY)
         return a
 
-    a_max = solve(True)
-    if rho > 0.0:  # without a rear brake the rear never reaches its peak
-        a_max = np.minimum(a_max, solve(False))
-    return np.maximum(a_max, 1e-6)
+    def locked(front_locked: bool) -> np.ndarray:
+        tab_l = _lock_by_load(front if front_locked else rear, tire,
+                              car.front_load if front_locked else car.rear_load)
+        lever1 = (m * car.cg_height + j / r) / car.wheelbase  # one wheel spins down
+        a = np.full_like(SPEED_GRID, 0.5 * GRAVITY)
+        for _ in range(100):
+            dfz = ((m * a - push) * car.cg_height + j * a / r) / car.wheelbase
+            fz_f = np.maximum(fz_f0 + dfz, 1e-6)
+            fz_r = np.maximum(fz_r0 - dfz, 1e-6)
+            mu_f = _mu_at_load(tab_l if front_locked else tab_f, fz_f)
+            mu_r = _mu_at_load(tab_r if front_locked else tab_l, fz_r)
+            den = m - (mu_f - mu_r) * lever1
+            num = mu_f * fz_f0 + mu_r * fz_r0 - (mu_f - mu_r) * push * car.cg_height \
+                / car.wheelbase + push
+            a_new = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), np.inf)
+            done = np.all(~np.isfinite(a_new) | (np.abs(a_new - a) < 1e-12))
+            a = a_new
+            if done:
+                break
+            a = np.where(np.isfinite(a), a, 2.0 * GRAVITY)
+        return a
+
+    a_front = solve(True)
+    if rho <= 0.0:  # without a rear brake the rear never reaches its peak, nor locks
+        return np.maximum(a_front, 1e-6)
+    a_rear = solve(False)
+    front_limits = a_front <= a_rear
+    a_roll = np.where(front_limits, a_front, a_rear)
+    if front_limits.all():
+        a_lock = locked(True)
+    elif not front_limits.any():
+        a_lock = locked(False)
+    else:
+        a_lock = np.where(front_limits, locked(True), locked(False))
+    return np.maximum(np.maximum(a_roll, a_lock), 1e-6)
 
 
 @lru_cache(maxsize=256)

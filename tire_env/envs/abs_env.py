@@ -185,10 +185,11 @@ class ABSEnv(WheelEnv):
         self.ideal_distance, self.ideal_time = ideal_stop(sc.initial_speed, sc.road,
                                                           self.vehicle, sc.normal_load,
                                                           **self._limits)
-        # d* is the bound of a flat, level road; a grade, bumps or roughness change what
-        # the tire can transmit, so there the efficiency d*/d is undefined
+        # d* is the bound of a smooth road (the half car's includes its grade); bumps and
+        # roughness change what the tire can transmit, so there the efficiency d*/d is
+        # undefined
         prof = self.road_profile
-        self._ideal_applies = prof is None or (prof.is_flat and prof.grade == 0.0)
+        self._ideal_applies = prof is None or prof.is_flat
         self._time_limit = stop_time_limit(self.ideal_distance, sc.initial_speed)
         self._acc = {"lock_time": 0.0, "lock_run": 0.0, "lock_max": 0.0, "slip_sq": 0.0,
                      "slip_n": 0, "v_sq": 0.0, "mu_sq": 0.0, "load_abs": 0.0, "est_n": 0,
@@ -255,7 +256,7 @@ class ABSEnv(WheelEnv):
         n, nc = max(acc["est_n"], 1), max(acc["contact_n"], 1)
         eff = self.ideal_distance / d if d > 0 else 0.0
         if not self._ideal_applies:
-            eff = eps = math.nan  # d* is the flat road's bound (docs/reliability.md)
+            eff = eps = math.nan  # d* is the smooth road's bound (docs/reliability.md)
         finished = float(self.world.state.v) <= self.stop_speed
         t_stop = self.time
         if not finished:  # cut by a time limit: no stopping distance, time or efficiency
