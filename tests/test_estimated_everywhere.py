@@ -33,10 +33,11 @@ def _steady_load(rate: float, seed: int) -> tuple[float, int, bool]:
             est["valid_load"])
 
 
-# The goal is 5 % (10 % at 250 Hz). On the MF-Swift footprint (2a ≈ 0.12 m for the car) a
+# The goal is 5 % (10 % at 250 Hz). On the MF-Swift footprint (2a ≈ 0.11 m for the car) a
 # patch crossing at 50 km/h lasts 4.3 samples at 500 Hz, where the family's network reaches
-# 9.4 % (measured over seeds 0-2: −7.7, −2.0, −9.4 %); docs/intelligent-tire.md.
-TOLERANCE = {500.0: 0.10, 2000.0: 0.05, 5000.0: 0.05, 20000.0: 0.05}
+# 6.0 % (seeds 0-2: −3.3, +3.0, −6.0 %; −6.6, +0.3, −9.5 % when it was trained on six
+# speeds instead of calibration.LOW_RATE_SPEEDS); docs/intelligent-tire.md.
+TOLERANCE = {500.0: 0.07, 2000.0: 0.05, 5000.0: 0.05, 20000.0: 0.05}
 
 
 @pytest.mark.parametrize("rate", sorted(TOLERANCE))
@@ -51,7 +52,7 @@ def test_estimated_load_at_every_rate(rate):
 
 def test_at_250_hz_a_50_kmh_patch_is_too_short_and_says_so():
     """At 250 Hz the car's patch crossing at 50 km/h lasts 2.2 samples: the 250 Hz
-    network was trained where a crossing spans three or more (up to 11 m/s), so the
+    network was trained where its estimator gives lengths (up to 13 m/s), so the
     estimator keeps the prior and flags it instead of reporting an extrapolated load."""
     for seed in (0, 1):
         err, revs, valid = _steady_load(250.0, seed)

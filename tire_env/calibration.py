@@ -161,12 +161,26 @@ def _scaled_matrix(nominal: float, speeds: Sequence[float], factors: Sequence[fl
     return [TestCondition(round(nominal * f, 1), float(v)) for v in speeds for f in factors]
 
 
-def test_matrix(vehicle: str | VehicleParams, kind: str = "train") -> list[TestCondition]:
+LOW_RATE_SPEEDS = (4.0, 5.5, 7.0, 8.5, 10.0, 11.5, 13.0, 14.5, 16.0, 17.5, 19.0, 22.0, 26.0,
+                   30.0)
+"""The car's training speeds below 1 kHz [m/s]. There a patch crossing is only a few
+samples long (4.3 at 500 Hz and 50 km/h), and the timing's error depends on where the
+samples fall on the lobes, a phase that changes with the speed on a scale of a fraction of
+a m/s: the mean length of 90 revolutions at 500 Hz is 1.079 × the true one at 11 m/s,
+1.050–1.071 between 13.5 and 14 m/s and 1.029 at 16 m/s (per-revolution scatter 2.9, ~5
+and 12.7 %). Trained on six speeds the network learns six such biases and interpolates
+between them (the steady 50 km/h run read up to 9.5 % low); fourteen speeds 1.5 m/s apart
+where a crossing is shortest teach it their average."""
+
+
+def test_matrix(vehicle: str | VehicleParams, kind: str = "train",
+                sample_rate_hz: float | None = None) -> list[TestCondition]:
     """The test conditions of a campaign.
 
     ``train`` and ``validation``: the paper's Table 1 for the trailer (15/25/35 mph ×
     2000/3000/4000 N), for other vehicles the nominal load ×0.6/0.8/1/1.2/1.4 over their
-    speed range. ``generalization``: the unseen conditions of the finer grid (for the trailer
+    speed range (the car below 1 kHz ``sample_rate_hz``: :data:`LOW_RATE_SPEEDS`).
+    ``generalization``: the unseen conditions of the finer grid (for the trailer
     2000–4000 N in 500 N steps × 15–35 mph in 5 mph steps, minus Table 1).
     """
     veh = get_vehicle(vehicle)
@@ -189,6 +203,10 @@ def test_matrix(vehicle: str | VehicleParams, kind: str = "train") -> list[TestC
             # revolutions outside the trained range unused, so the load holds there)
             speeds = (4.0, 7.0, 11.0, 16.0, 22.0, 30.0)
             g_speeds = (4.0, 5.5, 7.0, 9.0, 11.0, 13.5, 16.0, 19.0, 22.0, 26.0, 30.0)
+            if sample_rate_hz is not None and sample_rate_hz < 1000.0:
+                speeds = LOW_RATE_SPEEDS
+                g_speeds = speeds + tuple(0.5 * (a + b) for a, b in zip(speeds[:-1], speeds[1:],
+                                                                          strict=True))
         loads = tuple(round(fz * f, 1) for f in factors)
         g_loads = tuple(round(fz * f, 1) for f in (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4))
     if kind != "generalization":
@@ -424,7 +442,7 @@ def run_campaign(vehicle: str | VehicleParams, kind: str = "train", *,
     installation = (real.tilt_std * float(tire_rng.standard_normal()),
                     float(tire_rng.uniform(-math.pi, math.pi)))
     rng = np.random.default_rng(kind_ss[KINDS.index(kind)])
-    conds = list(conditions if conditions is not None else test_matrix(veh, kind))
+    conds = list(conditions if conditions is not None else test_matrix(veh, kind, fs))
     t0 = time.perf_counter()
     jit_rng, *test_rngs = rng.spawn(1 + len(conds))
     runs: list[RunRecord] = []
