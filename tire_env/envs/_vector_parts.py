@@ -1,0 +1,371 @@
+"""The native vector env's pieces that hold no env state of their own: the sensors' sample
+schedule by step index (:class:`_Schedule`), the per-env noise drawn ahead in blocks
+(:class:`_Stream`), the road under each wheel (:class:`_Roads`), BLAS on one thread.
+(:mod:`tire_env.envs.vector` has the env.)"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from tire_env.envs.sensing import ENCODER_COUNTS
+from tire_env.metrics import SPEED_GRID, _peak_table
+from tire_env.physics.wheel import _FrictionArrays
+from tire_env.sensors.encoder import Encoder
+from tire_env.sensors.intelligent_tire import (
+    _SMALL_N,
+    IntelligentTire,
+)
+from tire_env.surfaces import Road
+
+_FRICTION = _FrictionArrays._fields
+
+
+class _OneBlasThread:
+    """Run numpy's BLAS on one thread inside ``with`` (restored on exit).
+
+    The batch's matrix products are small (at most N × 80 by 80 × 10); OpenBLAS's threads
+    only cost there, and on a machine with fewer free cores than BLAS threads they cost a
+    lot (2× on the whole step of N = 4096 on the 2-core test machine). The thread-local
+    ``openblas_set_num_threads_local`` (OpenBLAS >= 0.3.27) changes nothing outside the
+    calling thread; without it (another BLAS) this does nothing.
+    """
+
+    _fn: Any = None
+    _searched = False
+
+    @classmethod
+    def _find(cls) -> Any:
+        if not cls._searched:
+            cls._searched = True
+            import ctypes
+            import glob
+            import os
+
+            libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
+            for path in sorted(glob.glob(os.path.join(libs, "*openblas*"))):
+                try:
+                    fn = ctypes.CDLL(path).openblas_set_num_threads_local
+                except (OSError, AttributeError):
+                    continue
+                fn.argtypes, fn.restype = [ctypes.c_int], ctypes.c_int
+                cls._fn = fn
+                break
+        return cls._fn
+
+    def __enter__(self) -> None:
+        fn = self._find()
+        self._prev = fn(1) if fn is not None else None
+
+    def __exit__(self, *exc: Any) -> None:
+        if self._prev is not None:
+            self._fn(self._prev)
+
+
+_BLAS1 = _OneBlasThread()
+
+
+MAX_NUM_ENVS = 1 << 20
+"""Most envs in one vector env (~1 M: each holds ~2 kB of state and its sensor rows, so
+this is already ~GBs; beyond it numpy's MemoryError would be the message)."""
+
+
+def _check_num_envs(num_envs: Any) -> int:
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or not (
+            1 <= num_envs <= MAX_NUM_ENVS):
+        raise ValueError(f"num_envs must be an integer in [1, {MAX_NUM_ENVS}], got "
+                         f"{num_envs!r}")
+    return int(num_envs)
+
+
+def _accumulated(step_: float, n: int) -> np.ndarray:
+    """t_k = t_{k−1} + step for k = 0..n, t_0 = 0 — the sums the single env's clocks make."""
+    out = np.empty(n + 1)
+    out[0] = 0.0
+    out[1:] = step_
+    return np.cumsum(out)  # sequential, as repeated +=
+
+
+# --- the sensor schedule ---------------------------------------------------------------
+
+
+class _Group(NamedTuple):
+    """Matrices and sizes that a set of control-step indices share."""
+
+    n_int: int
+    first_out: int
+    n_out: int
+    h_phi: np.ndarray
+    h_w: np.ndarray
+    lin: np.ndarray
+    dif: np.ndarray
+    mat_t: np.ndarray
+    decay_out: np.ndarray
+    last_row: np.ndarray
+    zoh: np.ndarray
+
+
+class _Schedule:
+    """What the single env's sensors do at control step n of an episode, for every n.
+
+    Sample clock, interpolation and filter matrices and the zero-order hold depend only
+    on the step index since reset (the times are sums of the physics step), not on the
+    state; a template :class:`IntelligentTire` replays the single env's clock and caches
+    once, so each step index gets the very matrices the single env would use.
+    """
+
+    def __init__(self, vehicle: Any, spec: Any, substeps: int, dt: float, rate: float):
+        enc = Encoder(ENCODER_COUNTS, sample_rate_hz=rate, omega_window=1.0 / rate)
+        self._tire = IntelligentTire(vehicle, spec, encoder=enc, rng=0)
+        self.m = self._tire._m
+        self.k = substeps
+        self.dt = dt
+        self.rate_int = self._tire.clock.rate_hz
+        self._t = _accumulated(dt, 0)
+        self.groups: list[_Group] = []
+        self._keys: dict[tuple, int] = {}
+        self.group_of = np.zeros(0, dtype=np.int64)
+        self.out_j = np.zeros((0, 1), dtype=np.int64)
+        self.first_lag: int | None = None  # internal samples from the start to output 0
+        self._j0 = 0
+        self._extend(2)
+
+    def _times(self, n: int) -> np.ndarray:
+        need = n * self.k + self.k + 1
+        if len(self._t) < need:
+            self._t = _accumulated(self.dt, max(need, 2 * len(self._t)))
+        return self._t[n * self.k:n * self.k + self.k + 1]
+
+    def _extend(self, n_to: int) -> None:
+        n0 = len(self.group_of)
+        gids, outs = list(self.group_of), [row for row in self.out_j]
+        tire = self._tire
+        for n in range(n0, n_to):
+            ts = self._times(n)
+            j = tire.clock.take(float(ts[0]), float(ts[-1]))
+            n_int = len(j)
+            if n_int == 0 or n_int > _SMALL_N:
+                raise ValueError(
+                    f"the vector env needs 1 to {_SMALL_N} internal accelerometer samples per "
+                    f"control step, got {n_int}: lower sensor_rate_hz or raise control_rate_hz")
+            d = ts[1:] - ts[:-1]
+            (h_phi, h_w), lin, dif = tire._interp(ts, j, float(d.min()), float(d.max()))
+            first_out = int(-j[0] % self.m)
+            out_j = j[first_out::self.m]
+            n_out = len(out_j)
+            if n == 0:
+                self._j0 = int(j[0])
+            if self.first_lag is None and n_out:
+                self.first_lag = int(out_j[0]) - self._j0
+            tire._filter(np.zeros((3, n_int)), first_out, n_out)
+            mats = tire._mats.get((n_int, first_out))
+            if mats is None:  # pragma: no cover - the single env's cache holds 64 keys
+                raise RuntimeError("sensor filter cache overflow")
+            t_out = tire.clock.times(out_j)
+            zoh = np.clip(np.ceil((t_out - ts[0]) / self.dt - 1e-9).astype(int), 1, self.k)
+            key = (n_int, first_out, n_out, id(h_phi), id(mats[0]), zoh.tobytes())
+            gid = self._keys.get(key)
+            if gid is None:
+                gid = len(self.groups)
+                self._keys[key] = gid
+                self.groups.append(_Group(n_int, first_out, n_out, h_phi, h_w, lin, dif,
+                                          mats[0], mats[1], mats[2], zoh))
+            gids.append(gid)
+            outs.append(out_j)
+        width = max(len(o) for o in outs)
+        table = np.zeros((len(outs), width), dtype=np.int64)
+        for i, o in enumerate(outs):
+            table[i, :len(o)] = o
+        self.group_of = np.asarray(gids, dtype=np.int64)
+        self.out_j = table
+
+    def lookup(self, n: np.ndarray) -> np.ndarray:
+        """Group index of each step index."""
+        top = int(n.max()) + 1
+        if top > len(self.group_of):
+            self._extend(max(top, 2 * len(self.group_of)))
+        return self.group_of[n]
+
+    def max_samples(self) -> tuple[int, int]:
+        """(largest internal, largest output) sample count per step seen so far."""
+        return (max(g.n_int for g in self.groups), max(g.n_out for g in self.groups))
+
+
+# --- per-env noise drawn ahead -----------------------------------------------------------
+
+
+class _Stream:
+    """Standard normals of N generators, drawn ahead in blocks."""
+
+    def __init__(self, n: int, capacity: int):
+        self.buf = np.zeros((n, capacity))
+        self.ptr = np.zeros(n, dtype=np.int64)
+        self.fill = np.zeros(n, dtype=np.int64)
+        self.gens: list[np.random.Generator | None] = [None] * n
+
+    def reset(self, i: int, gen: np.random.Generator | None) -> None:
+        self.gens[i] = gen
+        self.ptr[i] = 0
+        self.fill[i] = 0
+
+    def take(self, rows: np.ndarray, count: int) -> np.ndarray:
+        """The next ``count`` values of each row's generator (R, count)."""
+        short = rows[self.ptr[rows] + count > self.fill[rows]]
+        if short.size:
+            self._refill(short, count)
+        ptr = self.ptr[rows]
+        p0 = int(ptr[0])
+        if rows.size == self.buf.shape[0] and np.all(ptr == p0):  # all in step: a slice
+            out = self.buf[:, p0:p0 + count].copy()
+        else:
+            out = self.buf[rows[:, None], ptr[:, None] + np.arange(count)[None, :]]
+        self.ptr[rows] += count
+        return out
+
+    def _refill(self, rows: np.ndarray, count: int) -> None:
+        cap = self.buf.shape[1]
+        if count > cap:
+            grown = np.zeros((self.buf.shape[0], count * 4))
+            grown[:, :cap] = self.buf
+            self.buf = grown
+            cap = self.buf.shape[1]
+        buf = self.buf
+        for i in rows.tolist():
+            p, f = int(self.ptr[i]), int(self.fill[i])
+            left = f - p
+            if left:
+                buf[i, :left] = buf[i, p:f]
+            gen = self.gens[i]
+            assert gen is not None
+            m = cap - left
+            buf[i, left:] = gen.standard_normal(m)
+            self.ptr[i] = 0
+            self.fill[i] = cap
+
+    @property
+    def nbytes(self) -> int:
+        return int(self.buf.nbytes)
+
+
+# --- the surface under each wheel --------------------------------------------------------
+
+
+class _Roads:
+    """Each env's road as padded arrays: segment starts, friction, peak-table rows."""
+
+    def __init__(self, n: int, tire: Any, braking: bool):
+        self.n = n
+        self.tire = tire
+        self.braking = braking
+        self.starts = np.full((n, 1), np.inf)
+        self.starts[:, 0] = 0.0
+        self.fric = np.ones((n, 1, len(_FRICTION)))
+        self.table_row = np.zeros((n, 1), dtype=np.int64)
+        self.surface_id = np.zeros((n, 1), dtype=np.int64)
+        self.names: list[str] = []
+        self._name_ids: dict[str, int] = {}
+        self._rows: dict[tuple, int] = {}
+        self._refs: list[int] = []
+        self._keys: list[tuple | None] = []
+        self.mu_tab = np.zeros((0, len(SPEED_GRID)))
+        self.k_tab = np.zeros((0, len(SPEED_GRID)))
+        self._free: list[int] = []
+        self._has = np.zeros(n, dtype=bool)
+        self.uniform = True
+
+    def _row(self, surface: Any, fz: float) -> int:
+        key = (surface, fz)
+        row = self._rows.get(key)
+        if row is None:
+            mu_pk, k_pk = _peak_table(surface, self.tire, fz, self.braking)
+            if self._free:
+                row = self._free.pop()
+                self._refs[row] = 0
+                self._keys[row] = key
+            else:
+                row = len(self._refs)
+                self._refs.append(0)
+                self._keys.append(key)
+                if row >= len(self.mu_tab):
+                    size = max(8, 2 * len(self.mu_tab))
+                    for name in ("mu_tab", "k_tab"):
+                        old = getattr(self, name)
+                        new = np.zeros((size, len(SPEED_GRID)))
+                        new[:len(old)] = old
+                        setattr(self, name, new)
+            self.mu_tab[row] = mu_pk
+            self.k_tab[row] = k_pk
+            self._rows[key] = row
+        self._refs[row] += 1
+        return row
+
+    def _release(self, i: int) -> None:
+        for row in self.table_row[i][np.isfinite(self.starts[i])].tolist():
+            self._refs[row] -= 1
+            if self._refs[row] == 0:
+                key = self._keys[row]
+                del self._rows[key]
+                self._keys[row] = None
+                self._free.append(row)
+
+    def _name(self, name: str) -> int:
+        i = self._name_ids.get(name)
+        if i is None:
+            i = self._name_ids[name] = len(self.names)
+            self.names.append(name)
+        return i
+
+    def set(self, i: int, road: Road, fz: float) -> None:
+        if self._has[i]:
+            self._release(i)
+        self._has[i] = True
+        segs = road.segments
+        if len(segs) > self.starts.shape[1]:
+            extra = len(segs) - self.starts.shape[1]
+            self.starts = np.pad(self.starts, ((0, 0), (0, extra)), constant_values=np.inf)
+            self.fric = np.pad(self.fric, ((0, 0), (0, extra), (0, 0)), constant_values=1.0)
+            self.table_row = np.pad(self.table_row, ((0, 0), (0, extra)))
+            self.surface_id = np.pad(self.surface_id, ((0, 0), (0, extra)))
+        self.starts[i] = np.inf
+        for s, (start, surf) in enumerate(segs):
+            self.starts[i, s] = start
+            self.fric[i, s] = [getattr(surf, f) for f in _FRICTION]
+            self.table_row[i, s] = self._row(surf, fz)
+            self.surface_id[i, s] = self._name(surf.name)
+        self.uniform = self.starts.shape[1] == 1
+
+    def segment(self, x: np.ndarray) -> np.ndarray:
+        """Segment index at travelled distance x (Road.index_at, per env)."""
+        if self.uniform:
+            return np.zeros(self.n, dtype=np.int64)
+        return np.maximum(np.sum(self.starts <= x[:, None], axis=1) - 1, 0)
+
+    def friction(self, seg: np.ndarray) -> _FrictionArrays:
+        f = self.fric[np.arange(self.n), seg]
+        return _FrictionArrays(*(np.ascontiguousarray(f[:, k]) for k in range(len(_FRICTION))))
+
+    def peak(self, seg: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(|μ| at the peak, slip at the peak) at each env's speed, as
+        :func:`tire_env.metrics.peak_at` (np.interp on the same table)."""
+        rows = self.table_row[np.arange(self.n), seg]
+        v = np.minimum(np.maximum(speed, 0.0), SPEED_GRID[-1])
+        grid = SPEED_GRID
+        j = np.minimum(np.searchsorted(grid, v, side="right") - 1, len(grid) - 2)
+        x0, x1 = grid[j], grid[j + 1]
+        out = []
+        for tab in (self.mu_tab, self.k_tab):
+            y0, y1 = tab[rows, j], tab[rows, j + 1]
+            slope = (y1 - y0) / (x1 - x0)
+            val = slope * (v - x0) + y0
+            val = np.where(v == x0, y0, val)
+            val = np.where(v >= grid[-1], tab[rows, -1], val)
+            out.append(val)
+        return out[0], out[1]
+
+    def surface_names(self, seg: np.ndarray) -> np.ndarray:
+        names = np.array(self.names, dtype=object)
+        return names[self.surface_id[np.arange(self.n), seg]]
+
+
+# --- the env -------------------------------------------------------------------------------
