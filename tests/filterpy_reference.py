@@ -17,11 +17,11 @@ from estimators.kalman import (
     KalmanParams,
     KFStep,
     _augmented_B,
-    _FilterBase,
     _initial,
     measurement_model,
     nis,
 )
+from estimators.kalman_filters import _FilterBase
 
 
 def make_filterpy_filter(

@@ -63,7 +63,7 @@ does not turn: as the single env's tracker).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -985,8 +985,18 @@ def _select_info(info: dict[str, Any], mask: np.ndarray) -> dict[str, Any]:
 # --- the tasks ------------------------------------------------------------------------------
 
 
-from tire_env.envs.vector_tasks import (  # noqa: E402  (they subclass WheelVectorEnv)
-    ABSVectorEnv,
-    TractionVectorEnv,
-    make_vector_env,
-)
+if TYPE_CHECKING:  # what __getattr__ below gives, for type checkers and linters
+    from tire_env.envs.vector_tasks import ABSVectorEnv, TractionVectorEnv, make_vector_env
+
+_TASKS = frozenset({"ABSVectorEnv", "TractionVectorEnv", "make_vector_env"})
+
+
+def __getattr__(name: str) -> Any:
+    """The tasks live in :mod:`tire_env.envs.vector_tasks` (they subclass WheelVectorEnv);
+    ``tire_env.envs.vector.ABSVectorEnv`` and the others are found there when first asked
+    for."""
+    if name in _TASKS:
+        from tire_env.envs import vector_tasks
+
+        return getattr(vector_tasks, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
