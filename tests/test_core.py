@@ -191,6 +191,27 @@ def test_single_wheel_kernel_equals_the_batch_kernel_bit_for_bit() -> None:
         assert rows[:, 1].tobytes() == rec[0, i, 1:].tobytes()  # the recorded angles
 
 
+@pytest.mark.parametrize("surface", ["dry_asphalt", "ice"])
+def test_a_step_that_would_reverse_the_body_ends_at_rest_after_v2_over_2a(surface: str
+                                                                           ) -> None:
+    """A full-brake stop from 2 m/s, step by step: the body speed never goes negative,
+    and the last step, which at its deceleration would reverse the body, ends it at rest
+    (v exactly 0) after the exact distance v²/(2|a|) of that deceleration, not v·dt."""
+    car = get_vehicle("passenger_car")
+    model = WheelModel.from_vehicle(car)
+    s = initial_state(2.0, model)
+    drag = 0.5 * car.air_density * car.drag_area / car.wheels
+    for _ in range(20000):
+        prev = s
+        s, o = step(s, car.brake.max_torque, 0.0, model, SURFACES[surface], 1e-3)
+        assert s.v >= 0.0
+        if s.v == 0.0:
+            break
+    a = (o.fx - drag * prev.v * prev.v) / car.mass
+    assert prev.v > 0.0 and prev.v + 1e-3 * a < 0.0  # the step would have reversed it
+    assert s.x - prev.x == pytest.approx(prev.v**2 / (2.0 * -a), rel=1e-12)
+
+
 def test_world_on_a_mu_jump_looks_up_the_surface_before_each_step() -> None:
     p = get_vehicle("passenger_car")
     road = Road.mu_jump("dry_asphalt", "ice", 3.0)
