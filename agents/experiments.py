@@ -773,3 +773,92 @@ register(Experiment(
                 "after the first revolution.",
     tolerances=[("*_pct*", 0.01), ("*coverage*", 1e-6), ("*speed_change", 1e-4),
                 ("*", 0.0)]))
+
+
+# --- sensor faults: detection and the estimates around them -----------------------------------
+
+FAULT_LABELS = {
+    "none": "none (baseline)",
+    "dropout_tire": "dropout, tire_accel",
+    "dropout_chassis": "dropout, chassis_accel (all samples)",
+    "dropout_chassis_30pct": "dropout, chassis_accel (30 % of samples)",
+    "dropout_encoder": "dropout, encoder",
+    "dropout_torque": "dropout, torque",
+    "saturation_tire": "saturation, tire_accel",
+    "saturation_chassis": "saturation, chassis_accel",
+    "encoder_stuck": "encoder_stuck",
+    "missing_counts": "missing_counts",
+    "bias_step_+1": "bias_step +1 m/s²",
+    "bias_step_-0.5": "bias_step −0.5 m/s²",
+    "bias_step_+3": "bias_step +3 m/s²",
+    "delay_encoder": "delay, encoder 10 samples",
+    "delay_chassis": "delay, chassis_accel 20 samples",
+    "delay_all": "delay, all 5 samples",
+}
+"""Row labels of the fault table, by the case names of ``scripts/fault_figures.py``."""
+
+_QUICK_FAULTS = ("none", "dropout_encoder", "bias_step_+1")
+
+
+def _finite(x: float) -> float | None:
+    return None if x != x else float(x)  # NaN (not measured) as JSON null
+
+
+def run_faults(quick: bool) -> Data:
+    mod = _script("fault_figures")
+    seeds = (7,) if quick else (7, 8, 9)
+    names = _QUICK_FAULTS if quick else tuple(mod.CASES)
+    out: Data = {"sensor_realism": "paper", "cases": {}}
+    for name in names:
+        spec, expected = mod.CASES[name]
+        runs = {}
+        for run in mod.RUNS:
+            for s in seeds:
+                r = mod.one_stop(spec, expected, run, s)
+                runs[f"{run[0]}|{run[1]}|seed{s}"] = {
+                    "latency_ms": _finite(1000.0 * r["latency_s"]),
+                    "speed_after_pct": _finite(r["speed_after_pct"]),
+                    "mu_after": _finite(r["mu_after"]),
+                    "mu_during": _finite(r["mu_during"]) if spec else None}  # no fault: none
+        out["cases"][name] = {"flag": expected, "runs": runs}
+    return out
+
+
+def table_faults(d: Mapping[str, Data]) -> str:
+    rows = []
+    for name, c in d["faults"]["cases"].items():
+        runs = list(c["runs"].values())
+
+        def worst(key: str, runs: list = runs) -> float | None:
+            vals = [r[key] for r in runs if r[key] is not None]
+            return max(vals) if vals else None
+
+        lat = [r["latency_ms"] for r in runs]
+        if c["flag"] is None:
+            flag, latency = "– (not timed)", "–"
+        else:
+            found = [x for x in lat if x is not None]
+            flag = f"`{c['flag']}`" + ("" if len(found) == len(lat) else
+                                        f" (in {len(found)} of {len(lat)} runs)")
+            latency = f"{max(found):.0f} ms" if found else "not detected"
+        rows.append([FAULT_LABELS.get(name, name), flag, latency,
+                     f(worst("speed_after_pct"), 1) + " %", f(worst("mu_after")),
+                     f(worst("mu_during"), 2)])
+    return md_table(["fault (`kind`, parameters)", "flagged as", "latency (worst)",
+                     "speed error after (worst)", "μ error after (worst)",
+                     "μ error during (worst)"], rows)
+
+
+register(Experiment(
+    name="faults", title="Sensor faults: detection and the estimates around them",
+    run=run_faults, tables={"table": table_faults},
+    command="python scripts/fault_figures.py --json faults.json",
+    description="The passenger car from 25 m/s on the `\"paper\"` sensor: a pid_slip stop "
+                "on dry asphalt with the fault at 0.4–1.0 s and a rule_based stop on snow "
+                "with it at 1.0–2.0 s, seeds 7–9 (the cases of `tests/test_reliability.py`). "
+                "The latency runs from the fault's start to the first step whose "
+                "`info[\"estimated\"][\"faults\"]` names the flag; the speed (relative) and "
+                "μ (absolute) errors are the largest from 0.5 s after the fault cleared until "
+                "3 m/s, and the largest μ error while it is on. Each column is the worst of "
+                "the six runs.",
+    tolerances=[("*latency_ms", 1e-6), ("*_pct", 0.01), ("*mu_*", 1e-3), ("*", 0.0)]))
