@@ -130,9 +130,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--surface-alpha", type=float, default=0.5, metavar="A",
                    help="surface draw probabilities ∝ μ_peak^A (0: equal episodes per "
                         "surface, 1: equal env steps; default 0.5)")
+    p.add_argument("--action-mode", choices=("log", "direct", "slip"), default=None,
+                   help="how the action reaches the env: log (the torque on a log scale; "
+                        "the default for ppo/sac/td3), direct (the env's own action; dqn), "
+                        "slip (the target of a slip loop, agents/slip_action.py; single "
+                        "envs only)")
     p.add_argument("--action-rate-penalty", type=float, default=None, metavar="C",
                    help="reward penalty C·(a_t − a_{t−1})² against chattering (default 0.05; "
-                        "0 for dqn)")
+                        "0 for dqn and --action-mode slip)")
     p.add_argument("--hp", action="append", type=_key_value, default=[], metavar="KEY=VALUE",
                    help="algorithm hyper-parameter override, repeatable (e.g. n_steps=256)")
     p.add_argument("--no-progress", action="store_true",
@@ -182,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
                           progress_bar=not args.no_progress,
                           tensorboard=not args.no_tensorboard, hyperparams=dict(args.hp),
                           mu_jump_prob=args.mu_jump_prob, surface_alpha=args.surface_alpha,
+                          action_mode=args.action_mode,
                           action_rate_penalty=args.action_rate_penalty,
                           eval_scenarios=args.eval_scenarios,
                           trust_pickle=args.trust_pickle)
@@ -214,6 +220,10 @@ def _run_rllib(args: argparse.Namespace, prog: str, env_kwargs: dict[str, Any]) 
             print(f"{prog}: error: {flag} applies to --backend sb3; with rllib give "
                   f"--env-runners K --num-envs N", file=sys.stderr)
             return 2
+    if args.action_mode not in (None, "log"):
+        print(f"{prog}: error: --backend rllib trains on the log torque action only, got "
+              f"--action-mode {args.action_mode}", file=sys.stderr)
+        return 2
     if args.address is not None and args.num_cpus is not None:
         print(f"{prog}: error: --num-cpus sizes a local Ray instance; a cluster "
               f"(--address) has its own CPUs", file=sys.stderr)

@@ -297,9 +297,11 @@ class ScenarioRandomization(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
 
-ACTION_MODES = ("log", "direct")
+ACTION_MODES = ("log", "direct", "slip")
 """How the agent's action reaches the env: "log" — the env option ``action_scale="log"``
-(:func:`tire_env.envs.options.log_scale`) — or "direct" (the env's linear action)."""
+(:func:`tire_env.envs.options.log_scale`) —, "direct" (the env's linear action) or
+"slip" — the action is the target of a slip loop that sets the torque
+(:mod:`agents.slip_action`)."""
 
 
 def log_action(a: Any, floor: float = LOG_FLOOR) -> np.ndarray:
@@ -402,6 +404,10 @@ def make_env(env_id: str, env_kwargs: dict[str, Any] | None = None, *, mu_jump_p
     if action_mode == "log":
         kw["action_scale"] = "log"  # the env maps the action itself (a portable policy)
     env = gym.make(env_id, **kw)
+    if action_mode == "slip":
+        from agents.slip_action import SlipAction
+
+        env = SlipAction(env)
     if guard:
         env = StepErrorGuard(env)
     if (env_kwargs or {}).get("randomize", False):
@@ -972,6 +978,7 @@ class Policy:
         self._forward = _actor(model)
         # map log-scale outputs to linear env actions here, unless the env does it
         self._map_log = self.action_mode == "log"
+        self._loop: Any = None  # the slip mode's inner loop, made by bind()
 
     def _bind_action_scale(self, env: gym.Env) -> None:
         scale = getattr(env.unwrapped, "action_scale", "linear")
@@ -1009,6 +1016,7 @@ class Policy:
         self._bind_action_scale(env)
         if not true_inputs and env_fields == self.fields:
             self.check_env(env)
+            self._bind_loop(env)
             return self
         for key in ("env_id", "tire_env_version", "action_type"):
             self._compare(key, facts[key])
@@ -1033,7 +1041,14 @@ class Policy:
                 self._compare("observation_fields", env_fields)
             src = [pos[f] for f in self.fields]
         self._index = np.array(src, dtype=np.int64)
+        self._bind_loop(env)
         return self
+
+    def _bind_loop(self, env: gym.Env) -> None:
+        if self.action_mode == "slip":
+            from agents.slip_action import SlipLoop
+
+            self._loop = SlipLoop(env, self.fields)
 
     def inputs(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> np.ndarray:
         """The observation in the policy's own layout."""
@@ -1053,12 +1068,20 @@ class Policy:
         return x
 
     def reset(self) -> None:
-        """Start of an episode (the policy is memoryless)."""
+        """Start of an episode (the network is memoryless; the slip mode's loop is not)."""
+        if self._loop is not None:
+            self._loop.reset()
 
     def act(self, obs: np.ndarray, info: dict[str, Any] | None = None) -> Any:
         """The deterministic env action for one observation."""
         x = self.inputs(obs, info)
         action = self._forward(x)
+        if self.action_mode == "slip":
+            if self._loop is None:
+                raise ValueError(f"policy {str(self.path)!r} sets a slip target; bind it to "
+                                 f"an env (load_policy(path, env=env) or policy.bind(env)) "
+                                 f"so its slip loop knows the env")
+            return self._loop.action(x, action)
         if self.discrete:
             return int(np.asarray(action).reshape(-1)[0])
         if self._map_log:
@@ -1579,12 +1602,14 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             0: equal episodes per surface, 1: equal env steps).
         per_step_reward: scale rewards by T*/Δt (:class:`PerStepReward`).
         action_mode: "log" (the action sets the command on a log scale: the env option
-            ``action_scale="log"``) or "direct" (the env's linear action); None: log for
-            the continuous algos, direct for DQN.
+            ``action_scale="log"``), "direct" (the env's linear action) or "slip" (the
+            action sets the target of a slip loop, :mod:`agents.slip_action`; single
+            envs only); None: log for the continuous algos, direct for DQN.
         action_rate_penalty: weight of the (a_t − a_{t−1})² penalty on the agent's action
-            (:class:`ActionRatePenalty`; 0: none). None: 0.05 for the continuous algos —
-            it stops the bang-bang chattering PPO otherwise learns (held-out mean 0.952
-            vs 0.935 at 300 k steps) — and 0 for DQN.
+            (:class:`ActionRatePenalty`; 0: none). None: 0.05 for the continuous algos on
+            the torque — it stops the bang-bang chattering PPO otherwise learns (held-out
+            mean 0.952 vs 0.935 at 300 k steps) — and 0 for DQN and the slip mode (the
+            loop smooths the torque).
         eval_scenarios: labels of the held-out scenarios to evaluate on (None: all of
             :data:`EVAL_SCENARIOS` for the env id).
         trust_pickle: allow resuming an off-policy run (SAC, TD3, DQN) whose checkpoint
@@ -1641,11 +1666,14 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
     if action_mode not in ACTION_MODES:
         raise ValueError(f"action_mode {action_mode!r} is not valid; choose one of "
                          f"{list(ACTION_MODES)}")
-    if action_mode == "log" and algo in DISCRETE_ALGOS:
+    if action_mode in ("log", "slip") and algo in DISCRETE_ALGOS:
         raise ValueError(f"algo {algo!r} acts on the discrete valve; action_mode must be "
                          f"'direct'")
+    if action_mode == "slip" and vec_env == "native":
+        raise ValueError("action_mode='slip' runs a slip loop beside each env; train it on "
+                         "single envs (vec_env 'auto', 'dummy' or 'subproc'), not 'native'")
     if action_rate_penalty is None:
-        action_rate_penalty = 0.0 if algo in DISCRETE_ALGOS else 0.05
+        action_rate_penalty = 0.0 if algo in DISCRETE_ALGOS or action_mode == "slip" else 0.05
     if isinstance(action_rate_penalty, bool) or not isinstance(action_rate_penalty, int | float) \
             or not 0.0 <= action_rate_penalty < math.inf:
         raise ValueError(f"action_rate_penalty must be a number >= 0, got "

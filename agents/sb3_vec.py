@@ -89,6 +89,10 @@ class NativeVecEnv(VecEnv):
         if action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode {action_mode!r} is not valid; choose one of "
                              f"{list(ACTION_MODES)}")
+        if action_mode == "slip":
+            raise ValueError("action_mode='slip' runs a slip loop beside each single env "
+                             "(agents.slip_action); the native batched env takes 'log' or "
+                             "'direct'")
         if action_mode == "log" and venv.action_type != "continuous":
             raise ValueError("the log action mode needs action_type='continuous'")
         if action_mode == "log" and venv.action_scale == "log":

@@ -5,6 +5,7 @@
     .venv/bin/python scripts/train_ppo.py --report-only PATH   # only the report of a policy
     .venv/bin/python scripts/train_ppo.py --num-envs 64        # the native batched route
     .venv/bin/python scripts/train_ppo.py --ent-coef 0.005     # with an entropy bonus
+    .venv/bin/python scripts/train_ppo.py --action-mode slip   # the action sets a slip target
 
 It runs the same training as ``tire-env train --algo ppo --env tire_env/ABS-v0
 --timesteps N --out DIR --n-envs E`` (domain randomisation over surfaces, μ-jumps,
@@ -163,7 +164,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--ent-coef", type=float, default=0.0, metavar="C",
                     help="PPO's entropy bonus (default 0): keeps the action noise from "
                          "collapsing before rare, low-torque optima are found (ice)")
+    ap.add_argument("--action-mode", choices=("log", "slip"), default="log",
+                    help="log: the action sets the brake (or drive) torque on a log scale "
+                         "(default); slip: it sets the target of a slip loop "
+                         "(agents/slip_action.py; single envs, not --num-envs)")
     args = ap.parse_args(argv)
+    if args.action_mode == "slip" and args.num_envs is not None:
+        ap.error("--action-mode slip trains on single envs (--n-envs), not --num-envs")
     if not 0.0 <= args.ent_coef <= 1.0:
         ap.error(f"--ent-coef={args.ent_coef} is out of range; allowed [0, 1]")
     global ENV_ID
@@ -182,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     result = rl.train("ppo", ENV_ID, args.timesteps, args.out, seed=args.seed,
                       n_envs=args.n_envs, vec_env=args.vec_env, eval_freq=args.eval_freq,
                       checkpoint_freq=args.checkpoint_freq, resume=args.resume,
-                      progress_bar=not args.no_progress,
+                      progress_bar=not args.no_progress, action_mode=args.action_mode,
                       hyperparams={"ent_coef": args.ent_coef} if args.ent_coef else None)
     best = result.best_model_path or result.model_path
     print(f"training wall time {result.wall_time:.1f} s for {result.num_timesteps} steps "
@@ -192,6 +199,8 @@ def main(argv: list[str] | None = None) -> int:
     envs = f"--num-envs {args.n_envs}" if args.vec_env == "native" else f"--n-envs {args.n_envs}"
     if args.ent_coef:
         envs += f" --ent-coef {args.ent_coef:g}"
+    if args.action_mode != "log":
+        envs += f" --action-mode {args.action_mode}"
     text += (f"\n\nTraining: `scripts/train_ppo.py --task {args.task} --timesteps "
              f"{args.timesteps} --seed {args.seed} {envs}`; wall time {result.wall_time:.0f} s "
              f"(this call) for {result.num_timesteps} steps.\n")

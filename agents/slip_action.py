@@ -1,0 +1,117 @@
+"""The "slip" action mode: the agent sets the target of a slip loop, not the torque.
+
+A production ABS is two loops: a wheel-slip controller that turns a target slip into a
+brake-pressure command at the control rate, and a supervisor that decides which slip to
+hold (Savaresi & Tanelli 2010, *Active Braking Control Systems Design for Vehicles*,
+ch. 4 and 6). In this mode the learned policy is the supervisor: its action a ∈ [−1, 1]
+sets the slip target on a log scale,
+
+    |κ*| = κ_lo · (κ_hi/κ_lo)^((a + 1)/2),   κ_lo, κ_hi = :data:`SLIP_RANGE`,
+
+negative while braking and positive under drive, and the inner loop is the
+``pid_slip`` controller of :mod:`agents.classical` (PI on the estimated slip with the
+feed-forward R·|μ̂|·F̂z, gains scheduled with speed, conditional integration) with the
+target the policy sets each step. The log scale gives equal resolution in relative
+slip: the catalogue's peaks lie between |κ| ≈ 0.01 (ice) and 0.2 (dry asphalt,
+``tire-env curves``), and the loop cannot hold the slip much finer than a tenth of that.
+
+Why: on the torque action the best command spans ~25× from ice to dry asphalt and a
+policy must find it anew on each surface (and on each side of a μ-jump); the slip at
+the friction peak spans ~15× but the loop holds any slip on any surface, so the policy
+only learns where the peak is from what the estimates show. Measured (seed 0, the
+default training, estimated observations): 0.957 held-out mean efficiency after 100 k
+steps, where the torque-action policies of the same training plateau at 0.92–0.95
+(``scripts/train_ppo.py --action-mode slip``; docs/controllers-and-rl.md).
+
+:class:`SlipAction` is the training wrapper; :class:`SlipLoop` is the same loop for a
+loaded policy (:class:`agents.rl.Policy` runs it when the policy's metadata says
+``"action_mode": "slip"``). A stock ``PPO.load(zip).predict(obs)`` gives the slip
+action, not the env action: the loop must run beside it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from agents.classical import PIDSlip
+
+SLIP_RANGE = (0.005, 0.30)
+"""|κ*| at a = −1 and at a = +1: below ice's peak (|κ| ≈ 0.01) and beyond dry asphalt's
+(≈ 0.2), so every surface's peak lies inside with room for the exploration noise."""
+
+
+def slip_target(action: Any, task: str) -> float:
+    """The slip target κ* of a policy action (clipped to [−1, 1]; its first element):
+    negative for ``task="abs"``, positive for ``"traction"``."""
+    a = float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
+    if not math.isfinite(a):
+        raise ValueError(f"action must be finite, got {a!r}")
+    a = min(max(a, -1.0), 1.0)
+    lo, hi = SLIP_RANGE
+    mag = lo * (hi / lo) ** (0.5 * (a + 1.0))
+    return -mag if task == "abs" else mag
+
+
+class SlipLoop:
+    """The inner loop of the slip mode: ``pid_slip`` with the target set per step.
+
+    Args:
+        env: the env the actions are for (wrapped or not; continuous actions).
+        fields: the layout of the observations :meth:`action` gets (default: the env's);
+            a policy that feeds its network another layout (:meth:`agents.rl.Policy.bind`)
+            passes its own, so the loop reads the same values the network does.
+    """
+
+    def __init__(self, env: gym.Env, fields: Sequence[str] | None = None):
+        base = env.unwrapped
+        if base.action_type != "continuous":
+            raise ValueError(f"the slip action mode needs action_type='continuous'; the env "
+                             f"has {base.action_type!r}")
+        if getattr(base, "action_scale", "linear") != "linear":
+            raise ValueError("the slip action mode needs the env's linear action scale "
+                             f"(action_scale='linear'), got {base.action_scale!r}")
+        self.pid = PIDSlip(env)
+        if fields is not None:
+            self.pid.fields = {n: i for i, n in enumerate(fields)}
+        self.task = self.pid.task
+
+    def reset(self) -> None:
+        """Start of an episode: the integrator and the derivative's memory are cleared."""
+        self.pid.reset()
+
+    def action(self, obs: np.ndarray, policy_action: Any) -> np.ndarray:
+        """The env action (linear scale, shape (1,)) that the loop commands on ``obs``
+        toward the target of ``policy_action``."""
+        p = self.pid
+        target = slip_target(policy_action, self.task)
+        return p.encode(p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs)))
+
+
+class SlipAction(gym.Wrapper):
+    """Training wrapper of the slip mode: the agent's action is the slip target
+    (:func:`slip_target`), :class:`SlipLoop` turns it into the env's torque action on the
+    latest observation."""
+
+    def __init__(self, env: gym.Env):
+        super().__init__(env)
+        self.loop = SlipLoop(env)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (1,), np.float32)
+        self._obs: np.ndarray | None = None
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.loop.reset()
+        self._obs = obs
+        return obs, info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        if self._obs is None:
+            raise RuntimeError("call reset() before step()")
+        out = self.env.step(self.loop.action(self._obs, action))
+        self._obs = out[0]
+        return out
