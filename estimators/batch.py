@@ -31,8 +31,8 @@ from estimators.batch_patch import (
     BatchPatchTracker,
     RevolutionBatch,
     TrackerOutput,
-    _median_rows,
     _take,
+    _trimmed_rows,
     estimate_revolutions,
 )
 from estimators.contact_patch import (
@@ -638,10 +638,10 @@ class BatchEstimatorPipeline:
             load, inside = self.load_net.predict(length, revs.speed[sel])
             good = np.isfinite(load) & (load > 0.0) & inside  # EstimatorPipeline: in range
             g = rows[good]
-            # EstimatorPipeline: the median of the last load_window loads
+            # EstimatorPipeline: the trimmed mean of the last load_window loads
             buf = self._loads
             pos = self._loads_n[g] % buf.shape[1]
             buf[g, pos] = load[good]
             self._loads_n[g] += 1
-            self.load[g] = _median_rows(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
+            self.load[g] = _trimmed_rows(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
             self.load_valid[g] = True

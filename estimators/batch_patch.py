@@ -90,14 +90,18 @@ def _take(a: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return a[np.arange(a.shape[0])[:, None], cols]
 
 
-def _median_rows(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Median of the first count[r] values of each row (pipeline._median: the mean of
-    the middle two for an even count)."""
+def _trimmed_rows(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """pipeline._trimmed_mean of the first count[r] values of each row: without the
+    lowest and the highest (all of them for one or two), summed in ascending order."""
     out = np.empty(buf.shape[0])
     for c in np.unique(count).tolist():
         sel = count == c
         v = np.sort(buf[sel, :c], axis=1)
-        out[sel] = v[:, c // 2] if c % 2 else 0.5 * (v[:, c // 2 - 1] + v[:, c // 2])
+        lo, hi = (0, c) if c <= 2 else (1, c - 1)
+        total = 0.0 + v[:, lo]
+        for j in range(lo + 1, hi):
+            total = total + v[:, j]
+        out[sel] = total / (hi - lo)
     return out
 
 

@@ -123,11 +123,33 @@ REJOIN = 1000
 """Clean samples after a fault before the steady-state filter takes over again (its gain
 is within 1e-12 of the limit after ≈700 samples from a fresh covariance)."""
 
-def _median(values: Any) -> float:
-    """Median of a few floats (the mean of the middle two for an even count)."""
+def _trimmed_mean(values: Any) -> float:
+    """Mean of a few floats without the lowest and the highest: the median of three or
+    four, the mean of one or two. Summed in ascending order, one after the other (the
+    batched twin, :func:`estimators.batch_patch._trimmed_rows`, sums the same way)."""
     v = sorted(values)
     k = len(v)
-    return v[k // 2] if k % 2 else 0.5 * (v[k // 2 - 1] + v[k // 2])
+    if k <= 2:
+        return sum(v) / k
+    return sum(v[1:-1]) / (k - 2)
+
+
+LOW_RATE_LOAD_WINDOW = 16
+"""Revolutions in the load's trimmed mean below 1 kHz (:func:`load_window_for`)."""
+
+
+def load_window_for(sample_rate_hz: float) -> int:
+    """The load window of an accelerometer at ``sample_rate_hz``: 3 revolutions (their
+    median) from 1 kHz up, :data:`LOW_RATE_LOAD_WINDOW` below.
+
+    Below 1 kHz the car's patch crossing at 50 km/h spans ~4 samples and the timing of
+    its peaks comes in steps of a sample: one revolution's load scatters by ~10 % (sd)
+    about an unbiased mean, against ~2 % at 1 kHz. Averaging more revolutions is what
+    the measurement supports; the price is lag (16 revolutions are 2.3 s at 50 km/h).
+    ``python scripts/load_window.py --rate 500`` prints the per-revolution scatter and
+    the error of each window.
+    """
+    return 3 if sample_rate_hz >= 1000.0 else LOW_RATE_LOAD_WINDOW
 
 
 @functools.lru_cache(maxsize=32)
@@ -172,9 +194,10 @@ class PipelineConfig:
             ``patch.patch_speed`` (the default: eq. (1) with the speed of the patch
             crossing) a braked one is used and flagged, an accelerating one is not
             (``_usable``); without it none is used.
-        load_window: the load is the median of the last this many revolutions' loads (a
-            revolution whose peak fell on the in-patch vibration is an outlier; 1: the last
-            revolution's alone).
+        load_window: the load is the trimmed mean (without the lowest and the highest)
+            of the last this many revolutions' loads — their median for 3 (a revolution
+            whose peak fell on the in-patch vibration is an outlier; 1: the last
+            revolution's alone); the envs take :func:`load_window_for` their rate.
         max_transient_change: a transient revolution whose speed varied by more than this
             is not used either (below ≈3 m/s at the end of a stop, where the lobes sink
             into the gravity ramp).
@@ -836,7 +859,7 @@ class EstimatorPipeline:
                 if gain:  # the deceleration the revolution's load goes with
                     acc = [ai for ti, ai in self._a_hist if rev.t_start <= ti <= rev.t_end]
                     self._a_ref = sum(acc) / len(acc) if acc else self._a_step
-                # the median of the last load_window revolutions, each referred to the
-                # static load (load + gain·a_ref) and brought back to this a_ref
+                # the trimmed mean of the last load_window revolutions, each referred to
+                # the static load (load + gain·a_ref) and brought back to this a_ref
                 self._loads.append(load + gain * self._a_ref)
-                self.load = _median(self._loads) - gain * self._a_ref
+                self.load = _trimmed_mean(self._loads) - gain * self._a_ref

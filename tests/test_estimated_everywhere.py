@@ -34,10 +34,10 @@ def _steady_load(rate: float, seed: int) -> tuple[float, int, bool]:
 
 
 # The goal is 5 % (10 % at 250 Hz). On the MF-Swift footprint (2a ≈ 0.11 m for the car) a
-# patch crossing at 50 km/h lasts 4.3 samples at 500 Hz, where the family's network reaches
-# 6.0 % (seeds 0-2: −3.3, +3.0, −6.0 %; −6.6, +0.3, −9.5 % when it was trained on six
-# speeds instead of calibration.LOW_RATE_SPEEDS); docs/intelligent-tire.md.
-TOLERANCE = {500.0: 0.07, 2000.0: 0.05, 5000.0: 0.05, 20000.0: 0.05}
+# patch crossing at 50 km/h lasts 4.3 samples at 500 Hz: one revolution's load scatters by
+# ~10 % there, and the estimator averages 16 revolutions (pipeline.load_window_for; seeds
+# 0-2 after 1.5 s: −3.6, −2.2, −1.2 %; with the median of 3: −3.3, +3.0, −6.0 %).
+TOLERANCE = {500.0: 0.05, 2000.0: 0.05, 5000.0: 0.05, 20000.0: 0.05}
 
 
 @pytest.mark.parametrize("rate", sorted(TOLERANCE))

@@ -165,3 +165,37 @@ def test_standstill_offset_and_its_bad_input() -> None:
     for bad in (float("nan"), True, "0.3", None):
         with pytest.raises(ValueError, match="accel_offset"):
             p.reset(90.0, accel_offset=bad)
+
+
+# ---- the load window ---------------------------------------------------------------------
+def test_the_load_is_a_trimmed_mean_the_median_of_three() -> None:
+    from estimators.pipeline import _trimmed_mean
+
+    assert _trimmed_mean([4.0]) == 4.0
+    assert _trimmed_mean([1.0, 4.0]) == 2.5
+    assert _trimmed_mean([9.0, 1.0, 4.0]) == 4.0  # the median
+    assert _trimmed_mean([9.0, 1.0, 4.0, 2.0]) == 3.0  # the median of four
+    assert _trimmed_mean([9.0, 1.0, 4.0, 2.0, 100.0]) == pytest.approx(5.0)  # (2 + 4 + 9)/3
+    assert _trimmed_mean([1.0] * 15 + [1e6]) == 1.0  # one outlier is dropped
+
+
+def test_the_batched_trimmed_mean_equals_the_pipelines_bit_for_bit() -> None:
+    from estimators.batch_patch import _trimmed_rows
+    from estimators.pipeline import _trimmed_mean
+
+    rng = np.random.default_rng(7)
+    buf = rng.normal(4000.0, 300.0, (200, 16))
+    count = rng.integers(1, 17, 200)
+    got = _trimmed_rows(buf, count)
+    for r in range(200):
+        assert got[r] == _trimmed_mean(buf[r, :count[r]].tolist()), r
+
+
+def test_the_load_window_grows_below_1_khz() -> None:
+    from estimators.pipeline import LOW_RATE_LOAD_WINDOW, load_window_for
+
+    assert [load_window_for(r) for r in (250.0, 500.0, 999.0, 1000.0, 20000.0)] == [
+        LOW_RATE_LOAD_WINDOW, LOW_RATE_LOAD_WINDOW, LOW_RATE_LOAD_WINDOW, 3, 3]
+    for rate, want in ((500.0, LOW_RATE_LOAD_WINDOW), (1000.0, 3)):
+        env = gym.make("tire_env/ABS-v0", sensor_rate_hz=rate)
+        assert env.unwrapped.sensing.pipeline.config.load_window == want

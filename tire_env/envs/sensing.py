@@ -23,7 +23,13 @@ import numpy as np
 
 from estimators.kalman import KalmanParams
 from estimators.load_net import LoadNetwork, cache_dir, find_cached, load_shipped
-from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples, standstill_offset
+from estimators.pipeline import (
+    EstimatorPipeline,
+    PipelineConfig,
+    StepSamples,
+    load_window_for,
+    standstill_offset,
+)
 from tire_env.envs.faults import FaultInjector, FaultSpec
 from tire_env.params import GRAVITY, VehicleParams
 from tire_env.sensors.encoder import Encoder
@@ -144,6 +150,7 @@ class Sensing:
                            nominal_load=vehicle.normal_load if nominal_load is None
                            else nominal_load,
                            sample_rate_hz=sensor_rate_hz,
+                           load_window=load_window_for(sensor_rate_hz),
                            patch_angle=(-spec.mounting_angle) % (2.0 * math.pi),
                            full_scale=spec.full_scale,
                            gnss_latency=GnssParams().latency, track_nis=track_nis,
