@@ -29,6 +29,17 @@ GAIN_SPEED = 12.0
 """Below this speed [m/s] the slip loops' gains fall in proportion to the speed."""
 
 
+def brake_lead(level: float, now: float, dt: float, time_constant: float) -> float:
+    """The command that brings a first-order brake (lag ``time_constant`` [s]) from the
+    torque level ``now`` to ``level`` (both in [0, 1] of τ_max) within one control step
+    ``dt``: past the target by the lag's share, 1/(1 − e^(−dt/τ)); its rate limits still
+    bound how fast it gets there."""
+    if time_constant <= 0.0:
+        return level
+    alpha = 1.0 - math.exp(-dt / time_constant)
+    return now + (min(max(level, 0.0), 1.0) - now) / alpha
+
+
 class Controller:
     """Base: field lookup, action encoding, the command level."""
 
@@ -533,13 +544,10 @@ class Oracle(PIDSlip):
             mu = min(mu, abs(t["mu"]))
         ff = self.ff_share * t["rolling_radius"] * mu * t["normal_load"] / tau_max
         u = self.control(t["slip"], t["slip_peak"], ff, speed=t["speed"])
-        if self.lead and self.task == "abs" and v.brake.time_constant > 0.0:
+        if self.lead and self.task == "abs":
             # knowing the actual brake torque, command past the target so that the
-            # brake's first-order lag reaches it within one control step (its rate limits
-            # still bound how fast it gets there)
-            alpha = 1.0 - math.exp(-self.dt / v.brake.time_constant)
-            now = info["brake_torque"] / tau_max
-            u = now + (min(max(u, 0.0), 1.0) - now) / alpha
+            # brake's first-order lag reaches it within one control step
+            u = brake_lead(u, info["brake_torque"] / tau_max, self.dt, v.brake.time_constant)
         return self.encode(u)
 
 

@@ -8,12 +8,20 @@ sets the slip target on a log scale,
 
     |κ*| = κ_lo · (κ_hi/κ_lo)^((a + 1)/2),   κ_lo, κ_hi = :data:`SLIP_RANGE`,
 
-negative while braking and positive under drive, and the inner loop is the
-``pid_slip`` controller of :mod:`agents.classical` (PI on the estimated slip with the
-feed-forward R·|μ̂|·F̂z, gains scheduled with speed, conditional integration) with the
-target the policy sets each step. The log scale gives equal resolution in relative
-slip: the catalogue's peaks lie between |κ| ≈ 0.01 (ice) and 0.2 (dry asphalt,
-``tire-env curves``), and the loop cannot hold the slip much finer than a tenth of that.
+negative while braking and positive under drive. The inner loop is the PI slip loop of
+:class:`agents.classical.PIDSlip` (on the estimated slip, with the feed-forward
+R·|μ̂|·F̂z, gains scheduled with speed, conditional integration) at the oracle's gains
+(:data:`LOOP_GAINS`), and, braking, the oracle's lead on the brake's lag
+(:func:`agents.classical.brake_lead`) from the *measured* hub torque — what the car
+knows of its brake — where the oracle reads the true one. The log scale gives equal
+resolution in relative slip: the catalogue's peaks lie between |κ| ≈ 0.01 (ice) and
+0.2 (dry asphalt, ``tire-env curves``).
+
+The loop was chosen by its ceiling: given the true peak slip as its target on the
+held-out scenarios (estimated observations, hydraulic brake), ``pid_slip``'s own gains
+(4, 40) without a lead reach 0.878 on dry asphalt from 50 km/h and 0.909 from 100, and
+oscillate between 0.07 and 0.26 slip under a deep target; (1, 10) with the lead reach
+0.946 and 0.968 (the oracle: 0.952 and 0.974).
 
 Why: on the torque action the best command spans ~25× from ice to dry asphalt and a
 policy must find it anew on each surface (and on each side of a μ-jump); the slip at
@@ -38,8 +46,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from agents.classical import PIDSlip
+from agents.classical import PIDSlip, brake_lead
 
+LOOP_GAINS = (1.0, 10.0)
+"""(K_p, K_i) of the inner loop: the oracle's (:class:`agents.classical.Oracle`)."""
 SLIP_RANGE = (0.005, 0.30)
 """|κ*| at a = −1 and at a = +1: below ice's peak (|κ| ≈ 0.01) and beyond dry asphalt's
 (≈ 0.2), so every surface's peak lies inside with room for the exploration noise."""
@@ -58,7 +68,8 @@ def slip_target(action: Any, task: str) -> float:
 
 
 class SlipLoop:
-    """The inner loop of the slip mode: ``pid_slip`` with the target set per step.
+    """The inner loop of the slip mode: the PI slip loop with the target set per step
+    (and the lead on the brake's lag while braking).
 
     Args:
         env: the env the actions are for (wrapped or not; continuous actions).
@@ -75,10 +86,12 @@ class SlipLoop:
         if getattr(base, "action_scale", "linear") != "linear":
             raise ValueError("the slip action mode needs the env's linear action scale "
                              f"(action_scale='linear'), got {base.action_scale!r}")
-        self.pid = PIDSlip(env)
+        kp, ki = LOOP_GAINS
+        self.pid = PIDSlip(env, kp=kp, ki=ki)
         if fields is not None:
             self.pid.fields = {n: i for i, n in enumerate(fields)}
         self.task = self.pid.task
+        self._lag = base.vehicle.brake.time_constant if self.task == "abs" else 0.0
 
     def reset(self) -> None:
         """Start of an episode: the integrator and the derivative's memory are cleared."""
@@ -89,7 +102,11 @@ class SlipLoop:
         toward the target of ``policy_action``."""
         p = self.pid
         target = slip_target(policy_action, self.task)
-        return p.encode(p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs)))
+        u = p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs))
+        if self._lag > 0.0:
+            # the brake torque now, from the hub torque sensor (braking: −τ/τ_max > 0)
+            u = brake_lead(u, max(-p.field(obs, "torque"), 0.0), p.dt, self._lag)
+        return p.encode(u)
 
 
 class SlipAction(gym.Wrapper):

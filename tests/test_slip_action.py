@@ -1,7 +1,7 @@
-"""The "slip" action mode: the policy sets the target of the pid_slip loop.
+"""The "slip" action mode: the policy sets the target of a PI slip loop.
 
-The mapping of the action to the target, the wrapper being exactly pid_slip with that
-target, a trained slip-mode policy acting in the plain env as in training, and the
+The mapping of the action to the target, the wrapper being exactly the PI loop with that
+target and the lead on the brake, a trained slip-mode policy acting in the plain env as in training, and the
 boundaries (native route, discrete actions, log scale, an unbound policy)."""
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 
 from agents import rl
-from agents.classical import PIDSlip
-from agents.slip_action import SLIP_RANGE, SlipAction, SlipLoop, slip_target
+from agents.classical import PIDSlip, brake_lead
+from agents.slip_action import LOOP_GAINS, SLIP_RANGE, SlipAction, SlipLoop, slip_target
 
 ABS = "tire_env/ABS-v0"
 QUICK = {"n_steps": 128, "batch_size": 64, "n_epochs": 2}
@@ -39,23 +39,40 @@ def test_the_action_sets_the_slip_target_on_a_log_scale() -> None:
 
 
 @pytest.mark.parametrize("a", [-0.6, 0.1])
-def test_the_wrapper_is_pid_slip_with_the_target_of_the_action(a: float) -> None:
-    """A constant slip action gives, bit for bit, the stop of pid_slip with that target."""
+def test_the_wrapper_is_the_pi_loop_with_the_lead_and_the_target_of_the_action(a: float
+                                                                             ) -> None:
+    """A constant slip action gives, bit for bit, the stop of a PIDSlip at the loop's
+    gains with that target, led on the measured torque."""
     wrapped = SlipAction(gym.make(ABS, surface="wet_asphalt", initial_speed=12.0))
     plain = gym.make(ABS, surface="wet_asphalt", initial_speed=12.0)
     action = np.array([a], dtype=np.float32)
-    ctrl = PIDSlip(plain, target=slip_target(action, "abs"))
+    target = slip_target(action, "abs")
+    ctrl = PIDSlip(plain, kp=LOOP_GAINS[0], ki=LOOP_GAINS[1])
+    tau = plain.unwrapped.vehicle.brake.time_constant
+    torque = plain.unwrapped.observation_fields.index("torque")
     o1, _ = wrapped.reset(seed=3)
     o2, info = plain.reset(seed=3)
     ctrl.reset()
     for k in range(1000):
         o1, r1, t1, tr1, _ = wrapped.step(action)
-        o2, r2, t2, tr2, info = plain.step(ctrl.act(o2, info))
+        u = ctrl.control(ctrl.slip(o2), target, ctrl.feedforward(o2), ctrl.speed(o2))
+        u = brake_lead(u, max(-float(o2[torque]), 0.0), ctrl.dt, tau)
+        o2, r2, t2, tr2, info = plain.step(ctrl.encode(u))
         np.testing.assert_array_equal(o1, o2, err_msg=f"step {k}")
         assert (r1, t1, tr1) == (r2, t2, tr2)
         if t1 or tr1:
             break
     assert t1, "the stop did not end within 1000 steps"
+
+
+def test_the_lead_brings_a_first_order_brake_to_the_level_in_one_step() -> None:
+    dt, tc = 0.01, 0.02
+    now, level = 0.2, 0.7
+    cmd = brake_lead(level, now, dt, tc)
+    # the lag's exact step from now toward cmd lands on the level
+    assert now + (cmd - now) * (1.0 - math.exp(-dt / tc)) == pytest.approx(level, rel=1e-12)
+    assert brake_lead(level, now, dt, 0.0) == level  # no lag: the level itself
+    assert brake_lead(1.5, now, dt, tc) == brake_lead(1.0, now, dt, tc)  # level clipped
 
 
 def test_the_slip_mode_needs_the_linear_continuous_action() -> None:
