@@ -17,11 +17,12 @@ knows of its brake — where the oracle reads the true one. The log scale gives 
 resolution in relative slip: the catalogue's peaks lie between |κ| ≈ 0.01 (ice) and
 0.2 (dry asphalt, ``tire-env curves``).
 
-The loop was chosen by its ceiling: given the true peak slip as its target on the
-held-out scenarios (estimated observations, hydraulic brake), ``pid_slip``'s own gains
-(4, 40) without a lead reach 0.878 on dry asphalt from 50 km/h and 0.909 from 100, and
-oscillate between 0.07 and 0.26 slip under a deep target; (1, 10) with the lead reach
-0.946 and 0.968 (the oracle: 0.952 and 0.974).
+The loop was chosen by its ceiling (``python scripts/slip_loop_ceiling.py``): given the
+true peak slip as its target on the held-out scenarios (estimated observations,
+hydraulic brake), ``pid_slip``'s own gains (4, 40) without a lead reach 0.878 on dry
+asphalt from 50 km/h and 0.915 from 100 (mean 0.943 over the 14 scenarios); the
+oracle's gains with the lead reach 0.946 and 0.968 (mean 0.976; the oracle itself
+0.952, 0.974 and 0.981).
 
 Why: on the torque action the best command spans ~25× from ice to dry asphalt and a
 policy must find it anew on each surface (and on each side of a μ-jump); the slip at
