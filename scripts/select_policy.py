@@ -1,4 +1,4 @@
-"""Pick the PPO checkpoint of a training run that meets most of issue 6's goals on the
+"""Pick the PPO checkpoint of a training run that meets most of the project's ABS goals on the
 full default ``tire-env compare`` suite (estimated observations).
 
     .venv/bin/python scripts/select_policy.py runs/A runs/A_keep       # score, pick
@@ -11,7 +11,8 @@ written as a policy (the run's metadata, ``CKPT_DIR/policies/``) and run on the 
 suite — the surfaces and μ-jumps of :mod:`agents.evaluate` at 50 and 100 km/h, seed 0,
 the rows ``tire-env compare --controllers ppo --policy PATH`` prints — beside rule_based.
 The goals: efficiency ≥ 0.95 from 100 km/h and ≥ 0.93 from 50 km/h on dry_asphalt,
-wet_asphalt, snow and both μ-jumps, and a shorter stop than rule_based in every scenario.
+wet_asphalt, snow, ice and cobblestone_wet, on both μ-jumps within 0.02 of the oracle
+(run on the same suite), and a shorter stop than rule_based in every scenario.
 
 ``--task traction`` picks a traction policy the same way on the ``tire-env compare --task
 traction`` suite (launches from rest and 20 km/h on snow, ice, wet asphalt, wet
@@ -42,13 +43,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 ENV_ID = "tire_env/ABS-v0"
-GOAL_SURFACES = ("dry_asphalt", "wet_asphalt", "snow", "dry_asphalt->ice", "ice->dry_asphalt")
+GOAL_SURFACES = ("dry_asphalt", "wet_asphalt", "snow", "ice", "cobblestone_wet")
 GOAL = {100.0: 0.95, 50.0: 0.93}
+JUMPS = ("dry_asphalt->ice", "ice->dry_asphalt")
+JUMP_MARGIN = 0.02
+"""On a μ-jump the goal is the oracle's efficiency on the same suite less this."""
 TASKS = {
-    "abs": {"env_id": ENV_ID, "surfaces": GOAL_SURFACES, "goal": GOAL,
+    "abs": {"env_id": ENV_ID, "surfaces": GOAL_SURFACES, "goal": GOAL, "jumps": JUMPS,
             "cost": "stopping_distance_m"},
     "traction": {"env_id": "tire_env/Traction-v0", "surfaces": ("snow", "wet_asphalt"),
-                 "goal": {0.0: 0.95}, "cost": "launch_time_s"},
+                 "goal": {0.0: 0.95}, "jumps": (), "cost": "launch_time_s"},
 }
 CKPT_RE = re.compile(r"^ckpt_(\d+)\.zip$")
 TASK = "abs"
@@ -64,17 +68,28 @@ def suite(controller: str, policy: Path | None = None) -> dict[tuple[str, float]
     return {(r["surface"], float(r["initial_speed_kmh"])): r for r in rows}
 
 
-def score(rows: dict, rule: dict) -> dict[str, Any]:
+def goal_table(oracle: dict | None) -> dict[tuple[str, float], float]:
+    """The efficiency goal of each (surface, speed): the task's fixed goals, and on the
+    μ-jumps the oracle's efficiency there less :data:`JUMP_MARGIN`."""
+    task = TASKS[TASK]
+    goals = {(s, v): g for s in task["surfaces"] for v, g in task["goal"].items()}
+    for s in task["jumps"]:
+        for v in task["goal"]:
+            assert oracle is not None
+            goals[(s, v)] = (oracle[(s, v)]["efficiency"] or 0.0) - JUMP_MARGIN
+    return goals
+
+
+def score(rows: dict, rule: dict, goals: dict[tuple[str, float], float]) -> dict[str, Any]:
     """Goals met, the lowest margin to a goal, whether every episode beats rule_based
     (shorter stop, or a launch no slower)."""
     task = TASKS[TASK]
     met, margins = [], []
-    for s in task["surfaces"]:
-        for v, goal in task["goal"].items():
-            margin = (rows[(s, v)]["efficiency"] or 0.0) - goal
-            margins.append(margin)
-            if margin >= 0:
-                met.append(f"{s}@{v:.0f}")
+    for (s, v), goal in goals.items():
+        margin = (rows[(s, v)]["efficiency"] or 0.0) - goal
+        margins.append(margin)
+        if margin >= 0:
+            met.append(f"{s}@{v:.0f}")
     cost = task["cost"]
 
     def _cost(r: dict) -> float:  # a stop or launch that never ended costs the most
@@ -110,7 +125,6 @@ def main(argv: list[str] | None = None) -> int:
     global TASK
     TASK = args.task
     env_id = TASKS[TASK]["env_id"]
-    goal_surfaces, goals = TASKS[TASK]["surfaces"], TASKS[TASK]["goal"]
 
     import gymnasium as gym
 
@@ -129,13 +143,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     rule = suite("rule_based")
+    goals = goal_table(suite("oracle") if TASKS[TASK]["jumps"] else None)
     ref_path = args.reference or rl.default_policy(env_id)
     if ref_path.is_file():
-        ref = score(suite("ppo", ref_path), rule)
+        ref = score(suite("ppo", ref_path), rule, goals)
     else:  # nothing shipped yet: any checkpoint that beats rule_based qualifies
         ref = {"met": [], "mean_efficiency": 0.0, "min_margin": -1.0}
     print(f"reference: {len(ref['met'])} goals, mean {ref['mean_efficiency']:.3f}, "
-          f"misses {sorted(set(f'{s}@{v:.0f}' for s in goal_surfaces for v in goals) - set(ref['met']))}")
+          f"misses {sorted(set(f'{s}@{v:.0f}' for s, v in goals) - set(ref['met']))}")
     out_dir = ckpt_dir / "policies"
     out_dir.mkdir(exist_ok=True)
     table: list[tuple[int, Path, dict, dict]] = []
@@ -148,13 +163,12 @@ def main(argv: list[str] | None = None) -> int:
         meta = dict(template, num_timesteps=n, wall_time=state.get("wall_time"))
         pol = rl.save_policy(model, out_dir / path.name, meta)
         rows = suite("ppo", pol)
-        sc = score(rows, rule)
+        sc = score(rows, rule, goals)
         table.append((n, pol, rows, sc))
         ok = not sc["longer_than_rule_based"] and set(ref["met"]) <= set(sc["met"])
         print(f"{n:8d}  goals {len(sc['met']):2d}  min margin {sc['min_margin']:+.3f}  "
               f"mean {sc['mean_efficiency']:.3f}  {'qualifies' if ok else 'no'}  "
-              + " ".join(_fmt(rows[(s, v)]['efficiency'], '.3f') for s in goal_surfaces
-                         for v in goals)
+              + " ".join(_fmt(rows[key]['efficiency'], '.3f') for key in goals)
               + (f"  longer: {sc['longer_than_rule_based']}" if sc["longer_than_rule_based"]
                  else ""), flush=True)
     fit = [t for t in table if not t[3]["longer_than_rule_based"]

@@ -506,11 +506,36 @@ def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> No
             ("snow@5%", 0.0): row(None, None), ("ice", 0.0): row(0.8, 38.0)}
     rows = {("snow", 0.0): row(0.97, 8.3), ("wet_asphalt", 0.0): row(0.93, 2.1),
             ("snow@5%", 0.0): row(None, None), ("ice", 0.0): row(None, None)}
-    s = sel.score(rows, rule)
+    s = sel.score(rows, rule, sel.goal_table(None))
     assert s["met"] == ["snow@0"] and s["longer_than_rule_based"] == ["ice@0"], s
     assert s["min_margin"] == pytest.approx(0.93 - 0.95)
     assert s["mean_efficiency"] == pytest.approx((0.97 + 0.93) / 4)
     assert sel._fmt(None, "7.2f") == "      -" and sel._fmt(2.104, "7.2f") == "   2.10"
+
+
+def test_policy_selection_holds_the_abs_goals_and_the_jumps_to_the_oracle() -> None:
+    # scripts/select_policy.py on the ABS suite: 0.95 / 0.93 on the five surfaces, and on
+    # a μ-jump the oracle's efficiency there less 0.02
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "scripts" / "select_policy.py"
+    spec = importlib.util.spec_from_file_location("select_policy", path)
+    sel = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(sel)
+    sel.TASK = "abs"
+    oracle = {(j, v): {"efficiency": 0.90 + v / 1000} for j in sel.JUMPS for v in (50.0, 100.0)}
+    goals = sel.goal_table(oracle)
+    assert len(goals) == 14
+    assert goals[("ice", 100.0)] == 0.95 and goals[("cobblestone_wet", 50.0)] == 0.93
+    assert goals[("dry_asphalt->ice", 50.0)] == pytest.approx(0.95 - 0.02)
+    assert goals[("ice->dry_asphalt", 100.0)] == pytest.approx(1.0 - 0.02)
+    rows = {k: {"efficiency": g + 0.001, "stopping_distance_m": 1.0} for k, g in goals.items()}
+    rule = {k: {"stopping_distance_m": 2.0} for k in goals}
+    rows[("dry_asphalt->ice", 50.0)]["efficiency"] = 0.929  # 0.001 short of oracle − 0.02
+    s = sel.score(rows, rule, goals)
+    assert len(s["met"]) == 13 and "dry_asphalt->ice@50" not in s["met"]
+    assert s["min_margin"] == pytest.approx(-0.001) and not s["longer_than_rule_based"]
 
 
 def test_train_ppo_script_refuses_a_bad_entropy_bonus(capsys) -> None:
