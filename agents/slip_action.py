@@ -93,6 +93,13 @@ class SlipLoop:
             self.pid.fields = {n: i for i, n in enumerate(fields)}
         self.task = self.pid.task
         self._lag = base.vehicle.brake.time_constant if self.task == "abs" else 0.0
+        # the brake torque the lead starts from: the hub torque sensor ("torque", −τ/τ_max
+        # while braking) with estimated observations, the brake itself ("brake") with true
+        fields = self.pid.fields
+        self._torque_field = "torque" if "torque" in fields else "brake"
+        if self._lag > 0.0 and self._torque_field not in fields:
+            raise ValueError(f"the slip action mode's lead needs the observation field "
+                             f"'torque' or 'brake'; this env observes {sorted(fields)}")
 
     def reset(self) -> None:
         """Start of an episode: the integrator and the derivative's memory are cleared."""
@@ -105,8 +112,9 @@ class SlipLoop:
         target = slip_target(policy_action, self.task)
         u = p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs))
         if self._lag > 0.0:
-            # the brake torque now, from the hub torque sensor (braking: −τ/τ_max > 0)
-            u = brake_lead(u, max(-p.field(obs, "torque"), 0.0), p.dt, self._lag)
+            now = p.field(obs, self._torque_field)
+            u = brake_lead(u, max(-now if self._torque_field == "torque" else now, 0.0),
+                           p.dt, self._lag)
         return p.encode(u)
 
 

@@ -1,6 +1,7 @@
-"""A policy file says how to rebuild its env (issue 16 §1): with the metadata's ``env_id``
-and ``env_kwargs``, plain ``stable_baselines3.PPO.load(zip).predict(obs,
-deterministic=True)`` reproduces what tire-env's own loader and ``compare`` report."""
+"""A policy file says how to rebuild its env: with the metadata's ``env_id`` and
+``env_kwargs`` (and, for a slip-mode policy, its slip loop around the env), plain
+``stable_baselines3.PPO.load(zip).predict(obs, deterministic=True)`` reproduces what
+tire-env's own loader and ``compare`` report."""
 
 from __future__ import annotations
 
@@ -19,10 +20,17 @@ from agents.evaluate import compare  # noqa: E402
 from tire_env.surfaces import Road  # noqa: E402
 
 
-def plain_sb3_stop(zip_path: Path, options: dict, seed: int, **override) -> dict:
-    """One stop the way a user without tire-env's loader runs a policy file."""
+def plain_sb3_stop(zip_path: Path, options: dict, seed: int, *, loop: bool = True,
+                   **override) -> dict:
+    """One stop the way a user without tire-env's loader runs a policy file (a slip-mode
+    policy through its slip loop, ``agents.slip_action.SlipAction``, unless ``loop`` is
+    False)."""
     meta = json.loads(zip_path.with_suffix(".json").read_text())
     env = gym.make(meta["env_id"], **{**meta["env_kwargs"], **override})
+    if meta.get("action_mode") == "slip" and loop:
+        from agents.slip_action import SlipAction
+
+        env = SlipAction(env)
     model = PPO.load(zip_path, device="cpu")
     obs, info = env.reset(seed=seed, options=options)
     while True:
@@ -42,15 +50,35 @@ def test_shipped_policy_reproduces_compare_with_plain_ppo_load() -> None:
     assert m["efficiency"] == pytest.approx(rows[0]["efficiency"], abs=1e-6)
 
 
-def test_shipped_metadata_names_the_action_scale_it_was_trained_on() -> None:
+def test_shipped_metadata_names_the_action_mode_it_was_trained_on() -> None:
     meta = json.loads(rl.DEFAULT_POLICY.with_suffix(".json").read_text())
-    assert meta["action_mode"] == "log" and meta["env_kwargs"]["action_scale"] == "log"
     assert meta["env_kwargs"]["randomize"] is False
-    # the option matters: in the env's default linear scale the same file stops worse
     opts = {"road": Road.uniform("dry_asphalt"), "initial_speed": 50 / 3.6}
     good = plain_sb3_stop(rl.DEFAULT_POLICY, opts, seed=0)
-    bad = plain_sb3_stop(rl.DEFAULT_POLICY, opts, seed=0, action_scale="linear")
+    if meta["action_mode"] == "slip":
+        # the action is a slip target: the env keeps its linear torque action, and read as
+        # a torque the same outputs stop worse
+        assert "action_scale" not in meta["env_kwargs"]
+        bad = plain_sb3_stop(rl.DEFAULT_POLICY, opts, seed=0, loop=False)
+    else:
+        assert meta["action_mode"] == "log" and meta["env_kwargs"]["action_scale"] == "log"
+        # in the env's default linear scale the same file stops worse
+        bad = plain_sb3_stop(rl.DEFAULT_POLICY, opts, seed=0, action_scale="linear")
     assert bad["efficiency"] < good["efficiency"] - 0.05
+
+
+def test_a_slip_mode_policy_reproduces_its_evaluation_with_plain_ppo_load(
+        tmp_path: Path) -> None:
+    res = rl.train("ppo", "tire_env/ABS-v0", 128, tmp_path, seed=0,
+                   env_kwargs={"observation": "true"}, eval_freq=0, checkpoint_freq=0,
+                   progress_bar=False, tensorboard=False, action_mode="slip",
+                   hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+                   eval_scenarios=["wet_asphalt@50"], verbose=0)
+    (sc,) = rl.select_scenarios("tire_env/ABS-v0", ["wet_asphalt@50"])
+    m = plain_sb3_stop(res.model_path, sc.options, seed=10_000)
+    want = res.eval["wet_asphalt@50"]
+    assert m["stopping_distance"] == pytest.approx(want["stopping_distance"], abs=1e-6)
+    assert m["efficiency"] == pytest.approx(want["efficiency"], abs=1e-6)
 
 
 def test_every_trained_policy_carries_its_env(tmp_path: Path) -> None:
