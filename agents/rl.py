@@ -222,6 +222,14 @@ def default_hyperparams(algo: str, n_envs: int = 1, *, native: bool = False) -> 
             "exploration_fraction": 0.2, "exploration_final_eps": 0.02, "policy_kwargs": net}
 
 
+SLIP_LOG_STD_INIT = -2.0
+"""PPO's initial log σ in the slip action mode (σ 0.14: the target moves by a factor
+e^(0.14·ln(60)/2) ≈ 1.3 per σ, where at the default −1 it moves by ~2×). Measured, seed
+0, 500 k-step schedule, held-out mean efficiency: at −2, 0.947 after 200 k steps and
+0.962 after 400 k (0.930 on dry asphalt from 50 km/h); at −1, 0.943 after 200 k (that
+run was stopped there); at −3 the noise collapsed before the policy found dry asphalt
+(0.41 there after 100 k and 200 k)."""
+
 NATIVE_MIN_STEPS = 16
 """Shortest PPO rollout per env on the native route (γ = 0.97, λ = 0.95: the advantage
 looks ~13 steps ahead, so 16 steps before bootstrapping lose little)."""
@@ -1609,7 +1617,8 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             (:class:`ActionRatePenalty`; 0: none). None: 0.05 for the continuous algos on
             the torque — it stops the bang-bang chattering PPO otherwise learns (held-out
             mean 0.952 vs 0.935 at 300 k steps) — and 0 for DQN and the slip mode (the
-            loop smooths the torque).
+            loop smooths the torque). The slip mode also starts PPO's action noise at
+            :data:`SLIP_LOG_STD_INIT` unless ``hyperparams`` sets ``policy_kwargs``.
         eval_scenarios: labels of the held-out scenarios to evaluate on (None: all of
             :data:`EVAL_SCENARIOS` for the env id).
         trust_pickle: allow resuming an off-policy run (SAC, TD3, DQN) whose checkpoint
@@ -1678,6 +1687,9 @@ def train(algo: str, env_id: str, timesteps: int, out_dir: str | os.PathLike, *,
             or not 0.0 <= action_rate_penalty < math.inf:
         raise ValueError(f"action_rate_penalty must be a number >= 0, got "
                          f"{action_rate_penalty!r}")
+    if action_mode == "slip" and "policy_kwargs" not in (hyperparams or {}) \
+            and "policy_kwargs" in hp:
+        hp["policy_kwargs"] = {**hp["policy_kwargs"], "log_std_init": SLIP_LOG_STD_INIT}
     spec = TrainEnv(env_id, kw, float(mu_jump_prob), float(surface_alpha),
                     bool(per_step_reward), action_mode, float(action_rate_penalty))
     run = _Run(algo, spec, out, seed, hp, scenarios, verbose,

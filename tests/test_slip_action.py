@@ -152,3 +152,15 @@ def test_a_slip_mode_policy_reads_the_truth_with_true_inputs(
     assert policy._loop.pid.slip(x) == pytest.approx(float(slip_true))
     assert policy._loop.pid.slip(x) != pytest.approx(float(obs[fields.index("slip_est")]),
                                                      abs=1e-9)
+
+
+def test_the_slip_mode_starts_with_less_action_noise(slip_policy: rl.TrainResult,
+                                                     tmp_path: Path) -> None:
+    meta = json.loads(slip_policy.model_path.with_suffix(".json").read_text())
+    assert meta["hyperparams"]["policy_kwargs"]["log_std_init"] == rl.SLIP_LOG_STD_INIT
+    res = rl.train("ppo", ABS, 64, tmp_path, seed=0, env_kwargs={"observation": "true"},
+                   eval_freq=0, checkpoint_freq=0, progress_bar=False, tensorboard=False,
+                   hyperparams={**QUICK, "n_steps": 64, "policy_kwargs": {"log_std_init": -0.5}},
+                   eval_scenarios=["snow@50"], action_mode="slip", verbose=0)
+    meta = json.loads(res.model_path.with_suffix(".json").read_text())
+    assert meta["hyperparams"]["policy_kwargs"] == {"log_std_init": -0.5}  # given: kept
