@@ -390,9 +390,10 @@ register(Experiment(
     run=run_ppo, tables={"table": table_ppo}, requires=("compare",),
     command="tire-env compare --controllers ppo rule_based oracle --observations estimated true",
     description="`agents/data/ppo_abs_estimated.zip`, trained on estimated observations; "
-                "\"ppo true\" is the same policy fed the true states in place of the "
-                "estimates (a perfect estimator). rule_based and oracle from the controller "
-                "table above.",
+                "its action is the slip target of a PI slip loop (the slip action mode, "
+                "docs/controllers-and-rl.md). \"ppo true\" is the same policy and loop fed "
+                "the true states in place of the estimates (a perfect estimator). rule_based "
+                "and oracle from the controller table above.",
     tolerances=[("*efficiency", 0.002), ("*adhesion_utilization", 0.005),
                 ("*distance_m", 0.05), ("*_s", 0.005), ("*rmse*", 0.002), ("*", 1e-9)]))
 

@@ -481,8 +481,7 @@ def test_shipped_policy_figures() -> None:
     recorded = policy.metadata["eval_results"]
     for label, m in res.items():
         assert m["efficiency"] == pytest.approx(recorded[label]["efficiency"], abs=0.005), label
-        if not label.startswith(("ice@", "cobblestone")):
-            assert m["stopping_distance"] < rule[label]["stopping_distance"], label
+        assert m["stopping_distance"] < rule[label]["stopping_distance"], label
     assert rl.mean_efficiency(res) >= 0.95
 
 

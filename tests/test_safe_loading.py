@@ -110,7 +110,8 @@ def test_a_payload_in_a_key_sb3_pickles_is_never_decoded(tmp_path: Path, key: st
     assert not marker.exists()
     ref = rl.load_policy()
     x = np.linspace(-0.5, 0.5, 9, dtype=np.float32)
-    np.testing.assert_array_equal(policy.act(x), ref.act(x))
+    np.testing.assert_array_equal(policy.model.predict(x, deterministic=True)[0],
+                                  ref.model.predict(x, deterministic=True)[0])
 
 
 def test_an_unknown_plain_key_or_member_is_refused(tmp_path: Path) -> None:
