@@ -21,7 +21,10 @@ What the agent trains on (all recorded in the policy metadata):
 * for the continuous algos, a log action scale (the env option ``action_scale="log"``,
   :func:`tire_env.envs.options.log_scale`): the torque a road can take spans ~25× from
   ice to dry asphalt. :class:`Policy` applies the mapping itself in an env with the
-  linear scale, so it acts in the plain env like a classical controller.
+  linear scale, so it acts in the plain env like a classical controller;
+* or (``action_mode="slip"``, single envs) the slip action mode: the action is the
+  target of a PI slip loop that sets the torque (:mod:`agents.slip_action`; the shipped
+  ABS policy acts so), which :class:`Policy` runs beside the network.
 
 Layout of an output directory ``DIR``::
 
