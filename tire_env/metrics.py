@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections.abc import Callable
 from functools import lru_cache
 from typing import Any, NamedTuple
 
@@ -189,6 +190,22 @@ def _lock_by_load(surface: Surface, tire: TireParams, reference_load: float
     return loads, mu
 
 
+def _fixed_point(step: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]) -> np.ndarray:
+    """a = num(a)/den(a) on the speed grid by fixed-point iteration from 0.5 g, until every
+    speed moves by < 1e-12 m/s^2 (at most 100 rounds; ``step(a)`` gives (num, den)). Where
+    den ≤ 0 the case has no finite bound (inf); such speeds restart the next round at 2 g."""
+    a = np.full_like(SPEED_GRID, 0.5 * GRAVITY)
+    for _ in range(100):
+        num, den = step(a)
+        a_new = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), np.inf)
+        done = np.all(~np.isfinite(a_new) | (np.abs(a_new - a) < 1e-12))
+        a = a_new
+        if done:
+            break
+        a = np.where(np.isfinite(a), a, 2.0 * GRAVITY)
+    return a
+
+
 def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: HalfCar
                          ) -> np.ndarray:
     """a_max [m/s^2] of the half car at each speed of SPEED_GRID.
@@ -244,8 +261,7 @@ def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: H
         return ((m * a - push) * car.cg_height + 2.0 * j * a / r) / car.wheelbase
 
     def solve(front_limits: bool) -> np.ndarray:
-        a = np.full_like(SPEED_GRID, 0.5 * GRAVITY)
-        for _ in range(100):
+        def step(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             dfz = transfer(a)
             if front_limits:
                 fz = np.maximum(fz_f0 + dfz, 1e-6)
@@ -262,20 +278,16 @@ def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: H
                     + (mu - f_r) * push * car.cg_height / car.wheelbase \
                     + push * rho / (1.0 + rho)
             # den ≤ 0: that axle never reaches its peak (the load it gains outruns it)
-            a_new = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), np.inf)
-            done = np.all(~np.isfinite(a_new) | (np.abs(a_new - a) < 1e-12))
-            a = a_new
-            if done:
-                break
-            a = np.where(np.isfinite(a), a, 2.0 * GRAVITY)
-        return a
+            return num, den
+
+        return _fixed_point(step)
 
     def locked(front_locked: bool) -> np.ndarray:
         tab_l = _lock_by_load(front if front_locked else rear, tire,
                               car.front_load if front_locked else car.rear_load)
         lever1 = (m * car.cg_height + j / r) / car.wheelbase  # one wheel spins down
-        a = np.full_like(SPEED_GRID, 0.5 * GRAVITY)
-        for _ in range(100):
+
+        def step(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             dfz = ((m * a - push) * car.cg_height + j * a / r) / car.wheelbase
             fz_f = np.maximum(fz_f0 + dfz, 1e-6)
             fz_r = np.maximum(fz_r0 - dfz, 1e-6)
@@ -284,13 +296,9 @@ def half_car_decel_limit(front: Surface, rear: Surface, tire: TireParams, car: H
             den = m - (mu_f - mu_r) * lever1
             num = mu_f * fz_f0 + mu_r * fz_r0 - (mu_f - mu_r) * push * car.cg_height \
                 / car.wheelbase + push
-            a_new = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), np.inf)
-            done = np.all(~np.isfinite(a_new) | (np.abs(a_new - a) < 1e-12))
-            a = a_new
-            if done:
-                break
-            a = np.where(np.isfinite(a), a, 2.0 * GRAVITY)
-        return a
+            return num, den
+
+        return _fixed_point(step)
 
     a_front = solve(True)
     if rho <= 0.0:  # without a rear brake the rear never reaches its peak, nor locks
