@@ -77,9 +77,12 @@ class SlipLoop:
         fields: the layout of the observations :meth:`action` gets (default: the env's);
             a policy that feeds its network another layout (:meth:`agents.rl.Policy.bind`)
             passes its own, so the loop reads the same values the network does.
+        gains: (K_p, K_i) of the PI (the mode's: :data:`LOOP_GAINS`).
+        lead: lead the brake's lag while braking (the mode's: True).
     """
 
-    def __init__(self, env: gym.Env, fields: Sequence[str] | None = None):
+    def __init__(self, env: gym.Env, fields: Sequence[str] | None = None, *,
+                 gains: tuple[float, float] = LOOP_GAINS, lead: bool = True):
         base = env.unwrapped
         if base.action_type != "continuous":
             raise ValueError(f"the slip action mode needs action_type='continuous'; the env "
@@ -87,16 +90,18 @@ class SlipLoop:
         if getattr(base, "action_scale", "linear") != "linear":
             raise ValueError("the slip action mode needs the env's linear action scale "
                              f"(action_scale='linear'), got {base.action_scale!r}")
-        kp, ki = LOOP_GAINS
+        kp, ki = gains
         self.pid = PIDSlip(env, kp=kp, ki=ki)
         if fields is not None:
             self.pid.fields = {n: i for i, n in enumerate(fields)}
         self.task = self.pid.task
-        self._lag = base.vehicle.brake.time_constant if self.task == "abs" else 0.0
+        braking = lead and self.task == "abs"
+        self._lag = base.vehicle.brake.time_constant if braking else 0.0
         # the brake torque the lead starts from: the hub torque sensor ("torque", −τ/τ_max
         # while braking) with estimated observations, the brake itself ("brake") with true
         fields = self.pid.fields
         self._torque_field = "torque" if "torque" in fields else "brake"
+        self._torque_sign = -1.0 if self._torque_field == "torque" else 1.0
         if self._lag > 0.0 and self._torque_field not in fields:
             raise ValueError(f"the slip action mode's lead needs the observation field "
                              f"'torque' or 'brake'; this env observes {sorted(fields)}")
@@ -108,13 +113,15 @@ class SlipLoop:
     def action(self, obs: np.ndarray, policy_action: Any) -> np.ndarray:
         """The env action (linear scale, shape (1,)) that the loop commands on ``obs``
         toward the target of ``policy_action``."""
+        return self.command(obs, slip_target(policy_action, self.task))
+
+    def command(self, obs: np.ndarray, target: float) -> np.ndarray:
+        """The env action that the loop commands on ``obs`` toward the slip ``target``."""
         p = self.pid
-        target = slip_target(policy_action, self.task)
         u = p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs))
         if self._lag > 0.0:
-            now = p.field(obs, self._torque_field)
-            u = brake_lead(u, max(-now if self._torque_field == "torque" else now, 0.0),
-                           p.dt, self._lag)
+            now = self._torque_sign * p.field(obs, self._torque_field)
+            u = brake_lead(u, max(now, 0.0), p.dt, self._lag)
         return p.encode(u)
 
 

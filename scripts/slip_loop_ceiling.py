@@ -26,27 +26,19 @@ LOOPS = {"pid gains (4, 40)": (4.0, 40.0, False), "pid gains + lead": (4.0, 40.0
 
 
 class PerfectSupervisor:
-    """A PI slip loop on the estimates whose target is the true peak slip."""
+    """The slip mode's loop (:class:`agents.slip_action.SlipLoop`) at the given gains, on
+    the estimates, whose target is the true peak slip."""
 
     def __init__(self, env, kp: float, ki: float, lead: bool):
-        from agents.classical import PIDSlip
+        from agents.slip_action import SlipLoop
 
-        self.pid = PIDSlip(env, kp=kp, ki=ki)
-        self.lead = lead
-        self.lag = env.unwrapped.vehicle.brake.time_constant
+        self.loop = SlipLoop(env, gains=(kp, ki), lead=lead)
 
     def reset(self) -> None:
-        self.pid.reset()
+        self.loop.reset()
 
     def act(self, obs, info):
-        from agents.classical import brake_lead
-
-        p = self.pid
-        target = info["true"]["slip_peak"]
-        u = p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs))
-        if self.lead:
-            u = brake_lead(u, max(-p.field(obs, "torque"), 0.0), p.dt, self.lag)
-        return p.encode(u)
+        return self.loop.command(obs, info["true"]["slip_peak"])
 
 
 def main(argv: list[str] | None = None) -> int:
