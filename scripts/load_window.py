@@ -26,15 +26,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 WINDOWS = (3, 5, 8, 12, 16)
 
 
-def trimmed(x: np.ndarray) -> float:
-    v = np.sort(x)
-    return float(v.mean() if len(v) <= 2 else v[1:-1].mean())
-
-
 def run(rate: float, seeds: int) -> dict:
     import gymnasium as gym
 
     import tire_env  # noqa: F401
+    from estimators.pipeline import _trimmed_mean
 
     runs, at_15 = [], []
     for seed in range(seeds):
@@ -57,7 +53,8 @@ def run(rate: float, seeds: int) -> dict:
            "per_revolution_sd_pct": 100 * float(every.std()),
            "env_estimate_at_1_5_s_max_pct": 100 * float(np.max(np.abs(at_15))), "windows": {}}
     for w in WINDOWS:
-        errs = np.abs([trimmed(e[i - w:i]) for e in runs for i in range(w, len(e) + 1)])
+        errs = np.abs([_trimmed_mean(e[i - w:i].tolist()) for e in runs
+                       for i in range(w, len(e) + 1)])
         out["windows"][w] = {"max_pct": 100 * float(errs.max()),
                              "p95_pct": 100 * float(np.percentile(errs, 95))}
     return out
