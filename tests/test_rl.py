@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -44,6 +45,16 @@ def shipped_policy() -> Path:
     assert rl.DEFAULT_POLICY.is_file(), f"the shipped policy {rl.DEFAULT_POLICY} is missing"
     assert rl.DEFAULT_POLICY.with_suffix(".json").is_file(), "its metadata file is missing"
     return rl.DEFAULT_POLICY
+
+
+def script(name: str) -> Any:
+    """``scripts/NAME.py`` imported as a module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name, ROOT / "scripts" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def params(path: Path) -> dict[str, np.ndarray]:
@@ -489,13 +500,7 @@ def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> No
     # scripts/select_policy.py on the traction suite: a launch that never ends has a null
     # launch time (the hill start on snow, before the filter read the grade at rest); it
     # is slower than any finished one, two unfinished ones tie, its efficiency counts 0.
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "select_policy.py"
-    spec = importlib.util.spec_from_file_location("select_policy", path)
-    sel = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(sel)
+    sel = script("select_policy")
     sel.TASK = "traction"
 
     def row(eff: float | None, t: float | None) -> dict:
@@ -515,13 +520,7 @@ def test_policy_selection_scores_a_launch_that_never_ends_as_the_slowest() -> No
 def test_policy_selection_holds_the_abs_goals_and_the_jumps_to_the_oracle() -> None:
     # scripts/select_policy.py on the ABS suite: 0.95 / 0.93 on the five surfaces, and on
     # a μ-jump the oracle's efficiency there less 0.02
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "select_policy.py"
-    spec = importlib.util.spec_from_file_location("select_policy", path)
-    sel = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(sel)
+    sel = script("select_policy")
     sel.TASK = "abs"
     oracle = {(j, v): {"efficiency": 0.90 + v / 1000} for j in sel.JUMPS for v in (50.0, 100.0)}
     goals = sel.goal_table(oracle)
@@ -538,13 +537,7 @@ def test_policy_selection_holds_the_abs_goals_and_the_jumps_to_the_oracle() -> N
 
 
 def test_train_ppo_script_refuses_a_bad_entropy_bonus(capsys) -> None:
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "scripts" / "train_ppo.py"
-    spec = importlib.util.spec_from_file_location("train_ppo", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = script("train_ppo")
     for bad in ("-0.1", "2"):
         with pytest.raises(SystemExit) as err:
             mod.main(["--ent-coef", bad, "--timesteps", "1"])
