@@ -269,6 +269,20 @@ def test_pickled_env_continues_identically() -> None:
         np.testing.assert_array_equal(o1, o2)
 
 
+
+def test_noise_drawn_ahead_stays_within_its_budget() -> None:
+    """Every noise stream of the batch (the paper sensor's error sources included, which
+    draw the most per step) shares the budget, and memory_bytes counts them all."""
+    from tire_env.envs import vector_sensors
+
+    env = make_vec("tire_env/ABS-v0", 2048)
+    assert not env._real.ideal
+    streams = [env._tire_noise, env._accel_noise, env._torque_noise, env._real_stream]
+    noise = sum(s.nbytes for s in streams)
+    assert noise <= vector_sensors._NOISE_BYTES
+    assert env._real_stream.nbytes > noise / 2  # the largest share
+    assert env.memory_bytes() == noise + env.pipeline.tracker._pool.nbytes
+
 # --- bad input --------------------------------------------------------------------------------
 
 

@@ -231,17 +231,16 @@ class _Stream:
             self.buf = grown
             cap = self.buf.shape[1]
         buf = self.buf
-        for i in rows.tolist():
-            p, f = int(self.ptr[i]), int(self.fill[i])
-            left = f - p
-            if left:
-                buf[i, :left] = buf[i, p:f]
+        ptr, fill = self.ptr[rows].tolist(), self.fill[rows].tolist()
+        for i, p, f in zip(rows.tolist(), ptr, fill, strict=True):
+            row = buf[i]
+            if f > p:
+                row[:f - p] = row[p:f]
             gen = self.gens[i]
             assert gen is not None
-            m = cap - left
-            buf[i, left:] = gen.standard_normal(m)
-            self.ptr[i] = 0
-            self.fill[i] = cap
+            gen.standard_normal(out=row[f - p:])
+        self.ptr[rows] = 0
+        self.fill[rows] = cap
 
     @property
     def nbytes(self) -> int:

@@ -66,15 +66,17 @@ class _VectorSensors:
         self._enc_rate = enc.sample_rate_hz
         self._enc_timer = enc.timer_resolution
         n_int, n_out = self._sched.max_samples()
-        # steps drawn ahead: fewer calls per step with more, memory grows with N × block
-        block = int(min(_NOISE_BLOCK, max(4, _NOISE_BYTES // (8 * n * 3 * n_out))))
+        self._real = sens.realism
+        # steps drawn ahead: fewer calls per step with more, memory grows with N × block;
+        # every stream's share of the budget (the sensor's error sources draw the most)
+        per_step = 3 * n_out + (0 if self._real.ideal else n_int + n_out)
+        block = int(min(_NOISE_BLOCK, max(4, _NOISE_BYTES // (8 * n * per_step))))
         self._tire_noise = _Stream(n, block * n_out)
         self._noise_e = np.zeros(n)  # circumferential noise at the last output sample
         self._noise_fresh = np.ones(n, dtype=bool)  # no output sample yet
         self._accel_noise = _Stream(n, block * n_out)
         self._torque_noise = _Stream(n, block * n_out)
         # the sensor's error sources (IntelligentTire._contour / _vibration, per env)
-        self._real = sens.realism
         if not self._real.ideal:
             self._real_stream = _Stream(n, block * (n_int + n_out))
             self._real_c = np.zeros((4, n))  # Constants per env, one row per field
