@@ -13,24 +13,27 @@ negative while braking and positive under drive. The inner loop is the PI slip l
 R·|μ̂|·F̂z, gains scheduled with speed, conditional integration) at the oracle's gains
 (:data:`LOOP_GAINS`), and, braking, the oracle's lead on the brake's lag
 (:func:`agents.classical.brake_lead`) from the *measured* hub torque — what the car
-knows of its brake — where the oracle reads the true one. The log scale gives equal
+knows of its brake — where the oracle reads the true one. A stop starts with the
+pressure build of a production ABS (:class:`SlipLoop`, ``build``): the full brake until
+the estimated slip first reaches half the target. The log scale gives equal
 resolution in relative slip: the catalogue's peaks lie between |κ| ≈ 0.01 (ice) and
 0.2 (dry asphalt, ``tire-env curves``).
 
 The loop was chosen by its ceiling (``python scripts/slip_loop_ceiling.py``): given the
 true peak slip as its target on the held-out scenarios (estimated observations,
-hydraulic brake), ``pid_slip``'s own gains (4, 40) without a lead reach 0.878 on dry
-asphalt from 50 km/h and 0.915 from 100 (mean 0.943 over the 14 scenarios); the
-oracle's gains with the lead reach 0.946 and 0.968 (mean 0.976; the oracle itself
-0.952, 0.974 and 0.981).
+hydraulic brake, the pressure build), ``pid_slip``'s own gains (4, 40) without a lead
+reach 0.878 on dry asphalt from 50 km/h and 0.915 from 100 (mean 0.944 over the 14
+scenarios); the oracle's gains with the lead reach 0.946 and 0.969 (mean 0.978; the
+oracle itself 0.952, 0.974 and 0.981).
 
 Why: on the torque action the best command spans ~25× from ice to dry asphalt and a
 policy must find it anew on each surface (and on each side of a μ-jump); the slip at
 the friction peak spans ~15× but the loop holds any slip on any surface, so the policy
 only learns where the peak is from what the estimates show. Measured (seed 0, the
-default training, estimated observations): 0.957 held-out mean efficiency after 100 k
-steps, where the torque-action policies of the same training plateau at 0.92–0.95
-(``scripts/train_ppo.py --action-mode slip``; docs/controllers-and-rl.md).
+default training, estimated observations): 0.934 held-out mean efficiency after 100 k
+steps and 0.971 at the shipped checkpoint (351 232 steps), where the torque-action
+policies of the same training plateau at 0.92–0.95 (``scripts/train_ppo.py
+--action-mode slip``; docs/controllers-and-rl.md).
 
 :class:`SlipAction` is the training wrapper; :class:`SlipLoop` is the same loop for a
 loaded policy (:class:`agents.rl.Policy` runs it when the policy's metadata says
@@ -49,6 +52,10 @@ import numpy as np
 
 from agents.classical import PIDSlip, brake_lead
 
+BUILD_UNTIL = 0.5
+"""The share of the slip target at which a stop's brake-pressure build ends and the slip
+loop takes over (:class:`SlipLoop`): until the estimated slip first reaches it, the loop
+commands the full brake and the modulator builds at its rate limit."""
 LOOP_GAINS = (1.0, 10.0)
 """(K_p, K_i) of the inner loop: the oracle's (:class:`agents.classical.Oracle`)."""
 SLIP_RANGE = (0.005, 0.30)
@@ -79,10 +86,23 @@ class SlipLoop:
             passes its own, so the loop reads the same values the network does.
         gains: (K_p, K_i) of the PI (the mode's: :data:`LOOP_GAINS`).
         lead: lead the brake's lag while braking (the mode's: True).
+        build: while braking, start the stop with the pressure build (the mode's: True):
+            the full brake until the estimated slip first reaches :data:`BUILD_UNTIL` of
+            the target, as under the driver's full pedal before a production ABS engages
+            at incipient lock (Savaresi & Tanelli 2010, ch. 1; Bosch, *Automotive
+            Handbook*, 9th ed., "Antilock braking system"). The PI slip loop runs
+            throughout (its integrator with it), and its command replaces the full brake
+            from then on. Why: the loop's feed-forward is the friction force the wheel
+            makes now, ~0 at the onset, so without the build the brake rises at about
+            half the modulator's rate over the first ~50 ms (dry asphalt from 50 km/h,
+            the shipped policy: 137, 312, 542 N·m after 10, 20, 30 ms, against 250, 500,
+            750 N·m at the rate limit), and a μ-jump early in the stop starts from a higher
+            speed (measured in docs/controllers-and-rl.md, "The slip action mode").
     """
 
     def __init__(self, env: gym.Env, fields: Sequence[str] | None = None, *,
-                 gains: tuple[float, float] = LOOP_GAINS, lead: bool = True):
+                 gains: tuple[float, float] = LOOP_GAINS, lead: bool = True,
+                 build: bool = True):
         base = env.unwrapped
         if base.action_type != "continuous":
             raise ValueError(f"the slip action mode needs action_type='continuous'; the env "
@@ -95,8 +115,10 @@ class SlipLoop:
         if fields is not None:
             self.pid.fields = {n: i for i, n in enumerate(fields)}
         self.task = self.pid.task
-        braking = lead and self.task == "abs"
-        self._lag = base.vehicle.brake.time_constant if braking else 0.0
+        braking = self.task == "abs"
+        self._lag = base.vehicle.brake.time_constant if lead and braking else 0.0
+        self._build = build and braking
+        self._building = self._build
         # the brake torque the lead starts from: the hub torque sensor ("torque", −τ/τ_max
         # while braking) with estimated observations, the brake itself ("brake") with true
         fields = self.pid.fields
@@ -107,8 +129,10 @@ class SlipLoop:
                              f"'torque' or 'brake'; this env observes {sorted(fields)}")
 
     def reset(self) -> None:
-        """Start of an episode: the integrator and the derivative's memory are cleared."""
+        """Start of an episode: the integrator and the derivative's memory are cleared, and
+        the stop starts with the pressure build."""
         self.pid.reset()
+        self._building = self._build
 
     def action(self, obs: np.ndarray, policy_action: Any) -> np.ndarray:
         """The env action (linear scale, shape (1,)) that the loop commands on ``obs``
@@ -118,7 +142,12 @@ class SlipLoop:
     def command(self, obs: np.ndarray, target: float) -> np.ndarray:
         """The env action that the loop commands on ``obs`` toward the slip ``target``."""
         p = self.pid
-        u = p.control(p.slip(obs), target, p.feedforward(obs), p.speed(obs))
+        slip = p.slip(obs)
+        u = p.control(slip, target, p.feedforward(obs), p.speed(obs))
+        if self._building:
+            if abs(slip) < BUILD_UNTIL * abs(target):
+                return p.encode(1.0)
+            self._building = False
         if self._lag > 0.0:
             now = self._torque_sign * p.field(obs, self._torque_field)
             u = brake_lead(u, max(now, 0.0), p.dt, self._lag)

@@ -25,7 +25,8 @@ meets every goal the reference policy (default: the shipped one) meets; among th
 win, then the highest lowest margin to a goal, then the mean efficiency. ``--ship``
 writes the winner (with the held-out figures of :data:`agents.rl.EVAL_SCENARIOS` in its
 metadata, as the training's best model has) to ``agents/data/`` — only if it meets more
-goals than the reference.
+goals than the reference (or, with ``--force``, when the training itself has changed and
+the shipped policy must be the one its command now trains).
 """
 
 from __future__ import annotations
@@ -120,6 +121,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="policy whose goals must be kept (default: the shipped one)")
     ap.add_argument("--steps", type=int, default=None, help="only this checkpoint")
     ap.add_argument("--ship", action="store_true", help="copy the winner to agents/data/")
+    ap.add_argument("--force", action="store_true",
+                    help="with --ship: ship the winner even if it meets no more goals than "
+                         "the reference (when the training itself changed, e.g. the slip "
+                         "loop, so that the shipped policy is the one its command trains)")
     ap.add_argument("--task", choices=sorted(TASKS), default="abs")
     args = ap.parse_args(argv)
     global TASK
@@ -187,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{_fmt(r[cost], '7.2f')}  rule_based {_fmt(b['efficiency'], '5.3f')} "
               f"{_fmt(b[cost], '7.2f')}  ({cost})")
     if args.ship:
-        if len(sc["met"]) <= len(ref["met"]) and ref_path.is_file():
+        if len(sc["met"]) <= len(ref["met"]) and ref_path.is_file() and not args.force:
             print("not shipped: it meets no more goals than the reference")
             return 1
         env = gym.make(env_id, observation="estimated")

@@ -24,9 +24,10 @@ the oracle; ``--ship`` then writes ``agents/data/ppo_traction_estimated.*``.
 Measured on the 2-core reference machine (seed 0, the defaults): 500 736 steps in 330 s of
 training (6 min with the report); the best model (301 056 steps) has a held-out mean
 efficiency of 0.952 on estimated observations — see DIR/report.md. With
-``--action-mode slip`` (seed 0) the best model is the checkpoint at 401 408 steps, held-out
-mean 0.962: the shipped ABS policy (``scripts/select_policy.py`` picks it). The same seed
-gives the same figures.
+``--action-mode slip`` (seed 0) the best model on the held-out scenarios is the
+checkpoint at 401 408 steps (held-out mean 0.969); ``scripts/select_policy.py`` picks the
+one at 351 232 steps on the project's goals (held-out mean 0.971): the shipped ABS
+policy. The same seed gives the same figures.
 """
 
 from __future__ import annotations

@@ -16,7 +16,7 @@ import pytest
 
 from agents import rl
 from agents.classical import PIDSlip, brake_lead
-from agents.slip_action import LOOP_GAINS, SLIP_RANGE, SlipAction, SlipLoop, slip_target
+from agents.slip_action import BUILD_UNTIL, LOOP_GAINS, SLIP_RANGE, SlipAction, SlipLoop, slip_target
 
 ABS = "tire_env/ABS-v0"
 QUICK = {"n_steps": 128, "batch_size": 64, "n_epochs": 2}
@@ -38,12 +38,15 @@ def test_the_action_sets_the_slip_target_on_a_log_scale() -> None:
         slip_target(float("nan"), "abs")
 
 
+@pytest.mark.parametrize("build", [True, False])
 @pytest.mark.parametrize("a", [-0.6, 0.1])
-def test_the_wrapper_is_the_pi_loop_with_the_lead_and_the_target_of_the_action(a: float
-                                                                             ) -> None:
+def test_the_wrapper_is_the_pi_loop_with_the_lead_and_the_target_of_the_action(
+        a: float, build: bool) -> None:
     """A constant slip action gives, bit for bit, the stop of a PIDSlip at the loop's
-    gains with that target, led on the measured torque."""
+    gains with that target, led on the measured torque — after the full brake of the
+    pressure build until the estimated slip first reaches BUILD_UNTIL of the target."""
     wrapped = SlipAction(gym.make(ABS, surface="wet_asphalt", initial_speed=12.0))
+    wrapped.loop = SlipLoop(wrapped.env, build=build)
     plain = gym.make(ABS, surface="wet_asphalt", initial_speed=12.0)
     action = np.array([a], dtype=np.float32)
     target = slip_target(action, "abs")
@@ -53,16 +56,50 @@ def test_the_wrapper_is_the_pi_loop_with_the_lead_and_the_target_of_the_action(a
     o1, _ = wrapped.reset(seed=3)
     o2, info = plain.reset(seed=3)
     ctrl.reset()
+    building, built = build, 0
     for k in range(1000):
         o1, r1, t1, tr1, _ = wrapped.step(action)
-        u = ctrl.control(ctrl.slip(o2), target, ctrl.feedforward(o2), ctrl.speed(o2))
-        u = brake_lead(u, max(-float(o2[torque]), 0.0), ctrl.dt, tau)
+        slip = ctrl.slip(o2)
+        u = ctrl.control(slip, target, ctrl.feedforward(o2), ctrl.speed(o2))
+        building = building and abs(slip) < BUILD_UNTIL * abs(target)
+        if building:
+            u, built = 1.0, built + 1
+        else:
+            u = brake_lead(u, max(-float(o2[torque]), 0.0), ctrl.dt, tau)
         o2, r2, t2, tr2, info = plain.step(ctrl.encode(u))
         np.testing.assert_array_equal(o1, o2, err_msg=f"step {k}")
         assert (r1, t1, tr1) == (r2, t2, tr2)
         if t1 or tr1:
             break
     assert t1, "the stop did not end within 1000 steps"
+    assert (built > 0) == build
+
+
+def test_the_pressure_build_rises_at_the_modulators_rate_then_hands_over() -> None:
+    """Braking from 50 km/h on dry asphalt toward a target of 0.15: the first steps
+    raise the brake torque by the hydraulic modulator's build rate × dt each (its rate
+    limit, from zero torque), and the build ends at the first step whose estimated slip
+    is past half the target; the slip loop's command follows."""
+    env = gym.make(ABS, surface="dry_asphalt", initial_speed=50 / 3.6,
+                   observation="estimated")
+    loop = SlipLoop(env)
+    step = env.unwrapped.vehicle.brake.rate_limit * loop.pid.dt  # per control step
+    obs, info = env.reset(seed=0)
+    loop.reset()
+    torques, slips, commands = [], [], []
+    for _ in range(40):
+        cmd = loop.command(obs, -0.15)
+        commands.append(float(cmd[0]))
+        slips.append(loop.pid.slip(obs))
+        obs, _, _, _, info = env.step(cmd)
+        torques.append(info["brake_torque"])
+    n = next(i for i, s in enumerate(slips) if abs(s) >= BUILD_UNTIL * 0.15)
+    assert n >= 3  # the build lasts several steps
+    assert all(c == 1.0 for c in commands[:n]) and commands[n] < 1.0
+    np.testing.assert_allclose(np.diff([0.0, *torques[:3]]), step, rtol=1e-9)
+    assert not loop._building
+    loop.reset()
+    assert loop._building
 
 
 def test_the_lead_brings_a_first_order_brake_to_the_level_in_one_step() -> None:
