@@ -88,6 +88,9 @@ def add_reproduce_trailer(reproduce_subparsers: Any) -> argparse.ArgumentParser:
                    help="write the Fig. 11/6/9-style plots and the error-vs-sample-rate study")
     p.add_argument("--revolutions", type=_positive_int, default=None, metavar="N",
                    help="evaluated revolutions per run (default 15)")
+    p.add_argument("--tpms", action="store_true",
+                   help="the load network reads the TPMS pressure as a third input, trained "
+                        "on the matrix at 0.9/1.0/1.1 x the nominal pressure")
     _add_realism(p)
     add_figure_flags(p)
     p.set_defaults(func=_run_reproduce_trailer, handler=_run_reproduce_trailer, _parser=p)
@@ -111,7 +114,8 @@ def _run_reproduce_trailer(args: argparse.Namespace) -> int:
     report = reproduce_trailer(sample_rate_hz=args.sample_rate,
                                seed=DEFAULT_SEED if args.seed is None else args.seed,
                                plots_dir=args.plots, settings=settings,
-                               realism=args.sensor_realism, fmt=args.format, dpi=args.dpi)
+                               realism=args.sensor_realism, fmt=args.format, dpi=args.dpi,
+                               tpms=args.tpms)
     print(format_report(report))
     if args.json:
         write_json(report, args.json)

@@ -170,6 +170,50 @@ register(Experiment(
     tolerances=[("*_pct", 0.02), ("*valid_fraction", 0.005)]))
 
 
+TPMS_RATES = (1000.0, 10000.0)
+TPMS_SEEDS = (2016, 2017, 2018, 2019)
+
+
+def run_trailer_tpms(quick: bool) -> Data:
+    """The trailer study with and without the TPMS input, at 1 and 10 kHz, four seeds."""
+    from tire_env.calibration import reproduce_trailer
+
+    out: Data = {}
+    for fs in TPMS_RATES[1:] if quick else TPMS_RATES:
+        for seed in TPMS_SEEDS[:1] if quick else TPMS_SEEDS:
+            row = {}
+            for name, tpms in (("length_speed", False), ("with_tpms", True)):
+                rep = reproduce_trailer(sample_rate_hz=fs, seed=seed, tpms=tpms)
+                row[name] = {k: rep[k] for k in ("validation_max_error_pct",
+                                                 "generalization_max_error_pct",
+                                                 "validation_revolution_p95_error_pct")}
+            out[f"{fs:g}@{seed}"] = {"sample_rate_hz": fs, "seed": seed, **row}
+    return {"runs": out}
+
+
+def table_trailer_tpms(d: Mapping[str, Data]) -> str:
+    rows = [[f"{r['sample_rate_hz']:g}", str(r["seed"]),
+             f(r["length_speed"]["validation_max_error_pct"], 2),
+             f(r["with_tpms"]["validation_max_error_pct"], 2),
+             f(r["length_speed"]["generalization_max_error_pct"], 2),
+             f(r["with_tpms"]["generalization_max_error_pct"], 2)]
+            for r in d["trailer_tpms"]["runs"].values()]
+    return md_table(["sample rate [Hz]", "seed", "validation max % (L, V)",
+                     "validation max % (L, V, TPMS)", "generalization max % (L, V)",
+                     "generalization max % (L, V, TPMS)"], rows)
+
+
+register(Experiment(
+    name="trailer_tpms", title="Intelligent tire: the load network with the TPMS pressure input",
+    run=run_trailer_tpms, tables={"table": table_trailer_tpms},
+    command="tire-env reproduce trailer --sample-rate HZ --seed N [--tpms]",
+    description="The whole trailer study at 1 and 10 kHz and four seeds, with the network "
+                "on the length parameter and the speed (the paper's inputs) and with the "
+                "TPMS pressure as a third input (trained on the matrix at 0.9/1.0/1.1 × the "
+                "nominal pressure).",
+    tolerances=[("*_pct", 0.02)]))
+
+
 # --- the robot: Kalman filter speed and friction ------------------------------------------------
 
 ROBOT_SURFACES = ("wet_asphalt", "dry_asphalt", "snow")

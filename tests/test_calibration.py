@@ -217,12 +217,63 @@ def test_reproduce_trailer_writes_the_json(tmp_path, capsys):
 
 
 def test_ten_kilohertz_validation_is_within_two_percent():
-    """The goal at 10 kHz is 1.5 %; on the "paper" sensor the project's estimator reaches
-    1.84 % (measured, seed 2016): above ~5 kHz the in-patch vibration, which a faster
-    sensor sees more of (realism.py), eats what the finer timing gains."""
+    """The goal at 10 kHz is 1.5 %; with the length and the speed alone the project's
+    estimator reaches 1.84 % on the "paper" sensor (measured, seed 2016). What is left is
+    mostly the pressure's drift from run to run, which the two inputs cannot tell from a
+    load change: without it (pressure_std, temperature_std and warmup_rate 0) the same
+    study gives 1.03 %, without the in-patch vibration 2.20 %."""
     study = run_study("trailer", sample_rate_hz=10000.0, unrefined=False,
                       kinds=("train", "validation"))
     assert study.scores["validation"]["max_error_pct"] <= 2.0
+
+
+def test_the_tpms_input_meets_the_ten_kilohertz_goal():
+    """With the TPMS pressure as its third input (trained on the matrix at 0.9/1.0/1.1 ×
+    the nominal pressure), the network meets the 10 kHz goal: validation max <= 1.5 %
+    (measured 1.25 % at seed 2016), generalization max <= 5 % (2.26 %)."""
+    study = run_study("trailer", sample_rate_hz=10000.0, unrefined=False, tpms=True)
+    assert study.network.n_inputs == 3
+    assert study.network.metadata["tpms"]["resolution_pa"] == 2500.0
+    s = study.scores
+    assert s["validation"]["max_error_pct"] <= 1.5, s["validation"]["max_error_pct"]
+    assert s["generalization"]["max_error_pct"] <= 5.0, s["generalization"]["max_error_pct"]
+    for sc in s.values():  # the pressures it is asked about lie inside its training range
+        assert sc["revolution_in_range_fraction"] > 0.95
+
+
+def test_the_tpms_reads_the_runs_pressure_with_its_offset_and_resolution():
+    """Each run's reading is its set pressure drifted by the gas temperature (realism), plus
+    the tire's sensor offset (the same in every run and campaign of a seed), in 2.5 kPa
+    counts; on the ideal sensor it is the nominal pressure plus the offset."""
+    from tire_env.sensors.tpms import RESOLUTION, draw_offset, read_pressure
+
+    conds = [TestCondition(f, 25 * MPH) for f in (2000.0, 3000.0, 4000.0)]
+    ideal = run_campaign("trailer", "train", settings=TINY, conditions=conds, realism="ideal")
+    paper = run_campaign("trailer", "train", settings=TINY, conditions=conds)
+    other = run_campaign("trailer", "validation", settings=TINY, conditions=conds)
+    nominal = ideal.tire.inflation_pressure
+    readings = [r.tpms for c in (ideal, paper, other) for r in c.runs]
+    assert all(x % RESOLUTION == 0.0 for x in readings)
+    # the ideal sensor's runs all read the nominal pressure through the same offset
+    assert len({r.tpms for r in ideal.runs}) == 1
+    offset = ideal.runs[0].tpms - nominal
+    assert abs(offset) <= 10e3 + RESOLUTION  # within the accuracy
+    # the "paper" sensor's set pressure and gas temperature differ from run to run
+    # (realism: 1 % and 2 K, together ~1.3 % of 2.4 bar): the readings follow them
+    drifted = [r.tpms for r in paper.runs + other.runs]
+    assert len(set(drifted)) > 1
+    assert all(abs(x - nominal - offset) <= 0.06 * nominal for x in drifted)
+    rv = paper.revolutions()
+    assert np.array_equal(np.unique(rv["tpms"]), np.unique([r.tpms for r in paper.runs]))
+    pts = paper.test_points()
+    assert pts["pressure"][0] == np.mean([r.tpms for r in paper.runs if r.test == 0])
+    # the sensor model itself
+    assert read_pressure(231_249.0) == 230_000.0 and read_pressure(231_250.0) == 232_500.0
+    assert read_pressure(230_000.0, offset=1300.0) == 232_500.0
+    offsets = [draw_offset(np.random.default_rng(i)) for i in range(2000)]
+    assert np.std(offsets) == pytest.approx(10e3 / 3.0, rel=0.05)
+    with pytest.raises(ValueError, match="resolution"):
+        read_pressure(2e5, resolution=0.0)
 
 
 @pytest.mark.slow

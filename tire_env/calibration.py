@@ -57,7 +57,8 @@ from tire_env.sensors.intelligent_tire import (
     default_accelerometer,
 )
 from tire_env.sensors.realism import DEFAULT as DEFAULT_REALISM
-from tire_env.sensors.realism import SensorRealism, get_realism, texture_of
+from tire_env.sensors.realism import SensorRealism, get_realism, patch_of, pressure_ratio, texture_of
+from tire_env.sensors.tpms import ACCURACY, RESOLUTION, draw_offset, read_pressure
 
 MPH = 0.44704
 """One mile per hour [m/s]."""
@@ -80,6 +81,20 @@ PROJECT_TRAINING: dict[str, Any] = {"block": 5, "weight_decay": 1e-3}
 ``"paper"`` sensor the per-revolution lengths scatter (in-patch vibration), and with the
 penalty of 1e-5 the ten-neuron net bends between the training loads (generalization
 max 7.7 % against 1.9 % with 1e-3 at seed 2016)."""
+
+TPMS_PRESSURES = (0.9, 1.0, 1.1)
+"""Set pressures of the TPMS network's training campaign, × the tire's nominal: the
+training matrix at each (a network with a pressure input is trained across pressures;
+±10 % covers a tire between its checks, which lose ~1–2 % a month, and the warm-up of a
+drive, ~+10 % from cold). The validation and generalization campaigns stay at the nominal
+pressure, with the sensor's drifts."""
+
+TPMS_TRAINING: dict[str, Any] = {"block": 5, "weight_decay": 1e-4}
+"""How the TPMS network is trained: as :data:`PROJECT_TRAINING` with a tenth of the
+penalty. Its third input spans ±10 % where the length's does not, and at 1e-3 the
+penalty flattens the pressure term: every nominal-pressure test came out low (validation
+max at 10 kHz, trailer, seeds 2016–2019: 1.73 / 2.12 / 1.40 / 2.80 % with 1e-3, 1.25 /
+1.79 / 1.43 / 1.03 % with 1e-4; ``docs/intelligent-tire.md``)."""
 
 PAPER_TRAINING: dict[str, Any] = {"block": 1, "patience": 6, "holdout": 0.15,
                                   "weight_decay": 0.0}
@@ -263,6 +278,9 @@ class RunRecord:
     """average load of the whole run [N] (the paper's effective load)"""
     mean_speed: float
     """average true speed of the run [m/s]"""
+    tpms: float = math.nan
+    """the TPMS reading of the run's inflation pressure [Pa] (:mod:`tire_env.sensors.tpms`:
+    the gauge pressure at the start, with the sensor's offset and its resolution)"""
     samples: Any = None
     """the raw samples (only when asked for)"""
 
@@ -284,8 +302,10 @@ def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, directi
                  mounting_angle: float = 0.0, config: PatchConfig | None = None,
                  test: int = 0, keep_samples: bool = False,
                  realism: str | SensorRealism | None = DEFAULT_REALISM,
-                 installation: tuple[float, float] | None = None) -> RunRecord:
-    """Emulate one run and estimate its per-revolution length parameters."""
+                 installation: tuple[float, float] | None = None,
+                 tpms_offset: float = 0.0) -> RunRecord:
+    """Emulate one run and estimate its per-revolution length parameters (and read the
+    TPMS at its start, with the sensor's fixed ``tpms_offset`` [Pa])."""
     veh = get_vehicle(vehicle)
     st = settings or CampaignSettings()
     tire = veh.tire
@@ -313,6 +333,9 @@ def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, directi
                              clock_offset=float(r_clock.uniform(0.0, 1.0 / fs)),
                              realism=realism, installation=installation)
     sensor.texture = texture_of("dry_asphalt")
+    rc = sensor.constants  # the run's drawn pressure and temperature (None: ideal)
+    p_gauge = tire.inflation_pressure if rc is None else \
+        float(tire.inflation_pressure * pressure_ratio(sensor.realism, rc, patch_of(tire), 0.0))
     smp = sensor.step(t, angle, omega, half, hub_accel_x=a_hub, grade=grade, normal_load=fz)
     # VBOX-like speed: fixes at speed_rate with noise, held between fixes
     fix_t = np.arange(0.0, t[-1] + 1.0 / st.speed_rate, 1.0 / st.speed_rate)
@@ -338,7 +361,7 @@ def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, directi
         load=np.array(loads), true_length=np.array(lengths), valid=est.valid[keep],
         reason=[r for r, k in zip(est.reasons, keep, strict=True) if k],
         mean_load=float(np.mean(fz)), mean_speed=float(np.mean(v)),
-        samples=(smp, v_meas, est) if keep_samples else None)
+        tpms=float(read_pressure(p_gauge, tpms_offset)), samples=(smp, v_meas, est) if keep_samples else None)
 
 
 # --- campaigns ---------------------------------------------------------------------------
@@ -365,14 +388,15 @@ class Campaign:
 
     def revolutions(self) -> dict[str, np.ndarray]:
         """Per-revolution arrays over all runs: test, direction, length, length_unrefined,
-        speed, load, true_length, valid."""
+        speed, load, true_length, valid, tpms (the run's TPMS reading)."""
         if not self._arrays:
             cols: dict[str, list[np.ndarray]] = {k: [] for k in (
                 "test", "direction", "length", "length_unrefined", "speed", "load",
-                "true_length", "valid")}
+                "true_length", "valid", "tpms")}
             for r in self.runs:
                 m = len(r.length)
                 cols["test"].append(np.full(m, r.test))
+                cols["tpms"].append(np.full(m, r.tpms))
                 cols["direction"].append(np.full(m, r.direction))
                 for k in ("length", "length_unrefined", "speed", "load", "true_length", "valid"):
                     cols[k].append(getattr(r, k))
@@ -382,12 +406,12 @@ class Campaign:
     def test_points(self, refined: bool = True, *, min_valid: float = MIN_VALID_FRACTION
                     ) -> dict[str, np.ndarray]:
         """Per-test averages over both directions (the paper's data points): length,
-        speed, load, the direction difference of the length (%), the valid fraction and
-        the test index. A test whose runs have fewer than ``min_valid`` valid revolutions
+        speed, load, the TPMS pressure (``pressure``), the direction difference of the
+        length (%), the valid fraction and the test index. A test whose runs have fewer than ``min_valid`` valid revolutions
         in either direction has no data point (the estimator gave no length there)."""
         rv = self.revolutions()
         key = "length" if refined else "length_unrefined"
-        out: dict[str, list[float]] = {"length": [], "speed": [], "load": [],
+        out: dict[str, list[float]] = {"length": [], "speed": [], "load": [], "pressure": [],
                                        "direction_diff_pct": [], "valid_fraction": [],
                                        "test": []}
         for i in range(len(self.conditions)):
@@ -399,11 +423,12 @@ class Campaign:
                 if np.any(m) and np.sum(m) >= min_valid * max(int(np.sum(sel)), 1):
                     per_dir.append((float(_centre(refined)(rv[key][m])),
                                     float(np.mean(rv["speed"][m])),
-                                    run.mean_load))
+                                    run.mean_load, run.tpms))
             if len(per_dir) < 2:
                 continue
             out["test"].append(i)
-            lens, spds, lds = zip(*per_dir, strict=True)
+            lens, spds, lds, prs = zip(*per_dir, strict=True)
+            out["pressure"].append(float(np.mean(prs)))
             out["length"].append(float(np.mean(lens)))
             out["speed"].append(float(np.mean(spds)))
             out["load"].append(float(np.mean(lds)))
@@ -441,6 +466,7 @@ def run_campaign(vehicle: str | VehicleParams, kind: str = "train", *,
     # the installed sensor's tilt and encoder phase: one tire, every run
     installation = (real.tilt_std * float(tire_rng.standard_normal()),
                     float(tire_rng.uniform(-math.pi, math.pi)))
+    tpms_offset = draw_offset(tire_rng)  # the tire's TPMS sensor, every run
     rng = np.random.default_rng(kind_ss[KINDS.index(kind)])
     conds = list(conditions if conditions is not None else test_matrix(veh, kind, fs))
     t0 = time.perf_counter()
@@ -456,7 +482,7 @@ def run_campaign(vehicle: str | VehicleParams, kind: str = "train", *,
             runs.append(simulate_run(veh, c, d, sample_rate_hz=fs, rng=drng, settings=st,
                                      spec=spec, mounting_angle=mounting, config=config, test=i,
                                      keep_samples=keep_samples, realism=real,
-                                     installation=installation))
+                                     installation=installation, tpms_offset=tpms_offset))
     spec_used = (spec or default_accelerometer(veh, sample_rate_hz=fs)).replace(
         sample_rate_hz=fs, mounting_angle=mounting)
     return Campaign(veh.name, kind, fs, int(seed), realised, runs, st, spec_used, veh.tire,
@@ -477,11 +503,14 @@ def training_points(campaign: Campaign, *, refined: bool = True, block: int = 5
     if isinstance(block, bool) or not isinstance(block, int) or block < 1:
         raise ValueError(f"block={block!r} must be a positive integer")
     key = "length" if refined else "length_unrefined"
-    out: dict[str, list[float]] = {"length": [], "speed": [], "load": [], "test": []}
+    out: dict[str, list[float]] = {"length": [], "speed": [], "load": [], "pressure": [],
+                                   "test": []}
     for i in range(len(campaign.conditions)):
         per_dir = []
+        runs = []
         for d in (1, -1):
             run = next(r for r in campaign.runs if r.test == i and r.direction == d)
+            runs.append(run)
             m = run.valid
             per_dir.append((getattr(run, key)[m], run.speed[m], run.load[m]))
         if any(len(p[0]) < MIN_VALID_FRACTION * campaign.settings.revolutions for p in per_dir):
@@ -492,13 +521,15 @@ def training_points(campaign: Campaign, *, refined: bool = True, block: int = 5
             out["length"].append(float(np.mean([_centre(refined)(p[0][sl]) for p in per_dir])))
             out["speed"].append(float(np.mean([np.mean(p[1][sl]) for p in per_dir])))
             out["load"].append(float(np.mean([np.mean(p[2][sl]) for p in per_dir])))
+            out["pressure"].append(float(np.mean([r.tpms for r in runs])))
             out["test"].append(i)
     return {k: np.array(v) for k, v in out.items()}
 
 
 def train_on_campaign(campaign: Campaign, *, refined: bool = True, seed: int | None = None,
-                      block: int = 5, **train_kwargs: Any) -> LoadNetwork:
-    """Train the load network on a campaign (:func:`training_points`; metadata filled in)."""
+                      block: int = 5, tpms: bool = False, **train_kwargs: Any) -> LoadNetwork:
+    """Train the load network on a campaign (:func:`training_points`; metadata filled in);
+    with ``tpms``, the TPMS pressure is its third input."""
     pts = training_points(campaign, refined=refined, block=block)
     if len(pts["load"]) < 8:
         raise ValueError(f"the {campaign.kind} campaign gives only {len(pts['load'])} training "
@@ -517,7 +548,10 @@ def train_on_campaign(campaign: Campaign, *, refined: bool = True, seed: int | N
                    "edge_length": spec.edge_length},
         "conditions": [[c.load, c.speed] for c in campaign.conditions],
     }
+    if tpms:
+        meta["tpms"] = {"resolution_pa": RESOLUTION, "accuracy_pa": ACCURACY}
     net, _ = train_load_network(pts["length"], pts["speed"], pts["load"],
+                                pressure=pts["pressure"] if tpms else None,
                                 seed=campaign.seed if seed is None else seed, metadata=meta,
                                 **train_kwargs)
     return net
@@ -528,12 +562,14 @@ def score(network: LoadNetwork, campaign: Campaign, *, refined: bool = True
     """Errors of a network on a campaign: per test (both directions averaged, the paper's
     data points) and per revolution; percentages of the true load."""
     pts = campaign.test_points(refined)
-    pred, inside = network.predict(pts["length"], pts["speed"])
+    three = network.n_inputs == 3  # the TPMS pressure as the third input
+    pred, inside = network.predict(pts["length"], pts["speed"],
+                                   pts["pressure"] if three else None)
     err = 100.0 * (pred - pts["load"]) / pts["load"]
     rv = campaign.revolutions()
     m = rv["valid"]
     key = "length" if refined else "length_unrefined"
-    rpred, rin = network.predict(rv[key][m], rv["speed"][m])
+    rpred, rin = network.predict(rv[key][m], rv["speed"][m], rv["tpms"][m] if three else None)
     rerr = 100.0 * (rpred - rv["load"][m]) / rv["load"][m]
     a = np.abs(err)
     ra = np.abs(rerr)
@@ -575,15 +611,27 @@ def run_study(vehicle: str | VehicleParams = "trailer", *, sample_rate_hz: float
               seed: int = DEFAULT_SEED, settings: CampaignSettings | None = None,
               kinds: Sequence[str] = KINDS, keep_samples: bool = False,
               unrefined: bool = True,
-              realism: str | SensorRealism | None = DEFAULT_REALISM) -> Study:
+              realism: str | SensorRealism | None = DEFAULT_REALISM,
+              tpms: bool = False) -> Study:
     """Emulate the campaigns, train on the training one, score on all of them, with and
-    without sub-sample refinement (the project's estimator and the paper's algorithm)."""
+    without sub-sample refinement (the project's estimator and the paper's algorithm);
+    with ``tpms``, the project's network also reads the TPMS pressure (the paper's does
+    not) and is trained on the training matrix at each of :data:`TPMS_PRESSURES` (it is
+    scored on the nominal-pressure training campaign, as the two-input network)."""
     t0 = time.perf_counter()
     camps = {k: run_campaign(vehicle, k, sample_rate_hz=sample_rate_hz, seed=seed,
                              settings=settings, keep_samples=keep_samples and k == "validation",
                              realism=realism)
              for k in kinds}
-    net = train_on_campaign(camps["train"], refined=True, **PROJECT_TRAINING)
+    if tpms:  # the training matrix at each of TPMS_PRESSURES
+        veh = get_vehicle(vehicle)
+        conds = [dataclasses.replace(c, pressure=f * veh.tire.inflation_pressure)
+                 for f in TPMS_PRESSURES for c in test_matrix(veh, "train", sample_rate_hz)]
+        across = run_campaign(veh, "train", sample_rate_hz=sample_rate_hz, seed=seed,
+                              settings=settings, conditions=conds, realism=realism)
+        net = train_on_campaign(across, refined=True, tpms=True, **TPMS_TRAINING)
+    else:
+        net = train_on_campaign(camps["train"], refined=True, **PROJECT_TRAINING)
     net_u = train_on_campaign(camps["train"], refined=False, **PAPER_TRAINING) \
         if unrefined else net
     scores = {k: score(net, c, refined=True) for k, c in camps.items()}
@@ -625,8 +673,12 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
                       plots_dir: str | Path | None = None, sweep_rates: Sequence[float] = SWEEP_RATES,
                       settings: CampaignSettings | None = None,
                       realism: str | SensorRealism | None = DEFAULT_REALISM, fmt: str = "png",
-                      dpi: int | None = None) -> dict[str, Any]:
+                      dpi: int | None = None, tpms: bool = False) -> dict[str, Any]:
     """The paper's trailer study end to end; returns the JSON-ready report.
+
+    With ``tpms``, the project's network reads the TPMS pressure as its third input
+    (:mod:`tire_env.sensors.tpms`; the paper's algorithm, the "no refinement" figures,
+    still has two inputs).
 
     With ``plots_dir``, also the Fig. 11-style error histograms, a Fig. 6-style
     revolution, the length parameter against the load, and the error-versus-sample-rate
@@ -635,11 +687,12 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
     t0 = time.perf_counter()
     real = get_realism(realism)
     study = run_study("trailer", sample_rate_hz=sample_rate_hz, seed=seed, settings=settings,
-                      keep_samples=plots_dir is not None, realism=real)
+                      keep_samples=plots_dir is not None, realism=real, tpms=tpms)
     s, su = study.scores, study.scores_unrefined
     report: dict[str, Any] = {
         "vehicle": "trailer",
         "sensor_realism": real.name,
+        "tpms": bool(tpms),
         "sample_rate_hz": float(sample_rate_hz),
         "seed": int(seed),
         "train_max_error_pct": s["train"]["max_error_pct"],
@@ -670,7 +723,7 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
     if plots_dir is not None:
         out = Path(plots_dir)
         out.mkdir(parents=True, exist_ok=True)
-        sweep = sample_rate_sweep(rates=sweep_rates, seed=seed, realism=real)
+        sweep = sample_rate_sweep(rates=sweep_rates, seed=seed, realism=real, tpms=tpms)
         report["sample_rate_sweep"] = sweep
         report["plots"] = [str(p) for p in make_plots(study, sweep, out, fmt=fmt, dpi=dpi)]
     report["wall_time_s"] = time.perf_counter() - t0
@@ -679,8 +732,8 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
 
 def sample_rate_sweep(*, rates: Sequence[float] = SWEEP_RATES, seed: int = DEFAULT_SEED,
                       revolutions: int = 25,
-                      realism: str | SensorRealism | None = DEFAULT_REALISM
-                      ) -> dict[str, list[float]]:
+                      realism: str | SensorRealism | None = DEFAULT_REALISM,
+                      tpms: bool = False) -> dict[str, list[float]]:
     """Validation errors against the sample rate (trailer, reduced campaigns: training and
     validation only, ``revolutions`` per run; a network is trained at each rate)."""
     st = dataclasses.replace(CampaignSettings(), revolutions=revolutions)
@@ -690,7 +743,7 @@ def sample_rate_sweep(*, rates: Sequence[float] = SWEEP_RATES, seed: int = DEFAU
         "no_refinement_validation_revolution_p95_error_pct", "length_std_pct")}
     for fs in rates:
         study = run_study("trailer", sample_rate_hz=float(fs), seed=seed, settings=st,
-                          kinds=("train", "validation"), realism=realism)
+                          kinds=("train", "validation"), realism=realism, tpms=tpms)
         out["sample_rate_hz"].append(float(fs))
         out["validation_max_error_pct"].append(study.scores["validation"]["max_error_pct"])
         out["validation_revolution_p95_error_pct"].append(
@@ -768,7 +821,9 @@ def make_plots(study: Study, sweep: dict[str, list[float]] | None, out: Path, *,
         colour = f"C{k}"
         sel = m & np.isin(rv["test"], tests_at[sp])
         ax.plot(rv["load"][sel], 1e3 * rv["length"][sel], ".", ms=2, alpha=0.4, color=colour)
-        pred, _ = study.network.predict(grid_l, np.full_like(grid_l, sp))
+        pressure = None if study.network.n_inputs == 2 else \
+            np.full_like(grid_l, camp.tire.inflation_pressure)  # the TPMS net at nominal
+        pred, _ = study.network.predict(grid_l, np.full_like(grid_l, sp), pressure)
         ax.plot(pred, 1e3 * grid_l, "-", color=colour,
                 label=f"{sp:.1f} m/s ({sp / MPH:.0f} mph): revolutions and network")
     ax.set_xlabel("normal load [N]")
@@ -802,6 +857,7 @@ def format_report(report: dict[str, Any]) -> str:
             ("generalization", "generalization")]
     lines = [f"trailer campaign at {report['sample_rate_hz']:g} Hz, seed {report['seed']}, "
              f"sensor {report.get('sensor_realism', DEFAULT_REALISM)!r}"
+             f"{', network with the TPMS pressure input' if report.get('tpms') else ''}"
              f" (paper, 1 kHz: training < 4 %, validation < 9 %; 'no refinement' is the "
              f"paper's own algorithm)",
              f"{'data set':16s}{'tests':>6s}{'max %':>9s}{'mean %':>9s}{'p95 rev %':>11s}"
