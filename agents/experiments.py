@@ -188,7 +188,46 @@ def run_trailer_tpms(quick: bool) -> Data:
                                                  "generalization_max_error_pct",
                                                  "validation_revolution_p95_error_pct")}
             out[f"{fs:g}@{seed}"] = {"sample_rate_hz": fs, "seed": seed, **row}
-    return {"runs": out}
+    if quick:
+        return {"runs": out}
+    return {"runs": out, "ablations": _tpms_ablations()}
+
+
+TPMS_ABLATIONS = {
+    "the \"paper\" sensor": (10000.0, 2016, {}),
+    "without the pressure drift": (10000.0, 2016, {"pressure_std": 0.0, "temperature_std": 0.0,
+                                                    "warmup_rate": 0.0}),
+    "without the in-patch vibration": (10000.0, 2016, {"vibration_density": 0.0}),
+    "without the axis tilt": (10000.0, 2016, {"tilt_std": 0.0}),
+    "the \"paper\" sensor, seed 2019": (1000.0, 2019, {}),
+    "without the axis tilt, seed 2019": (1000.0, 2019, {"tilt_std": 0.0}),
+}
+"""What the two-input network's error is made of: the study with one error source of the
+"paper" sensor switched off (sample rate, seed, fields of SensorRealism set)."""
+
+
+def _tpms_ablations() -> Data:
+    from tire_env.calibration import reproduce_trailer
+    from tire_env.sensors.realism import PRESETS
+
+    out: Data = {}
+    for label, (fs, seed, off) in TPMS_ABLATIONS.items():
+        rep = reproduce_trailer(sample_rate_hz=fs, seed=seed,
+                                realism=PRESETS["paper"].replace(**off))
+        out[label] = {"sample_rate_hz": fs, "seed": seed,
+                      "validation_max_error_pct": rep["validation_max_error_pct"],
+                      "generalization_max_error_pct": rep["generalization_max_error_pct"],
+                      "validation_valid_fraction": rep["valid_fraction"]["validation"]}
+    return out
+
+
+def table_trailer_tpms_ablations(d: Mapping[str, Data]) -> str:
+    rows = [[k, f"{r['sample_rate_hz']:g}", str(r["seed"]), f(r["validation_max_error_pct"], 2),
+             f(r["generalization_max_error_pct"], 2), f(r["validation_valid_fraction"], 3)]
+            for k, r in d["trailer_tpms"]["ablations"].items()]
+    return md_table(["sensor (network on L, V)", "sample rate [Hz]", "seed",
+                     "validation max %", "generalization max %",
+                     "valid revolutions (validation)"], rows)
 
 
 def table_trailer_tpms(d: Mapping[str, Data]) -> str:
@@ -205,7 +244,8 @@ def table_trailer_tpms(d: Mapping[str, Data]) -> str:
 
 register(Experiment(
     name="trailer_tpms", title="Intelligent tire: the load network with the TPMS pressure input",
-    run=run_trailer_tpms, tables={"table": table_trailer_tpms},
+    run=run_trailer_tpms, tables={"table": table_trailer_tpms,
+                                  "ablations": table_trailer_tpms_ablations},
     command="tire-env reproduce trailer --sample-rate HZ --seed N [--tpms]",
     description="The whole trailer study at 1 and 10 kHz and four seeds, with the network "
                 "on the length parameter and the speed (the paper's inputs) and with the "
