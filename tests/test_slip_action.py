@@ -16,7 +16,14 @@ import pytest
 
 from agents import rl
 from agents.classical import PIDSlip, brake_lead
-from agents.slip_action import BUILD_UNTIL, LOOP_GAINS, SLIP_RANGE, SlipAction, SlipLoop, slip_target
+from agents.slip_action import (
+    BUILD_UNTIL,
+    LOOP_GAINS,
+    SLIP_RANGE,
+    SlipAction,
+    SlipLoop,
+    slip_target,
+)
 
 ABS = "tire_env/ABS-v0"
 QUICK = {"n_steps": 128, "batch_size": 64, "n_epochs": 2}

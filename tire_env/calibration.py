@@ -57,7 +57,13 @@ from tire_env.sensors.intelligent_tire import (
     default_accelerometer,
 )
 from tire_env.sensors.realism import DEFAULT as DEFAULT_REALISM
-from tire_env.sensors.realism import SensorRealism, get_realism, patch_of, pressure_ratio, texture_of
+from tire_env.sensors.realism import (
+    SensorRealism,
+    get_realism,
+    patch_of,
+    pressure_ratio,
+    texture_of,
+)
 from tire_env.sensors.tpms import ACCURACY, RESOLUTION, draw_offset, read_pressure
 
 MPH = 0.44704
