@@ -32,7 +32,6 @@ from estimators.batch_patch import (
     RevolutionBatch,
     TrackerOutput,
     _take,
-    _trimmed_rows,
     estimate_revolutions,
 )
 from estimators.contact_patch import (
@@ -61,6 +60,7 @@ from estimators.pipeline import (
     EstimatorPipeline,
     PipelineConfig,
     _steady_covariance,
+    trimmed_means,
 )
 
 __all__ = [
@@ -643,5 +643,5 @@ class BatchEstimatorPipeline:
             pos = self._loads_n[g] % buf.shape[1]
             buf[g, pos] = load[good]
             self._loads_n[g] += 1
-            self.load[g] = _trimmed_rows(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
+            self.load[g] = trimmed_means(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
             self.load_valid[g] = True

@@ -90,21 +90,6 @@ def _take(a: np.ndarray, cols: np.ndarray) -> np.ndarray:
     return a[np.arange(a.shape[0])[:, None], cols]
 
 
-def _trimmed_rows(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """pipeline._trimmed_mean of the first count[r] values of each row: without the
-    lowest and the highest (all of them for one or two), summed in ascending order."""
-    out = np.empty(buf.shape[0])
-    for c in np.unique(count).tolist():
-        sel = count == c
-        v = np.sort(buf[sel, :c], axis=1)
-        lo, hi = (0, c) if c <= 2 else (1, c - 1)
-        total = 0.0 + v[:, lo]
-        for j in range(lo + 1, hi):
-            total = total + v[:, j]
-        out[sel] = total / (hi - lo)
-    return out
-
-
 def _at(a: np.ndarray, i: np.ndarray) -> np.ndarray:
     """a[r, i[r]] for each row r."""
     return a[np.arange(a.shape[0]), i]

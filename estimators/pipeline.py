@@ -123,15 +123,27 @@ REJOIN = 1000
 """Clean samples after a fault before the steady-state filter takes over again (its gain
 is within 1e-12 of the limit after ≈700 samples from a fresh covariance)."""
 
+def trimmed_means(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Mean of the first ``count[r]`` values of each row of ``buf`` without the lowest and
+    the highest (all of them for one or two): the median of three or four. Summed in
+    ascending order, one after the other. The load of both pipelines (one row here, N in
+    :class:`estimators.batch.BatchEstimatorPipeline`)."""
+    out = np.empty(buf.shape[0])
+    for c in np.unique(count).tolist():
+        sel = count == c
+        v = np.sort(buf[sel, :c], axis=1)
+        lo, hi = (0, c) if c <= 2 else (1, c - 1)
+        total = 0.0 + v[:, lo]
+        for j in range(lo + 1, hi):
+            total = total + v[:, j]
+        out[sel] = total / (hi - lo)
+    return out
+
+
 def _trimmed_mean(values: Any) -> float:
-    """Mean of a few floats without the lowest and the highest: the median of three or
-    four, the mean of one or two. Summed in ascending order, one after the other (the
-    batched twin, :func:`estimators.batch_patch._trimmed_rows`, sums the same way)."""
-    v = sorted(values)
-    k = len(v)
-    if k <= 2:
-        return sum(v) / k
-    return sum(v[1:-1]) / (k - 2)
+    """:func:`trimmed_means` of one window of floats."""
+    v = np.asarray(values, dtype=np.float64).reshape(1, -1)
+    return float(trimmed_means(v, np.array([v.shape[1]]))[0])
 
 
 LOW_RATE_LOAD_WINDOW = 16

@@ -179,16 +179,27 @@ def test_the_load_is_a_trimmed_mean_the_median_of_three() -> None:
     assert _trimmed_mean([1.0] * 15 + [1e6]) == 1.0  # one outlier is dropped
 
 
-def test_the_batched_trimmed_mean_equals_the_pipelines_bit_for_bit() -> None:
-    from estimators.batch_patch import _trimmed_rows
-    from estimators.pipeline import _trimmed_mean
+def test_the_trimmed_means_of_many_windows_equal_a_plain_reference_bit_for_bit() -> None:
+    """Both pipelines' load (one window, or one per wheel) against a plain Python
+    reference: sorted, the lowest and the highest dropped from three on, summed in
+    ascending order."""
+    from estimators.pipeline import trimmed_means
+
+    def reference(values: list[float]) -> float:
+        v = sorted(values)
+        if len(v) > 2:
+            v = v[1:-1]
+        total = 0.0
+        for x in v:
+            total += x
+        return total / len(v)
 
     rng = np.random.default_rng(7)
     buf = rng.normal(4000.0, 300.0, (200, 16))
     count = rng.integers(1, 17, 200)
-    got = _trimmed_rows(buf, count)
+    got = trimmed_means(buf, count)
     for r in range(200):
-        assert got[r] == _trimmed_mean(buf[r, :count[r]].tolist()), r
+        assert got[r] == reference(buf[r, :count[r]].tolist()), r
 
 
 def test_the_load_window_grows_below_1_khz() -> None:
