@@ -270,6 +270,25 @@ def test_pickled_env_continues_identically() -> None:
 
 
 
+def test_sensing_in_slices_of_wheels_gives_the_same_numbers(monkeypatch) -> None:
+    """A large batch is sensed in slices of _SENSE_ROWS wheels; slices of 3 out of 8 give
+    every observation bit for bit as one slice does (paper sensor, a μ-jump road)."""
+    from tire_env.envs import vector_sensors
+
+    road = Road.mu_jump("dry_asphalt", "snow", 4.0)
+    a = np.linspace(-0.9, 0.9, 8, dtype=np.float32).reshape(8, 1)
+    runs = []
+    for rows in (vector_sensors._SENSE_ROWS, 3):
+        monkeypatch.setattr(vector_sensors, "_SENSE_ROWS", rows)
+        env = make_vec("tire_env/ABS-v0", 8, initial_speed=(8.0, 25.0))
+        obs, _ = env.reset(seed=11, options={"road": road})
+        out = [obs]
+        for _ in range(40):
+            out.append(env.step(a)[0])
+        runs.append(np.array(out))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
 def test_noise_drawn_ahead_stays_within_its_budget() -> None:
     """Every noise stream of the batch (the paper sensor's error sources included, which
     draw the most per step) shares the budget, and memory_bytes counts them all."""

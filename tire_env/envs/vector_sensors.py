@@ -38,6 +38,10 @@ from tire_env.sensors.vehicle import read_acceleration, read_torque
 
 _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
+_SENSE_ROWS = 1024
+"""Wheels sensed together (:meth:`_VectorSensors._sense`): a large batch in slices of this
+many keeps the stages' temporaries small (a (1024, 73) float64 array is 0.6 MB) without
+adding numpy calls that matter; each wheel's numbers do not depend on the slicing."""
 
 
 class _VectorSensors:
@@ -138,6 +142,8 @@ class _VectorSensors:
         uniq = np.unique(gids)
         groups = [(self._sched.groups[g], np.flatnonzero(gids == g) if uniq.size > 1
                    else np.arange(self.num_envs)) for g in uniq.tolist()]
+        k = _SENSE_ROWS
+        groups = [(g, rows[i:i + k]) for g, rows in groups for i in range(0, rows.size, k)]
         rec = self._rec
         m = self._sched.m
         real = not self._real.ideal
