@@ -299,7 +299,14 @@ def test_noise_drawn_ahead_stays_within_its_budget() -> None:
     streams = [env._tire_noise, env._accel_noise, env._torque_noise, env._real_stream]
     noise = sum(s.nbytes for s in streams)
     assert noise <= vector_sensors._NOISE_BYTES
-    assert env._real_stream.nbytes > noise / 2  # the largest share
+    # the share: steps ∝ 1/√(draws per step), so the stream that draws most per step holds
+    # the most numbers but the fewest steps
+    n_int, n_out = env._sched.max_samples()
+    steps = [s.buf.shape[1] / c for s, c in zip(
+        streams, [n_out] * 3 + [n_int + n_out], strict=True)]
+    assert all(env._real_stream.nbytes > s.nbytes for s in streams[:3])
+    assert steps[3] < steps[0] == steps[1] == steps[2]
+    assert steps[0] / steps[3] == pytest.approx(((n_int + n_out) / n_out) ** 0.5, rel=0.15)
     assert env.memory_bytes() == noise + env.pipeline.tracker._pool.nbytes
 
 # --- bad input --------------------------------------------------------------------------------

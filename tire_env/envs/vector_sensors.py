@@ -7,6 +7,8 @@ batched estimators."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from estimators.batch import BatchEstimatorPipeline
@@ -71,18 +73,21 @@ class _VectorSensors:
         self._enc_timer = enc.timer_resolution
         n_int, n_out = self._sched.max_samples()
         self._real = sens.realism
-        # steps drawn ahead: fewer calls per step with more, memory grows with N × block;
-        # every stream's share of the budget (the sensor's error sources draw the most)
-        per_step = 3 * n_out + (0 if self._real.ideal else n_int + n_out)
-        block = int(min(_NOISE_BLOCK, max(4, _NOISE_BYTES // (8 * n * per_step))))
-        self._tire_noise = _Stream(n, block * n_out)
+        # steps drawn ahead per stream: fewer refills (a Python call per wheel each) with
+        # more, memory grows with N × steps × draws per step. The budget is shared with
+        # steps ∝ 1/√(draws per step), which gives the fewest refills per step for it
+        # (the sensor's error sources draw ~8× more per step than each other stream)
+        per = [n_out] * 3 + ([] if self._real.ideal else [n_int + n_out])
+        share = _NOISE_BYTES / (8 * n * sum(math.sqrt(c) for c in per))
+        steps = [int(min(_NOISE_BLOCK, max(4, share / math.sqrt(max(c, 1))))) for c in per]
+        self._tire_noise = _Stream(n, steps[0] * n_out)
         self._noise_e = np.zeros(n)  # circumferential noise at the last output sample
         self._noise_fresh = np.ones(n, dtype=bool)  # no output sample yet
-        self._accel_noise = _Stream(n, block * n_out)
-        self._torque_noise = _Stream(n, block * n_out)
+        self._accel_noise = _Stream(n, steps[1] * n_out)
+        self._torque_noise = _Stream(n, steps[2] * n_out)
         # the sensor's error sources (IntelligentTire._contour / _vibration, per env)
         if not self._real.ideal:
-            self._real_stream = _Stream(n, block * (n_int + n_out))
+            self._real_stream = _Stream(n, steps[3] * (n_int + n_out))
             self._real_c = np.zeros((4, n))  # Constants per env, one row per field
             self._real_patch = patch_of(self.vehicle.tire)
             self._vib_e = np.zeros(n)  # vibration AR(1) state (IntelligentTire._vibration)
@@ -142,9 +147,6 @@ class _VectorSensors:
         uniq = np.unique(gids)
         groups = [(self._sched.groups[g], np.flatnonzero(gids == g) if uniq.size > 1
                    else np.arange(self.num_envs)) for g in uniq.tolist()]
-        k = _SENSE_ROWS
-        groups = [(g, rows[i:i + k]) for g, rows in groups for i in range(0, rows.size, k)]
-        rec = self._rec
         m = self._sched.m
         real = not self._real.ideal
         if real and self._real.vibration_density:
@@ -152,24 +154,38 @@ class _VectorSensors:
             uniq, inv = np.unique(names, return_inverse=True)  # a few surfaces, N wheels
             self._texture = np.array([texture_of(nm) for nm in uniq.tolist()])[inv] \
                 * tire_vibration_factor(self.vehicle.tire.radius)
-        for g, rows in groups:
-            phi, w = rec["angle"][rows], rec["omega"][rows]
-            d = {"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,
-                 "alpha": w @ g.dif, "a_len": rec["half"][rows] @ g.lin,
-                 "hx": rec["ax"][rows] @ g.lin}
-            if real:
-                c = Constants(*(self._real_c[:, rows][:, :, None]))
-                t0 = self._sched._t[n_prev[rows] * self._sched.k][:, None]
-                a_s, shift = sensed_patch(self._real, c, self._real_patch, d["a_len"],
-                                          d["om"], t0)
-                # the sensor's angle ("psi"; the encoder reads the wheel's own, "ang")
-                d["psi"] = d["ang"] + shift / self._liner
-                if self._real.jitter_std:
-                    z = self._real_stream.take(rows, g.n_int)
-                    d["psi"] = d["psi"] + d["om"] * (self._real.jitter_std * z)
-                d["a_len"] = a_s + np.zeros_like(d["ang"])
-                d["tilt"] = c.tilt + np.zeros_like(d["ang"])
-            self._sense_group(rows, g, n_prev[rows], d, self._circumferential(d), m)
+        k = _SENSE_ROWS
+        for g, rows_all in groups:
+            # the sensor in slices of wheels, the estimators once for the group
+            parts = [self._sense_rows(rows_all[i:i + k], g, n_prev, m, real)
+                     for i in range(0, rows_all.size, k)]
+            readings = parts[0] if len(parts) == 1 else tuple(
+                np.concatenate(a) for a in zip(*parts, strict=True))
+            self.pipeline.update(rows_all, *readings)
+
+    def _sense_rows(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray, m: int,
+                    real: bool) -> tuple[np.ndarray, ...]:
+        """The sensor readings of the step of some wheels of one group (times, the
+        circumferential ADC counts, the encoder's angle and speed, chassis acceleration,
+        hub torque), for the estimators."""
+        rec = self._rec
+        phi, w = rec["angle"][rows], rec["omega"][rows]
+        d = {"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,
+             "alpha": w @ g.dif, "a_len": rec["half"][rows] @ g.lin,
+             "hx": rec["ax"][rows] @ g.lin}
+        if real:
+            c = Constants(*(self._real_c[:, rows][:, :, None]))
+            t0 = self._sched._t[n_prev[rows] * self._sched.k][:, None]
+            a_s, shift = sensed_patch(self._real, c, self._real_patch, d["a_len"],
+                                      d["om"], t0)
+            # the sensor's angle ("psi"; the encoder reads the wheel's own, "ang")
+            d["psi"] = d["ang"] + shift / self._liner
+            if self._real.jitter_std:
+                z = self._real_stream.take(rows, g.n_int)
+                d["psi"] = d["psi"] + d["om"] * (self._real.jitter_std * z)
+            d["a_len"] = a_s + np.zeros_like(d["ang"])
+            d["tilt"] = c.tilt + np.zeros_like(d["ang"])
+        return self._sense_group(rows, g, n_prev[rows], d, self._circumferential(d), m)
 
     def _circumferential(self, d: dict[str, np.ndarray]) -> np.ndarray:
         """The circumferential specific force of a group's samples (IntelligentTire._contour)."""
@@ -184,7 +200,8 @@ class _VectorSensors:
         return circ
 
     def _sense_group(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray,
-                     d: dict[str, np.ndarray], circ: np.ndarray, m: int) -> None:
+                     d: dict[str, np.ndarray], circ: np.ndarray, m: int
+                     ) -> tuple[np.ndarray, ...]:
         n_out = g.n_out
         t_out = self._sched.out_j[n_prev, :n_out] / self._sched.rate_int
         first = n_prev == 0
@@ -215,7 +232,7 @@ class _VectorSensors:
         accel = self._chassis(rows, rec["ax"][rows][:, zoh], n_out)
         tau = self._torque(rows, rec["torque"][rows][:, zoh], n_out)
         y = adc_read(y, self._adc_consts, self.tire_spec.full_scale)
-        self.pipeline.update(rows, t_out, y, enc_ang, enc_om, accel, tau)
+        return t_out, y, enc_ang, enc_om, accel, tau
 
     def _output_noise(self, rows: np.ndarray, n_out: int) -> np.ndarray:
         """IntelligentTire._output_noise of the circumferential axis, per env."""
