@@ -91,6 +91,9 @@ def add_reproduce_trailer(reproduce_subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--tpms", action="store_true",
                    help="the load network reads the TPMS pressure as a third input, trained "
                         "on the matrix at 0.9/1.0/1.1 x the nominal pressure")
+    p.add_argument("--radial-axis", action="store_true",
+                   help="the estimator also reads the sensor's radial axis and removes the "
+                        "axis tilt's share of it from the circumferential one")
     _add_realism(p)
     add_figure_flags(p)
     p.set_defaults(func=_run_reproduce_trailer, handler=_run_reproduce_trailer, _parser=p)
@@ -115,7 +118,7 @@ def _run_reproduce_trailer(args: argparse.Namespace) -> int:
                                seed=DEFAULT_SEED if args.seed is None else args.seed,
                                plots_dir=args.plots, settings=settings,
                                realism=args.sensor_realism, fmt=args.format, dpi=args.dpi,
-                               tpms=args.tpms)
+                               tpms=args.tpms, radial_axis=args.radial_axis)
     print(format_report(report))
     if args.json:
         write_json(report, args.json)

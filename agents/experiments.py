@@ -170,30 +170,48 @@ register(Experiment(
     tolerances=[("*_pct", 0.02), ("*valid_fraction", 0.005)]))
 
 
-TPMS_RATES = (1000.0, 10000.0)
-TPMS_SEEDS = (2016, 2017, 2018, 2019)
+INPUT_RATES = (1000.0, 10000.0)
+INPUT_SEEDS = (2016, 2017, 2018, 2019)
+INPUT_VARIANTS = {"length_speed": (False, False), "with_tpms": (True, False),
+                  "radial_axis": (False, True), "radial_axis_tpms": (True, True)}
+"""(tpms, radial_axis) of each variant of the estimator: the paper's inputs; the TPMS
+pressure as the network's third input; the radial axis read to remove the axis tilt;
+both."""
 
 
-def run_trailer_tpms(quick: bool) -> Data:
-    """The trailer study with and without the TPMS input, at 1 and 10 kHz, four seeds."""
+def run_trailer_inputs(quick: bool) -> Data:
+    """The trailer study with each variant of the estimator, at 1 and 10 kHz, four seeds."""
     from tire_env.calibration import reproduce_trailer
 
     out: Data = {}
-    for fs in TPMS_RATES[1:] if quick else TPMS_RATES:
-        for seed in TPMS_SEEDS[:1] if quick else TPMS_SEEDS:
+    for fs in INPUT_RATES[1:] if quick else INPUT_RATES:
+        for seed in INPUT_SEEDS[:1] if quick else INPUT_SEEDS:
             row = {}
-            for name, tpms in (("length_speed", False), ("with_tpms", True)):
-                rep = reproduce_trailer(sample_rate_hz=fs, seed=seed, tpms=tpms)
+            for name, (tpms, radial) in INPUT_VARIANTS.items():
+                rep = reproduce_trailer(sample_rate_hz=fs, seed=seed, tpms=tpms,
+                                        radial_axis=radial)
                 row[name] = {k: rep[k] for k in ("validation_max_error_pct",
                                                  "generalization_max_error_pct",
                                                  "validation_revolution_p95_error_pct")}
             out[f"{fs:g}@{seed}"] = {"sample_rate_hz": fs, "seed": seed, **row}
     if quick:
         return {"runs": out}
-    return {"runs": out, "ablations": _tpms_ablations()}
+    return {"runs": out, "ablations": _sensor_ablations()}
 
 
-TPMS_ABLATIONS = {
+def table_trailer_inputs(d: Mapping[str, Data]) -> str:
+    names = list(INPUT_VARIANTS)
+    rows = [[f"{r['sample_rate_hz']:g}", str(r["seed"])]
+            + [f(r[n]["validation_max_error_pct"], 2) for n in names]
+            + [f(r[n]["generalization_max_error_pct"], 2) for n in names]
+            for r in d["trailer_inputs"]["runs"].values()]
+    labels = ("L, V", "L, V, TPMS", "L, V; radial", "L, V, TPMS; radial")
+    return md_table(["sample rate [Hz]", "seed"]
+                    + [f"validation max % ({x})" for x in labels]
+                    + [f"generalization max % ({x})" for x in labels], rows)
+
+
+SENSOR_ABLATIONS = {
     "the \"paper\" sensor": (10000.0, 2016, {}),
     "without the pressure drift": (10000.0, 2016, {"pressure_std": 0.0, "temperature_std": 0.0,
                                                     "warmup_rate": 0.0}),
@@ -206,12 +224,12 @@ TPMS_ABLATIONS = {
 "paper" sensor switched off (sample rate, seed, fields of SensorRealism set)."""
 
 
-def _tpms_ablations() -> Data:
+def _sensor_ablations() -> Data:
     from tire_env.calibration import reproduce_trailer
     from tire_env.sensors.realism import PRESETS
 
     out: Data = {}
-    for label, (fs, seed, off) in TPMS_ABLATIONS.items():
+    for label, (fs, seed, off) in SENSOR_ABLATIONS.items():
         rep = reproduce_trailer(sample_rate_hz=fs, seed=seed,
                                 realism=PRESETS["paper"].replace(**off))
         out[label] = {"sample_rate_hz": fs, "seed": seed,
@@ -221,36 +239,27 @@ def _tpms_ablations() -> Data:
     return out
 
 
-def table_trailer_tpms_ablations(d: Mapping[str, Data]) -> str:
+def table_trailer_ablations(d: Mapping[str, Data]) -> str:
     rows = [[k, f"{r['sample_rate_hz']:g}", str(r["seed"]), f(r["validation_max_error_pct"], 2),
              f(r["generalization_max_error_pct"], 2), f(r["validation_valid_fraction"], 3)]
-            for k, r in d["trailer_tpms"]["ablations"].items()]
+            for k, r in d["trailer_inputs"]["ablations"].items()]
     return md_table(["sensor (network on L, V)", "sample rate [Hz]", "seed",
                      "validation max %", "generalization max %",
                      "valid revolutions (validation)"], rows)
 
 
-def table_trailer_tpms(d: Mapping[str, Data]) -> str:
-    rows = [[f"{r['sample_rate_hz']:g}", str(r["seed"]),
-             f(r["length_speed"]["validation_max_error_pct"], 2),
-             f(r["with_tpms"]["validation_max_error_pct"], 2),
-             f(r["length_speed"]["generalization_max_error_pct"], 2),
-             f(r["with_tpms"]["generalization_max_error_pct"], 2)]
-            for r in d["trailer_tpms"]["runs"].values()]
-    return md_table(["sample rate [Hz]", "seed", "validation max % (L, V)",
-                     "validation max % (L, V, TPMS)", "generalization max % (L, V)",
-                     "generalization max % (L, V, TPMS)"], rows)
-
-
 register(Experiment(
-    name="trailer_tpms", title="Intelligent tire: the load network with the TPMS pressure input",
-    run=run_trailer_tpms, tables={"table": table_trailer_tpms,
-                                  "ablations": table_trailer_tpms_ablations},
-    command="tire-env reproduce trailer --sample-rate HZ --seed N [--tpms]",
-    description="The whole trailer study at 1 and 10 kHz and four seeds, with the network "
-                "on the length parameter and the speed (the paper's inputs) and with the "
-                "TPMS pressure as a third input (trained on the matrix at 0.9/1.0/1.1 × the "
-                "nominal pressure).",
+    name="trailer_inputs",
+    title="Intelligent tire: the load network's inputs and the sensor's axes",
+    run=run_trailer_inputs, tables={"table": table_trailer_inputs,
+                                    "ablations": table_trailer_ablations},
+    command="tire-env reproduce trailer --sample-rate HZ --seed N [--tpms] [--radial-axis]",
+    description="The whole trailer study at 1 and 10 kHz and four seeds (each seed another "
+                "installed sensor: its axis tilt, mounting angle and TPMS offset), with the "
+                "network on the length parameter and the speed (the paper's inputs), with "
+                "the TPMS pressure as a third input (trained on the matrix at 0.9/1.0/1.1 × "
+                "the nominal pressure), with the estimator also reading the radial axis to "
+                "remove the axis tilt's share of it, and with both.",
     tolerances=[("*_pct", 0.02)]))
 
 

@@ -484,8 +484,14 @@ def locate_patch(t: Any, circumferential: Any, encoder_angle: Any, *,
 def estimate_contact_patch(t: Any, circumferential: Any, encoder_angle: Any, speed: Any, *,
                            sample_rate_hz: float, patch_angle: float | None = None,
                            full_scale: float | None = None, config: PatchConfig | None = None,
-                           max_revolution_time: float = 10.0) -> PatchEstimates:
+                           max_revolution_time: float = 10.0,
+                           radial: Any = None) -> PatchEstimates:
     """The length parameter of every complete revolution in a record.
+
+    With the ``radial`` axis of a triaxial sensor (the paper's is one), the share of it
+    that a tilted circumferential axis reads is removed first (:func:`axis_tilt`): the
+    tilt's radial edge spikes and the drop over the chord otherwise add to one lobe and
+    take from the other.
 
     Args:
         t: sample times [s], strictly increasing (missing samples simply absent).
@@ -497,6 +503,7 @@ def estimate_contact_patch(t: Any, circumferential: Any, encoder_angle: Any, spe
         full_scale: sensor saturation level [m/s^2], to flag clipped peaks.
         config: processing settings.
         max_revolution_time: a revolution lasting longer is invalid (stuck encoder) [s].
+        radial: radial acceleration at the same samples [m/s^2] (optional).
 
     Returns:
         One entry per revolution window [patch_angle + 2πk − π, patch_angle + 2πk + π)
@@ -506,6 +513,12 @@ def estimate_contact_patch(t: Any, circumferential: Any, encoder_angle: Any, spe
     tt, x, phi, v = _as_arrays(t, circumferential, encoder_angle, speed)
     _check_spacing(tt, fs)
     cfg = config or _DEFAULT
+    if radial is not None:
+        r = np.asarray(radial, dtype=float)
+        if r.shape != x.shape:
+            raise ValueError(f"radial must have the shape of circumferential {x.shape}, got "
+                             f"{r.shape}")
+        x = x - axis_tilt(x, r, phi, full_scale) * r
     if patch_angle is None:
         patch_angle = locate_patch(tt, x, phi)
     centre = _check_angle(patch_angle)
@@ -530,6 +543,32 @@ def estimate_contact_patch(t: Any, circumferential: Any, encoder_angle: Any, spe
         out.append(estimate_revolution(tt[a:b], x[a:b], psi, v[a:b], sample_rate_hz=fs,
                                        revolution=rev, full_scale=full_scale, config=cfg))
     return PatchEstimates.from_list(out, centre)
+
+
+def axis_tilt(circumferential: Any, radial: Any, encoder_angle: Any,
+              full_scale: float | None = None) -> float:
+    """sin τ of a circumferential axis tilted by τ toward the radial one: the least-squares
+    share of the radial reading in the circumferential one, c ≈ a + b·sin φ + d·cos φ +
+    sin τ·r, over the samples where both are finite and neither is clipped.
+
+    Gravity turns with the wheel (the harmonic terms), the radial reading ω²R off the
+    patch drops to ~0 on the chord with a spike at each edge, and the circumferential
+    lobes are odd about the patch centre where that drop is even: they hardly project on
+    it. 0 when the record has too few usable samples.
+    """
+    c = np.asarray(circumferential, dtype=float)
+    r = np.asarray(radial, dtype=float)
+    phi = np.asarray(encoder_angle, dtype=float)
+    use = np.isfinite(c) & np.isfinite(r) & np.isfinite(phi)
+    if full_scale is not None:
+        lim = 0.999 * float(full_scale)
+        use &= (np.abs(c) < lim) & (np.abs(r) < lim)
+    if np.count_nonzero(use) < 16:
+        return 0.0
+    p = phi[use]
+    a = np.stack([np.ones(p.size), np.sin(p), np.cos(p), r[use]], axis=1)
+    coef, *_ = np.linalg.lstsq(a, c[use], rcond=None)
+    return float(coef[3])
 
 
 def _check_angle(patch_angle: Any) -> float:

@@ -213,7 +213,10 @@ def test_reproduce_trailer_writes_the_json(tmp_path, capsys):
         assert isinstance(report[key], float), key
     assert report["sample_rate_hz"] == 1000.0
     assert report["sensor_realism"] == "paper"
+    assert report["tpms"] is False and report["radial_axis"] is False
     assert "validation" in capsys.readouterr().out
+    args = build_parser().parse_args(["reproduce", "trailer", "--tpms", "--radial-axis"])
+    assert args.tpms and args.radial_axis
 
 
 def test_ten_kilohertz_validation_is_within_two_percent():
@@ -285,3 +288,32 @@ def test_shipped_weights_regenerate_byte_for_byte(name, tmp_path, request):
 
     _, _, path = retrain_load(name, out=tmp_path / "w.npz")
     assert path.read_bytes() == shipped_path(name, 1000.0).read_bytes()
+
+
+def test_the_axis_tilt_is_read_from_the_radial_axis():
+    """axis_tilt recovers sin τ of a tilted circumferential axis from a run's two axes (the
+    installation's tilt set, 1°), and is 0 for an untilted one within the noise."""
+    import math
+
+    from estimators.contact_patch import axis_tilt
+
+    for tilt in (math.radians(1.0), math.radians(-0.5), 0.0):
+        rec = simulate_run("trailer", TestCondition(2000.0, 15 * MPH), 1, sample_rate_hz=1000.0,
+                           rng=np.random.default_rng(5), keep_samples=True,
+                           installation=(tilt, 0.3))
+        smp = rec.samples[0]
+        got = axis_tilt(smp.circumferential, smp.radial, smp.encoder_angle)
+        assert got == pytest.approx(math.sin(tilt), abs=0.1 * math.radians(1.0)), tilt
+    assert axis_tilt(np.zeros(4), np.zeros(4), np.zeros(4)) == 0.0  # too few samples
+
+
+def test_the_radial_axis_removes_a_tilted_sensors_failure():
+    """Seed 2019 installs the sensor 1.01° tilted: with the circumferential axis alone,
+    fewer than three in four validation revolutions pass and the 2 kN tests err by ~48 %
+    (1 kHz); with the radial axis read as well, every revolution passes and the
+    validation max is within the 1 kHz goal (3 %)."""
+    study = run_study("trailer", sample_rate_hz=1000.0, seed=2019, unrefined=False,
+                      kinds=("train", "validation"), radial_axis=True)
+    s = study.scores["validation"]
+    assert s["valid_fraction"] > 0.95
+    assert s["max_error_pct"] <= 3.0, s["max_error_pct"]

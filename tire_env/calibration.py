@@ -309,9 +309,11 @@ def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, directi
                  test: int = 0, keep_samples: bool = False,
                  realism: str | SensorRealism | None = DEFAULT_REALISM,
                  installation: tuple[float, float] | None = None,
-                 tpms_offset: float = 0.0) -> RunRecord:
+                 tpms_offset: float = 0.0, radial_axis: bool = False) -> RunRecord:
     """Emulate one run and estimate its per-revolution length parameters (and read the
-    TPMS at its start, with the sensor's fixed ``tpms_offset`` [Pa])."""
+    TPMS at its start, with the sensor's fixed ``tpms_offset`` [Pa]); with
+    ``radial_axis`` the estimator also reads the sensor's radial axis (the axis tilt's
+    share of it removed from the circumferential: ``contact_patch.axis_tilt``)."""
     veh = get_vehicle(vehicle)
     st = settings or CampaignSettings()
     tire = veh.tire
@@ -349,7 +351,8 @@ def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, directi
     idx = np.minimum(np.searchsorted(fix_t, smp.t, side="right") - 1, len(fix_t) - 1)
     v_meas = fix_v[np.maximum(idx, 0)]
     est = estimate_contact_patch(smp.t, smp.circumferential, smp.encoder_angle, v_meas,
-                                 sample_rate_hz=fs, full_scale=spec.full_scale, config=config)
+                                 sample_rate_hz=fs, full_scale=spec.full_scale, config=config,
+                                 radial=smp.radial if radial_axis else None)
     keep = np.arange(len(est)) >= st.settle_revolutions
     keep &= np.cumsum(keep) <= st.revolutions
     loads, lengths = [], []
@@ -450,7 +453,8 @@ def run_campaign(vehicle: str | VehicleParams, kind: str = "train", *,
                  settings: CampaignSettings | None = None, spec: AccelerometerSpec | None = None,
                  conditions: Sequence[TestCondition] | None = None,
                  config: PatchConfig | None = None, keep_samples: bool = False,
-                 realism: str | SensorRealism | None = DEFAULT_REALISM) -> Campaign:
+                 realism: str | SensorRealism | None = DEFAULT_REALISM,
+                 radial_axis: bool = False) -> Campaign:
     """Emulate a whole campaign: every test of :func:`test_matrix`, both directions.
 
     The seed is split with a SeedSequence: one child per campaign kind (so training and
@@ -488,7 +492,8 @@ def run_campaign(vehicle: str | VehicleParams, kind: str = "train", *,
             runs.append(simulate_run(veh, c, d, sample_rate_hz=fs, rng=drng, settings=st,
                                      spec=spec, mounting_angle=mounting, config=config, test=i,
                                      keep_samples=keep_samples, realism=real,
-                                     installation=installation, tpms_offset=tpms_offset))
+                                     installation=installation, tpms_offset=tpms_offset,
+                                     radial_axis=radial_axis))
     spec_used = (spec or default_accelerometer(veh, sample_rate_hz=fs)).replace(
         sample_rate_hz=fs, mounting_angle=mounting)
     return Campaign(veh.name, kind, fs, int(seed), realised, runs, st, spec_used, veh.tire,
@@ -618,23 +623,26 @@ def run_study(vehicle: str | VehicleParams = "trailer", *, sample_rate_hz: float
               kinds: Sequence[str] = KINDS, keep_samples: bool = False,
               unrefined: bool = True,
               realism: str | SensorRealism | None = DEFAULT_REALISM,
-              tpms: bool = False) -> Study:
+              tpms: bool = False, radial_axis: bool = False) -> Study:
     """Emulate the campaigns, train on the training one, score on all of them, with and
     without sub-sample refinement (the project's estimator and the paper's algorithm);
     with ``tpms``, the project's network also reads the TPMS pressure (the paper's does
     not) and is trained on the training matrix at each of :data:`TPMS_PRESSURES` (it is
-    scored on the nominal-pressure training campaign, as the two-input network)."""
+    scored on the nominal-pressure training campaign, as the two-input network). With
+    ``radial_axis`` every campaign's estimator reads the radial axis too (the unrefined
+    figures then see the corrected circumferential signal as well)."""
     t0 = time.perf_counter()
     camps = {k: run_campaign(vehicle, k, sample_rate_hz=sample_rate_hz, seed=seed,
                              settings=settings, keep_samples=keep_samples and k == "validation",
-                             realism=realism)
+                             realism=realism, radial_axis=radial_axis)
              for k in kinds}
     if tpms:  # the training matrix at each of TPMS_PRESSURES
         veh = get_vehicle(vehicle)
         conds = [dataclasses.replace(c, pressure=f * veh.tire.inflation_pressure)
                  for f in TPMS_PRESSURES for c in test_matrix(veh, "train", sample_rate_hz)]
         across = run_campaign(veh, "train", sample_rate_hz=sample_rate_hz, seed=seed,
-                              settings=settings, conditions=conds, realism=realism)
+                              settings=settings, conditions=conds, realism=realism,
+                              radial_axis=radial_axis)
         net = train_on_campaign(across, refined=True, tpms=True, **TPMS_TRAINING)
     else:
         net = train_on_campaign(camps["train"], refined=True, **PROJECT_TRAINING)
@@ -679,12 +687,15 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
                       plots_dir: str | Path | None = None, sweep_rates: Sequence[float] = SWEEP_RATES,
                       settings: CampaignSettings | None = None,
                       realism: str | SensorRealism | None = DEFAULT_REALISM, fmt: str = "png",
-                      dpi: int | None = None, tpms: bool = False) -> dict[str, Any]:
+                      dpi: int | None = None, tpms: bool = False,
+                      radial_axis: bool = False) -> dict[str, Any]:
     """The paper's trailer study end to end; returns the JSON-ready report.
 
     With ``tpms``, the project's network reads the TPMS pressure as its third input
     (:mod:`tire_env.sensors.tpms`; the paper's algorithm, the "no refinement" figures,
-    still has two inputs).
+    still has two inputs). With ``radial_axis``, the estimator reads the triaxial
+    sensor's radial axis too and removes the axis tilt's share of it
+    (:func:`estimators.contact_patch.axis_tilt`).
 
     With ``plots_dir``, also the Fig. 11-style error histograms, a Fig. 6-style
     revolution, the length parameter against the load, and the error-versus-sample-rate
@@ -693,12 +704,14 @@ def reproduce_trailer(*, sample_rate_hz: float = 1000.0, seed: int = DEFAULT_SEE
     t0 = time.perf_counter()
     real = get_realism(realism)
     study = run_study("trailer", sample_rate_hz=sample_rate_hz, seed=seed, settings=settings,
-                      keep_samples=plots_dir is not None, realism=real, tpms=tpms)
+                      keep_samples=plots_dir is not None, realism=real, tpms=tpms,
+                      radial_axis=radial_axis)
     s, su = study.scores, study.scores_unrefined
     report: dict[str, Any] = {
         "vehicle": "trailer",
         "sensor_realism": real.name,
         "tpms": bool(tpms),
+        "radial_axis": bool(radial_axis),
         "sample_rate_hz": float(sample_rate_hz),
         "seed": int(seed),
         "train_max_error_pct": s["train"]["max_error_pct"],
@@ -864,6 +877,7 @@ def format_report(report: dict[str, Any]) -> str:
     lines = [f"trailer campaign at {report['sample_rate_hz']:g} Hz, seed {report['seed']}, "
              f"sensor {report.get('sensor_realism', DEFAULT_REALISM)!r}"
              f"{', network with the TPMS pressure input' if report.get('tpms') else ''}"
+             f"{', tilt removed with the radial axis' if report.get('radial_axis') else ''}"
              f" (paper, 1 kHz: training < 4 %, validation < 9 %; 'no refinement' is the "
              f"paper's own algorithm)",
              f"{'data set':16s}{'tests':>6s}{'max %':>9s}{'mean %':>9s}{'p95 rev %':>11s}"
