@@ -103,8 +103,8 @@ def read_samples_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 def estimate_from_csv(path: str | Path, *, sample_rate_hz: float | None = None,
                       network: LoadNetwork | None = None, patch_angle: float | None = None,
-                      full_scale: float | None = None, config: PatchConfig | None = None
-                      ) -> dict[str, Any]:
+                      full_scale: float | None = None, config: PatchConfig | None = None,
+                      radial_axis: bool = False) -> dict[str, Any]:
     """Length parameter (and load, with a network) of every revolution in a CSV.
 
     Args:
@@ -114,6 +114,8 @@ def estimate_from_csv(path: str | Path, *, sample_rate_hz: float | None = None,
         patch_angle: encoder angle of the contact centre [rad] (default: located).
         full_scale: the sensor's saturation level [m/s^2], to flag clipped peaks.
         config: estimator settings.
+        radial_axis: read the file's ``radial`` column too and remove the axis tilt's
+            share of it (:func:`~estimators.contact_patch.axis_tilt`).
 
     Returns:
         ``{"sample_rate_hz", "patch_angle", "revolutions": [...]}``, one dictionary per
@@ -131,9 +133,13 @@ def estimate_from_csv(path: str | Path, *, sample_rate_hz: float | None = None,
         sample_rate_hz = 1.0 / float(np.median(dt))
     if network is not None:
         network.check_compatible(sample_rate_hz=sample_rate_hz)
+    if radial_axis and "radial" not in d:
+        raise ValueError(f"radial_axis=True needs a 'radial' column; samples file "
+                         f"{str(path)!r} has {sorted(d)}")
     est = estimate_contact_patch(t, d["circumferential"], d["encoder_angle"], d["speed"],
                                  sample_rate_hz=sample_rate_hz, patch_angle=patch_angle,
-                                 full_scale=full_scale, config=config)
+                                 full_scale=full_scale, config=config,
+                                 radial=d["radial"] if radial_axis else None)
     rows = []
     reasons = est.reasons
     for k in range(len(est)):

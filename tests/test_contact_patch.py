@@ -314,10 +314,23 @@ def test_csv_round_trip_gives_the_same_estimates(tmp_path):
     assert res["sample_rate_hz"] == pytest.approx(1000.0, rel=1e-6)
     lengths = [r["length"] for r in res["revolutions"]]
     assert np.allclose(lengths, est.length, rtol=1e-9)
+    # with the radial column read: the same as the record estimate with the radial axis
+    with_radial = estimate_contact_patch(smp.t, smp.circumferential, smp.encoder_angle, v,
+                                         sample_rate_hz=1000.0, radial=smp.radial)
+    res = estimate_from_csv(path, radial_axis=True)
+    assert np.allclose([r["length"] for r in res["revolutions"]], with_radial.length,
+                       rtol=1e-9)
     bad = tmp_path / "bad.csv"
     bad.write_text("t,circumferential,speed\n0,1,2\n")
     with pytest.raises(ValueError, match="encoder_angle"):
         read_samples_csv(bad)
+    plain = write_samples_csv(tmp_path / "plain.csv", smp.t, smp.circumferential,
+                              smp.encoder_angle, v)
+    with pytest.raises(ValueError, match="radial"):
+        estimate_from_csv(plain, radial_axis=True)
+    with pytest.raises(ValueError, match="radial must have the shape"):
+        estimate_contact_patch(smp.t, smp.circumferential, smp.encoder_angle, v,
+                               sample_rate_hz=1000.0, radial=smp.radial[:-1])
 
 
 def test_steady_braking_uses_the_speed_at_the_patch():
