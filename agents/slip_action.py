@@ -55,7 +55,9 @@ from agents.classical import PIDSlip, brake_lead
 BUILD_UNTIL = 0.5
 """The share of the slip target at which a stop's brake-pressure build ends and the slip
 loop takes over (:class:`SlipLoop`): until the estimated slip first reaches it, the loop
-commands the full brake and the modulator builds at its rate limit."""
+commands the full brake and the modulator builds at its rate limit. (On the policy
+shipped before the build, 0.5 and 0.8 gave every scenario of the default suite within
+0.004 of each other, dry → ice from 50 km/h 0.911 and 0.910.)"""
 LOOP_GAINS = (1.0, 10.0)
 """(K_p, K_i) of the inner loop: the oracle's (:class:`agents.classical.Oracle`)."""
 SLIP_RANGE = (0.005, 0.30)
@@ -95,7 +97,7 @@ class SlipLoop:
             from then on. Why: the loop's feed-forward is the friction force the wheel
             makes now, ~0 at the onset, so without the build the brake rises at about
             half the modulator's rate over the first ~50 ms (dry asphalt from 50 km/h,
-            the shipped policy: 137, 312, 542 N·m after 10, 20, 30 ms, against 250, 500,
+            the policy shipped before: 137, 312, 542 N·m after 10, 20, 30 ms, against 250, 500,
             750 N·m at the rate limit), and a μ-jump early in the stop starts from a higher
             speed (measured in docs/controllers-and-rl.md, "The slip action mode").
     """
