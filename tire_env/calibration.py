@@ -370,7 +370,8 @@ def simulate_run(vehicle: str | VehicleParams, condition: TestCondition, directi
         load=np.array(loads), true_length=np.array(lengths), valid=est.valid[keep],
         reason=[r for r, k in zip(est.reasons, keep, strict=True) if k],
         mean_load=float(np.mean(fz)), mean_speed=float(np.mean(v)),
-        tpms=float(read_pressure(p_gauge, tpms_offset)), samples=(smp, v_meas, est) if keep_samples else None)
+        tpms=float(read_pressure(p_gauge, tpms_offset)),
+        samples=(smp, v_meas, est) if keep_samples else None)
 
 
 # --- campaigns ---------------------------------------------------------------------------
@@ -518,12 +519,10 @@ def training_points(campaign: Campaign, *, refined: bool = True, block: int = 5
                                    "test": []}
     for i in range(len(campaign.conditions)):
         per_dir = []
-        runs = []
         for d in (1, -1):
             run = next(r for r in campaign.runs if r.test == i and r.direction == d)
-            runs.append(run)
             m = run.valid
-            per_dir.append((getattr(run, key)[m], run.speed[m], run.load[m]))
+            per_dir.append((getattr(run, key)[m], run.speed[m], run.load[m], run.tpms))
         if any(len(p[0]) < MIN_VALID_FRACTION * campaign.settings.revolutions for p in per_dir):
             continue
         nb = min(len(p[0]) for p in per_dir) // block
@@ -532,7 +531,7 @@ def training_points(campaign: Campaign, *, refined: bool = True, block: int = 5
             out["length"].append(float(np.mean([_centre(refined)(p[0][sl]) for p in per_dir])))
             out["speed"].append(float(np.mean([np.mean(p[1][sl]) for p in per_dir])))
             out["load"].append(float(np.mean([np.mean(p[2][sl]) for p in per_dir])))
-            out["pressure"].append(float(np.mean([r.tpms for r in runs])))
+            out["pressure"].append(float(np.mean([p[3] for p in per_dir])))
             out["test"].append(i)
     return {k: np.array(v) for k, v in out.items()}
 

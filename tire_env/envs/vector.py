@@ -718,10 +718,7 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         """Bytes held by the batch's big buffers (noise drawn ahead, sample pool)."""
         total = 0
         if self.estimate:
-            streams = [self._tire_noise, self._accel_noise, self._torque_noise]
-            if not self._real.ideal:
-                streams.append(self._real_stream)
-            total += sum(s.nbytes for s in streams)
+            total += sum(s.nbytes for s in self._streams)
             total += self.pipeline.tracker._pool.nbytes
         return total
 

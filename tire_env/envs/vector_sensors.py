@@ -94,6 +94,8 @@ class _VectorSensors:
             self._vib_fresh = np.ones(n, dtype=bool)
             self._vib_rho = vibration_pole(spec.bandwidth, spec.sample_rate_hz)
             self._vib_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        self._streams = [self._tire_noise, self._accel_noise, self._torque_noise] + (
+            [] if self._real.ideal else [self._real_stream])  # what memory_bytes counts
         self._accel_params = sens.accel_params
         self._torque_params = sens.torque_params
         self._noise_scale = sens.noise
