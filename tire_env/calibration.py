@@ -91,8 +91,9 @@ max 7.7 % against 1.9 % with 1e-3 at seed 2016)."""
 TPMS_PRESSURES = (0.9, 1.0, 1.1)
 """Set pressures of the TPMS network's training campaign, × the tire's nominal: the
 training matrix at each (a network with a pressure input is trained across pressures;
-±10 % covers a tire between its checks, which lose ~1–2 % a month, and the warm-up of a
-drive, ~+10 % from cold). The validation and generalization campaigns stay at the nominal
+±10 % covers a tire between monthly checks, losing about 1 psi a month, ~3 % of a car
+tire's 33–35 psi, and the warm-up of a drive, 2–4 psi above the cold pressure: NHTSA's
+consumer guidance on tire pressure, "TireWise"). The validation and generalization campaigns stay at the nominal
 pressure, with the sensor's drifts."""
 
 TPMS_TRAINING: dict[str, Any] = {"block": 5, "weight_decay": 1e-4}
