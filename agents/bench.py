@@ -10,10 +10,12 @@ Figures (env steps per second unless named otherwise; keys of the JSON):
 * ``cartpole_single_steps_per_s`` — ``gym.make("CartPole-v1")``, random actions.
 * ``cartpole_vector_1024_steps_per_s`` — Gymnasium's native vector CartPole, N = 1024.
 * ``single_{estimated,true}_steps_per_s`` — ``gym.make("tire_env/ABS-v0")``.
-* ``vector_{N}_{estimated,true}_steps_per_s`` — the native batched ABS env.
+* ``vector_{N}_{estimated,true}_steps_per_s`` — the native batched ABS env, on its
+  default threads (one per core, ``num_threads``).
 * ``physics_ceiling_4096_steps_per_s`` — only the physics kernel
-  (:func:`tire_env.core.wheel.advance_batch`) on 4096 wheels, ten physics steps per env
-  step: what the batched env cannot beat.
+  (:func:`tire_env.core.wheel.advance_rows`) on 4096 wheels, ten physics steps per env
+  step, on the env's threads: what the batched env cannot beat.
+* ``meta.threads`` — the threads the batched env uses on this machine.
 * ``first_step_{cold,warm}_s`` — wall time of a fresh interpreter that imports tire_env,
   makes the default env, resets it and takes one step [s]: cold with an empty numba cache
   (every kernel compiles, as on a machine's first import), warm with the cache filled.
@@ -141,11 +143,13 @@ def measure(name: str, quick: bool = False) -> dict[str, float]:
 
 def _physics_ceiling(batch: int, min_time: float) -> float:
     """Control steps of ``batch`` wheels through the physics kernel alone (ten 1 ms
-    substeps each, what the native vector env's physics runs), no sensors or estimators."""
+    substeps each, what the native vector env's physics runs, on its threads), no sensors
+    or estimators."""
     import numpy as np
 
     from tire_env.core import wheel as kw
     from tire_env.core.layout import friction_constants
+    from tire_env.envs._vector_parts import _check_num_threads, _Threads
     from tire_env.physics.wheel import WheelModel, initial_state, wheel_constants
     from tire_env.surfaces import get_surface
 
@@ -160,11 +164,16 @@ def _physics_ceiling(batch: int, min_time: float) -> float:
     out = np.zeros((7, batch))
     rec = np.zeros((5, 0, 0))
 
+    threads = _Threads(_check_num_threads(None))
+    ranges = threads.ranges(batch)
+
     def control_step() -> None:
-        kw.advance_batch(st, out, c, fc, brake, drive, fz_in, 10, rec)
+        threads.map(lambda lh: kw.advance_rows(st, out, c, fc, brake, drive, fz_in, 10, rec,
+                                               *lh), ranges)
 
     control_step()
     n, dt = _timed_loop(control_step, 5, min_time)
+    threads.close()
     return batch * n / dt
 
 
@@ -266,6 +275,13 @@ def _child_env() -> dict[str, str]:
     return env
 
 
+def _vector_threads() -> int:
+    """Threads the batched env uses by default here (``num_threads=None``)."""
+    from tire_env.envs._vector_parts import _check_num_threads
+
+    return _check_num_threads(None)
+
+
 def run_child(name: str, quick: bool, timeout: float = 900.0) -> dict[str, float]:
     """Measure one figure in a fresh interpreter; returns its figures."""
     if name.startswith("first_step_"):
@@ -298,6 +314,7 @@ def run(quick: bool = False, ppo: bool = True, names: Sequence[str] | None = Non
     _ratios(out)
     out["meta"] = {"quick": quick, "python": platform.python_version(),
                    "machine": platform.machine(), "cpus": os.cpu_count(),
+                   "threads": _vector_threads(),
                    "wall_time_s": time.perf_counter() - t0,
                    "ppo_hyperparams": {str(n): ppo_hyperparams(n) for n in (1, *PPO_SIZES)}
                    if ppo else {}}

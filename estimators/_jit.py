@@ -25,9 +25,14 @@ JIT = _numba is not None and not _numba.config.DISABLE_JIT
 """True when the kernels are compiled (numba importable and not disabled)."""
 
 
-def njit(fn: Callable[..., Any]) -> Callable[..., Any]:
+def njit(fn: Callable[..., Any] | None = None, *, inline: bool = False) -> Any:
     """Compile ``fn`` with ``numba.njit(cache=True, nogil=True)``, or return it unchanged
-    where numba is missing (numba itself honours ``NUMBA_DISABLE_JIT``)."""
+    where numba is missing (numba itself honours ``NUMBA_DISABLE_JIT``). ``inline=True``
+    (as ``@njit(inline=True)``) has numba inline the function into its compiled callers:
+    for the small per-sample helpers that a kernel calls in its innermost loop, where a
+    call costs more than the arithmetic."""
+    if fn is None:
+        return lambda f: njit(f, inline=inline)
     if _numba is None:  # pragma: no cover
         return fn
-    return _numba.njit(cache=True, nogil=True)(fn)
+    return _numba.njit(cache=True, nogil=True, inline="always" if inline else "never")(fn)

@@ -443,18 +443,24 @@ def test_output_noise_draws_the_same_however_the_run_is_cut():
         IntelligentTire(TRAILER, spec, noise_draw="fast")
 
 
-@pytest.mark.parametrize("dropout", [0.0, 0.05])
-def test_circumferential_axis_alone_has_the_numbers_of_all_three(dropout):
+@pytest.mark.parametrize("dropout, realism, tilt", [(0.0, None, 0.0), (0.05, None, 0.0),
+                                                    (0.0, "paper", None),
+                                                    (0.0, "paper", 0.02)])
+def test_circumferential_axis_alone_has_the_numbers_of_all_three(dropout, realism, tilt):
     """axes="circumferential" (the envs' sensor) skips radial and lateral; its
     circumferential samples and encoder readings are those of axes="all" to the last bit,
-    in the single-wheel control-step path (10 physics steps a call), in the general path
-    (a whole run in one call) and over a batch of wheels."""
+    in the single-wheel control-step path (10 physics steps a call: without dropouts the
+    compiled kernel of core.accelerometer, against the numpy path of axes="all"), in the
+    general path (a whole run in one call) and over a batch of wheels; with the error
+    sources too (a drawn and a large installed tilt)."""
     t, ang, w, a, fz = _states(speed=20.0, duration=0.6, decel=25.0)
     hub = np.gradient(20.0 - 25.0 * t)
     spec = AccelerometerSpec(sample_rate_hz=1000.0, dropout_probability=dropout)
 
     def pair():
-        return [IntelligentTire(TRAILER, spec, rng=4, noise_draw="output", axes=axes)
+        return [IntelligentTire(TRAILER, spec, rng=4, noise_draw="output", axes=axes,
+                                realism=realism,
+                                installation=None if tilt is None else (tilt, 0.3))
                 for axes in ("all", "circumferential")]
 
     def same(full, circ):

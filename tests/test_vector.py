@@ -270,22 +270,30 @@ def test_pickled_env_continues_identically() -> None:
 
 
 
-def test_sensing_in_slices_of_wheels_gives_the_same_numbers(monkeypatch) -> None:
-    """A large batch is sensed in slices of _SENSE_ROWS wheels; slices of 3 out of 8 give
-    every observation bit for bit as one slice does (paper sensor, a μ-jump road)."""
-    from tire_env.envs import vector_sensors
+@pytest.mark.parametrize("road", [Road.mu_jump("dry_asphalt", "snow", 4.0), None])
+def test_slices_and_threads_give_the_same_numbers(monkeypatch, road) -> None:
+    """A large batch is sensed in slices of _SENSE_ROWS wheels and stepped by num_threads
+    threads on ranges of at least SHARD_ROWS wheels; slices of 3 out of 8 wheels, over
+    three threads with ranges of 2, give every observation and info bit for bit as one
+    slice on one thread does (paper sensor; a μ-jump road, which steps the physics
+    substep by substep, and a uniform one)."""
+    from tire_env.envs import _vector_parts, vector_sensors
 
-    road = Road.mu_jump("dry_asphalt", "snow", 4.0)
     a = np.linspace(-0.9, 0.9, 8, dtype=np.float32).reshape(8, 1)
     runs = []
-    for rows in (vector_sensors._SENSE_ROWS, 3):
+    for rows, threads, shard in ((vector_sensors._SENSE_ROWS, 1, 1024), (3, 3, 2)):
         monkeypatch.setattr(vector_sensors, "_SENSE_ROWS", rows)
-        env = make_vec("tire_env/ABS-v0", 8, initial_speed=(8.0, 25.0))
-        obs, _ = env.reset(seed=11, options={"road": road})
+        monkeypatch.setattr(_vector_parts, "SHARD_ROWS", shard)
+        env = make_vec("tire_env/ABS-v0", 8, initial_speed=(8.0, 25.0), num_threads=threads)
+        assert len(env._threads.ranges(8)) == (1 if threads == 1 else 3)
+        obs, _ = env.reset(seed=11, options=None if road is None else {"road": road})
         out = [obs]
         for _ in range(40):
-            out.append(env.step(a)[0])
-        runs.append(np.array(out))
+            o, r, _te, _tr, info = env.step(a)
+            out += [o, r[:, None], info["estimated"]["normal_load"][:, None],
+                    info["true"]["speed"][:, None]]
+        env.close()
+        runs.append(np.concatenate(out, axis=1))
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
@@ -316,6 +324,12 @@ def test_noise_drawn_ahead_stays_within_its_budget() -> None:
 def test_bad_num_envs(num_envs: object) -> None:
     with pytest.raises(ValueError, match="num_envs"):
         ABSVectorEnv(num_envs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("num_threads", [0, -2, 1.5, True, "2"])
+def test_bad_num_threads(num_threads: object) -> None:
+    with pytest.raises(ValueError, match="num_threads"):
+        ABSVectorEnv(2, num_threads=num_threads)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize(("kw", "name"), [

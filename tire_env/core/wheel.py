@@ -208,8 +208,17 @@ def advance_batch(s: np.ndarray, o: np.ndarray, c: np.ndarray, fc: np.ndarray,
     (N, 5), commands and ``fz_in`` (N,). ``rec`` of shape (5, N, n + 1) receives at
     [:, i, k + 1] wheel i's angle, ω, a, a_x and wheel torque after step k (the vector
     env's sensor records); a (5, 0, 0) array records nothing."""
+    advance_rows(s, o, c, fc, brake_cmd, drive_cmd, fz_in, n, rec, 0, s.shape[1])
+
+
+@njit
+def advance_rows(s: np.ndarray, o: np.ndarray, c: np.ndarray, fc: np.ndarray,
+                 brake_cmd: np.ndarray, drive_cmd: np.ndarray, fz_in: np.ndarray, n: int,
+                 rec: np.ndarray, lo: int, hi: int) -> None:
+    """:func:`advance_batch` for the wheels lo..hi−1 only (the vector env's threads each
+    take a range)."""
     keep = rec.shape[1] > 0
-    for i in range(s.shape[1]):
+    for i in range(lo, hi):
         ci, fi = c[i], fc[i]
         v, w, u, brake, drive, x, ax, angle = (s[0, i], s[1, i], s[2, i], s[3, i], s[4, i],
                                                s[5, i], s[6, i], s[7, i])

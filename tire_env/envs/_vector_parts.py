@@ -5,10 +5,14 @@ schedule by step index (:class:`_Schedule`), the per-env noise drawn ahead in bl
 
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from tire_env.core.accelerometer import Pattern, pattern
 from tire_env.envs.sensing import ENCODER_COUNTS
 from tire_env.metrics import SPEED_GRID, _peak_table
 from tire_env.physics.wheel import _FrictionArrays
@@ -71,6 +75,62 @@ MAX_NUM_ENVS = 1 << 20
 this is already ~GBs; beyond it numpy's MemoryError would be the message)."""
 
 
+def _check_num_threads(num_threads: Any) -> int:
+    """``num_threads`` of a vector env: None (one per core this process may use, at most
+    :data:`MAX_THREADS`) or a positive integer."""
+    if num_threads is None:
+        cores = os.process_cpu_count() if hasattr(os, "process_cpu_count") else (
+            len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count())
+        return max(1, min(MAX_THREADS, cores or 1))
+    if isinstance(num_threads, bool) or not isinstance(num_threads, int | np.integer) \
+            or num_threads < 1:
+        raise ValueError(f"num_threads must be None or a positive integer, got {num_threads!r}")
+    return int(num_threads)
+
+
+MAX_THREADS = 8
+"""Most threads a vector env uses by default (``num_threads=None``)."""
+
+SHARD_ROWS = 1024
+"""Fewest wheels a thread gets: below it, one thread does the whole batch (a thread's
+hand-over costs about what 1 024 wheels' physics step does)."""
+
+
+class _Threads:
+    """The vector env's worker threads: they run the compiled kernels (which release the
+    GIL) on disjoint ranges of wheels. Each wheel's numbers do not depend on the split."""
+
+    def __init__(self, count: int) -> None:
+        self.count = count
+        self._pool: ThreadPoolExecutor | None = None
+
+    def ranges(self, n: int) -> list[tuple[int, int]]:
+        """[lo, hi) ranges of n wheels, one per thread used (contiguous, in order)."""
+        k = max(1, min(self.count, n // SHARD_ROWS))
+        cuts = [n * i // k for i in range(k + 1)]
+        return list(zip(cuts[:-1], cuts[1:], strict=True))
+
+    def map(self, fn: Callable[[Any], Any], items: list[Any]) -> list[Any]:
+        """[fn(item) for item in items], the items spread over the threads."""
+        if self.count == 1 or len(items) < 2:
+            return [fn(x) for x in items]
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.count, thread_name_prefix="tire_env")
+        return list(self._pool.map(fn, items))
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {"count": self.count}  # (the pool is made again on first use)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.count = state["count"]
+        self._pool = None
+
+
 def _check_num_envs(num_envs: Any) -> int:
     if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or not (
             1 <= num_envs <= MAX_NUM_ENVS):
@@ -104,6 +164,10 @@ class _Group(NamedTuple):
     decay_out: np.ndarray
     last_row: np.ndarray
     zoh: np.ndarray
+    pattern: Pattern
+    """the same for the accelerometer kernel (:func:`tire_env.core.accelerometer.pattern`)"""
+    a_n: float
+    """the lag's decay over the step's internal samples"""
 
 
 class _Schedule:
@@ -170,7 +234,9 @@ class _Schedule:
                 gid = len(self.groups)
                 self._keys[key] = gid
                 self.groups.append(_Group(n_int, first_out, n_out, h_phi, h_w, lin, dif,
-                                          mats[0], mats[1], mats[2], zoh))
+                                          mats[0], mats[1], mats[2], zoh,
+                                          pattern(h_phi, h_w, lin, dif, mats[0]),
+                                          tire._a ** n_int))
             gids.append(gid)
             outs.append(out_j)
         width = max(len(o) for o in outs)
@@ -209,6 +275,22 @@ class _Stream:
         self.ptr[i] = 0
         self.fill[i] = 0
 
+    def ensure(self, count: int) -> None:
+        """Room for ``count`` values a row (grown here, so that :meth:`reserve` and
+        :meth:`take` of disjoint rows can then run in several threads)."""
+        cap = self.buf.shape[1]
+        if count > cap:
+            grown = np.zeros((self.buf.shape[0], count * 4))
+            grown[:, :cap] = self.buf
+            self.buf = grown
+
+    def reserve(self, rows: np.ndarray, count: int) -> None:
+        """Make the next ``count`` values of each row's generator ready in ``buf`` from
+        ``ptr`` on (a kernel reads them there and advances ``ptr``)."""
+        short = rows[self.ptr[rows] + count > self.fill[rows]]
+        if short.size:
+            self._refill(short, count)
+
     def take(self, rows: np.ndarray, count: int) -> np.ndarray:
         """The next ``count`` values of each row's generator (R, count)."""
         short = rows[self.ptr[rows] + count > self.fill[rows]]
@@ -224,13 +306,9 @@ class _Stream:
         return out
 
     def _refill(self, rows: np.ndarray, count: int) -> None:
-        cap = self.buf.shape[1]
-        if count > cap:
-            grown = np.zeros((self.buf.shape[0], count * 4))
-            grown[:, :cap] = self.buf
-            self.buf = grown
-            cap = self.buf.shape[1]
+        self.ensure(count)
         buf = self.buf
+        cap = buf.shape[1]
         ptr, fill = self.ptr[rows].tolist(), self.fill[rows].tolist()
         for i, p, f in zip(rows.tolist(), ptr, fill, strict=True):
             row = buf[i]

@@ -80,7 +80,9 @@ from tire_env.envs._vector_parts import (
     MAX_NUM_ENVS,
     _accumulated,
     _check_num_envs,
+    _check_num_threads,
     _Roads,
+    _Threads,
 )
 from tire_env.envs.base import SPEED_SCALE, WHEEL_ACCEL_SCALE, WheelEnv
 from tire_env.envs.sensing import OFF_ESTIMATE
@@ -123,6 +125,9 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
             limit only).
         autoreset_mode: ``AutoresetMode`` (or its value): NEXT_STEP (default), SAME_STEP
             or DISABLED.
+        num_threads: threads that step the wheels' physics and sensors, each a range of
+            at least 1 024 wheels (None: one per core the process may use, at most 8).
+            The numbers do not depend on it.
         **kwargs: the single env's keywords (``tire_env/ABS-v0`` docstring).
     """
 
@@ -132,8 +137,9 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-                 **kwargs: Any) -> None:
+                 num_threads: int | None = None, **kwargs: Any) -> None:
         self.num_envs = n = _check_num_envs(num_envs)
+        self._threads = _Threads(_check_num_threads(num_threads))
         if max_episode_steps is not None and (
                 isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
                 or max_episode_steps < 1):
@@ -152,7 +158,7 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         if unknown:
             raise ValueError(f"unknown or unsupported keyword(s) {unknown} for "
                              f"{type(self).__name__}; it takes {sorted(allowed)} and num_envs, "
-                             f"max_episode_steps, autoreset_mode")
+                             f"max_episode_steps, autoreset_mode, num_threads")
         for name, bad, why in (("world", "multibody", "the pymunk world steps one body at a "
                                 "time"), ("gnss", True, "GNSS aiding runs the full filter "
                                           "sample by sample")):
@@ -567,13 +573,17 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         if self.estimate:
             rec[:, :, 0] = rec[:, :, -1]
         roads = self._roads
+        ranges = self._threads.ranges(n)
+
+        def run(fc: np.ndarray, steps: int, r: np.ndarray) -> None:
+            self._threads.map(lambda lh: kw.advance_rows(st, out, self._C, fc, b, d,
+                                                         self._fz_in, steps, r, *lh), ranges)
         if roads.uniform:
-            kw.advance_batch(st, out, self._C, self._FC, b, d, self._fz_in, self.substeps, rec)
+            run(self._FC, self.substeps, rec)
         else:
             for k in range(self.substeps):
                 fc = friction_constants(roads.friction(roads.segment(st[5])))
-                kw.advance_batch(st, out, self._C, fc, b, d, self._fz_in, 1,
-                                 rec[:, :, k:k + 2] if self.estimate else rec)
+                run(fc, 1, rec[:, :, k:k + 2] if self.estimate else rec)
         self._set_arrays(st, out)
 
     @property
@@ -712,6 +722,7 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         return self.call(name)
 
     def close_extras(self, **kwargs: Any) -> None:
+        self._threads.close()
         self._tmpl.close()
 
     def memory_bytes(self) -> int:

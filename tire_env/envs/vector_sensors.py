@@ -12,25 +12,20 @@ import math
 import numpy as np
 
 from estimators.batch import BatchEstimatorPipeline
+from tire_env.core import accelerometer as ka
 from tire_env.envs._vector_parts import (
     _Group,
     _Schedule,
     _Stream,
 )
 from tire_env.sensors.encoder import back_fill, mt_speed
-from tire_env.sensors.intelligent_tire import (
-    _liner,
-    adc_read,
-    ar1,
-    patch_half_angle,
-    unit_ar1,
-)
 from tire_env.sensors.realism import (
+    SHIFT_SPEED,
+    VIBRATION_SPEED,
     Constants,
     draw_constants,
-    in_patch,
     patch_of,
-    sensed_patch,
+    sensed_scale,
     texture_of,
     tire_vibration_factor,
     vibration_pole,
@@ -56,12 +51,7 @@ class _VectorSensors:
         self._sched = _Schedule(self.vehicle, spec, self.substeps, self.dt,
                                 self._tmpl.sensor_rate_hz)
         tire = self._sched._tire
-        self._edge = tire.edge_length
-        self._a = tire._a
         self._sigma_int = tire._sigma_int
-        self._ar = tire._ar
-        self._adc_consts = tire._adc
-        self._ar_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self._mount = spec.mounting_angle
         if spec.dropout_probability > 0.0:  # pragma: no cover - no env keyword sets it
             raise ValueError("accelerometer dropouts are not supported by the vector env")
@@ -81,21 +71,24 @@ class _VectorSensors:
         share = _NOISE_BYTES / (8 * n * sum(math.sqrt(c) for c in per))
         steps = [int(min(_NOISE_BLOCK, max(4, share / math.sqrt(max(c, 1))))) for c in per]
         self._tire_noise = _Stream(n, steps[0] * n_out)
-        self._noise_e = np.zeros(n)  # circumferential noise at the last output sample
-        self._noise_fresh = np.ones(n, dtype=bool)  # no output sample yet
         self._accel_noise = _Stream(n, steps[1] * n_out)
         self._torque_noise = _Stream(n, steps[2] * n_out)
-        # the sensor's error sources (IntelligentTire._contour / _vibration, per env)
-        if not self._real.ideal:
-            self._real_stream = _Stream(n, steps[3] * (n_int + n_out))
-            self._real_c = np.zeros((4, n))  # Constants per env, one row per field
-            self._real_patch = patch_of(self.vehicle.tire)
-            self._vib_e = np.zeros(n)  # vibration AR(1) state (IntelligentTire._vibration)
-            self._vib_fresh = np.ones(n, dtype=bool)
-            self._vib_rho = vibration_pole(spec.bandwidth, spec.sample_rate_hz)
-            self._vib_mats: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+        # the sensor's error sources (IntelligentTire._contour / _vibration, per env): the
+        # jitter and the vibration take their normals from one stream
+        self._real_stream = _Stream(n, 0 if self._real.ideal else steps[3] * (n_int + n_out))
+        self._real_c = np.zeros((4, n))  # Constants per env, one row per field
+        self._real_patch = patch_of(self.vehicle.tire)
         self._streams = [self._tire_noise, self._accel_noise, self._torque_noise] + (
             [] if self._real.ideal else [self._real_stream])  # what memory_bytes counts
+        # the accelerometer kernel's constants and per-wheel state (core.accelerometer)
+        vib_band = spec.bandwidth
+        self._sc = ka.sensor_constants(
+            self.vehicle.tire, spec, self._real, tire.edge_length, tire._sigma_int, tire._ar,
+            self._sched.first_lag, vibration_pole(vib_band, spec.sample_rate_hz),
+            float(vibration_rms(self._real, vib_band, VIBRATION_SPEED, 1.0)), SHIFT_SPEED,
+            VIBRATION_SPEED, tire._adc, spec.gravity)
+        self._sst = np.zeros((len(ka.WHEEL_FIELDS), n))
+        self._sst[[ka.W_NOISE_FRESH, ka.W_VIB_FRESH, ka.W_FACTOR, ka.W_TCOS, ka.W_TEXTURE]] = 1.0
         self._accel_params = sens.accel_params
         self._torque_params = sens.torque_params
         self._noise_scale = sens.noise
@@ -121,13 +114,17 @@ class _VectorSensors:
                 const_rng, stream_rng = g[0].spawn(1)[0].spawn(2)
                 self._real_c[:, i] = draw_constants(self._real, const_rng)
                 self._real_stream.reset(i, stream_rng)
-                self._vib_fresh[i] = True
-            self._noise_fresh[i] = True
             # ChassisAccelerometer.reset draws its bias first
             self._bias[i] = float(g[1].normal(0.0, ap.bias_std * sc)) \
                 if ap.bias_std * sc > 0 else 0.0
             self._accel_noise.reset(i, g[1])
             self._torque_noise.reset(i, g[2])
+        st = self._sst
+        st[ka.W_NOISE_FRESH, idx] = 1.0
+        st[ka.W_VIB_FRESH, idx] = 1.0
+        if not self._real.ideal:
+            st[ka.W_TCOS, idx] = np.cos(self._real_c[2, idx])
+            st[ka.W_TSIN, idx] = np.sin(self._real_c[2, idx])
         s = self.state
         rec = self._rec
         rec["angle"][idx, -1] = s.angle[idx]
@@ -149,108 +146,68 @@ class _VectorSensors:
         uniq = np.unique(gids)
         groups = [(self._sched.groups[g], np.flatnonzero(gids == g) if uniq.size > 1
                    else np.arange(self.num_envs)) for g in uniq.tolist()]
-        m = self._sched.m
+        st = self._sst
+        st[ka.W_FIRST] = n_prev == 0
         real = not self._real.ideal
-        if real and self._real.vibration_density:
-            names = self._roads.surface_names(self._roads.segment(self.state.x))
-            uniq, inv = np.unique(names, return_inverse=True)  # a few surfaces, N wheels
-            self._texture = np.array([texture_of(nm) for nm in uniq.tolist()])[inv] \
-                * tire_vibration_factor(self.vehicle.tire.radius)
+        if real:
+            # the patch the sensor sees this step: realism.sensed_patch's factor and bending
+            t0 = self._sched._t[n_prev * self._sched.k]
+            st[ka.W_FACTOR], st[ka.W_BEND] = sensed_scale(
+                self._real, Constants(*self._real_c), self._real_patch, t0)
+            if self._real.vibration_density:
+                names = self._roads.surface_names(self._roads.segment(self.state.x))
+                uniq, inv = np.unique(names, return_inverse=True)  # a few surfaces, N wheels
+                st[ka.W_TEXTURE] = np.array([texture_of(nm) for nm in uniq.tolist()])[inv] \
+                    * tire_vibration_factor(self.vehicle.tire.radius)
+        if self._sched.first_lag is not None and self._sc[ka.NOISE_FIRST] != self._first_noise():
+            self._sc[ka.NOISE_FIRST] = self._first_noise()
         k = _SENSE_ROWS
         for g, rows_all in groups:
-            # the sensor in slices of wheels, the estimators once for the group
-            parts = [self._sense_rows(rows_all[i:i + k], g, n_prev, m, real)
-                     for i in range(0, rows_all.size, k)]
+            # the sensor in slices of wheels (over the threads: the streams grow first, so
+            # that the slices share nothing), the estimators once for the group
+            self._tire_noise.ensure(g.n_out)
+            self._real_stream.ensure(g.n_int + g.n_out if real else 0)
+            self._accel_noise.ensure(g.n_out)
+            self._torque_noise.ensure(g.n_out)
+            parts = self._threads.map(lambda rows, g=g: self._sense_rows(rows, g, n_prev),
+                                      [rows_all[i:i + k] for i in range(0, rows_all.size, k)])
             readings = parts[0] if len(parts) == 1 else tuple(
                 np.concatenate(a) for a in zip(*parts, strict=True))
             self.pipeline.update(rows_all, *readings)
 
-    def _sense_rows(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray, m: int,
-                    real: bool) -> tuple[np.ndarray, ...]:
+    def _first_noise(self) -> float:
+        """The output noise's first-sample factor (OutputNoise.first over σ_out)."""
+        ar = self._sched._tire._ar
+        return ar.first(self._sched.first_lag) / ar.sigma_out if ar.sigma_out > 0.0 else 1.0
+
+    def _sense_rows(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray
+                    ) -> tuple[np.ndarray, ...]:
         """The sensor readings of the step of some wheels of one group (times, the
         circumferential ADC counts, the encoder's angle and speed, chassis acceleration,
-        hub torque), for the estimators."""
-        rec = self._rec
-        phi, w = rec["angle"][rows], rec["omega"][rows]
-        d = {"ang": phi @ g.h_phi + w @ g.h_w, "om": w @ g.lin,
-             "alpha": w @ g.dif, "a_len": rec["half"][rows] @ g.lin,
-             "hx": rec["ax"][rows] @ g.lin}
-        if real:
-            c = Constants(*(self._real_c[:, rows][:, :, None]))
-            t0 = self._sched._t[n_prev[rows] * self._sched.k][:, None]
-            a_s, shift = sensed_patch(self._real, c, self._real_patch, d["a_len"],
-                                      d["om"], t0)
-            # the sensor's angle ("psi"; the encoder reads the wheel's own, "ang")
-            d["psi"] = d["ang"] + shift / self._liner
-            if self._real.jitter_std:
-                z = self._real_stream.take(rows, g.n_int)
-                d["psi"] = d["psi"] + d["om"] * (self._real.jitter_std * z)
-            d["a_len"] = a_s + np.zeros_like(d["ang"])
-            d["tilt"] = c.tilt + np.zeros_like(d["ang"])
-        return self._sense_group(rows, g, n_prev[rows], d, self._circumferential(d), m)
-
-    def _circumferential(self, d: dict[str, np.ndarray]) -> np.ndarray:
-        """The circumferential specific force of a group's samples (IntelligentTire._contour)."""
-        spec = self.tire_spec
-        tilted = not self._real.ideal and self._real.tilt_std > 0.0
-        rad, circ = _liner(d["psi" if "psi" in d else "ang"] + self._mount, d["om"], d["alpha"],
-                           d["a_len"], self._liner, self.vehicle.tire.radius, self._edge,
-                           d["hx"], spec.gravity, tilted)
-        if tilted:  # the radial axis leaks in
-            tilt = d["tilt"]
-            circ = np.cos(tilt) * circ + np.sin(tilt) * rad
-        return circ
-
-    def _sense_group(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray,
-                     d: dict[str, np.ndarray], circ: np.ndarray, m: int
-                     ) -> tuple[np.ndarray, ...]:
+        hub torque), for the estimators: the accelerometer is the compiled kernel
+        :func:`tire_env.core.accelerometer.samples`."""
         n_out = g.n_out
-        t_out = self._sched.out_j[n_prev, :n_out] / self._sched.rate_int
-        first = n_prev == 0
-        y0 = self._filt_y[rows]
-        if first.any():
-            y0 = np.where(first, circ[:, 0], y0)
-        y = circ @ g.mat_t + y0[:, None] * g.decay_out
-        self._filt_y[rows] = y0 * self._a ** g.n_int + circ @ g.last_row
+        real = not self._real.ideal
+        tn, rs = self._tire_noise, self._real_stream
         if self._sigma_int > 0.0 and n_out:
-            y = y + self._output_noise(rows, n_out)
-        sel = slice(g.first_out, None, m)
-        if not self._real.ideal and self._real.vibration_density and n_out:
-            # IntelligentTire._vibration
-            psi = d["psi"][:, sel] + self._mount
-            gate = in_patch(psi, patch_half_angle(d["a_len"][:, sel], self.vehicle.tire.radius))
-            z = self._real_stream.take(rows, n_out)
-            e = unit_ar1(z, self._vib_fresh[rows], self._vib_e[rows], self._vib_rho,
-                         self._vib_mats)
-            self._vib_e[rows] = e[:, -1]
-            self._vib_fresh[rows] = False
-            rms = vibration_rms(self._real, self.tire_spec.bandwidth,
-                                d["om"][:, sel] * self.vehicle.tire.radius,
-                                self._texture[rows][:, None])
-            y = y + gate * rms * e
-        enc_ang, enc_om = self._encoder(rows, t_out, d["ang"][:, sel], d["om"][:, sel], first)
+            tn.reserve(rows, n_out)
+        if real:
+            rs.reserve(rows, (g.n_int if self._real.jitter_std else 0)
+                       + (n_out if self._real.vibration_density else 0))
+        y = np.empty((rows.size, n_out))
+        ang, om, length = np.empty_like(y), np.empty_like(y), np.empty_like(y)
+        p = g.pattern
+        ka.samples(rows, self._rec_arr, p.step, p.weights, p.lag, p.reach, g.decay_out,
+                   g.last_row, g.a_n, g.first_out, self._sched.m,
+                   self._sst, self._sc, tn.buf, tn.ptr, rs.buf, rs.ptr, y, ang, om, length)
+        n_prev = n_prev[rows]
+        t_out = self._sched.out_j[n_prev, :n_out] / self._sched.rate_int
+        enc_ang, enc_om = self._encoder(rows, t_out, ang, om, n_prev == 0)
         rec = self._rec
         zoh = g.zoh
         accel = self._chassis(rows, rec["ax"][rows][:, zoh], n_out)
         tau = self._torque(rows, rec["torque"][rows][:, zoh], n_out)
-        y = adc_read(y, self._adc_consts, self.tire_spec.full_scale)
         return t_out, y, enc_ang, enc_om, accel, tau
-
-    def _output_noise(self, rows: np.ndarray, n_out: int) -> np.ndarray:
-        """IntelligentTire._output_noise of the circumferential axis, per env."""
-        rho, s_out = self._ar.rho, self._ar.sigma_out
-        z = self._tire_noise.take(rows, n_out) * s_out
-        fresh = self._noise_fresh[rows]
-        e_prev = self._noise_e[rows]
-        if fresh.any():
-            if s_out > 0.0:  # (noise off: all zero already)
-                first = self._ar.first(self._sched.first_lag) / s_out
-                z[:, 0] = np.where(fresh, z[:, 0] * first, z[:, 0])
-            e_prev = np.where(fresh, 0.0, e_prev)
-            self._noise_fresh[rows] = False
-        e = ar1(z, e_prev, rho, self._ar_mats)
-        self._noise_e[rows] = e[:, -1]
-        return e
 
     def _encoder(self, rows: np.ndarray, t: np.ndarray, ang: np.ndarray, om: np.ndarray,
                  first: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

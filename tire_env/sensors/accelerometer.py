@@ -257,8 +257,9 @@ def ar1(x: np.ndarray, e_prev: Any, rho: float,
         return x @ mats[0] + np.asarray(e_prev)[..., None] * mats[1]
     from scipy.signal import lfilter
 
-    e, _zf = lfilter([1.0], [1.0, -rho], x, axis=-1,
-                     zi=(rho * np.asarray(e_prev, dtype=float))[..., None])
+    # (e_prev broadcast to the rows: a scalar start, e.g. a fresh batch, is every row's)
+    zi = rho * np.broadcast_to(np.asarray(e_prev, dtype=float), x.shape[:-1])
+    e, _zf = lfilter([1.0], [1.0, -rho], x, axis=-1, zi=zi[..., None])
     return e
 
 

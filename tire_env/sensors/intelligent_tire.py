@@ -59,6 +59,7 @@ from typing import Any
 
 import numpy as np
 
+from tire_env.core import accelerometer as _kernel
 from tire_env.core.liner import half_angles, liner_samples
 from tire_env.params import GRAVITY, TireParams, VehicleParams, get_vehicle
 from tire_env.sensors.accelerometer import (
@@ -77,12 +78,15 @@ from tire_env.sensors.accelerometer import (
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.noise import NormalBlocks
 from tire_env.sensors.realism import (
+    SHIFT_SPEED,
+    VIBRATION_SPEED,
     SensorRealism,
     draw_constants,
     get_realism,
     in_patch,
     patch_of,
     sensed_patch,
+    sensed_scale,
     tire_vibration_factor,
     vibration_pole,
     vibration_rms,
@@ -173,6 +177,8 @@ def _liner(angle: Any, omega: Any, alpha: Any, half_length: Any, liner_radius: f
 
 
 _NO_RADIAL = np.empty(0)  # the kernel's radial output when it is not wanted
+_NONE = np.empty(0)  # no normals for the accelerometer kernel
+_ROW0 = np.zeros(1, dtype=np.int64)  # the one wheel of the accelerometer kernel
 
 
 _sum = np.add.reduce
@@ -291,6 +297,9 @@ class IntelligentTire:
         self._imats: dict[tuple[int, ...], Any] = {}
         self._patterns: dict[tuple[int, ...], tuple] = {}  # for _step_one
         self._consts: tuple[float, Any, Any] = (math.nan, 0.0, 0.0)  # grade, g sin, g cos
+        self._kc: np.ndarray | None = None  # the accelerometer kernel's constants (_step_kernel)
+        self._kc_key: tuple[float, float] | None = None
+        self._krec: np.ndarray | None = None
         lsb = self.spec.lsb
         fsc = self.spec.full_scale
         self._adc = (1.0 / lsb, lsb, -fsc, fsc - lsb) if self.spec.adc_bits else None
@@ -594,11 +603,16 @@ class IntelligentTire:
             pat = self._pattern(ts, first, last, dmin)
             if len(self._patterns) < 64:
                 self._patterns[key] = pat
-        h_phi, h_w, lin, dif, first_out, n_out, mat_t, decay_out, last_row, decay_n = pat
+        h_phi, h_w, lin, dif, first_out, n_out, mat_t, decay_out, last_row, decay_n = pat[:10]
         m = self._m
         out_first = first + first_out
         t_out = clock.offset + np.arange(out_first, out_first + m * n_out, m,
                                          dtype=np.int64) / f_int
+        if self.axes == "circumferential" and not self.spec.dropout_probability \
+                and type(hub_accel_x) is np.ndarray and hub_accel_x.shape == ts.shape \
+                and hub_accel_x.dtype == np.float64:
+            return self._step_kernel(ts, phi, w, hl, hub_accel_x, hub_accel_z, grade, first,
+                                     pat, t_out, normal_load)
         ang = phi @ h_phi + w @ h_w
         om = w @ lin
         alpha = w @ dif
@@ -667,6 +681,91 @@ class IntelligentTire:
         return _new(TireSamples, (t_out, *rows, enc.angle, enc.omega, 2.0 * a_len[sel],
                                   true_angle, true_omega, load))
 
+    def _step_kernel(self, ts: np.ndarray, phi: np.ndarray, w: np.ndarray, hl: np.ndarray,
+                     hx: np.ndarray, hub_accel_z: float, grade: float, first: int, pat: tuple,
+                     t_out: np.ndarray, normal_load: Any) -> TireSamples:
+        """:meth:`_step_one` on the circumferential axis: the compiled kernel
+        :func:`tire_env.core.accelerometer.samples` for this one wheel (what the vector
+        env runs for each of its N)."""
+        lin, first_out, n_out, decay_out, last_row, decay_n, kp = (
+            pat[2], pat[4], pat[5], pat[7], pat[8], pat[9], pat[10])
+        n_int = kp.step.shape[0]
+        c = self._kernel_constants(hub_accel_z, grade)
+        st = self._kst
+        fresh = self._y is None
+        if fresh:
+            self._j0 = first
+        st[_kernel.W_FIRST, 0] = float(fresh)
+        st[_kernel.W_FILTER, 0] = 0.0 if fresh else self._y[1]
+        noise_fresh = self._e is None
+        st[_kernel.W_NOISE_FRESH, 0] = float(noise_fresh)
+        st[_kernel.W_NOISE, 0] = 0.0 if noise_fresh else self._e[1]
+        if noise_fresh and self._ar.sigma_out > 0.0:
+            c[_kernel.NOISE_FIRST] = self._ar.first(first + first_out - self._j0) \
+                / self._ar.sigma_out
+        tn = self._circ_blocks.take(n_out) if self._sigma_int > 0.0 and n_out else _NONE
+        rs = _NONE
+        real = self.realism
+        if self._rc is not None:
+            f, lb = sensed_scale(real, self._rc, self._patch, float(ts[0]))
+            st[_kernel.W_FACTOR, 0], st[_kernel.W_BEND, 0] = f, lb
+            st[_kernel.W_VIB_FRESH, 0] = float(self._vib_e is None)
+            st[_kernel.W_VIB, 0] = 0.0 if self._vib_e is None else self._vib_e
+            st[_kernel.W_TEXTURE, 0] = self.texture * tire_vibration_factor(self.tire.radius)
+            count = (n_int if real.jitter_std else 0) + (n_out if real.vibration_density else 0)
+            if count:
+                rs = self._real_blocks.take(count)
+        rec = self._krec
+        if rec is None or rec.shape[2] != len(ts):
+            rec = self._krec = np.zeros((4, 1, len(ts)))
+        rec[0, 0], rec[1, 0], rec[2, 0], rec[3, 0] = phi, w, hl, hx
+        out = np.empty((4, 1, n_out))
+        _kernel.samples(_ROW0, rec, kp.step, kp.weights, kp.lag, kp.reach, decay_out,
+                        last_row, decay_n, first_out, self._m, st, c, tn.reshape(1, -1),
+                        np.zeros(1, np.int64), rs.reshape(1, -1), np.zeros(1, np.int64),
+                        out[0], out[1], out[2], out[3])
+        self._y = np.array([0.0, st[_kernel.W_FILTER, 0], 0.0])
+        if self._sigma_int > 0.0 and n_out:
+            self._e = np.array([0.0, st[_kernel.W_NOISE, 0], 0.0])
+        if self._rc is not None and real.vibration_density and n_out:
+            self._vib_e = float(st[_kernel.W_VIB, 0])
+        y, true_angle, true_omega, length = out[:, 0]
+        enc = self.encoder.read(t_out, true_angle, true_omega=true_omega)
+        load = None
+        if normal_load is not None:
+            sel = slice(first_out, None, self._m)
+            if type(normal_load) is np.ndarray and normal_load.shape == ts.shape \
+                    and normal_load.dtype == np.float64:
+                load = (normal_load @ lin)[sel]
+            else:
+                load = _lin_m(normal_load, lin)
+                load = (load if np.shape(load) == (n_int,)
+                        else np.broadcast_to(load, (n_int,)))[sel]
+        return _new(TireSamples, (t_out, None, y, None, enc.angle, enc.omega, length,
+                                  true_angle, true_omega, load))
+
+    def _kernel_constants(self, hub_accel_z: float, grade: float) -> np.ndarray:
+        """The kernel's sensor constants (:func:`tire_env.core.accelerometer.sensor_constants`),
+        built once; the road-frame gravity follows the grade and hub."""
+        key = (hub_accel_z, grade)
+        if self._kc is None or self._kc_key != key:
+            spec = self.spec
+            real = self.realism
+            self._kc = _kernel.sensor_constants(
+                self.tire, spec, real, self._edge, self._sigma_int, self._ar, None,
+                vibration_pole(spec.bandwidth, spec.sample_rate_hz),
+                float(vibration_rms(real, spec.bandwidth, VIBRATION_SPEED, 1.0)), SHIFT_SPEED,
+                VIBRATION_SPEED, self._adc, float(hub_accel_z + spec.gravity * np.cos(grade)),
+                float(spec.gravity * np.sin(grade)))
+            self._kc_key = key
+            self._kst = np.zeros((len(_kernel.WHEEL_FIELDS), 1))
+            self._kst[_kernel.W_FACTOR] = self._kst[_kernel.W_TCOS] = 1.0
+            self._kst[_kernel.W_TEXTURE] = 1.0
+        if self._rc is not None:
+            self._kst[_kernel.W_TCOS, 0] = math.cos(self._rc.tilt)
+            self._kst[_kernel.W_TSIN, 0] = math.sin(self._rc.tilt)
+        return self._kc
+
     def _pattern(self, ts: np.ndarray, first: int, last: int, dmin: float) -> tuple:
         j = np.arange(first, last + 1, dtype=np.int64)
         (h_phi, h_w), lin, dif = self._interp(ts, j, dmin, dmin)
@@ -680,8 +779,10 @@ class IntelligentTire:
         lag = idx[:, None] - jj[None, :]
         mat = np.where(lag >= 0, (1.0 - a) * a ** np.maximum(lag, 0), 0.0)
         decay_out = a ** (idx + 1.0)
-        return (h_phi, h_w, lin, dif, first_out, n_out, mat.T.copy(), decay_out,
-                (1.0 - a) * a ** (n - 1.0 - jj), a**n)
+        mat_t = mat.T.copy()
+        return (h_phi, h_w, lin, dif, first_out, n_out, mat_t, decay_out,
+                (1.0 - a) * a ** (n - 1.0 - jj), a**n,
+                _kernel.pattern(h_phi, h_w, lin, dif, mat_t))
 
     def _interp(self, ts: np.ndarray, j: np.ndarray, dmin: float, dmax: float
                 ) -> tuple[tuple[np.ndarray, np.ndarray], np.ndarray, np.ndarray]:

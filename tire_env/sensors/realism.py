@@ -236,18 +236,31 @@ def pressure_ratio(realism: SensorRealism, c: Constants, patch: Patch, t: Any) -
     return (p_abs - P_ATM) / patch.pressure
 
 
+def sensed_scale(realism: SensorRealism, c: Constants, patch: Patch, t: Any
+                 ) -> tuple[Any, Any]:
+    """(f, l_b) of the half-length the sensor's peaks span, a_s = a·f + l_b, at time ``t``
+    [s]: f = (p/p₀)^(−n/2) (1 without the pressure's error sources), l_b =
+    l_b0·R·(p_ref/p)^(1/4) (0 without bending)."""
+    ratio = pressure_ratio(realism, c, patch, t)
+    f = ratio ** (-0.5 * patch.exponent) if (
+        realism.pressure_std or realism.temperature_std or realism.warmup_rate) \
+        else 1.0 + 0.0 * ratio
+    if not realism.bending_length:
+        return f, 0.0 * ratio
+    p = patch.pressure * ratio
+    return f, realism.bending_length * patch.radius * (patch.reference_pressure / p) ** 0.25
+
+
 def sensed_patch(realism: SensorRealism, c: Constants, patch: Patch, half_length: Any,
                  omega: Any, t: Any) -> tuple[Any, Any]:
     """(half-length the sensor's peaks span [m], forward shift of their centre [m]).
 
-    a_s = a·(p/p₀)^(−n/2) + l_b·(p_ref/p)^(1/4), shift = f_r(V)·R (module docstring)."""
-    ratio = pressure_ratio(realism, c, patch, t)
-    a = half_length * ratio ** (-0.5 * patch.exponent) if (
-        realism.pressure_std or realism.temperature_std or realism.warmup_rate) else half_length
+    a_s = a·(p/p₀)^(−n/2) + l_b·(p_ref/p)^(1/4) (:func:`sensed_scale`), shift = f_r(V)·R
+    (module docstring)."""
+    f, lb = sensed_scale(realism, c, patch, t)
+    a = half_length * f
     if not realism.bending_length:
         return a, 0.0
-    p = patch.pressure * ratio
-    lb = realism.bending_length * patch.radius * (patch.reference_pressure / p) ** 0.25
     shift = 0.0
     if realism.pressure_shift:
         v = np.abs(omega) * patch.radius
