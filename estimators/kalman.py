@@ -636,9 +636,8 @@ def _augmented_B(params: KalmanParams) -> tuple[FloatArray, FloatArray, FloatArr
 
 
 if TYPE_CHECKING:  # what __getattr__ below gives, for type checkers and linters
-    from estimators.kalman_filters import (
-        BatchKF,
-        NumpyKF,
+    from estimators.kalman_filters import BatchKF, NumpyKF
+    from estimators.kalman_steady import (
         SteadyStateGain,
         SteadyStateKF,
         WindowResult,
@@ -650,10 +649,12 @@ _FILTERS = frozenset({"BatchKF", "NumpyKF", "SteadyStateGain", "SteadyStateKF", 
 
 
 def __getattr__(name: str) -> Any:
-    """The filters live in :mod:`estimators.kalman_filters` (they build on this model);
-    ``estimators.kalman.NumpyKF`` and the others are found there when first asked for."""
+    """The filters live in :mod:`estimators.kalman_filters` and
+    :mod:`estimators.kalman_steady` (they build on this model); ``estimators.kalman.NumpyKF``
+    and the others are found there when first asked for."""
     if name in _FILTERS:
-        from estimators import kalman_filters
+        from estimators import kalman_filters, kalman_steady
 
-        return getattr(kalman_filters, name)
+        return getattr(kalman_filters if name in ("BatchKF", "NumpyKF") else kalman_steady,
+                       name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -52,10 +52,8 @@ class _VectorSensors:
                                 self._tmpl.sensor_rate_hz)
         tire = self._sched._tire
         self._sigma_int = tire._sigma_int
-        self._mount = spec.mounting_angle
         if spec.dropout_probability > 0.0:  # pragma: no cover - no env keyword sets it
             raise ValueError("accelerometer dropouts are not supported by the vector env")
-        self._liner = self.vehicle.tire.liner_radius
         enc = tire.encoder  # the single env's encoder settings
         self._res = enc.resolution
         self._enc_w = enc.window
