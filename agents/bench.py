@@ -16,6 +16,13 @@ Figures (env steps per second unless named otherwise; keys of the JSON):
   (:func:`tire_env.core.wheel.advance_rows`) on 4096 wheels, ten physics steps per env
   step, on the env's threads: what the batched env cannot beat.
 * ``meta.threads`` — the threads the batched env uses on this machine.
+* ``sensor_kernel_us_per_wheel_step`` — one wheel-step of the in-tire accelerometer's
+  kernel (:func:`tire_env.core.accelerometer.samples`, 1024 wheels on one thread) [µs];
+  ``sensor_normals_per_wheel_step`` — the standard normals a wheel-step draws (all its
+  sensors); ``sensor_ns_per_normal`` — one of them from a numpy generator [ns];
+  ``sensor_ceiling_steps_per_s`` — what these two alone allow on the env's threads,
+  threads × 10⁶/(kernel + normals × ns/1000): a bound of the batched estimated figure that
+  no change outside the sensor model lifts.
 * ``first_step_{cold,warm}_s`` — wall time of a fresh interpreter that imports tire_env,
   makes the default env, resets it and takes one step [s]: cold with an empty numba cache
   (every kernel compiles, as on a machine's first import), warm with the cache filled.
@@ -136,6 +143,8 @@ def measure(name: str, quick: bool = False) -> dict[str, float]:
         return {name: _vector(env, int(n), t_env)}
     if name == "physics_ceiling_4096":
         return {name: _physics_ceiling(4096, t_env)}
+    if name == "sensor_cost":
+        return _sensor_cost(t_env)
     if name.startswith("ppo_"):
         return {name: _ppo(name, quick)}
     raise ValueError(f"unknown benchmark figure {name!r}")
@@ -175,6 +184,51 @@ def _physics_ceiling(batch: int, min_time: float) -> float:
     n, dt = _timed_loop(control_step, 5, min_time)
     threads.close()
     return batch * n / dt
+
+
+def _sensor_cost(min_time: float) -> dict[str, float]:
+    """The per-wheel cost of the sensors' kernel and of their noise (module docstring)."""
+    import gymnasium as gym
+    import numpy as np
+
+    from tire_env.core import accelerometer as ka
+
+    n = 1024
+    env = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point",
+                       num_threads=1)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(np.full((n, 1), 0.3, dtype=np.float32))
+    g = env._sched.groups[-1]
+    p = g.pattern
+    rows = np.arange(n)
+    out = [np.empty((n, g.n_out)) for _ in range(4)]
+    tn, rs = env._tire_noise, env._real_stream
+
+    def sense() -> None:  # from the same state each time (copies of what it advances)
+        ka.samples(rows, env._rec_arr, p.step, p.weights, p.lag, p.reach, g.decay_out,
+                   g.last_row, g.a_n, g.first_out, env._sched.m, env._sst.copy(), env._sc,
+                   tn.buf, np.zeros(n, np.int64), rs.buf, np.zeros(n, np.int64), *out)
+
+    sense()
+    k, dt = _timed_loop(sense, 5, min_time)
+    kernel_us = dt / k / n * 1e6
+    real = env._real
+    normals = 3 * g.n_out + (0 if real.ideal else (g.n_int if real.jitter_std else 0)
+                             + (g.n_out if real.vibration_density else 0))
+    gen = np.random.default_rng(0)
+    buf = np.empty(normals * 64)
+
+    def draw() -> None:
+        gen.standard_normal(out=buf)
+
+    k, dt = _timed_loop(draw, 5, min_time)
+    ns = dt / k / buf.size * 1e9
+    threads = _vector_threads()  # (the env above ran on one, to time one thread)
+    env.close()
+    return {"sensor_kernel_us_per_wheel_step": kernel_us,
+            "sensor_normals_per_wheel_step": float(normals), "sensor_ns_per_normal": ns,
+            "sensor_ceiling": threads * 1e6 / (kernel_us + normals * ns / 1000.0)}
 
 
 def _ppo(name: str, quick: bool) -> float:
@@ -237,6 +291,7 @@ def figure_names(quick: bool = False, ppo: bool = True) -> list[str]:
         names.append(f"vector_{n}_estimated")
     names += [f"vector_{n}_true" for n in VECTOR_SIZES]
     names.append("physics_ceiling_4096")
+    names.append("sensor_cost")
     names += ["first_step_cold", "first_step_warm"]
     if ppo:
         names.append("ppo_single")
@@ -304,8 +359,8 @@ def run(quick: bool = False, ppo: bool = True, names: Sequence[str] | None = Non
     for name in names or figure_names(quick, ppo):
         res = run_child(name, quick)
         for key, val in res.items():
-            figures[key if key.startswith(("peak_memory", "first_step")) else
-                    f"{key}_steps_per_s"] = val
+            figures[key if key.startswith(("peak_memory", "first_step", "sensor_"))
+                    and key != "sensor_ceiling" else f"{key}_steps_per_s"] = val
         if progress is not None:
             progress(name, res)
     out = dict(figures)
@@ -326,7 +381,7 @@ def _ratios(out: dict[str, Any]) -> None:
     for key in list(out):
         if not key.endswith("_steps_per_s") or key.startswith("cartpole"):
             continue
-        ref = cv if key.startswith(("vector_", "physics_")) else cs
+        ref = cv if key.startswith(("vector_", "physics_", "sensor_")) else cs
         if ref:
             out[key.replace("_steps_per_s", "_vs_cartpole")] = out[key] / ref
     v = out.get("vector_4096_estimated_steps_per_s")
@@ -342,7 +397,10 @@ def _ratios(out: dict[str, Any]) -> None:
 
 
 GOALS = (
+    ("single_estimated_steps_per_s", ">=", 10_000.0),
+    ("single_true_steps_per_s", ">=", 50_000.0),
     ("vector_4096_estimated_steps_per_s", ">=", 1_000_000.0),
+    ("physics_ceiling_4096_steps_per_s", ">=", 5_000_000.0),
     ("vector_4096_estimated_vs_physics_ceiling", ">=", 0.5),
     ("ppo_vector_256_steps_per_s", ">=", 15_000.0),
     ("peak_memory_mb_4096", "<=", 300.0),
@@ -370,6 +428,11 @@ def format_report(out: dict[str, Any]) -> str:
     if firsts:
         lines += ["", f"{'import + first step':44s} {'s':>14s}"]
         lines += [f"{k.removesuffix('_s'):44s} {out[k]:>14.2f}" for k in firsts]
+    sensor = [k for k in ("sensor_kernel_us_per_wheel_step", "sensor_normals_per_wheel_step",
+                          "sensor_ns_per_normal") if isinstance(out.get(k), int | float)]
+    if sensor:
+        lines += ["", f"{'in-tire sensor, per wheel-step':44s} {'value':>14s}"]
+        lines += [f"{k.removeprefix('sensor_'):44s} {out[k]:>14.2f}" for k in sensor]
     ratios = [k for k, v in out.items() if "_vs_" in k and not k.endswith("_vs_cartpole")
               and isinstance(v, int | float)]
     if ratios:

@@ -175,3 +175,27 @@ def test_bench_report_shows_references_not_goals() -> None:
     assert "met" not in text.replace("CartPole", "")
     assert "goal" not in text.lower()
     assert "0.200" in text and "× CartPole" in text and "references:" in text
+
+
+def test_bench_sensor_cost_figures() -> None:
+    """The sensor's per-wheel cost: the kernel's time, the normals a wheel-step draws (the
+    default paper sensor: the output noise, chassis and torque noise at the 10 output
+    samples, the jitter at the 80 internal ones and the vibration at the outputs), one
+    normal's time, and the ceiling they give on the env's threads."""
+    from agents.bench import _ratios, format_report, measure
+
+    out = measure("sensor_cost", quick=True)
+    assert out["sensor_normals_per_wheel_step"] == 3 * 10 + 80 + 10
+    assert 0.0 < out["sensor_kernel_us_per_wheel_step"] < 1e3
+    assert 0.0 < out["sensor_ns_per_normal"] < 1e3
+    from tire_env.envs._vector_parts import _check_num_threads
+
+    per_step = (out["sensor_kernel_us_per_wheel_step"]
+                + out["sensor_normals_per_wheel_step"] * out["sensor_ns_per_normal"] / 1e3)
+    assert out["sensor_ceiling"] == pytest.approx(_check_num_threads(None) * 1e6 / per_step)
+    figures = {"cartpole_vector_1024_steps_per_s": 4e6,
+               "sensor_ceiling_steps_per_s": out.pop("sensor_ceiling"), **out}
+    _ratios(figures)
+    assert figures["sensor_ceiling_vs_cartpole"] == pytest.approx(
+        figures["sensor_ceiling_steps_per_s"] / 4e6)
+    assert "kernel_us_per_wheel_step" in format_report(figures)
