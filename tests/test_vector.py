@@ -4,6 +4,7 @@ the batched estimators against their scalar twins, the SB3 adapter, bad input.""
 from __future__ import annotations
 
 import pickle
+import sys
 
 import gymnasium as gym
 import numpy as np
@@ -295,6 +296,40 @@ def test_slices_and_threads_give_the_same_numbers(monkeypatch, road) -> None:
         env.close()
         runs.append(np.concatenate(out, axis=1))
     np.testing.assert_array_equal(runs[0], runs[1])
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="fork")
+def test_threads_work_in_a_forked_child(monkeypatch) -> None:
+    """A process forked after the env's threads started (they are not in the child) makes
+    its own and steps on: the child's next step is the parent's."""
+    import multiprocessing
+
+    from tire_env.envs import _vector_parts, vector_sensors
+
+    monkeypatch.setattr(vector_sensors, "_SENSE_ROWS", 3)
+    monkeypatch.setattr(_vector_parts, "SHARD_ROWS", 2)
+    env = make_vec("tire_env/ABS-v0", 8, num_threads=2)
+    env.reset(seed=5)
+    a = np.full((8, 1), 0.4, dtype=np.float32)
+    env.step(a)
+    assert env._threads._pool is not None
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+
+    def child() -> None:
+        queue.put(env.step(a)[0])
+
+    proc = ctx.Process(target=child)
+    proc.start()
+    try:
+        got = queue.get(timeout=120)
+        proc.join(timeout=60)
+    finally:
+        if proc.is_alive():  # (a child stuck on the parent's threads)
+            proc.kill()
+    assert proc.exitcode == 0
+    np.testing.assert_array_equal(got, env.step(a)[0])
+    env.close()
 
 
 def test_noise_drawn_ahead_stays_within_its_budget() -> None:

@@ -103,6 +103,7 @@ class _Threads:
     def __init__(self, count: int) -> None:
         self.count = count
         self._pool: ThreadPoolExecutor | None = None
+        self._pid = 0
 
     def ranges(self, n: int) -> list[tuple[int, int]]:
         """[lo, hi) ranges of n wheels, one per thread used (contiguous, in order)."""
@@ -114,14 +115,15 @@ class _Threads:
         """[fn(item) for item in items], the items spread over the threads."""
         if self.count == 1 or len(items) < 2:
             return [fn(x) for x in items]
-        if self._pool is None:
+        if self._pool is None or self._pid != os.getpid():  # (a forked child has no threads)
             self._pool = ThreadPoolExecutor(self.count, thread_name_prefix="tire_env")
+            self._pid = os.getpid()
         return list(self._pool.map(fn, items))
 
     def close(self) -> None:
-        if self._pool is not None:
+        if self._pool is not None and self._pid == os.getpid():
             self._pool.shutdown(wait=True)
-            self._pool = None
+        self._pool = None
 
     def __getstate__(self) -> dict[str, Any]:
         return {"count": self.count}  # (the pool is made again on first use)
@@ -129,6 +131,7 @@ class _Threads:
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.count = state["count"]
         self._pool = None
+        self._pid = 0
 
 
 def _check_num_envs(num_envs: Any) -> int:
