@@ -443,19 +443,24 @@ def test_output_noise_draws_the_same_however_the_run_is_cut():
         IntelligentTire(TRAILER, spec, noise_draw="fast")
 
 
-@pytest.mark.parametrize("dropout, realism, tilt", [(0.0, None, 0.0), (0.05, None, 0.0),
-                                                    (0.0, "paper", None),
-                                                    (0.0, "paper", 0.02)])
-def test_circumferential_axis_alone_has_the_numbers_of_all_three(dropout, realism, tilt):
+@pytest.mark.parametrize("dropout, realism, tilt, fs, adc", [
+    (0.0, None, 0.0, 1000.0, 16), (0.05, None, 0.0, 1000.0, 16),
+    (0.0, "paper", None, 1000.0, 16), (0.0, "paper", 0.02, 1000.0, 16),
+    (0.0, "paper", None, 500.0, 16), (0.0, "paper", None, 20000.0, 16),
+    (0.0, "paper", None, 1000.0, 0)])
+def test_circumferential_axis_alone_has_the_numbers_of_all_three(dropout, realism, tilt, fs,
+                                                                adc):
     """axes="circumferential" (the envs' sensor) skips radial and lateral; its
     circumferential samples and encoder readings are those of axes="all" to the last bit,
     in the single-wheel control-step path (10 physics steps a call: without dropouts the
     compiled kernel of core.accelerometer, against the numpy path of axes="all"), in the
     general path (a whole run in one call) and over a batch of wheels; with the error
-    sources too (a drawn and a large installed tilt)."""
+    sources too (a drawn and a large installed tilt), at 500 Hz and 20 kHz (200 output
+    samples a call: the numpy AR(1)s take lfilter there, the kernel its recursion) and
+    without the ADC (saturation only: the filter's round-off shows, so to 1e-9 there)."""
     t, ang, w, a, fz = _states(speed=20.0, duration=0.6, decel=25.0)
     hub = np.gradient(20.0 - 25.0 * t)
-    spec = AccelerometerSpec(sample_rate_hz=1000.0, dropout_probability=dropout)
+    spec = AccelerometerSpec(sample_rate_hz=fs, dropout_probability=dropout, adc_bits=adc)
 
     def pair():
         return [IntelligentTire(TRAILER, spec, rng=4, noise_draw="output", axes=axes,
@@ -468,7 +473,11 @@ def test_circumferential_axis_alone_has_the_numbers_of_all_three(dropout, realis
         assert full.radial.shape == full.circumferential.shape
         for field in ("t", "circumferential", "encoder_angle", "encoder_omega",
                       "true_contact_length", "true_normal_load"):
-            assert getattr(full, field).tobytes() == getattr(circ, field).tobytes(), field
+            if adc or field != "circumferential":
+                assert getattr(full, field).tobytes() == getattr(circ, field).tobytes(), field
+            else:
+                np.testing.assert_allclose(circ.circumferential, full.circumferential,
+                                           rtol=1e-9, atol=1e-9)
 
     full, circ = pair()
     for i in range(0, len(t) - 1, 10):

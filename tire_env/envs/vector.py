@@ -6,17 +6,18 @@ returns an :class:`ABSVectorEnv` (``TractionVectorEnv`` for the traction id); ev
 keyword of the single env is a keyword here too and means the same (the single env
 validates them). The batch runs what N single envs run, on arrays:
 
-* the same physics kernels (:func:`tire_env.core.wheel.advance_batch` runs the single
-  world's :func:`~tire_env.core.wheel.substep` for each wheel, the surface under each
-  wheel looked up per physics step on a road of several surfaces, as the single world
-  does);
-* the same sensors: the in-tire accelerometer through the contour kernel
-  :func:`~tire_env.core.liner.liner_samples` (the single env's sensor calls it too) on
-  (N, samples) arrays, its band-limit filter, ADC and the encoder, the chassis accelerometer and torque sensor;
-  every wheel's noise comes from its own generators, spawned exactly as the single env
-  spawns them, and is drawn ahead in blocks (a generator gives the same numbers however
-  its draws are cut); of the in-tire accelerometer only the circumferential axis is
-  simulated (the estimators use no other), whose noise has its own generator;
+* the same physics kernels (:func:`tire_env.core.wheel.advance_rows` runs the single
+  world's :func:`~tire_env.core.wheel.substep` for each wheel of a range, the surface
+  under each wheel looked up per physics step on a road of several surfaces, as the
+  single world does);
+* the same sensors: the in-tire accelerometer through the kernel
+  :func:`tire_env.core.accelerometer.samples` (the single env's sensor runs it for its one
+  wheel: contour, error sources, band-limit filter, output noise, vibration, ADC), the
+  encoder, the chassis accelerometer and torque sensor; every wheel's noise comes from its
+  own generators, spawned exactly as the single env spawns them, and is drawn ahead in
+  blocks (a generator gives the same numbers however its draws are cut); of the in-tire
+  accelerometer only the circumferential axis is simulated (the estimators use no other),
+  whose noise has its own generator;
 * the same estimators, batched (:class:`estimators.batch.BatchEstimatorPipeline`): the
   sensor-fault screening, the steady-state Kalman filter advancing all windows in one
   product (the full filter for wheels with distrusted samples), the contact patch tracked
@@ -47,6 +48,13 @@ returns the observations (for drivers that reset themselves, ``"Disabled"`` mode
 SB3 adapter :mod:`agents.sb3_vec` does), ``np_randoms`` / ``np_random_seeds`` are each
 env's generator and seed. While stepping, numpy's BLAS runs on one thread (the products
 here are small; threads only cost), restored afterwards.
+
+Threads (``num_threads``): the physics and the sensors of a step run on contiguous
+ranges of at least ``_vector_parts.SHARD_ROWS`` wheels (physics) and slices of
+``vector_sensors._SENSE_ROWS`` wheels (sensors), spread over the env's worker threads;
+their kernels release the GIL. A wheel's numbers do not depend on the split, so
+``num_threads`` changes only the speed. The batched estimators run on the calling
+thread, once for the batch.
 
 Not supported here (ValueError): ``world="multibody"`` (pymunk steps one body at a
 time), ``gnss=True`` (the full filter runs sample by sample), ``faults=`` (the fault
