@@ -298,6 +298,21 @@ def test_slices_and_threads_give_the_same_numbers(monkeypatch, road) -> None:
     np.testing.assert_array_equal(runs[0], runs[1])
 
 
+def test_thread_ranges_cover_the_batch_in_order() -> None:
+    """Each thread gets a contiguous range of at least SHARD_ROWS wheels, in order, the
+    ranges covering the batch once; a batch too small for two gets one."""
+    from tire_env.envs._vector_parts import SHARD_ROWS, _Threads
+
+    for threads, n in ((2, 1000), (3, 10_000), (8, 3 * SHARD_ROWS), (2, SHARD_ROWS * 2 - 1),
+                       (1, 10_000), (4, 1)):
+        ranges = _Threads(threads).ranges(n)
+        assert len(ranges) == max(1, min(threads, n // SHARD_ROWS))
+        assert ranges[0][0] == 0 and ranges[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:], strict=False))
+        if len(ranges) > 1:
+            assert min(hi - lo for lo, hi in ranges) >= SHARD_ROWS
+
+
 @pytest.mark.skipif(sys.platform == "win32", reason="fork")
 def test_threads_work_in_a_forked_child(monkeypatch) -> None:
     """A process forked after the env's threads started (they are not in the child) makes

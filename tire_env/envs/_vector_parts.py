@@ -91,9 +91,10 @@ def _check_num_threads(num_threads: Any) -> int:
 MAX_THREADS = 8
 """Most threads a vector env uses by default (``num_threads=None``)."""
 
-SHARD_ROWS = 1024
-"""Fewest wheels a thread gets: below it, one thread does the whole batch (a thread's
-hand-over costs about what 1 024 wheels' physics step does)."""
+SHARD_ROWS = 256
+"""Fewest wheels a thread's range of the physics gets: below it, one thread does the
+whole batch (a hand-over to a thread costs about what 256 wheels' physics step does; two
+threads on 512 wheels' true observations gave 1.17× one, on 256 nothing)."""
 
 
 class _Threads:

@@ -134,8 +134,8 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         autoreset_mode: ``AutoresetMode`` (or its value): NEXT_STEP (default), SAME_STEP
             or DISABLED.
         num_threads: threads that step the wheels' physics and sensors, each a range of
-            at least 1 024 wheels (None: one per core the process may use, at most 8).
-            The numbers do not depend on it.
+            at least 256 wheels (physics) and 512 (sensors) (None: one per core the
+            process may use, at most 8). The numbers do not depend on it.
         **kwargs: the single env's keywords (``tire_env/ABS-v0`` docstring).
     """
 

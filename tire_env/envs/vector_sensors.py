@@ -37,8 +37,11 @@ _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
 _SENSE_ROWS = 1024
 """Wheels sensed together (:meth:`_VectorSensors._sense`): a large batch in slices of this
-many keeps the stages' temporaries small (a (1024, 73) float64 array is 0.6 MB) without
-adding numpy calls that matter; each wheel's numbers do not depend on the slicing."""
+many keeps the stages' temporaries small without adding numpy calls that matter; each
+wheel's numbers do not depend on the slicing."""
+_SENSE_MIN = 512
+"""Fewest wheels of a slice made smaller to give each thread one (two threads on 1 024
+wheels' estimated observations gave 1.15× one thread, on 256 in slices of 128 0.9×)."""
 
 
 class _VectorSensors:
@@ -159,8 +162,10 @@ class _VectorSensors:
                     * tire_vibration_factor(self.vehicle.tire.radius)
         if self._sched.first_lag is not None and self._sc[ka.NOISE_FIRST] != self._first_noise():
             self._sc[ka.NOISE_FIRST] = self._first_noise()
-        k = _SENSE_ROWS
         for g, rows_all in groups:
+            # slices of _SENSE_ROWS, smaller where that gives each thread one (but at
+            # least _SENSE_MIN wheels: below it a thread's hand-over costs more than it saves)
+            k = min(_SENSE_ROWS, max(_SENSE_MIN, -(-rows_all.size // self._threads.count)))
             # the sensor in slices of wheels (over the threads: the streams grow first, so
             # that the slices share nothing), the estimators once for the group
             self._tire_noise.ensure(g.n_out)
