@@ -237,30 +237,46 @@ import gymnasium as gym
 import numpy as np
 import tire_env
 from tire_env.core import _jit
-env = gym.make("tire_env/ABS-v0", observation=sys.argv[1])
-obs, _ = env.reset(seed=3)
-out = [obs.tolist()]
-for k in range(15):
-    obs, r, term, trunc, info = env.step(np.array([0.8 if k % 4 else 0.2], dtype=np.float32))
-    out.append(obs.tolist() + [r, info["true"]["speed"]])
+if sys.argv[2] == "single":
+    env = gym.make("tire_env/ABS-v0", observation=sys.argv[1])
+    obs, _ = env.reset(seed=3)
+    out = [obs.tolist()]
+    for k in range(15):
+        obs, r, term, trunc, info = env.step(np.array([0.8 if k % 4 else 0.2], np.float32))
+        out.append(obs.tolist() + [r, info["true"]["speed"]])
+else:  # the native vector env, 4 wheels on 2 threads (ranges of 2 wheels)
+    from tire_env.envs import _vector_parts, vector_sensors
+    _vector_parts.SHARD_ROWS = 2
+    vector_sensors._SENSE_ROWS = vector_sensors._SENSE_MIN = 2
+    env = gym.make_vec("tire_env/ABS-v0", num_envs=4, vectorization_mode="vector_entry_point",
+                       observation=sys.argv[1], num_threads=2)
+    obs, _ = env.reset(seed=3)
+    out = [obs.ravel().tolist()]
+    for k in range(15):
+        a = np.full((4, 1), 0.8 if k % 4 else 0.2, np.float32)
+        obs, r, term, trunc, info = env.step(a)
+        out.append(obs.ravel().tolist() + r.tolist() + info["true"]["speed"].tolist())
 print(json.dumps({"jit": _jit.JIT, "rows": out}))
 """
 
 
-@pytest.mark.parametrize("observation", ["true", "estimated"])
-def test_uncompiled_core_runs_the_same_episode(observation: str) -> None:
+@pytest.mark.parametrize("observation, kind", [("true", "single"), ("estimated", "single"),
+                                               ("estimated", "vector")])
+def test_uncompiled_core_runs_the_same_episode(observation: str, kind: str) -> None:
     """NUMBA_DISABLE_JIT=1: the same source runs as plain Python, with the compiled run's
-    episode (to round-off: libm's and LLVM's exp may differ in the last bit)."""
+    episode (to round-off: libm's and LLVM's exp may differ in the last bit); the native
+    vector env too, on its threads."""
     runs = {}
     for disable in ("0", "1"):
         env = dict(os.environ, NUMBA_DISABLE_JIT=disable,
                    PYTHONPATH=os.pathsep.join([str(ROOT)] + sys.path))
-        res = subprocess.run([sys.executable, "-c", _EPISODE, observation], env=env,
+        res = subprocess.run([sys.executable, "-c", _EPISODE, observation, kind], env=env,
                              capture_output=True, text=True, timeout=600, cwd=ROOT)
         assert res.returncode == 0, res.stderr[-2000:]
         runs[disable] = json.loads(res.stdout.strip().splitlines()[-1])
     assert runs["0"]["jit"] is True and runs["1"]["jit"] is False
     flat = {k: np.concatenate([np.asarray(r, dtype=float) for r in run["rows"]])
             for k, run in runs.items()}
-    assert flat["0"].size == 1 + 15 * 2 + 16 * len(runs["0"]["rows"][0]) - 1
+    extra = 2 if kind == "single" else 2 * 4  # (reward and true speed of each env)
+    assert flat["0"].size == 15 * extra + 16 * len(runs["0"]["rows"][0])
     _close(flat["1"], flat["0"], rtol=1e-9, atol=1e-9)
