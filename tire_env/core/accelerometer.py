@@ -63,19 +63,20 @@ it reads."""
 
 
 def sensor_constants(tire: Any, spec: Any, realism: Any, edge_length: float,
-                     sigma_int: float, noise: Any, first_lag: int | None,
-                     vibration_pole: float, vibration_rms: float, shift_speed: float,
-                     vibration_speed: float, adc: tuple[float, float, float, float] | None,
-                     normal_force: float, along_force: float = 0.0) -> np.ndarray:
+                     sigma_int: float, noise: Any, vibration_pole: float,
+                     vibration_rms: float, shift_speed: float, vibration_speed: float,
+                     adc: tuple[float, float, float, float] | None, normal_force: float,
+                     along_force: float = 0.0) -> np.ndarray:
     """The :data:`SENSOR_FIELDS` vector of a sensor: its tire, specification, error
     sources (a :class:`~tire_env.sensors.realism.SensorRealism`), edge length, the white
     noise σ on the internal grid and the output noise it gives (an
-    :class:`~tire_env.sensors.accelerometer.OutputNoise`), the internal samples from the
-    start to the first output (``first_lag``), the vibration's AR(1) factor and RMS at
-    the reference speed, the ADC's constants (or None) and the road-frame gravity."""
+    :class:`~tire_env.sensors.accelerometer.OutputNoise`), the vibration's AR(1) factor
+    and RMS at the reference speed, the ADC's constants (or None) and the road-frame
+    gravity (:meth:`tire_env.sensors.intelligent_tire.IntelligentTire.kernel_constants`
+    builds it). ``noise_first`` is 1 here: the caller sets it once the first output
+    sample's lag is known (``OutputNoise.first_scale``)."""
     real = not realism.ideal
     s_out = noise.sigma_out
-    first = noise.first(first_lag) / s_out if s_out > 0.0 and first_lag is not None else 1.0
     c = np.zeros(len(SENSOR_FIELDS))
     c[LINER] = tire.liner_radius
     c[TIRE_R] = tire.radius
@@ -93,7 +94,7 @@ def sensor_constants(tire: Any, spec: Any, realism: Any, edge_length: float,
     c[NOISE_ON] = float(sigma_int > 0.0)  # (its normals are drawn even where σ_out underflows)
     c[NOISE_SIGMA] = s_out
     c[NOISE_RHO] = noise.rho
-    c[NOISE_FIRST] = first
+    c[NOISE_FIRST] = 1.0
     c[VIB_ON] = float(real and bool(realism.vibration_density))
     c[VIB_RHO] = vibration_pole
     c[VIB_RMS] = vibration_rms
@@ -104,6 +105,14 @@ def sensor_constants(tire: Any, spec: Any, realism: Any, edge_length: float,
         c[ADC_GAIN], c[ADC_LSB], c[ADC_LOW], c[ADC_HIGH] = adc
     c[FULL_SCALE] = spec.full_scale
     return c
+
+
+def wheel_state(n: int) -> np.ndarray:
+    """The (:data:`WHEEL_FIELDS`, n) state of n wheels before their first step: no
+    output sample yet, the patch as the tire model's, no tilt, unit texture."""
+    st = np.zeros((len(WHEEL_FIELDS), n))
+    st[[W_NOISE_FRESH, W_VIB_FRESH, W_FACTOR, W_TCOS, W_TEXTURE]] = 1.0
+    return st
 
 
 @njit(inline=True)

@@ -183,9 +183,12 @@ class _Schedule:
     once, so each step index gets the very matrices the single env would use.
     """
 
-    def __init__(self, vehicle: Any, spec: Any, substeps: int, dt: float, rate: float):
+    def __init__(self, vehicle: Any, spec: Any, substeps: int, dt: float, rate: float,
+                 realism: Any = None):
         enc = Encoder(ENCODER_COUNTS, sample_rate_hz=rate, omega_window=1.0 / rate)
-        self._tire = IntelligentTire(vehicle, spec, encoder=enc, rng=0)
+        # (with the envs' error sources: its constants are the kernel's; its own draws,
+        # from generator 0, are never used)
+        self._tire = IntelligentTire(vehicle, spec, encoder=enc, rng=0, realism=realism)
         self.m = self._tire._m
         self.k = substeps
         self.dt = dt
@@ -297,9 +300,7 @@ class _Stream:
 
     def take(self, rows: np.ndarray, count: int) -> np.ndarray:
         """The next ``count`` values of each row's generator (R, count)."""
-        short = rows[self.ptr[rows] + count > self.fill[rows]]
-        if short.size:
-            self._refill(short, count)
+        self.reserve(rows, count)
         ptr = self.ptr[rows]
         p0 = int(ptr[0])
         if rows.size == self.buf.shape[0] and np.all(ptr == p0):  # all in step: a slice

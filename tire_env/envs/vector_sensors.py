@@ -20,16 +20,12 @@ from tire_env.envs._vector_parts import (
 )
 from tire_env.sensors.encoder import back_fill, mt_speed
 from tire_env.sensors.realism import (
-    SHIFT_SPEED,
-    VIBRATION_SPEED,
     Constants,
     draw_constants,
     patch_of,
     sensed_scale,
     texture_of,
     tire_vibration_factor,
-    vibration_pole,
-    vibration_rms,
 )
 from tire_env.sensors.vehicle import read_acceleration, read_torque
 
@@ -52,7 +48,7 @@ class _VectorSensors:
         sens = self._tmpl.sensing
         self.tire_spec = spec = sens.tire_spec
         self._sched = _Schedule(self.vehicle, spec, self.substeps, self.dt,
-                                self._tmpl.sensor_rate_hz)
+                                self._tmpl.sensor_rate_hz, sens.realism)
         tire = self._sched._tire
         self._sigma_int = tire._sigma_int
         if spec.dropout_probability > 0.0:  # pragma: no cover - no env keyword sets it
@@ -81,15 +77,11 @@ class _VectorSensors:
         self._real_patch = patch_of(self.vehicle.tire)
         self._streams = [self._tire_noise, self._accel_noise, self._torque_noise] + (
             [] if self._real.ideal else [self._real_stream])  # what memory_bytes counts
-        # the accelerometer kernel's constants and per-wheel state (core.accelerometer)
-        vib_band = spec.bandwidth
-        self._sc = ka.sensor_constants(
-            self.vehicle.tire, spec, self._real, tire.edge_length, tire._sigma_int, tire._ar,
-            self._sched.first_lag, vibration_pole(vib_band, spec.sample_rate_hz),
-            float(vibration_rms(self._real, vib_band, VIBRATION_SPEED, 1.0)), SHIFT_SPEED,
-            VIBRATION_SPEED, tire._adc, spec.gravity)
-        self._sst = np.zeros((len(ka.WHEEL_FIELDS), n))
-        self._sst[[ka.W_NOISE_FRESH, ka.W_VIB_FRESH, ka.W_FACTOR, ka.W_TCOS, ka.W_TEXTURE]] = 1.0
+        # the accelerometer kernel's constants (the template sensor's: the same tire,
+        # specification and error sources) and per-wheel state (core.accelerometer)
+        self._sc = tire.kernel_constants(spec.gravity)
+        self._sc_lag: int | None = None  # the first output's lag noise_first is set for
+        self._sst = ka.wheel_state(n)
         self._accel_params = sens.accel_params
         self._torque_params = sens.torque_params
         self._noise_scale = sens.noise
@@ -160,8 +152,9 @@ class _VectorSensors:
                 uniq, inv = np.unique(names, return_inverse=True)  # a few surfaces, N wheels
                 st[ka.W_TEXTURE] = np.array([texture_of(nm) for nm in uniq.tolist()])[inv] \
                     * tire_vibration_factor(self.vehicle.tire.radius)
-        if self._sched.first_lag is not None and self._sc[ka.NOISE_FIRST] != self._first_noise():
-            self._sc[ka.NOISE_FIRST] = self._first_noise()
+        if self._sc_lag != self._sched.first_lag:  # (known from the first output sample)
+            self._sc_lag = self._sched.first_lag
+            self._sc[ka.NOISE_FIRST] = self._sched._tire._ar.first_scale(self._sc_lag)
         for g, rows_all in groups:
             # slices of _SENSE_ROWS, smaller where that gives each thread one (but at
             # least _SENSE_MIN wheels: below it a thread's hand-over costs more than it saves)
@@ -177,11 +170,6 @@ class _VectorSensors:
             readings = parts[0] if len(parts) == 1 else tuple(
                 np.concatenate(a) for a in zip(*parts, strict=True))
             self.pipeline.update(rows_all, *readings)
-
-    def _first_noise(self) -> float:
-        """The output noise's first-sample factor (OutputNoise.first over σ_out)."""
-        ar = self._sched._tire._ar
-        return ar.first(self._sched.first_lag) / ar.sigma_out if ar.sigma_out > 0.0 else 1.0
 
     def _sense_rows(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray
                     ) -> tuple[np.ndarray, ...]:

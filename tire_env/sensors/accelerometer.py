@@ -236,6 +236,11 @@ class OutputNoise(NamedTuple):
         value x₀ (which holds the full σ)."""
         return math.sqrt(self.a ** (2 * lag) * self.sigma**2 + _lag_var(self.a, self.sigma, lag))
 
+    def first_scale(self, lag: int) -> float:
+        """:meth:`first` over ``sigma_out``: what the first output sample's innovation is
+        scaled by (1 where σ_out underflows to 0 and the noise is off)."""
+        return self.first(lag) / self.sigma_out if self.sigma_out > 0.0 else 1.0
+
 
 def _lag_var(a: float, sigma: float, k: int) -> float:
     """Variance the lag accumulates from k white-noise innovations."""

@@ -272,7 +272,7 @@ class IntelligentTire:
         z *= s_out
         if self._e is None:
             if s_out > 0.0:  # (noise off: all zero already)
-                z[..., 0] *= self._ar.first(out_first - self._j0) / s_out
+                z[..., 0] *= self._ar.first_scale(out_first - self._j0)
             e_prev = np.zeros(batch + (3,))
         else:
             e_prev = self._e
@@ -572,15 +572,7 @@ class IntelligentTire:
         true_angle = ang[sel]
         true_omega = om[sel]
         enc = self.encoder.read(t_out, true_angle, true_omega=true_omega)
-        load = None
-        if normal_load is not None:
-            if type(normal_load) is np.ndarray and normal_load.shape == ts.shape \
-                    and normal_load.dtype == np.float64:
-                load = (normal_load @ lin)[sel]
-            else:
-                load = _lin_m(normal_load, lin)
-                load = (load if np.shape(load) == ang.shape
-                        else np.broadcast_to(load, ang.shape))[sel]
+        load = _load_at(normal_load, ts, lin, sel)
         rows = (y[0], y[1], y[2]) if all_axes else (None, y, None)
         return _new(TireSamples, (t_out, *rows, enc.angle, enc.omega, 2.0 * a_len[sel],
                                   true_angle, true_omega, load))
@@ -604,9 +596,8 @@ class IntelligentTire:
         noise_fresh = self._e is None
         st[_kernel.W_NOISE_FRESH, 0] = float(noise_fresh)
         st[_kernel.W_NOISE, 0] = 0.0 if noise_fresh else self._e[1]
-        if noise_fresh and self._ar.sigma_out > 0.0:
-            c[_kernel.NOISE_FIRST] = self._ar.first(first + first_out - self._j0) \
-                / self._ar.sigma_out
+        if noise_fresh:
+            c[_kernel.NOISE_FIRST] = self._ar.first_scale(first + first_out - self._j0)
         tn = self._circ_blocks.take(n_out) if self._sigma_int > 0.0 and n_out else _NONE
         rs = _NONE
         real = self.realism
@@ -635,36 +626,32 @@ class IntelligentTire:
             self._vib_e = float(st[_kernel.W_VIB, 0])
         y, true_angle, true_omega, length = out[:, 0]
         enc = self.encoder.read(t_out, true_angle, true_omega=true_omega)
-        load = None
-        if normal_load is not None:
-            sel = slice(first_out, None, self._m)
-            if type(normal_load) is np.ndarray and normal_load.shape == ts.shape \
-                    and normal_load.dtype == np.float64:
-                load = (normal_load @ lin)[sel]
-            else:
-                load = _lin_m(normal_load, lin)
-                load = (load if np.shape(load) == (n_int,)
-                        else np.broadcast_to(load, (n_int,)))[sel]
+        load = _load_at(normal_load, ts, lin, slice(first_out, None, self._m))
         return _new(TireSamples, (t_out, None, y, None, enc.angle, enc.omega, length,
                                   true_angle, true_omega, load))
 
+    def kernel_constants(self, normal_force: float, along_force: float = 0.0) -> np.ndarray:
+        """This sensor's constants vector for the accelerometer kernel
+        (:func:`tire_env.core.accelerometer.sensor_constants`), with the road-frame
+        specific force of gravity and hub normal to the road and along it (besides the
+        hub's recorded acceleration)."""
+        spec, real = self.spec, self.realism
+        return _kernel.sensor_constants(
+            self.tire, spec, real, self._edge, self._sigma_int, self._ar,
+            vibration_pole(spec.bandwidth, spec.sample_rate_hz),
+            float(vibration_rms(real, spec.bandwidth, VIBRATION_SPEED, 1.0)), SHIFT_SPEED,
+            VIBRATION_SPEED, self._adc, normal_force, along_force)
+
     def _kernel_constants(self, hub_accel_z: float, grade: float) -> np.ndarray:
-        """The kernel's sensor constants (:func:`tire_env.core.accelerometer.sensor_constants`),
-        built once; the road-frame gravity follows the grade and hub."""
+        """:meth:`kernel_constants` of the grade and hub, built once for them; the one
+        wheel's kernel state beside it."""
         key = (hub_accel_z, grade)
         if self._kc is None or self._kc_key != key:
             spec = self.spec
-            real = self.realism
-            self._kc = _kernel.sensor_constants(
-                self.tire, spec, real, self._edge, self._sigma_int, self._ar, None,
-                vibration_pole(spec.bandwidth, spec.sample_rate_hz),
-                float(vibration_rms(real, spec.bandwidth, VIBRATION_SPEED, 1.0)), SHIFT_SPEED,
-                VIBRATION_SPEED, self._adc, float(hub_accel_z + spec.gravity * np.cos(grade)),
-                float(spec.gravity * np.sin(grade)))
+            self._kc = self.kernel_constants(float(hub_accel_z + spec.gravity * np.cos(grade)),
+                                             float(spec.gravity * np.sin(grade)))
             self._kc_key = key
-            self._kst = np.zeros((len(_kernel.WHEEL_FIELDS), 1))
-            self._kst[_kernel.W_FACTOR] = self._kst[_kernel.W_TCOS] = 1.0
-            self._kst[_kernel.W_TEXTURE] = 1.0
+            self._kst = _kernel.wheel_state(1)
         if self._rc is not None:
             self._kst[_kernel.W_TCOS, 0] = math.cos(self._rc.tilt)
             self._kst[_kernel.W_TSIN, 0] = math.sin(self._rc.tilt)
@@ -753,6 +740,20 @@ class IntelligentTire:
         full, _zf = lfilter([1.0 - a], [1.0, -a], x, axis=-1, zi=(a * self._y)[..., None])
         self._y = full[..., -1].copy()
         return full[..., idx]
+
+
+def _load_at(normal_load: Any, ts: np.ndarray, lin: np.ndarray, sel: slice) -> Any:
+    """The normal load (None, a scalar or one per state time ``ts``) at the output
+    samples ``sel`` of a control step's internal samples (``lin``: the linear
+    interpolation matrix); None stays None."""
+    if normal_load is None:
+        return None
+    if type(normal_load) is np.ndarray and normal_load.shape == ts.shape \
+            and normal_load.dtype == np.float64:
+        return (normal_load @ lin)[sel]
+    load = _lin_m(normal_load, lin)
+    n_int = lin.shape[1]
+    return (load if np.shape(load) == (n_int,) else np.broadcast_to(load, (n_int,)))[sel]
 
 
 def _as_generator(rng: Any) -> np.random.Generator:
