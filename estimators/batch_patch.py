@@ -1,8 +1,8 @@
 """The contact patch of N wheels: R revolution windows estimated at once
 (:func:`estimate_revolutions`, the compiled kernel of :mod:`estimators.patch_kernel` row
-by row) and the revolution tracking of N wheels (:class:`BatchPatchTracker`: each wheel's
-samples buffered in a shared pool until its encoder has turned through its own next
-window). :mod:`estimators.batch` builds the batched pipeline on them and gives these
+by row) and the revolution tracking of N wheels (:class:`BatchPatchTracker`: the compiled
+tracker of :mod:`estimators.tracker_kernel`, each wheel's samples buffered in a shared
+pool until its encoder has turned through its own next window). :mod:`estimators.batch` builds the batched pipeline on them and gives these
 names too. Like the rest of ``estimators/`` this never imports ``tire_env``.
 """
 
@@ -14,12 +14,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from estimators import patch_kernel as _kernel
+from estimators import tracker_kernel as _tracker
 from estimators.contact_patch import (
     OK,
     REASONS,
-    TOO_FEW,
-    TOO_LONG,
-    TWO_PI,
     PatchConfig,
     _check_angle,
     _check_rate,
@@ -147,135 +145,6 @@ def estimate_revolutions(t: np.ndarray, circumferential: np.ndarray,
                            n.copy(), code == OK, code)
 
 
-# --- the chunked sample pool -----------------------------------------------------------
-
-_CHUNK = 128  # samples per pool chunk
-
-
-class _SamplePool:
-    """Per-row FIFO buffers of C channels, stored in chunks of one shared pool.
-
-    A row's samples live in the chunks listed in its row of ``table``; ``start`` is the
-    position of its first sample within the first chunk. Memory follows the number of
-    pending samples over all rows, not the longest buffer times the rows.
-    """
-
-    def __init__(self, rows: int, channels: int, chunks_per_row: int = 4) -> None:
-        self.rows = rows
-        self.channels = channels
-        cap = max(rows * chunks_per_row, 64)
-        # np.zeros pages are mapped on first touch: the reserve costs nothing until used
-        self.data = np.zeros((channels, cap, _CHUNK))
-        self.free = np.arange(cap - 1, -1, -1, dtype=np.int64)  # pop from the end: low ids
-        self.n_free = cap
-        self.table = np.full((rows, 8), -1, dtype=np.int64)
-        self.n_chunks = np.zeros(rows, dtype=np.int64)
-        self.start = np.zeros(rows, dtype=np.int64)
-        self.length = np.zeros(rows, dtype=np.int64)
-
-    # chunk allocation
-    def _alloc(self, m: int) -> np.ndarray:
-        if m > self.n_free:
-            cap = self.data.shape[1]
-            new_cap = max(int(cap * 1.5) + 1, cap + m - self.n_free)
-            grown = np.zeros((self.channels, new_cap, _CHUNK))
-            grown[:, :cap] = self.data
-            self.data = grown
-            extra = np.arange(new_cap - 1, cap - 1, -1, dtype=np.int64)
-            self.free = np.concatenate((extra, self.free[:self.n_free]))
-            self.n_free += new_cap - cap
-        ids = self.free[self.n_free - m:self.n_free][::-1].copy()
-        self.n_free -= m
-        return ids
-
-    def _release(self, ids: np.ndarray) -> None:
-        if ids.size == 0:
-            return
-        need = self.n_free + ids.size
-        if need > self.free.size:
-            self.free = np.concatenate((self.free, np.empty(need - self.free.size + 64,
-                                                            dtype=np.int64)))
-        self.free[self.n_free:need] = ids[::-1]
-        self.n_free = need
-
-    def _widen(self, width: int) -> None:
-        if width > self.table.shape[1]:
-            new = np.full((self.rows, max(width, 2 * self.table.shape[1])), -1, dtype=np.int64)
-            new[:, :self.table.shape[1]] = self.table
-            self.table = new
-
-    def _flat(self, rows: np.ndarray, pos: np.ndarray) -> np.ndarray:
-        """Flat indices into ``data[c]`` of buffer positions ``pos`` (R, W) of ``rows``."""
-        p = self.start[rows, None] + pos
-        chunk = _take(self.table[rows], p // _CHUNK)
-        return chunk * _CHUNK + p % _CHUNK
-
-    def append(self, rows: np.ndarray, values: list[np.ndarray]) -> None:
-        """Append values[c] (R, k) to the rows' buffers."""
-        k = values[0].shape[1]
-        end = self.start[rows] + self.length[rows] + k
-        need = -(-end // _CHUNK) - self.n_chunks[rows]
-        if need.any():
-            self._widen(int((self.n_chunks[rows] + need).max()))
-            m = int(need.sum())
-            ids = self._alloc(m)
-            owner = np.repeat(rows, need)
-            first = np.repeat(self.n_chunks[rows], need)
-            offs = np.arange(m) - np.repeat(np.cumsum(need) - need, need)
-            self.table[owner, first + offs] = ids
-            self.n_chunks[rows] += need
-        flat = self._flat(rows, self.length[rows, None] + np.arange(k)[None, :])
-        for c, val in enumerate(values):
-            self.data[c].reshape(-1)[flat] = val
-        self.length[rows] += k
-
-    def gather(self, rows: np.ndarray, first: np.ndarray, width: int, channel: int
-               ) -> np.ndarray:
-        """Channel values at buffer positions first + [0, width) (clipped at each row's end)."""
-        pos = first[:, None] + np.arange(width)[None, :]
-        pos = np.minimum(pos, np.maximum(self.length[rows, None] - 1, 0))
-        return self.data[channel].reshape(-1)[self._flat(rows, pos)]
-
-    def gather_all(self, rows: np.ndarray, width: int) -> list[np.ndarray]:
-        """Every channel at buffer positions [0, width) (clipped at each row's end)."""
-        pos = np.minimum(np.arange(width)[None, :], np.maximum(self.length[rows, None] - 1, 0))
-        flat = self._flat(rows, pos)
-        return [self.data[c].reshape(-1)[flat] for c in range(self.channels)]
-
-    def drop_front(self, rows: np.ndarray, count: np.ndarray) -> None:
-        """Forget the first ``count`` samples of each row."""
-        self.start[rows] += count
-        self.length[rows] -= count
-        gone = self.start[rows] // _CHUNK
-        if gone.any():
-            width = self.table.shape[1]
-            cols = np.arange(width)[None, :]
-            tab = self.table[rows]
-            self._release(tab[cols < gone[:, None]])
-            src = cols + gone[:, None]
-            shifted = _take(tab, np.minimum(src, width - 1))
-            shifted[src >= width] = -1
-            self.table[rows] = shifted
-            self.n_chunks[rows] -= gone
-            self.start[rows] -= gone * _CHUNK
-
-    def clear(self, rows: np.ndarray) -> None:
-        """Empty the rows' buffers."""
-        if rows.size == 0:
-            return
-        cols = np.arange(self.table.shape[1])[None, :]
-        tab = self.table[rows]
-        self._release(tab[cols < self.n_chunks[rows, None]])
-        self.table[rows] = -1
-        self.n_chunks[rows] = 0
-        self.start[rows] = 0
-        self.length[rows] = 0
-
-    @property
-    def nbytes(self) -> int:
-        return int(self.data.nbytes + self.table.nbytes)
-
-
 # --- N trackers --------------------------------------------------------------------------
 
 
@@ -298,27 +167,22 @@ def _empty_output() -> TrackerOutput:
                          np.zeros((0, 6)))
 
 
-def _bucket_groups(n: np.ndarray) -> list[np.ndarray]:
-    """Indices grouped so that padding to a group's longest costs little: one group when
-    the padded total is small or within 1.5× of the data, else lengths within √2×."""
-    if n.size == 0:
-        return []
-    total = int(n.sum())
-    padded = n.size * int(n.max())
-    if padded <= max(50_000, int(1.5 * total)):
-        return [np.arange(n.size)]
-    key = np.floor(np.log2(np.maximum(n, 1) / 16.0) * 2.0).astype(np.int64)
-    return [np.flatnonzero(key == k) for k in np.unique(key)]
+def revolution_batch(p: _tracker.Pushed) -> RevolutionBatch:
+    """The :class:`RevolutionBatch` of the tracker kernel's revolutions."""
+    f, ints = p.floats, p.ints
+    return RevolutionBatch(ints[:, 0].copy(), *(f[:, j] for j in range(f.shape[1])),
+                           ints[:, 1].copy(), ints[:, 2] == OK, ints[:, 2].copy())
 
 
 class BatchPatchTracker:
-    """N :class:`~estimators.contact_patch.ContactPatchTracker` s at once.
+    """N :class:`~estimators.contact_patch.ContactPatchTracker` s at once: the compiled
+    tracker of :mod:`estimators.tracker_kernel` over N rows.
 
     Each wheel (row) keeps its own buffer and revolution window (centred on
     ``patch_angle + 2πk`` of its own encoder angle); :meth:`push` appends a chunk of
-    samples to some rows and returns every revolution those samples complete, estimated
-    together by :func:`estimate_revolutions`. The reports equal the scalar trackers'
-    (tested), including the "too long" revolutions of a stuck wheel.
+    samples to some rows and returns every revolution those samples complete. The reports
+    equal the scalar tracker's (tested), including the "too long" revolutions of a stuck
+    wheel.
 
     Args:
         n: number of wheels.
@@ -348,29 +212,25 @@ class BatchPatchTracker:
             raise ValueError(f"max_revolution_time={max_revolution_time!r} must be a positive "
                              f"number of seconds")
         self.max_revolution_time = float(max_revolution_time)
-        self._capacity = int(math.ceil(max_revolution_time * self.sample_rate_hz)) + 1
-        self._pool = _SamplePool(self.n, 4)
-        self._rev = np.zeros(self.n, dtype=np.int64)
-        self._hi = np.full(self.n, np.inf)
-        self._has_rev = np.zeros(self.n, dtype=bool)
-        self._last_phi = np.full(self.n, -np.inf)
-        self._first_phi = np.full(self.n, np.nan)
-        self._dirty = np.zeros(self.n, dtype=bool)  # holds a non-finite angle
+        self._state = _tracker.TrackerState(
+            self.n, self.sample_rate_hz, self.max_revolution_time,
+            math.nan if self.full_scale is None else self.full_scale,
+            _config_vector(self.config))
 
     def reset(self, rows: Any = None) -> None:
         """Drop the buffered samples of ``rows`` (default all)."""
         idx = np.arange(self.n) if rows is None else np.arange(self.n)[np.asarray(rows)]
-        self._pool.clear(idx)
-        self._has_rev[idx] = False
-        self._rev[idx] = 0
-        self._hi[idx] = np.inf
-        self._last_phi[idx] = -np.inf
-        self._first_phi[idx] = np.nan
-        self._dirty[idx] = False
+        self._state.reset(idx.astype(np.int64))
 
     def pending(self, rows: Any = None) -> np.ndarray:
         """Buffered samples per row."""
-        return self._pool.length.copy() if rows is None else self._pool.length[rows]
+        length = self._state.length
+        return length.copy() if rows is None else length[rows]
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the sample pool."""
+        return self._state.nbytes
 
     def push(self, rows: Any, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
              ) -> TrackerOutput:
@@ -382,8 +242,8 @@ class BatchPatchTracker:
             t, circumferential, encoder_angle, speed: (R, k) arrays (times must continue
                 each wheel's record at its sample rate; not re-checked here).
         """
-        idx = np.asarray(rows, dtype=np.int64).reshape(-1)
-        arrs = [np.asarray(a, dtype=float) for a in (t, circumferential, encoder_angle, speed)]
+        idx = np.ascontiguousarray(np.asarray(rows, dtype=np.int64).reshape(-1))
+        arrs = _tracker.as_samples(t, circumferential, encoder_angle, speed)
         shape = (idx.size, arrs[0].shape[-1] if arrs[0].ndim == 2 else -1)
         for name, a in zip(("t", "circumferential", "encoder_angle", "speed"), arrs,
                            strict=True):
@@ -392,149 +252,9 @@ class BatchPatchTracker:
                                  f"{a.shape}")
         if idx.size == 0 or shape[1] == 0:
             return _empty_output()
-        tt, xx, phi, vv = arrs
-        self._pool.append(idx, [tt, xx, phi, vv])
-        fin = np.isfinite(phi)
-        if not fin.all():
-            self._dirty[idx[~fin.all(axis=1)]] = True
-        anyf = fin.any(axis=1)
-        last_pos = phi[:, -1] if fin.all() else _last_finite(phi, fin)
-        self._last_phi[idx] = np.where(anyf, last_pos, self._last_phi[idx])
-        need_first = ~self._has_rev[idx] & np.isnan(self._first_phi[idx]) & anyf
-        if need_first.any():
-            self._first_phi[idx[need_first]] = _first_finite(phi[need_first], fin[need_first])
-        envs, rounds, parts, stats = [], [], [], []
-        rnd = 0
-        active = idx
-        centre = self.patch_angle
-        while active.size:
-            start = active[~self._has_rev[active] & ~np.isnan(self._first_phi[active])]
-            if start.size:
-                first = self._first_phi[start]
-                rev = np.floor((first - centre + math.pi) / TWO_PI).astype(np.int64) + 1
-                self._rev[start] = rev
-                # as the scalar tracker: the bound is set once, then advanced by 2π
-                self._hi[start] = centre + TWO_PI * rev + math.pi
-                self._has_rev[start] = True
-            cand = active[self._has_rev[active]]
-            hi = self._hi[cand]
-            done = self._last_phi[cand] >= hi
-            # an incomplete window that has outgrown the buffer: report and re-sync
-            over = cand[~done & (self._pool.length[cand] > self._capacity)]
-            if over.size:
-                envs.append(over)
-                rounds.append(np.full(over.size, rnd))
-                parts.append(self._too_long_buffer(over))
-                stats.append(np.zeros((over.size, 6)))
-                self._pool.drop_front(over, self._pool.length[over] - 1)
-                self._has_rev[over] = False
-                self._first_phi[over] = self._pool.gather(over, np.zeros(over.size, np.int64),
-                                                          1, 2)[:, 0]
-            comp = cand[done]
-            if comp.size == 0:
-                break
-            out, b, st = self._cut(comp, hi[done] - TWO_PI, hi[done])
-            envs.append(comp)
-            rounds.append(np.full(comp.size, rnd))
-            parts.append(out)
-            stats.append(st)
-            self._pool.drop_front(comp, b)
-            self._rev[comp] += 1
-            self._hi[comp] += TWO_PI
-            active = comp
-            rnd += 1
-        if not parts:
+        out = self._state.push(idx, *arrs, self.patch_angle)
+        if out.env.size == 0:
             return _empty_output()
-        return TrackerOutput(np.concatenate(envs), np.concatenate(rounds),
-                             RevolutionBatch.concatenate(parts), np.concatenate(stats))
-
-    def _too_long_buffer(self, rows: np.ndarray) -> RevolutionBatch:
-        pool = self._pool
-        length = pool.length[rows]
-        t0 = pool.gather(rows, np.zeros(rows.size, np.int64), 1, 0)[:, 0]
-        t1 = pool.gather(rows, length - 1, 1, 0)[:, 0]
-        return _invalid_batch(self._rev[rows], t0, t1, length, TOO_LONG)
-
-    def _cut(self, rows: np.ndarray, lo: np.ndarray, hi: np.ndarray
-             ) -> tuple[RevolutionBatch, np.ndarray, np.ndarray]:
-        """Estimate the completed windows [lo, hi) of ``rows``; returns them, where each
-        row's next window starts and the windows' speed statistics."""
-        pool = self._pool
-        length = pool.length[rows]
-        b_all = np.zeros(rows.size, dtype=np.int64)
-        stats = np.zeros((rows.size, 6))
-        parts, order = [], []
-        for g in _bucket_groups(length):
-            rg = rows[g]
-            width = int(length[g].max())
-            tt, xx, pp, vv = pool.gather_all(rg, width)
-            inside = np.arange(width)[None, :] < length[g, None]
-            held = np.maximum.accumulate(np.where(inside & np.isfinite(pp), pp, -np.inf),
-                                         axis=1)
-            held = np.where(inside, held, np.inf)
-            a = np.sum(held < lo[g, None], axis=1)
-            b = np.sum(held < hi[g, None], axis=1)
-            b_all[g] = b
-            m = b - a
-            wm = max(int(m.max()), 1)
-            cols = np.minimum(a[:, None] + np.arange(wm)[None, :], width - 1)
-            t_w = _take(tt, cols)
-            v_w = _take(vv, cols)
-            use = (np.arange(wm)[None, :] < m[:, None]) & np.isfinite(v_w)
-            stats[g, 0] = np.cumsum(np.where(use, v_w, 0.0), axis=1)[:, -1]
-            stats[g, 1] = use.sum(axis=1)
-            stats[g, 2] = np.where(use, v_w, np.inf).min(axis=1)
-            stats[g, 3] = np.where(use, v_w, -np.inf).max(axis=1)
-            has = use.any(axis=1)
-            stats[g, 4] = np.where(has, _at(v_w, np.argmax(use, axis=1)), 0.0)
-            stats[g, 5] = np.where(has, _at(v_w, wm - 1 - np.argmax(use[:, ::-1], axis=1)),
-                                   0.0)
-            t_first = t_w[:, 0]
-            t_last = _at(t_w, np.maximum(m - 1, 0))
-            res = estimate_revolutions(
-                t_w, _take(xx, cols),
-                _take(pp, cols)
-                - (self.patch_angle + TWO_PI * self._rev[rg])[:, None],
-                v_w, m, sample_rate_hz=self.sample_rate_hz, revolution=self._rev[rg],
-                full_scale=self.full_scale, config=self.config)
-            long_ = (t_last - t_first > self.max_revolution_time) & (m > 0)
-            if long_.any():
-                bad = _invalid_batch(self._rev[rg], t_first, t_last, m, TOO_LONG)
-                res = RevolutionBatch(*(np.where(long_, bf, rf) for rf, bf in zip(res, bad,
-                                                                                  strict=True)))
-            empty = m == 0
-            if empty.any():  # as the scalar tracker: an empty window is "too few samples"
-                z = np.zeros(rg.size)
-                bad = _invalid_batch(self._rev[rg], z, z, m, TOO_FEW)
-                res = RevolutionBatch(*(np.where(empty, bf, rf) for rf, bf in zip(res, bad,
-                                                                                  strict=True)))
-            parts.append(res)
-            order.append(g)
-        res = RevolutionBatch.concatenate(parts)
-        inv = np.empty(rows.size, dtype=np.int64)
-        inv[np.concatenate(order)] = np.arange(rows.size)
-        return res.take(inv), b_all, stats
-
-
-def _first_finite(phi: np.ndarray, fin: np.ndarray) -> np.ndarray:
-    j = fin.argmax(axis=1)
-    return _take(phi, j[:, None])[:, 0]
-
-
-def _last_finite(phi: np.ndarray, fin: np.ndarray) -> np.ndarray:
-    k = phi.shape[1]
-    j = k - 1 - fin[:, ::-1].argmax(axis=1)
-    return _take(phi, j[:, None])[:, 0]
-
-
-def _invalid_batch(rev: np.ndarray, t0: np.ndarray, t1: np.ndarray, n: np.ndarray, code: int
-                   ) -> RevolutionBatch:
-    z = np.zeros(rev.size)
-    return RevolutionBatch(rev.copy(), t0, t1, z, z, z, z, z, z, z, z, z, z,
-                           np.asarray(n, dtype=np.int64).copy(), np.zeros(rev.size, bool),
-                           np.full(rev.size, code, dtype=np.int64))
-
-
-# --- N pipelines -------------------------------------------------------------------------
-
-# the kinds of fault the scalar pipeline names, in the order it names them
+        order = np.argsort(out.round, kind="stable")  # round by round, as documented
+        return TrackerOutput(out.env[order], out.round[order],
+                             revolution_batch(out).take(order), out.stats[order])

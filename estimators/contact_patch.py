@@ -71,6 +71,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from estimators import patch_kernel as _kernel
+from estimators import tracker_kernel as _tracker
 
 TWO_PI = 2.0 * math.pi
 
@@ -585,7 +586,8 @@ def _check_angle(patch_angle: Any) -> float:
 
 class ContactPatchTracker:
     """Streaming form of :func:`estimate_contact_patch`: push chunks of samples as they
-    arrive, get back the revolutions they complete.
+    arrive, get back the revolutions they complete (the compiled tracker of
+    :mod:`estimators.tracker_kernel` for one wheel).
 
     Args:
         sample_rate_hz: nominal sample rate [Hz]; chunks whose times do not match it are
@@ -611,45 +613,41 @@ class ContactPatchTracker:
         self.max_revolution_time = float(max_revolution_time)
         self._capacity = int(math.ceil(max_revolution_time * self.sample_rate_hz)) + 1
         self._given_angle = None if patch_angle is None else _check_angle(patch_angle)
+        self._state = _tracker.TrackerState(
+            1, self.sample_rate_hz, self.max_revolution_time,
+            math.nan if self.full_scale is None else self.full_scale,
+            _config_vector(self.config), chunks_per_row=2)
+        self._row = np.zeros(1, dtype=np.int64)
         self.reset()
 
     def reset(self) -> None:
         """Drop buffered samples (the patch angle, if located, is kept)."""
         located = getattr(self, "patch_angle", None)
         self.patch_angle: float | None = self._given_angle if located is None else located
-        self._buf = np.empty((4, 2 * self._capacity + 64))
-        self._n = 0  # samples in the buffer
-        self._rev: int | None = None  # window being filled
-        self._hi = math.inf  # encoder angle that completes it
+        self._state.reset(self._row)
+        self._locating: list[np.ndarray] = []  # (4, k) chunks while the angle is unknown
         self._last_t = -math.inf
-        self._checked = 0  # samples whose spacing has been checked against the rate
-
-    def _append(self, *cols: np.ndarray) -> None:
-        m = len(cols[0])
-        if self._n + m > self._buf.shape[1]:
-            grown = np.empty((4, 2 * (self._n + m)))
-            grown[:, :self._n] = self._buf[:, :self._n]
-            self._buf = grown
-        k = self._n
-        for row, col in enumerate(cols):
-            self._buf[row, k:k + m] = col
-        self._n += m
-
-    def _drop(self, k: int) -> None:
-        """Forget the first k buffered samples."""
-        rest = self._n - k
-        if rest > 0:
-            self._buf[:, :rest] = self._buf[:, k:self._n]
-        self._n = max(rest, 0)
-        self._checked = max(self._checked - k, 0)
+        self._unchecked: list[np.ndarray] = []  # times not yet checked against the rate
+        self._n_unchecked = 0
 
     def push(self, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
              ) -> list[RevolutionEstimate]:
         """Add samples; return the revolutions completed by them (possibly none)."""
+        batch = self.push_arrays(t, circumferential, encoder_angle, speed)
+        if batch is None:
+            return []
+        f, ints = batch.floats.tolist(), batch.ints.tolist()
+        return [RevolutionEstimate(r, *fl, n, code == OK, REASONS[code])
+                for fl, (r, n, code) in zip(f, ints, strict=True)]
+
+    def push_arrays(self, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
+                    ) -> _tracker.Pushed | None:
+        """:meth:`push` with the revolutions as the kernel's arrays (with each window's
+        speed statistics, :class:`~estimators.tracker_kernel.Pushed`), None when none."""
         tt, x, phi, v = _as_chunk(t, circumferential, encoder_angle, speed)
         n = len(tt)
         if n == 0:
-            return []
+            return None
         if tt[0] <= self._last_t:
             raise ValueError(f"t must continue after the last pushed sample (t={self._last_t!r}),"
                              f" got t[0]={tt[0]!r}")
@@ -659,80 +657,42 @@ class ContactPatchTracker:
             raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
                              f"{first_gap * 1e3:.4g} ms apart ({1.0 / first_gap:.6g} Hz)")
         self._last_t = float(tt[-1])
-        self._append(tt, x, phi, v)
         # the spacing against the rate, over what has arrived (cheap: every 64 samples)
-        if self._n - self._checked >= 64:
-            _check_spacing(self._buf[0, self._checked:self._n], fs)
-            self._checked = self._n
-        out: list[RevolutionEstimate] = []
+        self._unchecked.append(tt)
+        self._n_unchecked += n
+        if self._n_unchecked >= 64:
+            _check_spacing(np.concatenate(self._unchecked), fs)
+            self._unchecked.clear()
+            self._n_unchecked = 0
+        chunk = np.stack((tt, x, phi, v))
         if self.patch_angle is None:
+            self._locating.append(chunk)
             self._try_locate()
             if self.patch_angle is None:
-                if self._n > self._capacity:
-                    self._drop(self._n - self._capacity // 2)
-                return out
-        last = float(phi[-1]) if math.isfinite(phi[-1]) else self._last_angle()
-        while True:
-            if self._rev is None:
-                first = self._first_angle()
-                if first is None:
-                    break
-                self._rev = int(math.floor((first - self.patch_angle + math.pi) / TWO_PI)) + 1
-                self._hi = self.patch_angle + TWO_PI * self._rev + math.pi
-            if not last >= self._hi:
-                if self._n > self._capacity:
-                    # the window has not completed within the buffer: report and re-sync
-                    buf = self._buf
-                    out.append(_invalid(self._rev, float(buf[0, 0]), float(buf[0, self._n - 1]),
-                                        self._n, TOO_LONG))
-                    self._drop(self._n - 1)
-                    self._rev = None
-                break
-            out.append(self._process())
-            self._rev += 1
-            self._hi += TWO_PI
-        return out
-
-    def _first_angle(self) -> float | None:
-        phis = self._buf[2, :self._n]
-        fin = np.flatnonzero(np.isfinite(phis))
-        return float(phis[fin[0]]) if len(fin) else None
-
-    def _last_angle(self) -> float:
-        phis = self._buf[2, :self._n]
-        fin = np.flatnonzero(np.isfinite(phis))
-        return float(phis[fin[-1]]) if len(fin) else -math.inf
-
-    def _process(self) -> RevolutionEstimate:
-        """Estimate the completed window and drop it from the buffer."""
-        buf = self._buf[:, :self._n]
-        centre = self.patch_angle
-        assert centre is not None and self._rev is not None
-        lo = self._hi - TWO_PI
-        held = np.maximum.accumulate(np.nan_to_num(buf[2], nan=-np.inf))
-        a = int(np.searchsorted(held, lo, side="left"))
-        b = int(np.searchsorted(held, self._hi, side="left"))
-        seg = buf[:, a:b]
-        if seg.shape[1] == 0:
-            est = _invalid(self._rev, 0.0, 0.0, 0, TOO_FEW)
-        elif seg[0, -1] - seg[0, 0] > self.max_revolution_time:
-            est = _invalid(self._rev, float(seg[0, 0]), float(seg[0, -1]), seg.shape[1],
-                           TOO_LONG)
-        else:
-            est = estimate_revolution(
-                seg[0], seg[1], seg[2] - (centre + TWO_PI * self._rev), seg[3],
-                sample_rate_hz=self.sample_rate_hz, revolution=self._rev,
-                full_scale=self.full_scale, config=self.config)
-        self._drop(b)
-        return est
+                return None
+            chunk = np.concatenate(self._locating, axis=1)  # located: track what is held
+            self._locating.clear()
+        t2, x2, p2, v2 = (np.ascontiguousarray(chunk[c:c + 1]) for c in range(4))
+        out = self._state.push(self._row, t2, x2, p2, v2, self.patch_angle)
+        return out if out.env.size else None
 
     def _try_locate(self) -> None:
-        buf = self._buf[:, :self._n]
+        buf = np.concatenate(self._locating, axis=1)
+        self._locating = [buf]
         phis = buf[2]
         fin = np.isfinite(phis)
-        if not np.any(fin) or phis[fin][-1] - phis[fin][0] < 3.0 * TWO_PI:
-            return
-        try:
-            self.patch_angle = locate_patch(buf[0], buf[1], phis, revolutions=3)
-        except ValueError:
-            self._drop(int(np.flatnonzero(phis >= phis[fin][-1] - TWO_PI)[0]))
+        if np.any(fin) and phis[fin][-1] - phis[fin][0] >= 3.0 * TWO_PI:
+            try:
+                self.patch_angle = locate_patch(buf[0], buf[1], phis, revolutions=3)
+                return
+            except ValueError:
+                self._locating = [buf[:, int(np.flatnonzero(phis >= phis[fin][-1] - TWO_PI)[0]):]]
+        held = self._locating[0]
+        if held.shape[1] > self._capacity:
+            self._locating = [held[:, held.shape[1] - self._capacity // 2:]]
+
+    @property
+    def pending(self) -> int:
+        """Samples buffered."""
+        held = sum(c.shape[1] for c in self._locating)
+        return held + int(self._state.length[0])

@@ -1,4 +1,5 @@
-"""Revolution windows as the streaming tracker hands them to estimate_revolution, recorded
+"""Revolution windows as the streaming tracker (the plain reference one,
+tests/tracker_reference.py) hands them to estimate_revolution, recorded
 from emulated in-tire sensors: the cases the contact-patch kernel is held to
 (tests/test_contact_patch.py) and the batched estimate is held to the single one
 (tests/test_vector.py)."""
@@ -22,8 +23,9 @@ def recorded_windows(vehicles: tuple[str, ...] = ("passenger_car", "trailer", "r
     """(the four sample arrays, the keywords, the estimate) of every window the tracker
     processed over :data:`RUNS` of each vehicle, each run min(duration, turns revolutions)
     long."""
-    import estimators.contact_patch as cp
-    from estimators.contact_patch import ContactPatchTracker
+    import tracker_reference as cp
+    from tracker_reference import ReferenceTracker as ContactPatchTracker
+
     from tire_env.params import get_vehicle
     from tire_env.physics.tire import contact_half_length
     from tire_env.sensors.encoder import Encoder

@@ -145,16 +145,24 @@ def test_streaming_tracker_equals_the_batch_function(chunk):
         assert e.length == pytest.approx(est.length[k], rel=1e-12)
 
 
-def test_tracker_locates_the_patch_by_itself():
+@pytest.mark.parametrize("chunk", [10, 333, 2500])
+def test_tracker_locates_the_patch_by_itself(chunk):
+    """...and reports what the plain reference tracker reports, whatever the chunks."""
+    from tracker_reference import ReferenceTracker
+
     _, smp, v, est = _record(25 * MPH, 3000.0)
     tracker = ContactPatchTracker(1000.0)
-    got = []
-    for k in range(0, len(smp.t), 10):
-        sl = slice(k, k + 10)
+    ref = ReferenceTracker(1000.0)
+    got, want = [], []
+    for k in range(0, len(smp.t), chunk):
+        sl = slice(k, k + chunk)
         got += tracker.push(smp.t[sl], smp.circumferential[sl], smp.encoder_angle[sl], v[sl])
+        want += ref.push(smp.t[sl], smp.circumferential[sl], smp.encoder_angle[sl], v[sl])
     assert tracker.patch_angle is not None
     assert len(got) >= len(est) - 1
     assert all(e.valid for e in got)
+    assert tracker.patch_angle == ref.patch_angle
+    assert got == want
 
 
 # --- bad input: flagged, or a ValueError naming the input; never NaN --------------------

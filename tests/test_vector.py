@@ -365,7 +365,7 @@ def test_noise_drawn_ahead_stays_within_its_budget() -> None:
     assert all(env._real_stream.nbytes > s.nbytes for s in streams[:3])
     assert steps[3] < steps[0] == steps[1] == steps[2]
     assert steps[0] / steps[3] == pytest.approx(((n_int + n_out) / n_out) ** 0.5, rel=0.15)
-    assert env.memory_bytes() == noise + env.pipeline.tracker._pool.nbytes
+    assert env.memory_bytes() == noise + env.pipeline.tracker.nbytes
 
 # --- bad input --------------------------------------------------------------------------------
 
@@ -444,15 +444,24 @@ def test_batched_revolutions_equal_the_scalar_estimates() -> None:
             assert res.noise_rms[r] == pytest.approx(ref.noise_rms, rel=1e-8, abs=1e-12)
 
 
-def test_batched_tracker_equals_scalar_trackers() -> None:
-    """Wheels at different speeds, with a stuck (locked) stretch that overflows the buffer."""
-    n, fs = 4, 1000.0
+def test_trackers_equal_the_reference_tracker() -> None:
+    """The compiled tracker, as N wheels (BatchPatchTracker) and as one
+    (ContactPatchTracker), against the plain reference tracker, report for report and
+    field for field: wheels at different speeds, a stuck (locked) stretch that outgrows
+    the buffer, dropouts of the angle and of the signal, an angle glitch of several turns,
+    speed noise."""
+    from tracker_reference import ReferenceTracker
+
+    n, fs = 5, 1000.0
     batch = BatchPatchTracker(n, fs, patch_angle=0.3, max_revolution_time=0.5)
-    ref = [ContactPatchTracker(fs, patch_angle=0.3, max_revolution_time=0.5) for _ in range(n)]
+    single = [ContactPatchTracker(fs, patch_angle=0.3, max_revolution_time=0.5)
+              for _ in range(n)]
+    ref = [ReferenceTracker(fs, patch_angle=0.3, max_revolution_time=0.5) for _ in range(n)]
     rng = np.random.default_rng(2)
     angle = np.zeros(n)
-    omega = np.array([20.0, 45.0, 90.0, 5.0])
+    omega = np.array([20.0, 45.0, 90.0, 5.0, 60.0])
     got: list[list] = [[] for _ in range(n)]
+    one: list[list] = [[] for _ in range(n)]
     want: list[list] = [[] for _ in range(n)]
     for step in range(300):
         t = (step * 10 + np.arange(1, 11))[None, :] / fs * np.ones((n, 1))
@@ -462,21 +471,39 @@ def test_batched_tracker_equals_scalar_trackers() -> None:
         inc = np.cumsum(np.repeat(w[:, None], 10, axis=1) / fs, axis=1)
         phi = angle[:, None] + inc
         angle = phi[:, -1]
-        x = rng.normal(0.0, 5.0, (n, 10)) + 50.0 * np.cos(phi) ** 9
-        v = 0.3 * np.repeat(w[:, None], 10, axis=1)
-        out = batch.push(np.arange(n), t, x, np.floor(phi * 1e4) / 1e4, v)
+        psi = np.mod(phi - 0.3 + np.pi, 2 * np.pi) - np.pi  # from the patch centre
+        lobes = np.exp(-((psi - 0.17) / 0.05) ** 2) - np.exp(-((psi + 0.17) / 0.05) ** 2)
+        x = (9.81 * np.sin(phi) + (0.5 * w[:, None] ** 2 + 20.0) * lobes
+             + rng.normal(0.0, 0.5, (n, 10)))
+        v = 0.3 * np.repeat(w[:, None], 10, axis=1) + rng.normal(0.0, 0.05, (n, 10))
+        enc = np.floor(phi * 1e4) / 1e4
+        if 40 <= step < 60:  # wheel 4: angle dropouts, then a glitch of three turns
+            enc[4, rng.random(10) < 0.4] = np.nan
+        if step == 61:
+            enc[4, 5] += 3 * 2 * np.pi
+        if step % 37 == 3:  # signal and speed dropouts
+            x[rng.integers(n), rng.integers(10)] = np.nan
+            v[rng.integers(n), rng.integers(10)] = np.nan
+        if step == 250:
+            enc[2, :] = np.nan  # a whole chunk without an angle
+        out = batch.push(np.arange(n), t, x, enc, v)
+        revs = out.revolutions
         for j, e in enumerate(out.env.tolist()):
-            got[e].append((int(out.revolutions.revolution[j]), REASONS[out.revolutions.reason_code[j]],
-                           float(out.revolutions.length[j])))
+            got[e].append(revs.take(j))
         for i in range(n):
-            for rev in ref[i].push(t[i], x[i], np.floor(phi[i] * 1e4) / 1e4, v[i]):
-                want[i].append((rev.revolution, rev.reason, rev.length))
+            one[i].extend(single[i].push(t[i], x[i], enc[i], v[i]))
+            want[i].extend(ref[i].push(t[i], x[i], enc[i], v[i]))
+    fields = [f for f in want[0][0]._fields if f not in ("valid", "reason")]
     for i in range(n):
-        assert len(got[i]) == len(want[i]) > 0, i
-        for g, w in zip(got[i], want[i], strict=True):
-            assert g[:2] == w[:2]
-            assert g[2] == pytest.approx(w[2], rel=1e-9, abs=1e-12)
-    assert any(w[1] == REASONS[5] for w in want[1])  # the locked wheel's buffer overflowed
+        assert len(got[i]) == len(one[i]) == len(want[i]) > 0, i
+        for g, o, w in zip(got[i], one[i], want[i], strict=True):
+            assert o == w  # the one-wheel tracker: the reference's very numbers
+            assert REASONS[int(g.reason_code)] == w.reason and bool(g.valid) == w.valid
+            for f in fields:
+                assert float(getattr(g, f)) == getattr(w, f), (i, f)
+    assert any(w.reason == REASONS[5] for w in want[1])  # the locked wheel's buffer overflowed
+    assert sum(not w.valid for w in want[4]) >= 2  # the dropouts and the glitch cost windows
+    assert sum(w.valid for i in range(n) for w in want[i]) >= 60  # (75)
 
 
 def test_batched_kalman_filters_equal_filterpy() -> None:

@@ -738,7 +738,7 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         total = 0
         if self.estimate:
             total += sum(s.nbytes for s in self._streams)
-            total += self.pipeline.tracker._pool.nbytes
+            total += self.pipeline.tracker.nbytes
         return total
 
 
