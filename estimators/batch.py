@@ -27,11 +27,11 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from estimators import screen_kernel as _screen
 from estimators.batch_patch import (
     BatchPatchTracker,
     RevolutionBatch,
     TrackerOutput,
-    _take,
     estimate_revolutions,
 )
 from estimators.contact_patch import (
@@ -49,12 +49,8 @@ from estimators.load_net import LoadNetwork
 from estimators.pipeline import (
     _KF_FAULTS,
     _LOST,
-    BLOCK,
-    GROSS,
     REJOIN,
     ROLLING_SPEED,
-    SAT_MIN,
-    SAT_REPEATS,
     SPEED_EPS,
     STANDSTILL_SPEED,
     EstimatorPipeline,
@@ -62,6 +58,7 @@ from estimators.pipeline import (
     _steady_covariance,
     trimmed_means,
 )
+from estimators.screen_kernel import ACCEL_BAD, FAULTS, STALE
 
 __all__ = [
     "BatchEstimatorPipeline",
@@ -73,12 +70,8 @@ __all__ = [
 
 
 
-_FAULTS = ("encoder_missing", "encoder_stuck", "encoder_glitch",
-           "tire_accel_missing", "tire_accel_saturated", "accel_missing", "torque_missing",
-           "accel_inconsistent", "load_stale")
-(_F_ENC_MISSING, _F_STUCK, _F_GLITCH, _F_TIRE_MISSING, _F_SATURATED,
- _F_ACCEL_MISSING, _F_TORQUE_MISSING, _F_ACCEL_BAD, _F_STALE) = range(len(_FAULTS))
-_SCREEN_FAULTS = slice(0, _F_ACCEL_BAD)
+_FAULTS = FAULTS
+_F_ACCEL_BAD, _F_STALE = ACCEL_BAD, STALE
 _ENCODER_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("encoder")]
 _LOST_CODES = tuple(REASONS.index(r) for r in _LOST)
 _KF_FAULT_IDX = [i for i, f in enumerate(_FAULTS) if f in _KF_FAULTS]
@@ -191,8 +184,10 @@ class BatchEstimatorPipeline:
         self.tracker = BatchPatchTracker(self.n, config.sample_rate_hz,
                                          patch_angle=config.patch_angle,
                                          full_scale=config.full_scale, config=config.patch)
-        # the scalar pipeline's a_x inconsistency threshold
-        self.bias_threshold = EstimatorPipeline(config, None).bias_threshold
+        # the scalar pipeline's a_x inconsistency threshold and screening constants
+        one = EstimatorPipeline(config, None)
+        self.bias_threshold = one.bias_threshold
+        self._c = one._c
         n = self.n
         w = config.bias_window
         self.x = np.zeros((n, 4))
@@ -210,8 +205,6 @@ class BatchEstimatorPipeline:
         self._resid = np.zeros((n, w))
         self._resid_n = np.zeros(n, dtype=np.int64)
         self._block = np.zeros((n, 6))
-        self._sum_a = np.zeros(n)
-        self._sum_t = np.zeros(n)
         self._load_stale = np.zeros(n, dtype=bool)
         self._clean = np.zeros(n, dtype=np.int64)
         self._in_full = np.zeros(n, dtype=bool)
@@ -294,14 +287,14 @@ class BatchEstimatorPipeline:
         """Feed one control step's samples (R, k) of ``rows`` (equal k); see
         :meth:`estimates` for the result."""
         idx = np.asarray(rows, dtype=np.int64).reshape(-1)
-        t = np.asarray(t, dtype=float)
+        t = np.ascontiguousarray(t, dtype=float)
         if t.ndim != 2 or t.shape[0] != idx.size or t.shape[1] == 0:
             raise ValueError(f"samples must have shape ({idx.size}, k) with k >= 1, got "
                              f"{t.shape}")
         arrs = {}
         for name, a in (("circumferential", circumferential), ("encoder_angle", encoder_angle),
                         ("encoder_omega", encoder_omega), ("accel", accel), ("torque", torque)):
-            arrs[name] = np.asarray(a, dtype=float)
+            arrs[name] = np.ascontiguousarray(a, dtype=float)
             if arrs[name].shape != t.shape:
                 raise ValueError(f"samples.{name} must have shape {t.shape} like t, got "
                                  f"{np.shape(a)}")
@@ -314,11 +307,17 @@ class BatchEstimatorPipeline:
         det = np.zeros((idx.size, len(_FAULTS)), dtype=bool)
         accel, torque = accel_raw, torque_raw
         detect = self.config.detect_faults
-        if detect:
-            circ, phi, enc_w, accel, torque = self._screen(idx, t, circ, phi, enc_w, accel_raw,
-                                                           torque_raw, x, det)
-        finite_in = (np.isfinite(accel).all(axis=1) & np.isfinite(enc_w).all(axis=1)
-                     & np.isfinite(torque).all(axis=1))
+        sums = np.zeros((idx.size, 2))
+        if detect:  # the screening kernel, on copies of the samples
+            circ, phi, enc_w, accel, torque = (a.copy() for a in (circ, phi, enc_w, accel,
+                                                                  torque))
+            finite_in = np.zeros(idx.size, dtype=bool)
+            _screen.screen(idx, t, circ, phi, enc_w, accel, torque, self.x, self.load,
+                           self._w_hist, self._phi_prev, self._sat, self._tire_noisy,
+                           self._accel_bad, self._c, det, finite_in, sums)
+        else:
+            finite_in = (np.isfinite(accel).all(axis=1) & np.isfinite(enc_w).all(axis=1)
+                         & np.isfinite(torque).all(axis=1))
         fin_w = np.isfinite(enc_w)
         still = (x[:, 0] < STANDSTILL_SPEED) & fin_w.any(axis=1) & np.all(
             ~fin_w | (enc_w == 0.0), axis=1)
@@ -337,8 +336,9 @@ class BatchEstimatorPipeline:
             fin_m = finite_in[move]
             if detect and self.config.consistency_checks:
                 was_bad = self._accel_bad[gm].copy()
-                self._monitor(gm, t[move], enc_w[move], accel_raw[move], torque_raw[move], fm,
-                              xm)
+                _screen.monitor(gm, t[move], enc_w[move], accel_raw[move], torque_raw[move],
+                                np.ascontiguousarray(fm), sums[move], self._block, self._resid,
+                                self._resid_n, self._accel_bad, self._c)
                 bad = self._accel_bad[gm]
                 det[move, _F_ACCEL_BAD] = bad
                 tripped = bad & ~was_bad  # tripped by this step: a_x not used now
@@ -443,165 +443,6 @@ class BatchEstimatorPipeline:
             nis_sum = np.where(counted, nis_sum + eps, nis_sum)
             nis_n += counted
         return x, valid, nis_sum / np.maximum(nis_n, 1)
-
-    def _screen(self, idx: np.ndarray, t: np.ndarray, circ: np.ndarray, phi: np.ndarray,
-                w: np.ndarray, accel: np.ndarray, torque: np.ndarray, x: np.ndarray,
-                det: np.ndarray) -> tuple[np.ndarray, ...]:
-        """EstimatorPipeline._screen per wheel: the samples not to be believed set missing."""
-        cfg = self.config
-        dt = cfg.kalman.dt
-        r_n, k = w.shape
-        hist = np.concatenate((self._w_hist[idx], w), axis=1)
-        with np.errstate(invalid="ignore"):
-            d2 = np.abs((hist[:, 2:] - 2.0 * hist[:, 1:-1]) + hist[:, :-2])
-            d2max = np.where(np.isnan(d2).any(axis=1), np.inf,
-                             np.maximum(np.nanmax(np.where(np.isnan(d2), -np.inf, d2), axis=1),
-                                        0.0))
-        wsum = np.cumsum(w, axis=1)[:, -1]  # sequential, as the scalar loop
-        self._w_hist[idx] = hist[:, -2:]
-        phi_prev = self._phi_prev[idx]
-        phi_last = phi[:, -1]
-        self._phi_prev[idx] = phi_last
-        bad_w = np.zeros((r_n, k), dtype=bool)
-        bad_phi = np.zeros((r_n, k), dtype=bool)
-        fin_wp = np.isfinite(w) & np.isfinite(phi)
-        det[:, _F_ENC_MISSING] = (~np.isfinite(wsum) | ~np.isfinite(phi_last)) & ~fin_wp.all(
-            axis=1)
-        res = cfg.encoder_resolution
-        with np.errstate(invalid="ignore"):
-            advance = phi_last - phi_prev
-            off = ~(np.abs(advance - wsum * dt) <= np.maximum(2.0 * res,
-                                                             0.05 * np.abs(wsum) * dt))
-            frozen = np.diff(phi, prepend=phi_prev[:, None], axis=1) == 0.0
-            stuck = frozen & (np.abs(w) * dt > 3.0 * res)
-        hit = off & stuck.any(axis=1)
-        det[:, _F_STUCK] = hit
-        sw = (stuck | (frozen & (w != 0.0))) & hit[:, None]
-        bad_w |= sw
-        bad_phi |= sw
-        gl = d2max > cfg.omega_glitch
-        if gl.any():
-            with np.errstate(invalid="ignore"):
-                glitch = (d2 > cfg.omega_glitch) & gl[:, None]
-            det[:, _F_GLITCH] = glitch.any(axis=1)
-            bad_w |= glitch
-        c = np.abs(circ)
-        cmax = c.max(axis=1)
-        nf = ~np.isfinite(cmax)
-        if nf.any():
-            det[:, _F_TIRE_MISSING] = nf & ~np.isfinite(c).all(axis=1)
-            anyf = np.isfinite(c).any(axis=1)
-            with np.errstate(invalid="ignore"):
-                cmax = np.where(nf, np.where(anyf, np.nanmax(np.where(np.isfinite(c), c,
-                                                                      -np.inf), axis=1), 0.0),
-                                cmax)
-        bad_c = np.zeros((r_n, k), dtype=bool)
-        test = self._tire_noisy[idx] & (cmax >= SAT_MIN) & (x[:, 0] > 1.0)
-        if test.any():
-            tr = np.flatnonzero(test)
-            g = idx[tr]
-            sat = self._sat[g]
-            t_end = t[tr, -1]
-            cm = cmax[tr]
-            new = (cm > sat[:, 0]) | (t_end - sat[:, 2] > 0.5)
-            same = ~new & (cm == sat[:, 0])
-            sat[new] = np.stack([cm[new], np.ones(int(new.sum())), t_end[new]], axis=1)
-            sat[same, 1] += 1.0
-            sat[same, 2] = t_end[same]
-            flag = same & (sat[:, 1] >= SAT_REPEATS)
-            self._sat[g] = sat
-            det[tr[flag], _F_SATURATED] = True
-            bad_c[tr[flag]] = c[tr[flag]] == cm[flag, None]
-        # sequential sums of the raw a_x and τ (the scalar pipeline's, for the monitor)
-        self._sum_a[idx] = np.cumsum(accel, axis=1)[:, -1]
-        self._sum_t[idx] = np.cumsum(torque, axis=1)[:, -1]
-        det[:, _F_ACCEL_MISSING] = ~np.isfinite(accel).all(axis=1)
-        t_miss = ~np.isfinite(torque).all(axis=1)
-        det[:, _F_TORQUE_MISSING] = t_miss
-        bad_a = self._accel_bad[idx]
-        if t_miss.any():  # _virtual_torque: τ = J·ω̇ + R·m·a_x + M_rr where it is missing
-            kp = cfg.kalman
-            torque = torque.copy()
-            for i in np.flatnonzero(t_miss & ~bad_a).tolist():
-                ww = np.where(bad_w[i], np.nan, w[i])
-                dw = np.diff(ww, prepend=hist[i, 1]) / kp.dt
-                m_rr = self._rolling_moment(idx[i:i + 1], ww[None, :], x[i:i + 1])[0]
-                virt = kp.inertia * dw + kp.radius * (kp.mass * accel[i]) + m_rr
-                use = ~np.isfinite(torque[i]) & np.isfinite(virt)
-                torque[i, use] = virt[use]
-        if bad_w.any() or bad_phi.any():
-            w = np.where(bad_w, np.nan, w)
-            phi = np.where(bad_phi, np.nan, phi)
-        if bad_c.any():
-            circ = np.where(bad_c, np.nan, circ)
-        if bad_a.any():
-            accel = np.where(bad_a[:, None], np.nan, accel)
-        return circ, phi, w, accel, torque
-
-    def _monitor(self, rows: np.ndarray, t: np.ndarray, w: np.ndarray, acc: np.ndarray,
-                 tau: np.ndarray, m_rr: np.ndarray, x: np.ndarray) -> None:
-        """EstimatorPipeline._monitor per wheel: a_x against the wheel's torque balance."""
-        kp = self._kp
-        blk = self._block[rows]
-        n = t.shape[1]
-        w_end, t_end = w[:, -1], t[:, -1]
-        a_sum, tau_sum = self._sum_a[rows], self._sum_t[rows]  # of the raw samples
-        live = np.ones(rows.size, dtype=bool)
-        odd = ~(np.isfinite(a_sum) & np.isfinite(tau_sum))
-        if odd.any():
-            fa, ft = np.isfinite(acc), np.isfinite(tau)
-            few = odd & ((fa.sum(axis=1) < 0.5 * n) | (ft.sum(axis=1) < 0.5 * n))
-            blk[few, 3], blk[few, 4] = 0.0, np.nan
-            live &= ~few
-            fix = odd & ~few
-            for i in np.flatnonzero(fix).tolist():
-                a_sum[i] = float(acc[i][fa[i]].mean()) * n
-                tau_sum[i] = float(tau[i][ft[i]].mean()) * n
-        fr_sum = np.cumsum(m_rr, axis=1)[:, -1]  # sequential, as the scalar sum()
-        bad_w = live & ~np.isfinite(w_end)
-        blk[bad_w, 3], blk[bad_w, 4] = 0.0, np.nan
-        live &= ~bad_w
-        fresh = live & (blk[:, 3] == 0)
-        begin = fresh & ~np.isfinite(blk[:, 4])  # a block starts at a good speed sample
-        blk[begin, 4], blk[begin, 5] = t_end[begin], w_end[begin]
-        live &= ~begin
-        zero_sums = fresh & ~begin
-        blk[zero_sums, 0:3] = 0.0
-        blk[live, 0] += a_sum[live]
-        blk[live, 1] += tau_sum[live]
-        blk[live, 2] += fr_sum[live]
-        blk[live, 3] += n
-        full = live & (blk[:, 3] >= BLOCK)
-        if full.any():
-            m = blk[full, 3]
-            span = t_end[full] - blk[full, 4]
-            a_w = ((blk[full, 1] / m - blk[full, 2] / m
-                    - kp.inertia * (w_end[full] - blk[full, 5]) / span) / kp.radius) / kp.mass
-            r = rows[full]
-            wlen = self._resid.shape[1]
-            pos = self._resid_n[r] % wlen
-            newest = blk[full, 0] / m - a_w
-            self._resid[r, pos] = newest
-            self._resid_n[r] += 1
-            blk[full, 3], blk[full, 4], blk[full, 5] = 0.0, t_end[full], w_end[full]
-            thr = self.bias_threshold
-            count = np.minimum(self._resid_n[r], wlen)
-            window = np.where(np.arange(wlen)[None, :] < count[:, None], self._resid[r], np.nan)
-            bad = self._accel_bad[r]
-            quiet = ~bad & (count == wlen) & (np.nanmax(np.abs(window), axis=1) <= thr)
-            back = (self._resid_n[r, None] - 1 - np.arange(3)[None, :]) % wlen
-            last3 = np.where(count >= 3, np.sort(_take(self._resid[r], back), axis=1)[:, 1],
-                             newest)
-            level = np.where(count == wlen, np.sort(self._resid[r], axis=1)[:, wlen // 2],
-                             np.nan)
-            with np.errstate(invalid="ignore"):
-                trip = ((np.abs(newest) > GROSS * thr)
-                        | ((count >= 3) & (np.abs(last3) > max(1.0, 3.0 * thr)))
-                        | (np.abs(level) > thr))
-                calm = (np.abs(level) < 0.5 * thr) & (np.abs(last3) < 0.5 * thr)
-            self._accel_bad[r[~bad & ~quiet & trip]] = True
-            self._accel_bad[r[bad & calm]] = False
-        self._block[rows] = blk
 
     def _update_load(self, idx: np.ndarray, t: np.ndarray, circ: Any, angle: Any,
                      enc_w: np.ndarray) -> None:

@@ -78,6 +78,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from estimators import screen_kernel as _screen
 from estimators.contact_patch import (
     MISSING,
     NON_FINITE,
@@ -96,7 +97,7 @@ from estimators.kalman import (
     measurement_model,
 )
 from estimators.load_net import LoadNetwork
-from estimators.screening import BLOCK, GROSS, SAT_MIN, SAT_REPEATS, FaultScreening
+from estimators.screen_kernel import BLOCK, FAULTS, GROSS, SAT_MIN, SAT_REPEATS
 
 _add_reduce = np.add.reduce  # np.sum's kernel without its dispatch
 
@@ -105,7 +106,7 @@ __all__ = ["BLOCK", "GROSS", "SAT_MIN", "SAT_REPEATS", "EstimatorPipeline", "Pip
 
 SPEED_EPS = 0.5
 """v_ε [m/s] of the slip definition κ = (R·ω − v)/max(v, v_ε)."""
-ROLLING_SPEED = 0.1
+ROLLING_SPEED = _screen.ROLLING_SPEED
 """[m/s]: below this rolling speed R·|ω| the rolling-resistance moment fades linearly to 0
 (the wheel model's ``tire_env.physics.wheel.ROLLING_SPEED``)."""
 STANDSTILL_SPEED = 0.1
@@ -326,9 +327,10 @@ ESTIMATE_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", 
                  "contact_length", "wheel_accel", "torque", "nis")
 
 
-class EstimatorPipeline(FaultScreening):
+class EstimatorPipeline:
     """Kalman filter + contact patch + load network, fed one control step at a time
-    (the fault screening's steps are :class:`~estimators.screening.FaultScreening`'s).
+    (the fault screening is the compiled kernels of :mod:`estimators.screen_kernel`, run
+    for this one wheel).
 
     Args:
         config: the wheel's and the sensors' constants.
@@ -359,6 +361,10 @@ class EstimatorPipeline(FaultScreening):
             config.bias_window)
         """a_x inconsistency flagged [m/s^2]: the configured floor plus eight standard
         errors of the median residual"""
+        self._c = _screen.constants(kp.dt, config.encoder_resolution, config.omega_glitch,
+                                    kp.inertia, kp.radius, kp.mass, kp.accel_input,
+                                    config.rolling_resistance, self.bias_threshold)
+        self._row = np.zeros(1, dtype=np.int64)
         self.reset(0.0)
 
     # ------------------------------------------------------------------------------------
@@ -401,19 +407,20 @@ class EstimatorPipeline(FaultScreening):
         self.last_revolution: tuple[float, float, float] | None = None
         """(t_start, t_end, load) of the last revolution used for the load [s, s, N]"""
         self._omega_prev = float(self.x[1])
-        # fault screening state
+        # fault screening state: one row of the screening kernels' arrays
         w0 = float(self.x[1])
-        self._w_hist = (w0, w0)  # the last two encoder speeds delivered
-        self._phi_prev = math.nan  # the last encoder angle
-        self._accel_bad = False
-        self._resid: deque[float] = deque(maxlen=self.config.bias_window)
-        self._block = [0.0, 0.0, 0.0, 0, math.nan, math.nan]  # Σa, Στ, ΣF_res, n, t0, ω0
+        self._w_hist = np.array([[w0, w0]])  # the last two encoder speeds delivered
+        self._phi_prev = np.array([math.nan])  # the last encoder angle
+        self._accel_bad = np.zeros(1, dtype=bool)
+        self._resid = np.zeros((1, self.config.bias_window))  # the last blocks' residuals
+        self._resid_n = np.zeros(1, dtype=np.int64)
+        self._block = np.array([[0.0, 0.0, 0.0, 0.0, math.nan, math.nan]])  # Σa Στ ΣM n t0 ω0
         self._load_stale = False
         self._last_fix = math.nan
         self._clean = 0
-        self._sums = (0.0, 0.0)
-        self._sat = [0.0, 0, -math.inf]  # in-tire record peak, times met, when last met
-        self._tire_noisy = False  # learned from the first valid revolution
+        self._sums = np.zeros((1, 2))
+        self._sat = np.array([[0.0, 0.0, -math.inf]])  # record peak, times met, when last
+        self._tire_noisy = np.zeros(1, dtype=bool)  # learned from the first valid revolution
         self.last = self._estimates(valid_kf=True, valid_torque=True, wheel_accel=0.0,
                                     torque=self._last_torque, nis=0.0)
         return self.last
@@ -457,7 +464,7 @@ class EstimatorPipeline(FaultScreening):
         raw = s
         det: list[str] = []
         if self.config.detect_faults:
-            s, finite_in = self._screen(s, det)
+            s, finite_in = self._screen_step(s, det)
         else:
             finite_in = bool(np.isfinite(s.accel).all() and np.isfinite(s.encoder_omega).all()
                              and np.isfinite(s.torque).all())
@@ -478,8 +485,8 @@ class EstimatorPipeline(FaultScreening):
             torque_ok = np.isfinite(s.torque)
             torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \
                 self._last_torque
-            self._block[3] = 0  # the residual blocks restart when the wheel moves
-            self._block[4] = math.nan
+            self._block[0, 3] = 0.0  # the residual blocks restart when the wheel moves
+            self._block[0, 4] = math.nan
             if self._load_stale:
                 det.append("load_stale")
             self.last = self._estimates(valid_kf=True, valid_torque=False, wheel_accel=0.0,
@@ -494,9 +501,9 @@ class EstimatorPipeline(FaultScreening):
         # force's alone: the body has no rolling-resistance term).
         m_rr = self._rolling_moment(s)
         if self.config.detect_faults and self.config.consistency_checks:
-            was_bad = self._accel_bad
-            self._monitor(raw, s, m_rr, det)
-            if self._accel_bad and not was_bad:  # tripped by this step: not used now
+            was_bad = bool(self._accel_bad[0])
+            self._monitor_step(raw, s, m_rr, det)
+            if self._accel_bad[0] and not was_bad:  # tripped by this step: not used now
                 s = s._replace(accel=np.full(len(s.t), np.nan))
                 finite_in = False
                 self._choose_filter(False, len(s.t))
@@ -549,6 +556,50 @@ class EstimatorPipeline(FaultScreening):
         self.last["gnss_fix"] = gnss_here
         self.last["standstill"] = False
         return self.last
+
+    def _screen_step(self, s: StepSamples, det: list[str]) -> tuple[StepSamples, bool]:
+        """The samples with what is not to be believed set missing (module docstring),
+        and whether a_x, ω and τ are then all finite: :func:`estimators.screen_kernel.screen`
+        for this wheel."""
+        k = len(s.t)
+        cols = [np.array(a, dtype=np.float64).reshape(1, k) for a in
+                (s.t, s.circumferential, s.encoder_angle, s.encoder_omega, s.accel,
+                 s.torque)]
+        flags = np.zeros((1, len(FAULTS)), dtype=bool)
+        finite = np.zeros(1, dtype=bool)
+        load = np.array([self.load])
+        _screen.screen(self._row, *cols, self.x.reshape(1, 4), load, self._w_hist,
+                       self._phi_prev, self._sat, self._tire_noisy, self._accel_bad, self._c,
+                       flags, finite, self._sums)
+        if flags.any():
+            det.extend(FAULTS[j] for j in np.flatnonzero(flags[0]).tolist())
+        return s._replace(circumferential=cols[1][0], encoder_angle=cols[2][0],
+                          encoder_omega=cols[3][0], accel=cols[4][0],
+                          torque=cols[5][0]), bool(finite[0])
+
+    def _monitor_step(self, raw: StepSamples, s: StepSamples, m_rr: np.ndarray,
+                      det: list[str]) -> None:
+        """Consistency of a_x with the wheel's torque balance (bias steps, clipping):
+        :func:`estimators.screen_kernel.monitor` for this wheel."""
+        k = len(s.t)
+        cols = [np.asarray(a, dtype=np.float64).reshape(1, k) for a in
+                (s.t, s.encoder_omega, raw.accel, raw.torque, m_rr)]
+        _screen.monitor(self._row, *cols, self._sums, self._block, self._resid,
+                        self._resid_n, self._accel_bad, self._c)
+        if self._accel_bad[0]:
+            det.append("accel_inconsistent")
+
+    def _gnss_ok(self, s: StepSamples, fix: bool, det: list[str]) -> bool:
+        t_end = float(s.t[-1])
+        if fix:
+            self._last_fix = float(s.t[np.flatnonzero(np.isfinite(s.gnss))[-1]])
+            return True
+        if not math.isfinite(self._last_fix):
+            self._last_fix = float(s.t[0])
+        if t_end - self._last_fix > self.config.gnss_timeout:
+            det.append("gnss_outage")
+            return False
+        return True
 
     def _choose_filter(self, clean: bool, k: int) -> None:
         """The steady-state gain holds only while both measurements arrive: with a_x
@@ -660,7 +711,7 @@ class EstimatorPipeline(FaultScreening):
             self.load_speed_change = change
             self._load_stale = False
             # the repeat test needs a noisy sensor (a noiseless one repeats its peaks)
-            self._tire_noisy = rev.noise_rms > 0.1
+            self._tire_noisy[0] = rev.noise_rms > 0.1
             self.revolutions += 1
             self.contact_length = float(rev.length)
             if self.load_net is None:

@@ -210,3 +210,78 @@ def test_the_load_window_grows_below_1_khz() -> None:
     for rate, want in ((500.0, LOW_RATE_LOAD_WINDOW), (1000.0, 3)):
         env = gym.make("tire_env/ABS-v0", sensor_rate_hz=rate)
         assert env.unwrapped.sensing.pipeline.config.load_window == want
+
+
+@pytest.mark.parametrize("accel_input", [False, True])
+def test_screening_kernels_keep_the_reference_state_under_random_faults(
+        accel_input: bool) -> None:
+    """The compiled screening and a_x monitor (estimators/screen_kernel.py) against the
+    plain reference pipeline (tests/pipeline_reference.py): every estimate and the
+    screening's own state (ω history, record peak, residual window and blocks, the a_x
+    verdict) after every step of a random stream of encoder dropouts, stuck stretches,
+    glitches, a clipped in-tire sensor, a_x bias steps and dropouts and torque
+    dropouts, with rolling resistance."""
+    from pipeline_reference import ReferencePipeline
+
+    kp = KalmanParams(mass=375.0, radius=0.3, inertia=1.2, dt=1e-3, accel_input=accel_input)
+    cfg = PipelineConfig(kalman=kp, nominal_load=3700.0, rolling_resistance=0.012,
+                         consistency_checks=not accel_input)
+    new, ref = EstimatorPipeline(cfg), ReferencePipeline(cfg)
+    new.reset(80.0)
+    ref.reset(80.0)
+    ref._tire_noisy = True  # (no load network: no revolution teaches it)
+    new._tire_noisy[0] = True
+    rng = np.random.default_rng(5)
+    t, phi, omega, bias = 0.0, 0.0, 80.0, 0.0
+    seen: set[str] = set()
+    for step in range(600):
+        k = 10
+        ts = t + 1e-3 * np.arange(1, k + 1)
+        omega = max(omega - 0.05 + rng.normal(0.0, 0.02), 5.0)
+        w = omega + rng.normal(0.0, 0.01, k)
+        ang = phi + np.cumsum(w) * 1e-3
+        phi, t = float(ang[-1]), float(ts[-1])
+        enc = np.floor(ang / (2 * np.pi / 2048)) * (2 * np.pi / 2048)
+        if step % 53 == 7:
+            bias = float(rng.choice([0.0, 0.0, 0.0, 0.4, 0.8, 1.5, -4.0]))
+        # a_x of the wheel's torque balance (τ − J·ω̇ − M_rr)/(R·m), plus the bias
+        acc = (-300.0 + 1.2 * 5.0 - 0.012 * 3700.0 * 0.3) / (0.3 * 375.0) + bias \
+            + rng.normal(0.0, 0.05, k)
+        if step % 97 == 50:
+            acc += 8.0  # one block far off: trips at once
+        tau = -300.0 + rng.normal(0.0, 5.0, k)
+        circ = rng.normal(0.0, 3.0, k)
+        if 200 <= step < 215 or 260 <= step < 280:  # clipped at 35, met again and again
+            circ[3] = 35.0  # (with a pause of 0.45 s: the record has not aged)
+        u = rng.random(6)
+        if u[0] < 0.05:
+            w[rng.integers(k)] = np.nan
+        if u[1] < 0.04:
+            w[rng.integers(k)] += 30.0  # a glitch
+        if 400 <= step < 420:
+            enc[:] = enc[0]  # stuck
+        if u[2] < 0.05:
+            acc[rng.integers(k, size=3)] = np.nan
+        if u[3] < 0.06:
+            tau[rng.integers(k, size=2)] = np.nan
+        if u[4] < 0.03:
+            circ[rng.integers(k)] = np.nan
+        s = StepSamples(ts, circ, enc, w, acc, tau)
+        got, want = new.update(s), ref.update(s)
+        assert got == want, step
+        seen.update(want["faults"])
+        same = np.testing.assert_array_equal  # (NaN equals NaN)
+        same(new._w_hist[0], ref._w_hist)
+        same(new._sat[0], np.array(ref._sat, dtype=float))
+        assert bool(new._accel_bad[0]) == ref._accel_bad
+        same(new._block[0], np.array(ref._block, dtype=float))
+        width = cfg.bias_window
+        ring = new._resid[0]
+        m = int(new._resid_n[0])
+        same([ring[(m - len(ref._resid) + j) % width] for j in range(len(ref._resid))],
+             list(ref._resid))
+    expected = {"encoder_missing", "encoder_stuck", "encoder_glitch", "accel_missing",
+                "torque_missing", "tire_accel_missing", "tire_accel_saturated"}
+    if not accel_input:
+        expected.add("accel_inconsistent")
+    assert expected <= seen, seen

@@ -599,7 +599,12 @@ def _record_pipeline_inputs(kw_list: list[dict], steps: int) -> list[dict]:
     return runs
 
 
-def test_batched_pipeline_equals_scalar_pipelines_under_sensor_faults() -> None:
+def test_pipelines_equal_the_reference_pipeline_under_sensor_faults() -> None:
+    """The batched and the one-wheel pipeline (their screening the compiled kernels)
+    against the plain reference pipeline (tests/pipeline_reference.py), estimate for
+    estimate, through every kind of sensor fault the screening names."""
+    from pipeline_reference import ReferencePipeline
+
     from estimators.batch import BatchEstimatorPipeline
     from estimators.pipeline import EstimatorPipeline, StepSamples
     from tire_env.envs.faults import Fault
@@ -628,11 +633,14 @@ def test_batched_pipeline_equals_scalar_pipelines_under_sensor_faults() -> None:
     n = len(runs)
     batch = BatchEstimatorPipeline(n, cfg, net)
     batch.reset(np.arange(n), [r["omega0"] for r in runs])
-    refs = []
+    refs, ones = [], []
     for r in runs:
-        p = EstimatorPipeline(cfg, net)
+        p = ReferencePipeline(cfg, net)
         p.reset(r["omega0"])
         refs.append(p)
+        one = EstimatorPipeline(cfg, net)
+        one.reset(r["omega0"])
+        ones.append(one)
     seen: set[str] = set()
     for t in range(max(len(r["steps"]) for r in runs)):
         live = [i for i in range(n) if t < len(runs[i]["steps"])]
@@ -645,6 +653,7 @@ def test_batched_pipeline_equals_scalar_pipelines_under_sensor_faults() -> None:
         est = batch.estimates()
         for i in live:
             ref = refs[i].update(StepSamples(*runs[i]["steps"][t]))
+            assert ones[i].update(StepSamples(*runs[i]["steps"][t])) == ref, (t, i)
             seen.update(ref["faults"])
             for key, val in ref.items():
                 _close(getattr(est, key)[i], val, key, f"step {t} env {i}")
