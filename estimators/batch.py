@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from estimators import load_kernel as _load
 from estimators import screen_kernel as _screen
 from estimators.batch_patch import (
     BatchPatchTracker,
@@ -40,11 +41,10 @@ from estimators.contact_patch import (
 from estimators.kalman import (
     KalmanParams,
     SteadyStateKF,
-    discretize,
+    _augmented_B,
     measurement_model,
-    process_offset,
 )
-from estimators.kf_kernel import kf_step_batch
+from estimators.kf_kernel import kf_window
 from estimators.load_net import LoadNetwork
 from estimators.pipeline import (
     _KF_FAULTS,
@@ -56,7 +56,6 @@ from estimators.pipeline import (
     EstimatorPipeline,
     PipelineConfig,
     _steady_covariance,
-    trimmed_means,
 )
 from estimators.screen_kernel import ACCEL_BAD, FAULTS, STALE
 
@@ -73,7 +72,7 @@ __all__ = [
 _FAULTS = FAULTS
 _F_ACCEL_BAD, _F_STALE = ACCEL_BAD, STALE
 _ENCODER_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("encoder")]
-_LOST_CODES = tuple(REASONS.index(r) for r in _LOST)
+_LOST_CODES = np.array([REASONS.index(r) for r in _LOST], dtype=np.int64)
 _KF_FAULT_IDX = [i for i, f in enumerate(_FAULTS) if f in _KF_FAULTS]
 _TIRE_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("tire_accel")]
 
@@ -106,47 +105,38 @@ class BatchEstimates(NamedTuple):
 
 
 class _FullFilter:
-    """The full (covariance-propagating) filter of :class:`~estimators.kalman.NumpyKF`
-    for the wheels that need it, on the same kernel
-    (:func:`~estimators.kf_kernel.kf_step_batch`), without GNSS: a missing a_x or ω sample
-    drops that row, as NumpyKF does."""
+    """The full (covariance-propagating) filter of the wheels that need it: the window
+    kernel :func:`~estimators.kf_kernel.kf_window` (the scalar pipeline's), without GNSS."""
 
     def __init__(self, kp: KalmanParams, n: int) -> None:
-        F, B, Q = discretize(kp)
-        B = np.hstack([B, process_offset(kp)[:, None]])
+        F, B, Q = _augmented_B(kp)
         H, R, offset = measurement_model(kp, gnss=True)  # the GNSS row is never used
-        self.offset = offset
-        # the kernel's shared model: leading axis 1
-        self.model = tuple(np.ascontiguousarray(a[None]) for a in (F, B, Q, H, np.diag(R)))
+        self.model = (F, B, Q, H, np.ascontiguousarray(np.diag(R)), offset)
+        self.accel_input = kp.accel_input
         self.P0 = _steady_covariance(kp)
         self.P = np.zeros((n, 4, 4))
         self.last_torque = np.zeros(n)
+        self.last_accel = np.zeros(n)
+        self.v_hist = np.zeros((n, 1))  # (no GNSS: no latency to compensate)
+        self.v_pos = np.zeros(n, dtype=np.int64)
 
     def start(self, rows: np.ndarray, torque0: np.ndarray) -> None:
         self.P[rows] = self.P0
         self.last_torque[rows] = torque0
+        self.last_accel[rows] = 0.0
 
-    def step(self, rows: np.ndarray, x: np.ndarray, tau: np.ndarray, acc: np.ndarray,
-             om: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """One sample of ``rows``: (x (R, 4), valid, nis, dof)."""
-        before = self.last_torque[rows]
-        tau_ok = np.isfinite(tau)
-        last = np.where(tau_ok, tau, before)
-        a_ok, w_ok = np.isfinite(acc), np.isfinite(om)
-        valid = tau_ok & a_ok & w_ok
-        u = np.stack([last, np.ones(rows.size)], axis=1)
-        used = np.stack([a_ok, w_ok, np.zeros(rows.size, dtype=bool)], axis=1)
-        z = np.stack([np.where(a_ok, acc, 0.0) - self.offset[0],
-                      np.where(w_ok, om, 0.0) - self.offset[1], np.zeros(rows.size)], axis=1)
-        x_new = np.array(x, dtype=float)
-        P = self.P[rows]
-        eps = np.empty(rows.size)
-        kf_step_batch(x_new, P, *self.model, u, z, used, eps)
-        good = eps >= 0.0
-        dof = a_ok.astype(np.int64) + w_ok
-        self.P[rows] = P
-        self.last_torque[rows] = np.where(good, last, before)
-        return x_new, valid & good, np.where(good, eps, 0.0), np.where(good, dof, 0)
+    def window(self, rows: np.ndarray, x: np.ndarray, tq: np.ndarray, acc: np.ndarray,
+               om: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The samples (R, k) of ``rows`` from states ``x`` (R, 4): (x, valid, mean NIS)."""
+        r_n = rows.size
+        xs = np.zeros((self.P.shape[0], 4))
+        xs[rows] = x
+        valid, nis = np.zeros(r_n, dtype=bool), np.zeros(r_n)
+        kf_window(rows, np.ascontiguousarray(tq), np.ascontiguousarray(acc),
+                  np.ascontiguousarray(om), np.full(tq.shape, np.nan), xs, self.P,
+                  self.last_torque, self.last_accel, self.v_hist, self.v_pos, *self.model,
+                  self.accel_input, valid, nis)
+        return xs[rows], valid, nis
 
 
 class BatchEstimatorPipeline:
@@ -173,6 +163,9 @@ class BatchEstimatorPipeline:
             raise TypeError("config must be a PipelineConfig")
         if config.track_nis:
             raise ValueError("track_nis is not supported by the batched pipeline")
+        if config.load_transfer_gain:
+            raise ValueError("load_transfer_gain is not supported by the batched pipeline "
+                             "(a single wheel's load does not move)")
         self.n = int(n)
         self.config = config
         self.load_net = load_net
@@ -199,6 +192,11 @@ class BatchEstimatorPipeline:
         self.load_speed_change = np.zeros(n)
         self._loads = np.zeros((n, config.load_window))  # the last loads (ring buffer)
         self._loads_n = np.zeros(n, dtype=np.int64)
+        self._lc = one._lc
+        # (no load transfer here: the load kernels' transfer state, unused)
+        self._a_step, self._a_ref = np.zeros(n), np.zeros(n)
+        self._a_hist, self._a_n = np.zeros((n, 1, 2)), np.zeros(n, dtype=np.int64)
+        self._last_rev = np.zeros((n, 3))
         self._w_hist = np.zeros((n, 2))
         self._phi_prev = np.full(n, np.nan)
         self._accel_bad = np.zeros(n, dtype=bool)
@@ -365,7 +363,7 @@ class BatchEstimatorPipeline:
                 ok_kf[st] = res.valid.all(axis=1)
             fl = np.flatnonzero(full)
             if fl.size:
-                xf, ok, nis_f = self._full_window(gm[fl], xm[fl], tq[fl], acc[fl], om[fl])
+                xf, ok, nis_f = self._full.window(gm[fl], xm[fl], tq[fl], acc[fl], om[fl])
                 x_new[fl] = xf
                 ok_kf[fl] = ok
                 nis_out[move[fl]] = nis_f
@@ -429,60 +427,24 @@ class BatchEstimatorPipeline:
         rolling = np.minimum(np.maximum(self.radius * w / ROLLING_SPEED, -1.0), 1.0)
         return fr * self.load[rows, None] * self.radius * rolling
 
-    def _full_window(self, rows: np.ndarray, x: np.ndarray, tq: np.ndarray,
-                     acc: np.ndarray, om: np.ndarray) -> tuple[np.ndarray, np.ndarray,
-                                                               np.ndarray]:
-        """EstimatorPipeline._full_filter (no GNSS) of ``rows``: sample by sample."""
-        valid = np.ones(rows.size, dtype=bool)
-        nis_sum = np.zeros(rows.size)
-        nis_n = np.zeros(rows.size, dtype=np.int64)
-        for j in range(tq.shape[1]):
-            x, ok, eps, dof = self._full.step(rows, x, tq[:, j], acc[:, j], om[:, j])
-            valid &= ok
-            counted = (dof > 0) & np.isfinite(eps)  # an absurd input gives no NIS
-            nis_sum = np.where(counted, nis_sum + eps, nis_sum)
-            nis_n += counted
-        return x, valid, nis_sum / np.maximum(nis_n, 1)
-
     def _update_load(self, idx: np.ndarray, t: np.ndarray, circ: Any, angle: Any,
                      enc_w: np.ndarray) -> None:
+        """EstimatorPipeline._update_load per wheel: the tracker, then the load kernels."""
         out = self.tracker.push(idx, t, circ, angle, self.radius * enc_w)
         if out.env.size == 0:
             return
         revs = out.revolutions
-        # EstimatorPipeline._speed_change and _usable
-        st = out.speed_stats
-        cfg = self.config
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mean = st[:, 0] / st[:, 1]
-            change = np.where((st[:, 1] > 0) & (mean > 0.0), (st[:, 3] - st[:, 2]) / mean,
-                              np.inf)
-            steady = change <= cfg.max_speed_change
-            if cfg.patch.patch_speed:
-                steady |= (st[:, 5] < st[:, 4]) & (change <= cfg.max_transient_change)
-        lost = ~revs.valid & np.isin(revs.reason_code, _LOST_CODES)
-        for rnd in range(int(out.round.max()) + 1):
-            here = out.round == rnd
-            self._load_stale[out.env[here & lost]] = True
-            sel = here & revs.valid & steady
-            if not sel.any():
-                continue
-            rows = out.env[sel]
-            self._load_stale[rows] = False
-            self._tire_noisy[rows] = revs.noise_rms[sel] > 0.1
-            length = revs.length[sel]
-            self.revolutions[rows] += 1
-            self.contact_length[rows] = length
-            self.load_speed_change[rows] = change[sel]
-            if self.load_net is None:
-                continue
-            load, inside = self.load_net.predict(length, revs.speed[sel])
-            good = np.isfinite(load) & (load > 0.0) & inside  # EstimatorPipeline: in range
-            g = rows[good]
-            # EstimatorPipeline: the trimmed mean of the last load_window loads
-            buf = self._loads
-            pos = self._loads_n[g] % buf.shape[1]
-            buf[g, pos] = load[good]
-            self._loads_n[g] += 1
-            self.load[g] = trimmed_means(buf[g], np.minimum(self._loads_n[g], buf.shape[1]))
-            self.load_valid[g] = True
+        use = np.zeros(out.env.size, dtype=bool)
+        _load.use_revolutions(out.env, revs.reason_code, revs.noise_rms, revs.length,
+                              out.speed_stats, _LOST_CODES, self._lc, self._load_stale,
+                              self._tire_noisy, self.revolutions, self.contact_length,
+                              self.load_speed_change, use)
+        if self.load_net is None or not use.any():
+            return
+        m = np.flatnonzero(use)
+        load, inside = self.load_net.predict(revs.length[m], revs.speed[m])
+        good = np.isfinite(load) & (load > 0.0) & inside  # EstimatorPipeline: in range
+        _load.apply_loads(out.env[m], np.ascontiguousarray(load), good, revs.t_start[m],
+                          revs.t_end[m], self._a_step, self._a_hist, self._a_n, self._lc,
+                          self._loads, self._loads_n, self.load, self.load_valid,
+                          self._a_ref, self._last_rev)

@@ -664,16 +664,16 @@ class ContactPatchTracker:
             _check_spacing(np.concatenate(self._unchecked), fs)
             self._unchecked.clear()
             self._n_unchecked = 0
-        chunk = np.stack((tt, x, phi, v))
         if self.patch_angle is None:
-            self._locating.append(chunk)
+            self._locating.append(np.stack((tt, x, phi, v)))
             self._try_locate()
             if self.patch_angle is None:
                 return None
-            chunk = np.concatenate(self._locating, axis=1)  # located: track what is held
+            held = np.concatenate(self._locating, axis=1)  # located: track what is held
             self._locating.clear()
-        t2, x2, p2, v2 = (np.ascontiguousarray(chunk[c:c + 1]) for c in range(4))
-        out = self._state.push(self._row, t2, x2, p2, v2, self.patch_angle)
+            tt, x, phi, v = held
+        out = self._state.push(self._row, *(np.ascontiguousarray(a).reshape(1, -1)
+                                            for a in (tt, x, phi, v)), self.patch_angle)
         return out if out.env.size else None
 
     def _try_locate(self) -> None:

@@ -170,3 +170,75 @@ def kf_step_batch(x: np.ndarray, P: np.ndarray, F: np.ndarray, B: np.ndarray, Q:
     for i in range(x.shape[0]):
         k = 0 if shared else i
         eps[i] = kf_step(x[i], P[i], F[k], B[k], u[i], Q[k], H[k], r[k], z[i], used[i])
+
+
+@njit
+def kf_window(rows: np.ndarray, tau: np.ndarray, accel: np.ndarray, omega: np.ndarray,
+              gnss: np.ndarray, x: np.ndarray, P: np.ndarray, last_torque: np.ndarray,
+              last_accel: np.ndarray, v_hist: np.ndarray, v_pos: np.ndarray, F: np.ndarray,
+              B: np.ndarray, Q: np.ndarray, H: np.ndarray, r: np.ndarray, offset: np.ndarray,
+              accel_input: bool, valid: np.ndarray, nis: np.ndarray) -> None:
+    """The full filter over a control step's samples (R, k) of ``rows``, sample by sample
+    (what ``kalman_filters.NumpyKF.step`` does for one, per wheel).
+
+    Per sample: the torque τ held over the interval (a missing one holds the last good
+    one; in the vehicle form a missing a_x input too), the rows of z present (a_x, ω, and
+    GNSS where ``gnss`` is finite), :func:`kf_step`; a rejected step (a non-finite result)
+    leaves the state and forgets the sample's inputs. A GNSS fix arrives late by the
+    length of ``v_hist`` (the filter's speeds of the last samples, a ring at ``v_pos``):
+    z(t − L) ≈ v(t) − (v̂(t) − v̂(t − L)) moves it to now. Writes ``valid[r]`` (every
+    sample's inputs finite and its step accepted) and ``nis[r]`` (the mean NIS of the
+    updates with a row).
+    """
+    r_n, k = tau.shape
+    lat = v_hist.shape[1]
+    u = np.empty(B.shape[1])
+    z = np.empty(3)
+    used = np.zeros(3, dtype=np.bool_)
+    for q in range(r_n):
+        i = rows[q]
+        ok_all = True
+        nis_sum, nis_n = 0.0, 0
+        xi, Pi = x[i], P[i]
+        for j in range(k):
+            g = math.nan
+            gj = gnss[q, j]
+            if math.isfinite(gj):
+                g = gj + (xi[0] - v_hist[i, v_pos[i]])
+            t_j = tau[q, j]
+            torque_valid = math.isfinite(t_j)
+            torque_before = last_torque[i]
+            if torque_valid:
+                last_torque[i] = t_j
+            a, w = accel[q, j], omega[q, j]
+            ok_a, ok_w, ok_g = math.isfinite(a), math.isfinite(w), math.isfinite(g)
+            good = torque_valid and ok_a and ok_w and (ok_g or math.isnan(g))
+            accel_before = last_accel[i]
+            u[0] = last_torque[i]
+            u[1] = 1.0
+            if accel_input:  # a_x is an input: a missing sample holds the last good one
+                if ok_a:
+                    last_accel[i] = a
+                u[2] = last_accel[i]
+                used[0] = False
+                z[0] = 0.0
+            else:
+                used[0] = ok_a
+                z[0] = a - offset[0]
+            used[1] = ok_w
+            used[2] = ok_g
+            z[1] = w - offset[1]
+            z[2] = g - offset[2]
+            eps = kf_step(xi, Pi, F, B, u, Q, H, r, z, used)
+            if eps < 0.0:  # NaN/inf anywhere (or absurd size): rejected, the state held
+                last_torque[i] = torque_before
+                last_accel[i] = accel_before
+                good = False
+            elif (used[0] or used[1] or used[2]) and math.isfinite(eps):
+                nis_sum += eps
+                nis_n += 1
+            ok_all = ok_all and good
+            v_hist[i, v_pos[i]] = xi[0]
+            v_pos[i] = (v_pos[i] + 1) % lat
+        valid[q] = ok_all
+        nis[q] = nis_sum / max(nis_n, 1)

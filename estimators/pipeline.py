@@ -72,13 +72,14 @@ from __future__ import annotations
 
 import functools
 import math
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from estimators import load_kernel as _load
 from estimators import screen_kernel as _screen
+from estimators import tracker_kernel as _tracker
 from estimators.contact_patch import (
     MISSING,
     NON_FINITE,
@@ -89,20 +90,21 @@ from estimators.contact_patch import (
 )
 from estimators.kalman import (
     KalmanParams,
-    NumpyKF,
     SteadyStateKF,
+    _augmented_B,
     discretize,
     initial_covariance,
     initial_state,
     measurement_model,
 )
+from estimators.kf_kernel import kf_window
 from estimators.load_net import LoadNetwork
 from estimators.screen_kernel import BLOCK, FAULTS, GROSS, SAT_MIN, SAT_REPEATS
 
 _add_reduce = np.add.reduce  # np.sum's kernel without its dispatch
 
 __all__ = ["BLOCK", "GROSS", "SAT_MIN", "SAT_REPEATS", "EstimatorPipeline", "PipelineConfig",
-           "StepSamples", "load_window_for", "standstill_offset", "trimmed_means"]
+           "StepSamples", "load_window_for", "standstill_offset"]
 
 SPEED_EPS = 0.5
 """v_ε [m/s] of the slip definition κ = (R·ω − v)/max(v, v_ε)."""
@@ -112,32 +114,19 @@ ROLLING_SPEED = _screen.ROLLING_SPEED
 STANDSTILL_SPEED = 0.1
 """Below this estimated speed [m/s], a wheel that did not turn in a step is at rest."""
 _LOST = (REASONS[MISSING], REASONS[NON_FINITE], REASONS[SATURATED])
+_LOST_CODES = np.array([MISSING, NON_FINITE, SATURATED], dtype=np.int64)
+_F_LENGTH, _F_SPEED, _F_NOISE = (_tracker.FLOAT_FIELDS.index(f)
+                                 for f in ("length", "speed", "noise_rms"))
 _KF_FAULTS = ("accel_missing", "accel_inconsistent", "torque_missing")
 REJOIN = 1000
 """Clean samples after a fault before the steady-state filter takes over again (its gain
 is within 1e-12 of the limit after ≈700 samples from a fresh covariance)."""
 
-def trimmed_means(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
-    """Mean of the first ``count[r]`` values of each row of ``buf`` without the lowest and
-    the highest (all of them for one or two): the median of three or four. Summed in
-    ascending order, one after the other. The load of both pipelines (one row here, N in
-    :class:`estimators.batch.BatchEstimatorPipeline`)."""
-    out = np.empty(buf.shape[0])
-    for c in np.unique(count).tolist():
-        sel = count == c
-        v = np.sort(buf[sel, :c], axis=1)
-        lo, hi = (0, c) if c <= 2 else (1, c - 1)
-        total = 0.0 + v[:, lo]
-        for j in range(lo + 1, hi):
-            total = total + v[:, j]
-        out[sel] = total / (hi - lo)
-    return out
-
-
 def _trimmed_mean(values: Any) -> float:
-    """:func:`trimmed_means` of one window of floats."""
-    v = np.asarray(values, dtype=np.float64).reshape(1, -1)
-    return float(trimmed_means(v, np.array([v.shape[1]]))[0])
+    """The load window's mean of one window of floats
+    (:func:`estimators.load_kernel.trimmed_mean`: without the lowest and the highest)."""
+    v = np.array(values, dtype=np.float64).reshape(-1)
+    return float(_load.trimmed_mean(v, np.empty(v.size)))
 
 
 LOW_RATE_LOAD_WINDOW = 16
@@ -345,7 +334,14 @@ class EstimatorPipeline:
         self.radius = kp.radius
         self._steady = SteadyStateKF(kp)
         self._full_params = kp
-        self._full: NumpyKF | None = None
+        # the full filter's model (kf_kernel.kf_window), its covariance and inputs held
+        F, B, Q = _augmented_B(kp)
+        H, R, offset = measurement_model(kp, gnss=True)
+        self._kf_model = (F, B, Q, H, np.ascontiguousarray(np.diag(R)), offset)
+        self._P = np.zeros((1, 4, 4))
+        self._kf_torque = np.zeros(1)
+        self._kf_accel = np.zeros(1)
+        self._in_full = False
         self.tracker = ContactPatchTracker(config.sample_rate_hz,
                                            patch_angle=config.patch_angle,
                                            full_scale=config.full_scale, config=config.patch)
@@ -361,6 +357,8 @@ class EstimatorPipeline:
             config.bias_window)
         """a_x inconsistency flagged [m/s^2]: the configured floor plus eight standard
         errors of the median residual"""
+        self._lc = _load.constants(config.max_speed_change, config.max_transient_change,
+                                   config.patch.patch_speed, config.load_transfer_gain)
         self._c = _screen.constants(kp.dt, config.encoder_resolution, config.omega_glitch,
                                     kp.inertia, kp.radius, kp.mass, kp.accel_input,
                                     config.rolling_resistance, self.bias_threshold)
@@ -386,26 +384,28 @@ class EstimatorPipeline:
                              f"{accel_offset!r}")
         self.accel_offset = float(accel_offset)
         self.x = initial_state(float(omega0), self.radius, torque0).astype(float)
-        self._full = None
+        self._in_full = False
         self._last_torque = float(torque0) if math.isfinite(torque0) else 0.0
-        self._v_hist: deque[float] = deque([float(self.x[0])] * (self._lat_n + 1),
-                                           maxlen=self._lat_n + 1)
+        # the filter's speeds of the last samples (the GNSS fix's latency), a ring
+        self._v_hist = np.full((1, self._lat_n + 1), float(self.x[0]))
+        self._v_pos = np.zeros(1, dtype=np.int64)
         self.tracker.reset()
-        # wheel speed history long enough for the slowest revolution the tracker keeps
-        self._speed_hist: deque[tuple[float, float]] = deque(
-            maxlen=int(self.tracker.max_revolution_time * self.config.sample_rate_hz) + 1)
-        self.load = self.config.nominal_load
-        self._loads: deque[float] = deque(maxlen=self.config.load_window)
-        self.load_valid = False
-        self._a_step = 0.0  # mean chassis a_x of the last step (load transfer)
-        self._a_ref = 0.0  # ... at the load's last revolution (0: free rolling)
-        self._a_hist: deque[tuple[float, float]] = deque(maxlen=self._speed_hist.maxlen)
-        self.contact_length = 0.0
-        self.load_speed_change = 0.0
-        self._falling = False  # the wheel speed fell over the last revolution examined
-        self.revolutions = 0
-        self.last_revolution: tuple[float, float, float] | None = None
-        """(t_start, t_end, load) of the last revolution used for the load [s, s, N]"""
+        # the load's state: one row of the load kernels' arrays (estimators.load_kernel)
+        self._load = np.array([float(self.config.nominal_load)])
+        self._loads = np.zeros((1, self.config.load_window))  # the last loads (a ring)
+        self._loads_n = np.zeros(1, dtype=np.int64)
+        self._load_valid = np.zeros(1, dtype=bool)
+        self._a_step = np.zeros(1)  # mean chassis a_x of the last step (load transfer)
+        self._a_ref = np.zeros(1)  # ... at the load's last revolution (0: free rolling)
+        # (step end, step a_x) of the last steps, as long as the slowest revolution kept
+        hist = int(self.tracker.max_revolution_time * self.config.sample_rate_hz) + 1 \
+            if self.config.load_transfer_gain else 1
+        self._a_hist = np.zeros((1, hist, 2))
+        self._a_n = np.zeros(1, dtype=np.int64)
+        self._contact = np.zeros(1)
+        self._speed_change = np.zeros(1)
+        self._revs = np.zeros(1, dtype=np.int64)
+        self._last_rev = np.zeros((1, 3))
         self._omega_prev = float(self.x[1])
         # fault screening state: one row of the screening kernels' arrays
         w0 = float(self.x[1])
@@ -415,7 +415,7 @@ class EstimatorPipeline:
         self._resid = np.zeros((1, self.config.bias_window))  # the last blocks' residuals
         self._resid_n = np.zeros(1, dtype=np.int64)
         self._block = np.array([[0.0, 0.0, 0.0, 0.0, math.nan, math.nan]])  # Σa Στ ΣM n t0 ω0
-        self._load_stale = False
+        self._load_stale = np.zeros(1, dtype=bool)
         self._last_fix = math.nan
         self._clean = 0
         self._sums = np.zeros((1, 2))
@@ -433,9 +433,9 @@ class EstimatorPipeline:
         slip = (self.radius * w - v_pos) / max(v_pos, SPEED_EPS)
         load = self.load
         if self.config.load_transfer_gain:
-            load = max(load - self.config.load_transfer_gain * (self._a_step - self._a_ref),
-                       0.0)
-        valid_load = self.load_valid and not self._load_stale and not (
+            load = max(load - self.config.load_transfer_gain
+                       * (float(self._a_step[0]) - float(self._a_ref[0])), 0.0)
+        valid_load = self.load_valid and not self._load_stale[0] and not (
             det and any(d.startswith("tire_accel") for d in det))
         return {
             "speed": v_pos, "wheel_speed": w, "friction_force": fx,
@@ -479,15 +479,13 @@ class EstimatorPipeline:
             # held by static friction and a_x = Fx/m no longer holds (the tire's residual
             # deflection pushes against the ground); the filter's model does not apply.
             self.x = np.array([0.0, 0.0, self.x[2], 0.0])
-            if self._full is not None:
-                self._full.x = self.x.copy()
             self._update_load(s)
             torque_ok = np.isfinite(s.torque)
             torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \
                 self._last_torque
             self._block[0, 3] = 0.0  # the residual blocks restart when the wheel moves
             self._block[0, 4] = math.nan
-            if self._load_stale:
+            if self._load_stale[0]:
                 det.append("load_stale")
             self.last = self._estimates(valid_kf=True, valid_torque=False, wheel_accel=0.0,
                                         torque=torque, nis=0.0, det=tuple(det),
@@ -517,7 +515,7 @@ class EstimatorPipeline:
         omega = np.asarray(s.encoder_omega, dtype=float) + kp.omega_lag * tau_in / kp.inertia
         if s.gnss is None:
             self._choose_filter(finite_in and not det, len(s.t))
-        if s.gnss is None and self._full is None:
+        if s.gnss is None and not self._in_full:
             res = self._steady.run_window(self.x, np.asarray(s.torque, dtype=float) - m_rr,
                                           accel, omega, prev_torque=self._last_torque,
                                           return_nis=self.config.track_nis)
@@ -543,7 +541,7 @@ class EstimatorPipeline:
                 self._last_torque
         valid_wheel = True
         if self.config.detect_faults:
-            if self._load_stale:
+            if self._load_stale[0]:
                 det.append("load_stale")
             if det:
                 valid_wheel = not any(d.startswith("encoder") for d in det)
@@ -609,39 +607,12 @@ class EstimatorPipeline:
         (P has re-converged) it returns to the steady-state path."""
         if not clean:
             self._clean = 0
-            if self._full is None:
-                self._full = NumpyKF(self._full_params, float(self.x[0]), float(self.x[1]),
-                                     torque0=self._last_torque,
-                                     P0=_steady_covariance(self._full_params))
-                self._full.x = self.x.copy()
-        elif self._full is not None:
+            if not self._in_full:
+                self._start_full(_steady_covariance(self._full_params))
+        elif self._in_full:
             self._clean += k
             if self._clean >= REJOIN:
-                self._full = None
-
-    def _speed_change(self, t0: float, t1: float) -> float:
-        """(max − min)/mean of the wheel speed over the revolution (inf without samples):
-        eq. (1) with the revolution's mean speed assumes a wheel turning steadily (the
-        paper's trailer runs at constant speed); with the speed of the patch crossing
-        (``patch.patch_speed``) a braked revolution measures its patch too, and this
-        says how transient it was."""
-        v = [vi for ti, vi in self._speed_hist if t0 <= ti <= t1 and math.isfinite(vi)]
-        if not v:
-            return math.inf
-        self._falling = v[-1] < v[0]
-        mean = sum(v) / len(v)
-        return (max(v) - min(v)) / mean if mean > 0.0 else math.inf
-
-    def _usable(self, change: float) -> bool:
-        """Steady (≤ ``max_speed_change``), or with ``patch.patch_speed`` a braked
-        revolution (the speed falling over it) up to ``max_transient_change``. An
-        accelerating one beyond the steady limit stays unused: the first turn of the
-        robot's spin-up from rest (its speed loop's α decaying within the turn, which the
-        first-harmonic baseline does not follow) read +24 %."""
-        cfg = self.config
-        if change <= cfg.max_speed_change:
-            return True
-        return cfg.patch.patch_speed and self._falling and change <= cfg.max_transient_change
+                self._in_full = False
 
     def _at_standstill(self, s: StepSamples) -> bool:
         if float(self.x[0]) >= STANDSTILL_SPEED:
@@ -664,68 +635,97 @@ class EstimatorPipeline:
         rolling = np.minimum(np.maximum(self.radius * w / ROLLING_SPEED, -1.0), 1.0)
         return fr * self.load * self.radius * rolling
 
+    def _start_full(self, P0: np.ndarray) -> None:
+        """Hand the state to the full filter, from covariance ``P0``."""
+        self._in_full = True
+        self._P[0] = P0
+        self._kf_torque[0] = self._last_torque
+        self._kf_accel[0] = 0.0
+
     def _full_filter(self, s: StepSamples, accel: np.ndarray, omega: np.ndarray,
                      m_rr: np.ndarray) -> tuple[np.ndarray, bool, float]:
-        """Sample-by-sample filter with the GNSS row; the fix's latency is compensated."""
-        if self._full is None:
-            self._full = NumpyKF(self._full_params, float(self.x[0]), float(self.x[1]),
-                                 torque0=self._last_torque)
-            self._full.x = self.x.copy()
-        kf = self._full
-        valid = True
-        nis_sum, nis_n = 0.0, 0
-        for j in range(len(s.t)):
-            g = None
-            if s.gnss is not None and math.isfinite(s.gnss[j]):
-                # z(t − L) ≈ v(t) − (v̂(t) − v̂(t − L)): move the late fix to now
-                g = float(s.gnss[j]) + (float(kf.x[0]) - self._v_hist[0])
-            step = kf.step(float(s.torque[j]) - float(m_rr[j]), float(accel[j]),
-                           float(omega[j]),
-                           gnss_speed=g)
-            valid &= bool(step.valid)
-            if step.dof and math.isfinite(step.nis):  # absurd input: no NIS, not inf
-                nis_sum += float(step.nis)
-                nis_n += 1
-            self._v_hist.append(float(kf.x[0]))
-        return kf.x.copy(), valid, nis_sum / max(nis_n, 1)
+        """The full filter over the step (:func:`estimators.kf_kernel.kf_window`), with the
+        GNSS row where a fix arrives (its latency compensated)."""
+        if not self._in_full:  # GNSS aiding from the start: the filter's own prior
+            self._start_full(initial_covariance(self._full_params, float(self.x[0])))
+        k = len(s.t)
+        gnss = np.full((1, k), np.nan) if s.gnss is None else \
+            np.asarray(s.gnss, dtype=np.float64).reshape(1, k)
+        tau = (np.asarray(s.torque, dtype=np.float64) - m_rr).reshape(1, k)
+        valid, nis = np.zeros(1, dtype=bool), np.zeros(1)
+        x = self.x.reshape(1, 4)
+        kf_window(self._row, tau, np.ascontiguousarray(accel, dtype=np.float64).reshape(1, k),
+                  np.ascontiguousarray(omega, dtype=np.float64).reshape(1, k), gnss, x,
+                  self._P, self._kf_torque, self._kf_accel, self._v_hist, self._v_pos,
+                  *self._kf_model, self._full_params.accel_input, valid, nis)
+        return x[0].copy(), bool(valid[0]), float(nis[0])
 
     def _update_load(self, s: StepSamples) -> None:
-        gain = self.config.load_transfer_gain
-        if gain:
+        """The revolutions the step's samples complete (the tracker), which of them count
+        and the load from those the network takes (:mod:`estimators.load_kernel`)."""
+        if self.config.load_transfer_gain:
             a = np.asarray(s.accel, dtype=float)
             ok = np.isfinite(a)
             if ok.any():
-                self._a_step = float(a[ok].mean())
-                self._a_hist.append((float(s.t[-1]), self._a_step))
+                self._a_step[0] = float(a[ok].mean())
+                hist = self._a_hist
+                hist[0, self._a_n[0] % hist.shape[1]] = (float(s.t[-1]), self._a_step[0])
+                self._a_n[0] += 1
         speed = self.radius * np.asarray(s.encoder_omega, dtype=float)
-        self._speed_hist.extend(zip(np.asarray(s.t, dtype=float).tolist(), speed.tolist(),
-                                    strict=True))
-        for rev in self.tracker.push(s.t, s.circumferential, s.encoder_angle, speed):
-            if not rev.valid and rev.reason in _LOST:
-                self._load_stale = True  # lost to missing or clipped samples
-            if not rev.valid:
-                continue
-            change = self._speed_change(rev.t_start, rev.t_end)
-            if not self._usable(change):
-                continue
-            self.load_speed_change = change
-            self._load_stale = False
-            # the repeat test needs a noisy sensor (a noiseless one repeats its peaks)
-            self._tire_noisy[0] = rev.noise_rms > 0.1
-            self.revolutions += 1
-            self.contact_length = float(rev.length)
-            if self.load_net is None:
-                continue
-            load, in_range = self.load_net.predict_one(float(rev.length), float(rev.speed))
+        out = self.tracker.push_arrays(s.t, s.circumferential, s.encoder_angle, speed)
+        if out is None:
+            return
+        use = np.zeros(out.env.size, dtype=bool)
+        f = out.floats
+        _load.use_revolutions(out.env, out.ints[:, 2], f[:, _F_NOISE], f[:, _F_LENGTH],
+                              out.stats, _LOST_CODES, self._lc, self._load_stale,
+                              self._tire_noisy, self._revs, self._contact, self._speed_change,
+                              use)
+        if self.load_net is None or not use.any():
+            return
+        m = np.flatnonzero(use)
+        loads, good = np.zeros(m.size), np.zeros(m.size, dtype=bool)
+        for q, j in enumerate(m.tolist()):
+            load, in_range = self.load_net.predict_one(float(f[j, _F_LENGTH]),
+                                                       float(f[j, _F_SPEED]))
             # outside the network's trained range (e.g. the first turn of a spin-up from
             # rest, below the campaign's slowest test) the map is an extrapolation: unused
-            if math.isfinite(load) and load > 0.0 and in_range:
-                self.load_valid = True
-                self.last_revolution = (float(rev.t_start), float(rev.t_end), load)
-                if gain:  # the deceleration the revolution's load goes with
-                    acc = [ai for ti, ai in self._a_hist if rev.t_start <= ti <= rev.t_end]
-                    self._a_ref = sum(acc) / len(acc) if acc else self._a_step
-                # the trimmed mean of the last load_window revolutions, each referred to
-                # the static load (load + gain·a_ref) and brought back to this a_ref
-                self._loads.append(load + gain * self._a_ref)
-                self.load = _trimmed_mean(self._loads) - gain * self._a_ref
+            loads[q] = load
+            good[q] = math.isfinite(load) and load > 0.0 and in_range
+        _load.apply_loads(out.env[m], loads, good, f[m, 0], f[m, 1], self._a_step,
+                          self._a_hist, self._a_n, self._lc, self._loads, self._loads_n,
+                          self._load, self._load_valid, self._a_ref, self._last_rev)
+
+    # the load's state as the pipeline's attributes
+    @property
+    def load(self) -> float:
+        """The load estimate of the last revolutions [N] (nominal before the first)."""
+        return float(self._load[0])
+
+    @property
+    def load_valid(self) -> bool:
+        """Whether a revolution has given the load yet."""
+        return bool(self._load_valid[0])
+
+    @property
+    def revolutions(self) -> int:
+        """Revolutions used so far."""
+        return int(self._revs[0])
+
+    @property
+    def contact_length(self) -> float:
+        """Contact length of the last revolution used [m]."""
+        return float(self._contact[0])
+
+    @property
+    def load_speed_change(self) -> float:
+        """(max − min)/mean wheel speed over the last revolution used."""
+        return float(self._speed_change[0])
+
+    @property
+    def last_revolution(self) -> tuple[float, float, float] | None:
+        """(t_start, t_end, load) of the last revolution used for the load [s, s, N]."""
+        if not self._load_valid[0]:
+            return None
+        t0, t1, load = self._last_rev[0].tolist()
+        return (t0, t1, load)

@@ -32,8 +32,9 @@ CHUNK = 128
 """Samples per pool chunk."""
 CHANNELS = 4
 """Buffered channels: time, circumferential acceleration, encoder angle, speed."""
-N_FLOATS = 2 + len(_kernel.OUT_FIELDS)
-"""Float results per revolution: t_start, t_end, then :data:`patch_kernel.OUT_FIELDS`."""
+FLOAT_FIELDS = ("t_start", "t_end", *_kernel.OUT_FIELDS)
+"""The float results per revolution (the columns of :attr:`Pushed.floats`)."""
+N_FLOATS = len(FLOAT_FIELDS)
 N_STATS = 6
 """Speed statistics per revolution (:class:`Pushed`)."""
 
@@ -335,6 +336,13 @@ class TrackerState:
 
     def _reserve(self, rows: np.ndarray, k: int) -> None:
         """Room for k more samples in each of ``rows``: free chunks, table width, scratch."""
+        if rows.size == 1:  # one wheel: the same in Python numbers, without numpy's overhead
+            i = int(rows[0])
+            length = int(self.length[i])
+            width = -(-(int(self.start[i]) + length + k) // CHUNK)
+            if (width - int(self.n_chunks[i]) <= int(self.n_free[0])
+                    and width <= self.table.shape[1] and length + k <= self.scratch.shape[1]):
+                return
         end = self.start[rows] + self.length[rows] + k
         chunks = -(-end // CHUNK)
         need = int(np.maximum(chunks - self.n_chunks[rows], 0).sum())

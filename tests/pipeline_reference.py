@@ -28,9 +28,29 @@ from estimators.pipeline import (
     StepSamples,
     _add_reduce,
     _steady_covariance,
-    _trimmed_mean,
 )
 from estimators.screen_kernel import BLOCK, GROSS, SAT_MIN, SAT_REPEATS
+
+
+def trimmed_means(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """Mean of the first ``count[r]`` values of each row of ``buf`` without the lowest and
+    the highest (all of them for one or two): the median of three or four. Summed in
+    ascending order, one after the other (the load window as numpy, one row per wheel)."""
+    out = np.empty(buf.shape[0])
+    for c in np.unique(count).tolist():
+        sel = count == c
+        v = np.sort(buf[sel, :c], axis=1)
+        lo, hi = (0, c) if c <= 2 else (1, c - 1)
+        total = 0.0 + v[:, lo]
+        for j in range(lo + 1, hi):
+            total = total + v[:, j]
+        out[sel] = total / (hi - lo)
+    return out
+
+
+def _trimmed_mean(values: Any) -> float:
+    v = np.asarray(values, dtype=np.float64).reshape(1, -1)
+    return float(trimmed_means(v, np.array([v.shape[1]]))[0])
 
 
 class FaultScreening:

@@ -180,10 +180,12 @@ def test_the_load_is_a_trimmed_mean_the_median_of_three() -> None:
 
 
 def test_the_trimmed_means_of_many_windows_equal_a_plain_reference_bit_for_bit() -> None:
-    """Both pipelines' load (one window, or one per wheel) against a plain Python
-    reference: sorted, the lowest and the highest dropped from three on, summed in
-    ascending order."""
-    from estimators.pipeline import trimmed_means
+    """Both pipelines' load window (estimators.load_kernel.trimmed_mean) against a plain
+    Python reference and the numpy form it replaced (tests/pipeline_reference.py):
+    sorted, the lowest and the highest dropped from three on, summed in ascending order."""
+    from pipeline_reference import trimmed_means
+
+    from estimators.load_kernel import trimmed_mean
 
     def reference(values: list[float]) -> float:
         v = sorted(values)
@@ -197,9 +199,10 @@ def test_the_trimmed_means_of_many_windows_equal_a_plain_reference_bit_for_bit()
     rng = np.random.default_rng(7)
     buf = rng.normal(4000.0, 300.0, (200, 16))
     count = rng.integers(1, 17, 200)
-    got = trimmed_means(buf, count)
+    numpy_form = trimmed_means(buf, count)
     for r in range(200):
-        assert got[r] == reference(buf[r, :count[r]].tolist()), r
+        want = reference(buf[r, :count[r]].tolist())
+        assert trimmed_mean(buf[r, :count[r]], np.empty(16)) == want == numpy_form[r], r
 
 
 def test_the_load_window_grows_below_1_khz() -> None:
@@ -212,11 +215,13 @@ def test_the_load_window_grows_below_1_khz() -> None:
         assert env.unwrapped.sensing.pipeline.config.load_window == want
 
 
-@pytest.mark.parametrize("accel_input", [False, True])
+@pytest.mark.parametrize(("accel_input", "gnss"), [(False, False), (True, False),
+                                                   (False, True), (True, True)])
 def test_screening_kernels_keep_the_reference_state_under_random_faults(
-        accel_input: bool) -> None:
-    """The compiled screening and a_x monitor (estimators/screen_kernel.py) against the
-    plain reference pipeline (tests/pipeline_reference.py): every estimate and the
+        accel_input: bool, gnss: bool) -> None:
+    """The compiled screening, a_x monitor (estimators/screen_kernel.py) and full Kalman
+    window (with and without GNSS fixes) against the plain reference pipeline
+    (tests/pipeline_reference.py): every estimate and the
     screening's own state (ω history, record peak, residual window and blocks, the a_x
     verdict) after every step of a random stream of encoder dropouts, stuck stretches,
     glitches, a clipped in-tire sensor, a_x bias steps and dropouts and torque
@@ -266,7 +271,12 @@ def test_screening_kernels_keep_the_reference_state_under_random_faults(
             tau[rng.integers(k, size=2)] = np.nan
         if u[4] < 0.03:
             circ[rng.integers(k)] = np.nan
-        s = StepSamples(ts, circ, enc, w, acc, tau)
+        fix = None
+        if gnss:  # a fix every 0.1 s (some lost), each 0.1 s late
+            fix = np.full(k, np.nan)
+            if step % 10 == 3 and u[5] > 0.2:
+                fix[4] = 0.3 * omega + 0.05 + rng.normal(0.0, 0.1)
+        s = StepSamples(ts, circ, enc, w, acc, tau, fix)
         got, want = new.update(s), ref.update(s)
         assert got == want, step
         seen.update(want["faults"])
