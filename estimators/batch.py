@@ -29,6 +29,7 @@ import numpy as np
 
 from estimators import load_kernel as _load
 from estimators import screen_kernel as _screen
+from estimators import step_kernel as _step
 from estimators.batch_patch import (
     BatchPatchTracker,
     RevolutionBatch,
@@ -44,15 +45,11 @@ from estimators.kalman import (
     _augmented_B,
     measurement_model,
 )
-from estimators.kf_kernel import kf_window
 from estimators.load_net import LoadNetwork
 from estimators.pipeline import (
     _KF_FAULTS,
     _LOST,
-    REJOIN,
-    ROLLING_SPEED,
     SPEED_EPS,
-    STANDSTILL_SPEED,
     EstimatorPipeline,
     PipelineConfig,
     _steady_covariance,
@@ -105,38 +102,20 @@ class BatchEstimates(NamedTuple):
 
 
 class _FullFilter:
-    """The full (covariance-propagating) filter of the wheels that need it: the window
-    kernel :func:`~estimators.kf_kernel.kf_window` (the scalar pipeline's), without GNSS."""
+    """The full (covariance-propagating) filter's state of N wheels: the window kernel
+    :func:`~estimators.kf_kernel.kf_window` runs it (inside
+    :func:`~estimators.step_kernel.prepare`), without GNSS."""
 
     def __init__(self, kp: KalmanParams, n: int) -> None:
         F, B, Q = _augmented_B(kp)
         H, R, offset = measurement_model(kp, gnss=True)  # the GNSS row is never used
         self.model = (F, B, Q, H, np.ascontiguousarray(np.diag(R)), offset)
-        self.accel_input = kp.accel_input
         self.P0 = _steady_covariance(kp)
         self.P = np.zeros((n, 4, 4))
         self.last_torque = np.zeros(n)
         self.last_accel = np.zeros(n)
         self.v_hist = np.zeros((n, 1))  # (no GNSS: no latency to compensate)
         self.v_pos = np.zeros(n, dtype=np.int64)
-
-    def start(self, rows: np.ndarray, torque0: np.ndarray) -> None:
-        self.P[rows] = self.P0
-        self.last_torque[rows] = torque0
-        self.last_accel[rows] = 0.0
-
-    def window(self, rows: np.ndarray, x: np.ndarray, tq: np.ndarray, acc: np.ndarray,
-               om: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The samples (R, k) of ``rows`` from states ``x`` (R, 4): (x, valid, mean NIS)."""
-        r_n = rows.size
-        xs = np.zeros((self.P.shape[0], 4))
-        xs[rows] = x
-        valid, nis = np.zeros(r_n, dtype=bool), np.zeros(r_n)
-        kf_window(rows, np.ascontiguousarray(tq), np.ascontiguousarray(acc),
-                  np.ascontiguousarray(om), np.full(tq.shape, np.nan), xs, self.P,
-                  self.last_torque, self.last_accel, self.v_hist, self.v_pos, *self.model,
-                  self.accel_input, valid, nis)
-        return xs[rows], valid, nis
 
 
 class BatchEstimatorPipeline:
@@ -193,6 +172,8 @@ class BatchEstimatorPipeline:
         self._loads = np.zeros((n, config.load_window))  # the last loads (ring buffer)
         self._loads_n = np.zeros(n, dtype=np.int64)
         self._lc = one._lc
+        self._pc = one._pc[False]
+        self._offset = np.zeros(n)  # (no accelerometer offset here)
         # (no load transfer here: the load kernels' transfer state, unused)
         self._a_step, self._a_ref = np.zeros(n), np.zeros(n)
         self._a_hist, self._a_n = np.zeros((n, 1, 2)), np.zeros(n, dtype=np.int64)
@@ -296,136 +277,55 @@ class BatchEstimatorPipeline:
             if arrs[name].shape != t.shape:
                 raise ValueError(f"samples.{name} must have shape {t.shape} like t, got "
                                  f"{np.shape(a)}")
-        circ, phi, enc_w = arrs["circumferential"], arrs["encoder_angle"], arrs["encoder_omega"]
         accel_raw, torque_raw = arrs["accel"], arrs["torque"]
-        kp = self._kp
-        k = t.shape[1]
-        x = self.x[idx]
-        omega0 = x[:, 1].copy()
-        det = np.zeros((idx.size, len(_FAULTS)), dtype=bool)
-        accel, torque = accel_raw, torque_raw
+        # the kernels work on copies of the samples (they set the distrusted ones NaN)
+        circ, phi, enc_w, accel, torque = (arrs[name].copy() for name in (
+            "circumferential", "encoder_angle", "encoder_omega", "accel", "torque"))
+        r_n, k = t.shape
+        omega0 = self.x[idx, 1].copy()
+        det = np.zeros((r_n, len(_FAULTS)), dtype=bool)
         detect = self.config.detect_faults
-        sums = np.zeros((idx.size, 2))
-        if detect:  # the screening kernel, on copies of the samples
-            circ, phi, enc_w, accel, torque = (a.copy() for a in (circ, phi, enc_w, accel,
-                                                                  torque))
-            finite_in = np.zeros(idx.size, dtype=bool)
+        sums = np.zeros((r_n, 2))
+        finite_in = np.zeros(r_n, dtype=bool)
+        if detect:
             _screen.screen(idx, t, circ, phi, enc_w, accel, torque, self.x, self.load,
                            self._w_hist, self._phi_prev, self._sat, self._tire_noisy,
                            self._accel_bad, self._c, det, finite_in, sums)
         else:
-            finite_in = (np.isfinite(accel).all(axis=1) & np.isfinite(enc_w).all(axis=1)
-                         & np.isfinite(torque).all(axis=1))
-        fin_w = np.isfinite(enc_w)
-        still = (x[:, 0] < STANDSTILL_SPEED) & fin_w.any(axis=1) & np.all(
-            ~fin_w | (enc_w == 0.0), axis=1)
-        last_torque = self._last_torque[idx]
-        valid_kf = np.ones(idx.size, dtype=bool)
-        nis_out = np.zeros(idx.size)
-        move = np.flatnonzero(~still)
-        m_rr = np.zeros((idx.size, k))
-        if move.size:
-            xm = x[move]
-            gm = idx[move]
-            if self.config.rolling_resistance != 0.0:
-                m_rr[move] = self._rolling_moment(gm, enc_w[move], xm)
-            fm = m_rr[move]
-            acc_m = accel[move]
-            fin_m = finite_in[move]
-            if detect and self.config.consistency_checks:
-                was_bad = self._accel_bad[gm].copy()
-                _screen.monitor(gm, t[move], enc_w[move], accel_raw[move], torque_raw[move],
-                                np.ascontiguousarray(fm), sums[move], self._block, self._resid,
-                                self._resid_n, self._accel_bad, self._c)
-                bad = self._accel_bad[gm]
-                det[move, _F_ACCEL_BAD] = bad
-                tripped = bad & ~was_bad  # tripped by this step: a_x not used now
-                if tripped.any():
-                    acc_m = np.where(tripped[:, None], np.nan, acc_m)
-                    fin_m = fin_m & ~tripped
-                    self._choose_filter(gm[tripped], np.zeros(int(tripped.sum()), bool), k)
-            acc = acc_m
-            tq = torque[move] - fm  # the known net torque τ − M_rr of the ω row
-            tq_filled = np.nan_to_num(np.where(np.isnan(tq), last_torque[move, None], tq))
-            om = enc_w[move] + kp.omega_lag * tq_filled / kp.inertia
-            clean = fin_m & ~det[move, :_F_STALE].any(axis=1)
-            self._choose_filter(gm, clean, k)
-            full = self._in_full[gm]
-            x_new = xm.copy()
-            ok_kf = np.ones(move.size, dtype=bool)
-            st = np.flatnonzero(~full)
-            if st.size:
-                res = self._steady.run_window(xm[st], tq[st], acc[st], om[st],
-                                              prev_torque=last_torque[move[st]])
-                xs = res.x.copy()
-                last_torque[move[st]] = res.last_torque
-                x_new[st] = xs
-                ok_kf[st] = res.valid.all(axis=1)
-            fl = np.flatnonzero(full)
-            if fl.size:
-                xf, ok, nis_f = self._full.window(gm[fl], xm[fl], tq[fl], acc[fl], om[fl])
-                x_new[fl] = xf
-                ok_kf[fl] = ok
-                nis_out[move[fl]] = nis_f
-            good = np.isfinite(x_new).all(axis=1)
-            x[move] = np.where(good[:, None], x_new, xm)
-            valid_kf[move] = ok_kf & good & fin_m
-        if still.any():
-            s_ = np.flatnonzero(still)
-            x[s_] = np.stack([np.zeros(s_.size), np.zeros(s_.size), x[s_, 2],
-                              np.zeros(s_.size)], axis=1)
-            self._block[idx[s_], 3] = 0.0  # the residual blocks restart when the wheel moves
-            self._block[idx[s_], 4] = np.nan
-        self.x[idx] = x
-        self._last_torque[idx] = last_torque
+            finite_in[:] = (np.isfinite(accel).all(axis=1) & np.isfinite(enc_w).all(axis=1)
+                            & np.isfinite(torque).all(axis=1))
+        still, steady = np.zeros(r_n, dtype=bool), np.zeros(r_n, dtype=bool)
+        m_rr, acc, tq, om = (np.empty((r_n, k)) for _ in range(4))
+        ok_kf, nis = np.ones(r_n, dtype=bool), np.zeros(r_n)
+        f = self._full
+        _step.prepare(idx, t, enc_w, accel, torque, accel_raw, torque_raw,
+                      np.full((r_n, k), np.nan), finite_in, det, sums, self.x, self.load,
+                      self._last_torque, self._offset, self._block, self._resid,
+                      self._resid_n, self._accel_bad, self._in_full, self._clean, f.P, f.P0,
+                      f.last_torque, f.last_accel, f.v_hist, f.v_pos, *f.model, self._c,
+                      self._pc, still, steady, m_rr, acc, tq, om, ok_kf, nis)
+        st = np.flatnonzero(steady)
+        if st.size:  # the steady-state gain: the window in one product
+            g = idx[st]
+            res = self._steady.run_window(self.x[g], tq[st], acc[st], om[st],
+                                          prev_torque=self._last_torque[g])
+            good = np.isfinite(res.x).all(axis=1)
+            self.x[g] = np.where(good[:, None], res.x, self.x[g])
+            self._last_torque[g] = res.last_torque
+            ok_kf[st] = res.valid.all(axis=1) & good
         self._update_load(idx, t, circ, phi, enc_w)
-        tok = np.isfinite(torque)
-        cnt = tok.sum(axis=1)
-        if tok.all():
-            mean_tq = np.mean(torque, axis=1)
-        else:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                mean_tq = np.where(tok, torque, 0.0).sum(axis=1) / cnt
-        tq_out = np.where(cnt > 0, mean_tq, last_torque)
-        dt_step = (t[:, -1] - t[:, 0]) + kp.dt
-        wheel_accel = np.where(still, 0.0, (x[:, 1] - omega0) / dt_step)
-        if detect:
-            det[:, _F_STALE] = self._load_stale[idx]
-            kf_bad = det[:, _KF_FAULT_IDX].any(axis=1) | det[:, _ENCODER_FAULTS].any(axis=1)
-            valid_kf = valid_kf & ~(kf_bad & ~still)
-        valid_wheel = ~det[:, _ENCODER_FAULTS].any(axis=1)
         e = self._est
-        e["wheel_accel"][idx] = wheel_accel
-        e["torque"][idx] = tq_out
-        e["nis"][idx] = np.where(still, 0.0, nis_out)
-        e["valid_kf"][idx] = np.where(still, True, valid_kf)
-        e["valid_torque"][idx] = ~still
-        e["valid_wheel"][idx] = valid_wheel
+        out = (np.zeros(r_n), np.zeros(r_n), np.zeros(r_n, dtype=bool),
+               np.zeros(r_n, dtype=bool), np.zeros(r_n, dtype=bool))
+        _step.finish(idx, t, torque, finite_in, still, det, omega0, self.x, self._last_torque,
+                     detect, self._kp.dt, ok_kf, *out)
+        for key, val in zip(("torque", "wheel_accel", "valid_kf", "valid_torque",
+                             "valid_wheel"), out, strict=True):
+            e[key][idx] = val
+        e["nis"][idx] = nis
         e["standstill"][idx] = still
+        det[:, _F_STALE] = self._load_stale[idx] & (detect | still)
         self._det[idx] = det
-
-    def _choose_filter(self, rows: np.ndarray, clean: np.ndarray, k: int) -> None:
-        """EstimatorPipeline._choose_filter per wheel: a step with missing or distrusted
-        samples runs the full filter, until REJOIN clean samples have passed."""
-        dirty = rows[~clean]
-        start = dirty[~self._in_full[dirty]]
-        if start.size:
-            self._full.start(start, self._last_torque[start])
-            self._in_full[start] = True
-        self._clean[dirty] = 0
-        back = rows[clean & self._in_full[rows]]
-        self._clean[back] += k
-        self._in_full[back[self._clean[back] >= REJOIN]] = False
-
-    def _rolling_moment(self, rows: np.ndarray, w: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """EstimatorPipeline._rolling_moment: f_r·F̂z·R·clip(R·ω/ROLLING_SPEED, −1, 1)
-        (a missing ω is the estimate's, ``x[:, 1]``)."""
-        fr = self.config.rolling_resistance
-        if fr == 0.0:
-            return np.zeros(w.shape)
-        w = np.nan_to_num(np.where(np.isnan(w), x[:, 1:2], w))
-        rolling = np.minimum(np.maximum(self.radius * w / ROLLING_SPEED, -1.0), 1.0)
-        return fr * self.load[rows, None] * self.radius * rolling
 
     def _update_load(self, idx: np.ndarray, t: np.ndarray, circ: Any, angle: Any,
                      enc_w: np.ndarray) -> None:

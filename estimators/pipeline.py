@@ -59,7 +59,7 @@ until the fault clears:
   is the last good one until a revolution succeeds again.
 
 A step with missing or distrusted samples runs the full filter (the steady-state gain
-without its a_x column is unstable, see ``_choose_filter``); ``REJOIN`` clean samples
+without its a_x column is unstable, see ``estimators.step_kernel``); ``REJOIN`` clean samples
 later the steady-state path takes over again. Without a fault none of this changes a
 number of the estimates (tested against ``detect_faults=False``); it costs ≈10 µs per
 control step.
@@ -79,6 +79,7 @@ import numpy as np
 
 from estimators import load_kernel as _load
 from estimators import screen_kernel as _screen
+from estimators import step_kernel as _step
 from estimators import tracker_kernel as _tracker
 from estimators.contact_patch import (
     MISSING,
@@ -97,11 +98,8 @@ from estimators.kalman import (
     initial_state,
     measurement_model,
 )
-from estimators.kf_kernel import kf_window
 from estimators.load_net import LoadNetwork
 from estimators.screen_kernel import BLOCK, FAULTS, GROSS, SAT_MIN, SAT_REPEATS
-
-_add_reduce = np.add.reduce  # np.sum's kernel without its dispatch
 
 __all__ = ["BLOCK", "GROSS", "SAT_MIN", "SAT_REPEATS", "EstimatorPipeline", "PipelineConfig",
            "StepSamples", "load_window_for", "standstill_offset"]
@@ -111,16 +109,15 @@ SPEED_EPS = 0.5
 ROLLING_SPEED = _screen.ROLLING_SPEED
 """[m/s]: below this rolling speed R·|ω| the rolling-resistance moment fades linearly to 0
 (the wheel model's ``tire_env.physics.wheel.ROLLING_SPEED``)."""
-STANDSTILL_SPEED = 0.1
+STANDSTILL_SPEED = _step.STANDSTILL_SPEED
 """Below this estimated speed [m/s], a wheel that did not turn in a step is at rest."""
 _LOST = (REASONS[MISSING], REASONS[NON_FINITE], REASONS[SATURATED])
 _LOST_CODES = np.array([MISSING, NON_FINITE, SATURATED], dtype=np.int64)
 _F_LENGTH, _F_SPEED, _F_NOISE = (_tracker.FLOAT_FIELDS.index(f)
                                  for f in ("length", "speed", "noise_rms"))
 _KF_FAULTS = ("accel_missing", "accel_inconsistent", "torque_missing")
-REJOIN = 1000
-"""Clean samples after a fault before the steady-state filter takes over again (its gain
-is within 1e-12 of the limit after ≈700 samples from a fresh covariance)."""
+REJOIN = _step.REJOIN
+"""Clean samples after a fault before the steady-state filter takes over again."""
 
 def _trimmed_mean(values: Any) -> float:
     """The load window's mean of one window of floats
@@ -341,11 +338,24 @@ class EstimatorPipeline:
         self._P = np.zeros((1, 4, 4))
         self._kf_torque = np.zeros(1)
         self._kf_accel = np.zeros(1)
-        self._in_full = False
+        self._full_on = np.zeros(1, dtype=bool)  # the full filter runs (else steady-state)
+        self._P_rejoin = _steady_covariance(kp)
         self.tracker = ContactPatchTracker(config.sample_rate_hz,
                                            patch_angle=config.patch_angle,
                                            full_scale=config.full_scale, config=config.patch)
         self._lat_n = max(1, int(round(config.gnss_latency * config.sample_rate_hz)))
+        self._constants_of: PipelineConfig | None = None
+        self._constants()
+        self._row = np.zeros(1, dtype=np.int64)
+        self.reset(0.0)
+
+    def _constants(self) -> None:
+        """The kernels' constant vectors from ``self.config`` (built again when the config
+        is replaced)."""
+        config = self.config
+        if self._constants_of is config:
+            return
+        kp = config.kalman
         # a_x residual of a block of >= BLOCK samples: its noise, hence the threshold
         fs = config.sample_rate_hz
         sig_tau = kp.inertia * math.sqrt(kp.omega_model_psd * fs)
@@ -362,8 +372,10 @@ class EstimatorPipeline:
         self._c = _screen.constants(kp.dt, config.encoder_resolution, config.omega_glitch,
                                     kp.inertia, kp.radius, kp.mass, kp.accel_input,
                                     config.rolling_resistance, self.bias_threshold)
-        self._row = np.zeros(1, dtype=np.int64)
-        self.reset(0.0)
+        self._pc = {gnss: _step.constants(kp.omega_lag, config.detect_faults,
+                                          config.consistency_checks, gnss, kp.accel_input)
+                    for gnss in (False, True)}
+        self._constants_of = config
 
     # ------------------------------------------------------------------------------------
     def reset(self, omega0: float, torque0: float = 0.0, accel_offset: float = 0.0
@@ -383,9 +395,11 @@ class EstimatorPipeline:
             raise ValueError(f"accel_offset must be a finite number [m/s^2], got "
                              f"{accel_offset!r}")
         self.accel_offset = float(accel_offset)
-        self.x = initial_state(float(omega0), self.radius, torque0).astype(float)
-        self._in_full = False
-        self._last_torque = float(torque0) if math.isfinite(torque0) else 0.0
+        self._offset = np.array([self.accel_offset])
+        self.x = np.ascontiguousarray(initial_state(float(omega0), self.radius, torque0),
+                                      dtype=np.float64)
+        self._full_on[0] = False
+        self._tq_last = np.array([float(torque0) if math.isfinite(torque0) else 0.0])
         # the filter's speeds of the last samples (the GNSS fix's latency), a ring
         self._v_hist = np.full((1, self._lat_n + 1), float(self.x[0]))
         self._v_pos = np.zeros(1, dtype=np.int64)
@@ -417,12 +431,12 @@ class EstimatorPipeline:
         self._block = np.array([[0.0, 0.0, 0.0, 0.0, math.nan, math.nan]])  # Σa Στ ΣM n t0 ω0
         self._load_stale = np.zeros(1, dtype=bool)
         self._last_fix = math.nan
-        self._clean = 0
+        self._clean = np.zeros(1, dtype=np.int64)
         self._sums = np.zeros((1, 2))
         self._sat = np.array([[0.0, 0.0, -math.inf]])  # record peak, times met, when last
         self._tire_noisy = np.zeros(1, dtype=bool)  # learned from the first valid revolution
         self.last = self._estimates(valid_kf=True, valid_torque=True, wheel_accel=0.0,
-                                    torque=self._last_torque, nis=0.0)
+                                    torque=float(self._tq_last[0]), nis=0.0)
         return self.last
 
     def _estimates(self, *, valid_kf: bool, valid_torque: bool, wheel_accel: float,
@@ -460,134 +474,80 @@ class EstimatorPipeline:
         for name in ("circumferential", "encoder_angle", "encoder_omega", "accel", "torque"):
             if len(getattr(s, name)) != k:
                 raise ValueError(f"samples.{name} must have {k} entries like samples.t")
-        omega0 = float(self.x[1])
-        raw = s
+        self._constants()
+        omega0 = np.array([float(self.x[1])])
         det: list[str] = []
-        if self.config.detect_faults:
-            s, finite_in = self._screen_step(s, det)
+        cols = [np.array(a, dtype=np.float64).reshape(1, k) for a in
+                (s.t, s.circumferential, s.encoder_angle, s.encoder_omega, s.accel, s.torque)]
+        t2, circ2, phi2, w2, a2, tq2 = cols
+        flags = np.zeros((1, len(FAULTS)), dtype=bool)
+        finite = np.zeros(1, dtype=bool)
+        if self.config.detect_faults:  # (the screening kernel, on the copies)
+            _screen.screen(self._row, t2, circ2, phi2, w2, a2, tq2, self.x.reshape(1, 4),
+                           self._load, self._w_hist, self._phi_prev, self._sat,
+                           self._tire_noisy, self._accel_bad, self._c, flags, finite,
+                           self._sums)
         else:
-            finite_in = bool(np.isfinite(s.accel).all() and np.isfinite(s.encoder_omega).all()
-                             and np.isfinite(s.torque).all())
+            finite[0] = bool(np.isfinite(a2).all() and np.isfinite(w2).all()
+                             and np.isfinite(tq2).all())
         gnss_here = s.gnss is not None and bool(np.isfinite(s.gnss).any())
         valid_gnss = True
         if s.gnss is not None and self.config.detect_faults:
-            valid_gnss = self._gnss_ok(s, gnss_here, det)
-        nis = 0.0
-        if self._at_standstill(s):
-            # Zero-velocity update: the wheel has not turned in the whole step and the
-            # speed estimate is down to a crawl, so the vehicle stands. The body is then
-            # held by static friction and a_x = Fx/m no longer holds (the tire's residual
-            # deflection pushes against the ground); the filter's model does not apply.
-            self.x = np.array([0.0, 0.0, self.x[2], 0.0])
-            self._update_load(s)
-            torque_ok = np.isfinite(s.torque)
-            torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \
-                self._last_torque
-            self._block[0, 3] = 0.0  # the residual blocks restart when the wheel moves
-            self._block[0, 4] = math.nan
-            if self._load_stale[0]:
-                det.append("load_stale")
-            self.last = self._estimates(valid_kf=True, valid_torque=False, wheel_accel=0.0,
-                                        torque=torque, nis=0.0, det=tuple(det),
-                                        valid_wheel=not any(d.startswith("encoder") for d in det),
-                                        valid_gnss=valid_gnss)
-            self.last["standstill"] = True
-            self.last["gnss_fix"] = gnss_here
-            return self.last
-        # Rolling resistance, a moment on the wheel that varies with its rolling: a known
-        # input of the ω row, the filter's torque input τ − M_rr (a_x is the contact
-        # force's alone: the body has no rolling-resistance term).
-        m_rr = self._rolling_moment(s)
-        if self.config.detect_faults and self.config.consistency_checks:
-            was_bad = bool(self._accel_bad[0])
-            self._monitor_step(raw, s, m_rr, det)
-            if self._accel_bad[0] and not was_bad:  # tripped by this step: not used now
-                s = s._replace(accel=np.full(len(s.t), np.nan))
-                finite_in = False
-                self._choose_filter(False, len(s.t))
-        kp = self.config.kalman
-        accel = np.asarray(s.accel, dtype=float) - self.accel_offset
-        # the known net torque τ − M_rr; the encoder's ω is late by omega_lag: its known
-        # torque term (kalman.py)
-        tau_in = np.asarray(s.torque, dtype=float) - m_rr
-        if not finite_in:
-            tau_in = np.nan_to_num(tau_in, nan=self._last_torque)
-        omega = np.asarray(s.encoder_omega, dtype=float) + kp.omega_lag * tau_in / kp.inertia
-        if s.gnss is None:
-            self._choose_filter(finite_in and not det, len(s.t))
-        if s.gnss is None and not self._in_full:
-            res = self._steady.run_window(self.x, np.asarray(s.torque, dtype=float) - m_rr,
-                                          accel, omega, prev_torque=self._last_torque,
+            valid_gnss = self._gnss_ok(s, gnss_here, flags)
+        if s.gnss is not None:
+            gnss = np.array(s.gnss, dtype=np.float64).reshape(1, k)
+            if not self._full_on[0]:  # GNSS aiding from the start: the filter's own prior
+                self._start_full(initial_covariance(self._full_params, float(self.x[0])))
+        else:
+            gnss = np.full((1, k), np.nan)
+        still, steady = np.zeros(1, dtype=bool), np.zeros(1, dtype=bool)
+        m_rr, acc, tau, omega = (np.empty((1, k)) for _ in range(4))
+        ok_kf, nis = np.ones(1, dtype=bool), np.zeros(1)
+        x = self.x.reshape(1, 4)
+        _step.prepare(self._row, t2, w2, a2, tq2, np.ascontiguousarray(s.accel, np.float64)
+                      .reshape(1, k), np.ascontiguousarray(s.torque, np.float64).reshape(1, k),
+                      gnss, finite, flags, self._sums, x, self._load, self._tq_last,
+                      self._offset, self._block, self._resid, self._resid_n, self._accel_bad,
+                      self._full_on, self._clean, self._P, self._P_rejoin, self._kf_torque,
+                      self._kf_accel, self._v_hist, self._v_pos, *self._kf_model, self._c,
+                      self._pc[s.gnss is not None], still, steady, m_rr, acc, tau, omega,
+                      ok_kf, nis)
+        if steady[0]:
+            res = self._steady.run_window(self.x, tau[0], acc[0], omega[0],
+                                          prev_torque=float(self._tq_last[0]),
                                           return_nis=self.config.track_nis)
-            valid_kf = bool(res.valid.all())
-            x_new = res.x.copy()
-            self._last_torque = float(res.last_torque)
+            ok_kf[0] = bool(res.valid.all())
+            self._tq_last[0] = float(res.last_torque)
             if res.nis is not None:
-                nis = float(np.mean(res.nis))
-        else:
-            x_new, valid_kf, nis = self._full_filter(s, accel, omega, m_rr)
-        if all(map(math.isfinite, x_new.tolist())):
-            self.x = np.asarray(x_new, dtype=float)
-        else:  # pragma: no cover - the filters never return NaN; hold if they did
-            valid_kf = False
-        self._update_load(s)
-        dt_step = float(s.t[-1] - s.t[0]) + self.config.kalman.dt
-        wheel_accel = (float(self.x[1]) - omega0) / dt_step
-        if finite_in:
-            torque = float(_add_reduce(s.torque)) / k  # np.mean's sum and division
-        else:
-            torque_ok = np.isfinite(s.torque)
-            torque = float(np.mean(s.torque[torque_ok])) if torque_ok.any() else \
-                self._last_torque
-        valid_wheel = True
-        if self.config.detect_faults:
-            if self._load_stale[0]:
-                det.append("load_stale")
-            if det:
-                valid_wheel = not any(d.startswith("encoder") for d in det)
-                if not valid_wheel or any(d in _KF_FAULTS for d in det):
-                    valid_kf = False
-        self.last = self._estimates(valid_kf=valid_kf and finite_in, valid_torque=True,
-                                    wheel_accel=wheel_accel, torque=torque, nis=nis,
-                                    det=tuple(det), valid_wheel=valid_wheel,
+                nis[0] = float(np.mean(res.nis))
+            if all(map(math.isfinite, res.x.tolist())):
+                self.x = np.array(res.x, dtype=np.float64)
+            else:  # pragma: no cover - the filter never returns NaN; hold if it did
+                ok_kf[0] = False
+        screened = s._replace(circumferential=circ2[0], encoder_angle=phi2[0],
+                              encoder_omega=w2[0], accel=a2[0], torque=tq2[0])
+        self._update_load(screened)
+        out = [np.zeros(1), np.zeros(1), np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
+               np.zeros(1, dtype=bool)]
+        _step.finish(self._row, t2, tq2, finite, still, flags, omega0, self.x.reshape(1, 4),
+                     self._tq_last, self.config.detect_faults, self.config.kalman.dt, ok_kf,
+                     *out)
+        torque, wheel_accel, valid_kf, valid_torque, valid_wheel = out
+        if self._load_stale[0] and (self.config.detect_faults or still[0]):
+            flags[0, _screen.STALE] = True
+        if flags.any():
+            det = [FAULTS[j] for j in np.flatnonzero(flags[0]).tolist()]
+        self.last = self._estimates(valid_kf=bool(valid_kf[0]),
+                                    valid_torque=bool(valid_torque[0]),
+                                    wheel_accel=float(wheel_accel[0]), torque=float(torque[0]),
+                                    nis=float(nis[0]) if not still[0] else 0.0,
+                                    det=tuple(det), valid_wheel=bool(valid_wheel[0]),
                                     valid_gnss=valid_gnss)
         self.last["gnss_fix"] = gnss_here
-        self.last["standstill"] = False
+        self.last["standstill"] = bool(still[0])
         return self.last
 
-    def _screen_step(self, s: StepSamples, det: list[str]) -> tuple[StepSamples, bool]:
-        """The samples with what is not to be believed set missing (module docstring),
-        and whether a_x, ω and τ are then all finite: :func:`estimators.screen_kernel.screen`
-        for this wheel."""
-        k = len(s.t)
-        cols = [np.array(a, dtype=np.float64).reshape(1, k) for a in
-                (s.t, s.circumferential, s.encoder_angle, s.encoder_omega, s.accel,
-                 s.torque)]
-        flags = np.zeros((1, len(FAULTS)), dtype=bool)
-        finite = np.zeros(1, dtype=bool)
-        load = np.array([self.load])
-        _screen.screen(self._row, *cols, self.x.reshape(1, 4), load, self._w_hist,
-                       self._phi_prev, self._sat, self._tire_noisy, self._accel_bad, self._c,
-                       flags, finite, self._sums)
-        if flags.any():
-            det.extend(FAULTS[j] for j in np.flatnonzero(flags[0]).tolist())
-        return s._replace(circumferential=cols[1][0], encoder_angle=cols[2][0],
-                          encoder_omega=cols[3][0], accel=cols[4][0],
-                          torque=cols[5][0]), bool(finite[0])
-
-    def _monitor_step(self, raw: StepSamples, s: StepSamples, m_rr: np.ndarray,
-                      det: list[str]) -> None:
-        """Consistency of a_x with the wheel's torque balance (bias steps, clipping):
-        :func:`estimators.screen_kernel.monitor` for this wheel."""
-        k = len(s.t)
-        cols = [np.asarray(a, dtype=np.float64).reshape(1, k) for a in
-                (s.t, s.encoder_omega, raw.accel, raw.torque, m_rr)]
-        _screen.monitor(self._row, *cols, self._sums, self._block, self._resid,
-                        self._resid_n, self._accel_bad, self._c)
-        if self._accel_bad[0]:
-            det.append("accel_inconsistent")
-
-    def _gnss_ok(self, s: StepSamples, fix: bool, det: list[str]) -> bool:
+    def _gnss_ok(self, s: StepSamples, fix: bool, flags: np.ndarray) -> bool:
         t_end = float(s.t[-1])
         if fix:
             self._last_fix = float(s.t[np.flatnonzero(np.isfinite(s.gnss))[-1]])
@@ -595,70 +555,16 @@ class EstimatorPipeline:
         if not math.isfinite(self._last_fix):
             self._last_fix = float(s.t[0])
         if t_end - self._last_fix > self.config.gnss_timeout:
-            det.append("gnss_outage")
+            flags[0, _screen.GNSS_OUTAGE] = True
             return False
         return True
 
-    def _choose_filter(self, clean: bool, k: int) -> None:
-        """The steady-state gain holds only while both measurements arrive: with a_x
-        missing, (I − K H) F of the gain's ω column alone has an eigenvalue above 1 (the
-        estimate diverges within a second). So a step with missing or distrusted samples
-        switches to the full filter, which propagates P; after ``REJOIN`` clean samples
-        (P has re-converged) it returns to the steady-state path."""
-        if not clean:
-            self._clean = 0
-            if not self._in_full:
-                self._start_full(_steady_covariance(self._full_params))
-        elif self._in_full:
-            self._clean += k
-            if self._clean >= REJOIN:
-                self._in_full = False
-
-    def _at_standstill(self, s: StepSamples) -> bool:
-        if float(self.x[0]) >= STANDSTILL_SPEED:
-            return False
-        w = np.asarray(s.encoder_omega, dtype=float)
-        if np.all(w == 0.0):
-            return True
-        ok = np.isfinite(w)  # missing samples do not say the wheel turned
-        return bool(ok.any() and np.all(w[ok] == 0.0))
-
-    def _rolling_moment(self, s: StepSamples) -> np.ndarray:
-        """M_rr = f_r·F̂z·R·clip(R·ω/ROLLING_SPEED, −1, 1) per sample [N m]."""
-        fr = self.config.rolling_resistance
-        if fr == 0.0:
-            return np.zeros(len(s.t))
-        w = np.asarray(s.encoder_omega, dtype=float)
-        if not math.isfinite(float(w.sum())):
-            w = np.nan_to_num(w, nan=float(self.x[1]))
-        # (np.minimum/maximum: the same numbers as np.clip, faster)
-        rolling = np.minimum(np.maximum(self.radius * w / ROLLING_SPEED, -1.0), 1.0)
-        return fr * self.load * self.radius * rolling
-
     def _start_full(self, P0: np.ndarray) -> None:
         """Hand the state to the full filter, from covariance ``P0``."""
-        self._in_full = True
+        self._full_on[0] = True
         self._P[0] = P0
-        self._kf_torque[0] = self._last_torque
+        self._kf_torque[0] = self._tq_last[0]
         self._kf_accel[0] = 0.0
-
-    def _full_filter(self, s: StepSamples, accel: np.ndarray, omega: np.ndarray,
-                     m_rr: np.ndarray) -> tuple[np.ndarray, bool, float]:
-        """The full filter over the step (:func:`estimators.kf_kernel.kf_window`), with the
-        GNSS row where a fix arrives (its latency compensated)."""
-        if not self._in_full:  # GNSS aiding from the start: the filter's own prior
-            self._start_full(initial_covariance(self._full_params, float(self.x[0])))
-        k = len(s.t)
-        gnss = np.full((1, k), np.nan) if s.gnss is None else \
-            np.asarray(s.gnss, dtype=np.float64).reshape(1, k)
-        tau = (np.asarray(s.torque, dtype=np.float64) - m_rr).reshape(1, k)
-        valid, nis = np.zeros(1, dtype=bool), np.zeros(1)
-        x = self.x.reshape(1, 4)
-        kf_window(self._row, tau, np.ascontiguousarray(accel, dtype=np.float64).reshape(1, k),
-                  np.ascontiguousarray(omega, dtype=np.float64).reshape(1, k), gnss, x,
-                  self._P, self._kf_torque, self._kf_accel, self._v_hist, self._v_pos,
-                  *self._kf_model, self._full_params.accel_input, valid, nis)
-        return x[0].copy(), bool(valid[0]), float(nis[0])
 
     def _update_load(self, s: StepSamples) -> None:
         """The revolutions the step's samples complete (the tracker), which of them count

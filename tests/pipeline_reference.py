@@ -26,10 +26,11 @@ from estimators.pipeline import (
     STANDSTILL_SPEED,
     PipelineConfig,
     StepSamples,
-    _add_reduce,
     _steady_covariance,
 )
 from estimators.screen_kernel import BLOCK, GROSS, SAT_MIN, SAT_REPEATS
+
+_add_reduce = np.add.reduce
 
 
 def trimmed_means(buf: np.ndarray, count: np.ndarray) -> np.ndarray:

@@ -445,7 +445,7 @@ def test_a_long_accelerometer_dropout_does_not_diverge() -> None:
         v_true = 25.0 - 5.0 * float(s.t[-1])
         assert abs(est["speed"] - v_true) < 0.3, (j, est["speed"], v_true)
         assert abs(est["friction_force"] + 1875.0) < 300.0, (j, est["friction_force"])
-    assert not p._in_full or p._clean > 0  # back to (or on its way to) the fast path
+    assert not p._full_on[0] or p._clean[0] > 0  # back to (or on its way to) the fast path
 
 
 def test_a_bias_step_is_excluded_and_readmitted() -> None:
