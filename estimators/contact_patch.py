@@ -658,7 +658,7 @@ class ContactPatchTracker:
                              f"{first_gap * 1e3:.4g} ms apart ({1.0 / first_gap:.6g} Hz)")
         self._last_t = float(tt[-1])
         # the spacing against the rate, over what has arrived (cheap: every 64 samples)
-        self._unchecked.append(tt)
+        self._unchecked.append(tt.copy())  # (the caller may reuse its arrays)
         self._n_unchecked += n
         if self._n_unchecked >= 64:
             _check_spacing(np.concatenate(self._unchecked), fs)

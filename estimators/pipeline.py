@@ -313,6 +313,23 @@ ESTIMATE_KEYS = ("speed", "wheel_speed", "friction_force", "normal_load", "mu", 
                  "contact_length", "wheel_accel", "torque", "nis")
 
 
+class _Work:
+    """The arrays one control step of k samples works in (the pipeline keeps one per k it
+    has seen: every step's values are written before they are read)."""
+
+    def __init__(self, k: int) -> None:
+        self.samples = np.empty((8, k))  # t, circ, angle, ω, a_x, τ; a_x, τ as measured
+        self.no_gnss = np.full((1, k), np.nan)
+        self.inputs = tuple(np.empty((1, k)) for _ in range(4))  # M_rr, a_x, τ, ω of the KF
+        self.flags = np.zeros((1, len(FAULTS)), dtype=bool)
+        self.finite = np.zeros(1, dtype=bool)
+        self.still, self.steady = np.zeros(1, dtype=bool), np.zeros(1, dtype=bool)
+        self.ok_kf, self.nis = np.ones(1, dtype=bool), np.zeros(1)
+        self.omega0 = np.zeros(1)
+        self.out = (np.zeros(1), np.zeros(1), np.zeros(1, dtype=bool),
+                    np.zeros(1, dtype=bool), np.zeros(1, dtype=bool))
+
+
 class EstimatorPipeline:
     """Kalman filter + contact patch + load network, fed one control step at a time
     (the fault screening is the compiled kernels of :mod:`estimators.screen_kernel`, run
@@ -345,6 +362,7 @@ class EstimatorPipeline:
                                            full_scale=config.full_scale, config=config.patch)
         self._lat_n = max(1, int(round(config.gnss_latency * config.sample_rate_hz)))
         self._constants_of: PipelineConfig | None = None
+        self._work: dict[int, _Work] = {}
         self._constants()
         self._row = np.zeros(1, dtype=np.int64)
         self.reset(0.0)
@@ -475,13 +493,17 @@ class EstimatorPipeline:
             if len(getattr(s, name)) != k:
                 raise ValueError(f"samples.{name} must have {k} entries like samples.t")
         self._constants()
-        omega0 = np.array([float(self.x[1])])
-        det: list[str] = []
-        cols = [np.array(a, dtype=np.float64).reshape(1, k) for a in
-                (s.t, s.circumferential, s.encoder_angle, s.encoder_omega, s.accel, s.torque)]
-        t2, circ2, phi2, w2, a2, tq2 = cols
-        flags = np.zeros((1, len(FAULTS)), dtype=bool)
-        finite = np.zeros(1, dtype=bool)
+        w = self._work.get(k)
+        if w is None:
+            w = self._work[k] = _Work(k)
+        w.omega0[0] = float(self.x[1])
+        buf = w.samples  # copies: the kernels set the distrusted samples NaN in place
+        for c, a in enumerate((s.t, s.circumferential, s.encoder_angle, s.encoder_omega,
+                               s.accel, s.torque, s.accel, s.torque)):
+            buf[c] = a
+        t2, circ2, phi2, w2, a2, tq2, a_raw, tq_raw = (buf[c:c + 1] for c in range(8))
+        flags, finite = w.flags, w.finite
+        flags[:] = False
         if self.config.detect_faults:  # (the screening kernel, on the copies)
             _screen.screen(self._row, t2, circ2, phi2, w2, a2, tq2, self.x.reshape(1, 4),
                            self._load, self._w_hist, self._phi_prev, self._sat,
@@ -499,14 +521,11 @@ class EstimatorPipeline:
             if not self._full_on[0]:  # GNSS aiding from the start: the filter's own prior
                 self._start_full(initial_covariance(self._full_params, float(self.x[0])))
         else:
-            gnss = np.full((1, k), np.nan)
-        still, steady = np.zeros(1, dtype=bool), np.zeros(1, dtype=bool)
-        m_rr, acc, tau, omega = (np.empty((1, k)) for _ in range(4))
-        ok_kf, nis = np.ones(1, dtype=bool), np.zeros(1)
-        x = self.x.reshape(1, 4)
-        _step.prepare(self._row, t2, w2, a2, tq2, np.ascontiguousarray(s.accel, np.float64)
-                      .reshape(1, k), np.ascontiguousarray(s.torque, np.float64).reshape(1, k),
-                      gnss, finite, flags, self._sums, x, self._load, self._tq_last,
+            gnss = w.no_gnss
+        still, steady, ok_kf, nis = w.still, w.steady, w.ok_kf, w.nis
+        m_rr, acc, tau, omega = w.inputs
+        _step.prepare(self._row, t2, w2, a2, tq2, a_raw, tq_raw, gnss, finite, flags,
+                      self._sums, self.x.reshape(1, 4), self._load, self._tq_last,
                       self._offset, self._block, self._resid, self._resid_n, self._accel_bad,
                       self._full_on, self._clean, self._P, self._P_rejoin, self._kf_torque,
                       self._kf_accel, self._v_hist, self._v_pos, *self._kf_model, self._c,
@@ -524,24 +543,21 @@ class EstimatorPipeline:
                 self.x = np.array(res.x, dtype=np.float64)
             else:  # pragma: no cover - the filter never returns NaN; hold if it did
                 ok_kf[0] = False
-        screened = s._replace(circumferential=circ2[0], encoder_angle=phi2[0],
-                              encoder_omega=w2[0], accel=a2[0], torque=tq2[0])
-        self._update_load(screened)
-        out = [np.zeros(1), np.zeros(1), np.zeros(1, dtype=bool), np.zeros(1, dtype=bool),
-               np.zeros(1, dtype=bool)]
-        _step.finish(self._row, t2, tq2, finite, still, flags, omega0, self.x.reshape(1, 4),
+        self._update_load(t2[0], circ2[0], phi2[0], w2[0], a2[0])
+        out = w.out
+        _step.finish(self._row, t2, tq2, finite, still, flags, w.omega0, self.x.reshape(1, 4),
                      self._tq_last, self.config.detect_faults, self.config.kalman.dt, ok_kf,
                      *out)
         torque, wheel_accel, valid_kf, valid_torque, valid_wheel = out
         if self._load_stale[0] and (self.config.detect_faults or still[0]):
             flags[0, _screen.STALE] = True
-        if flags.any():
-            det = [FAULTS[j] for j in np.flatnonzero(flags[0]).tolist()]
+        det = tuple(FAULTS[j] for j in np.flatnonzero(flags[0]).tolist()) if flags.any() \
+            else ()
         self.last = self._estimates(valid_kf=bool(valid_kf[0]),
                                     valid_torque=bool(valid_torque[0]),
                                     wheel_accel=float(wheel_accel[0]), torque=float(torque[0]),
                                     nis=float(nis[0]) if not still[0] else 0.0,
-                                    det=tuple(det), valid_wheel=bool(valid_wheel[0]),
+                                    det=det, valid_wheel=bool(valid_wheel[0]),
                                     valid_gnss=valid_gnss)
         self.last["gnss_fix"] = gnss_here
         self.last["standstill"] = bool(still[0])
@@ -566,19 +582,20 @@ class EstimatorPipeline:
         self._kf_torque[0] = self._tq_last[0]
         self._kf_accel[0] = 0.0
 
-    def _update_load(self, s: StepSamples) -> None:
-        """The revolutions the step's samples complete (the tracker), which of them count
-        and the load from those the network takes (:mod:`estimators.load_kernel`)."""
+    def _update_load(self, t: np.ndarray, circumferential: np.ndarray,
+                     encoder_angle: np.ndarray, encoder_omega: np.ndarray,
+                     accel: np.ndarray) -> None:
+        """The revolutions the step's (screened) samples complete (the tracker), which of
+        them count and the load from those the network takes (:mod:`estimators.load_kernel`)."""
         if self.config.load_transfer_gain:
-            a = np.asarray(s.accel, dtype=float)
-            ok = np.isfinite(a)
+            ok = np.isfinite(accel)
             if ok.any():
-                self._a_step[0] = float(a[ok].mean())
+                self._a_step[0] = float(accel[ok].mean())
                 hist = self._a_hist
-                hist[0, self._a_n[0] % hist.shape[1]] = (float(s.t[-1]), self._a_step[0])
+                hist[0, self._a_n[0] % hist.shape[1]] = (float(t[-1]), self._a_step[0])
                 self._a_n[0] += 1
-        speed = self.radius * np.asarray(s.encoder_omega, dtype=float)
-        out = self.tracker.push_arrays(s.t, s.circumferential, s.encoder_angle, speed)
+        speed = self.radius * encoder_omega
+        out = self.tracker.push_arrays(t, circumferential, encoder_angle, speed)
         if out is None:
             return
         use = np.zeros(out.env.size, dtype=bool)
