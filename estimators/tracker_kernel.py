@@ -62,7 +62,7 @@ class Pushed(NamedTuple):
 # --- the pool ---------------------------------------------------------------------------
 
 
-@njit(inline=True)
+@njit
 def _get(data: np.ndarray, table: np.ndarray, start: np.ndarray, i: int, j: int, c: int
          ) -> float:
     """Channel c of buffered sample j of row i."""
@@ -110,21 +110,19 @@ def clear(rows: np.ndarray, free: np.ndarray, n_free: np.ndarray, table: np.ndar
 
 
 @njit
-def _grow(env: np.ndarray, rnd: np.ndarray, floats: np.ndarray, ints: np.ndarray,
-          stats: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                      np.ndarray]:
-    m = env.shape[0]
-    e2 = np.zeros(2 * m, dtype=np.int64)
-    r2 = np.zeros(2 * m, dtype=np.int64)
-    f2 = np.zeros((2 * m, floats.shape[1]))
-    i2 = np.zeros((2 * m, 3), dtype=np.int64)
-    s2 = np.zeros((2 * m, stats.shape[1]))
-    e2[:m] = env
-    r2[:m] = rnd
-    f2[:m] = floats
-    i2[:m] = ints
-    s2[:m] = stats
-    return e2, r2, f2, i2, s2
+def _grow_ints(a: np.ndarray) -> np.ndarray:
+    """``a`` (M, c) int64 in an array twice as long."""
+    b = np.zeros((2 * a.shape[0], a.shape[1]), dtype=np.int64)
+    b[:a.shape[0]] = a
+    return b
+
+
+@njit
+def _grow_floats(a: np.ndarray) -> np.ndarray:
+    """``a`` (M, c) float64 in an array twice as long."""
+    b = np.zeros((2 * a.shape[0], a.shape[1]))
+    b[:a.shape[0]] = a
+    return b
 
 
 @njit
@@ -134,7 +132,7 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
          hi: np.ndarray, has_rev: np.ndarray, centre: float, capacity: int,
          max_revolution_time: float, sample_rate_hz: float, full_scale: float,
          cfg: np.ndarray, scratch: np.ndarray
-         ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+         ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Append samples (R, k) to ``rows`` and estimate the revolutions they complete.
 
     Per wheel, as a streaming tracker does: the window being filled is the turn centred
@@ -154,10 +152,9 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
     """
     r_n, k = t.shape
     m_cap = max(16, r_n)
-    env_o = np.zeros(m_cap, dtype=np.int64)
-    rnd_o = np.zeros(m_cap, dtype=np.int64)
+    # per revolution: wheel, round, revolution index, samples, reason (ints); the floats
+    int_o = np.zeros((m_cap, 5), dtype=np.int64)
     flo_o = np.zeros((m_cap, N_FLOATS))
-    int_o = np.zeros((m_cap, 3), dtype=np.int64)
     sta_o = np.zeros((m_cap, N_STATS))
     out = np.empty(N_FLOATS - 2)
     m = 0
@@ -201,20 +198,20 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
                 rev[i] = int(math.floor((first - centre + math.pi) / TWO_PI)) + 1
                 hi[i] = centre + TWO_PI * rev[i] + math.pi
                 has_rev[i] = True
-            if m == env_o.shape[0]:
-                env_o, rnd_o, flo_o, int_o, sta_o = _grow(env_o, rnd_o, flo_o, int_o, sta_o)
+            if m == int_o.shape[0]:
+                int_o = _grow_ints(int_o)
+                flo_o = _grow_floats(flo_o)
+                sta_o = _grow_floats(sta_o)
             if not last >= hi[i]:
                 n = length[i]
                 if n > capacity:  # not completed within the buffer: report and re-sync
-                    env_o[m] = i
-                    rnd_o[m] = rnd
-                    flo_o[m, :] = 0.0
+                    int_o[m, 0] = i
+                    int_o[m, 1] = rnd
                     flo_o[m, 0] = _get(data, table, start, i, 0, 0)
                     flo_o[m, 1] = _get(data, table, start, i, n - 1, 0)
-                    int_o[m, 0] = rev[i]
-                    int_o[m, 1] = n
-                    int_o[m, 2] = _TOO_LONG
-                    sta_o[m, :] = 0.0
+                    int_o[m, 2] = rev[i]
+                    int_o[m, 3] = n
+                    int_o[m, 4] = _TOO_LONG
                     m += 1
                     _drop(i, n - 1, free, n_free, table, n_chunks, start, length)
                     has_rev[i] = False
@@ -252,20 +249,19 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
             sta_o[m, 3] = s_max
             sta_o[m, 4] = s_first
             sta_o[m, 5] = s_last
-            env_o[m] = i
-            rnd_o[m] = rnd
-            int_o[m, 0] = rev[i]
-            int_o[m, 1] = w
-            flo_o[m, :] = 0.0
+            int_o[m, 0] = i
+            int_o[m, 1] = rnd
+            int_o[m, 2] = rev[i]
+            int_o[m, 3] = w
             if w == 0:
-                int_o[m, 2] = _TOO_FEW
+                int_o[m, 4] = _TOO_FEW
             else:
                 t0 = _get(data, table, start, i, a_i, 0)
                 t1 = _get(data, table, start, i, b_i - 1, 0)
                 flo_o[m, 0] = t0
                 flo_o[m, 1] = t1
                 if t1 - t0 > max_revolution_time:
-                    int_o[m, 2] = _TOO_LONG
+                    int_o[m, 4] = _TOO_LONG
                 else:
                     offset = centre + TWO_PI * rev[i]
                     for j in range(w):
@@ -276,7 +272,7 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
                         scratch[1, j] = data[1, ch, o]
                         scratch[2, j] = data[2, ch, o] - offset
                         scratch[3, j] = data[3, ch, o]
-                    int_o[m, 2] = _kernel.revolution(
+                    int_o[m, 4] = _kernel.revolution(
                         scratch[0, :w], scratch[1, :w], scratch[2, :w], scratch[3, :w],
                         sample_rate_hz, full_scale, cfg, out)
                     for f in range(N_FLOATS - 2):
@@ -286,7 +282,7 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
             rev[i] += 1
             hi[i] += TWO_PI
             rnd += 1
-    return env_o[:m], rnd_o[:m], flo_o[:m], int_o[:m], sta_o[:m]
+    return int_o[:m], flo_o[:m], sta_o[:m]
 
 
 # --- the state --------------------------------------------------------------------------
@@ -371,11 +367,12 @@ class TrackerState:
              v: np.ndarray, centre: float) -> Pushed:
         """:func:`push` (rows (R,) int64, distinct; samples (R, k) float64 C arrays)."""
         self._reserve(rows, t.shape[1])
-        return Pushed(*push(rows, t, x, phi, v, self.data, self.free, self.n_free,
-                            self.table, self.n_chunks, self.start, self.length, self.rev,
-                            self.hi, self.has_rev, centre, self.capacity,
-                            self.max_revolution_time, self.sample_rate_hz, self.full_scale,
-                            self.cfg, self.scratch))
+        ints, floats, stats = push(rows, t, x, phi, v, self.data, self.free, self.n_free,
+                                   self.table, self.n_chunks, self.start, self.length,
+                                   self.rev, self.hi, self.has_rev, centre, self.capacity,
+                                   self.max_revolution_time, self.sample_rate_hz,
+                                   self.full_scale, self.cfg, self.scratch)
+        return Pushed(ints[:, 0], ints[:, 1], floats, ints[:, 2:], stats)
 
     def samples(self, row: int) -> np.ndarray:
         """The buffered samples of one row (4, n): time, circumferential, angle, speed."""
