@@ -36,25 +36,17 @@ from estimators.batch_patch import (
     TrackerOutput,
     estimate_revolutions,
 )
-from estimators.contact_patch import (
-    REASONS,
-)
 from estimators.kalman import (
-    KalmanParams,
     SteadyStateKF,
-    _augmented_B,
-    measurement_model,
 )
 from estimators.load_net import LoadNetwork
 from estimators.pipeline import (
-    _KF_FAULTS,
-    _LOST,
+    _LOST_CODES,
     SPEED_EPS,
     EstimatorPipeline,
     PipelineConfig,
-    _steady_covariance,
 )
-from estimators.screen_kernel import ACCEL_BAD, FAULTS, STALE
+from estimators.screen_kernel import FAULTS, STALE
 
 __all__ = [
     "BatchEstimatorPipeline",
@@ -67,10 +59,7 @@ __all__ = [
 
 
 _FAULTS = FAULTS
-_F_ACCEL_BAD, _F_STALE = ACCEL_BAD, STALE
-_ENCODER_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("encoder")]
-_LOST_CODES = np.array([REASONS.index(r) for r in _LOST], dtype=np.int64)
-_KF_FAULT_IDX = [i for i, f in enumerate(_FAULTS) if f in _KF_FAULTS]
+_F_STALE = STALE
 _TIRE_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("tire_accel")]
 
 
@@ -106,11 +95,9 @@ class _FullFilter:
     :func:`~estimators.kf_kernel.kf_window` runs it (inside
     :func:`~estimators.step_kernel.prepare`), without GNSS."""
 
-    def __init__(self, kp: KalmanParams, n: int) -> None:
-        F, B, Q = _augmented_B(kp)
-        H, R, offset = measurement_model(kp, gnss=True)  # the GNSS row is never used
-        self.model = (F, B, Q, H, np.ascontiguousarray(np.diag(R)), offset)
-        self.P0 = _steady_covariance(kp)
+    def __init__(self, one: EstimatorPipeline, n: int) -> None:
+        self.model = one._kf_model  # (the GNSS row is never used)
+        self.P0 = one._P_rejoin
         self.P = np.zeros((n, 4, 4))
         self.last_torque = np.zeros(n)
         self.last_accel = np.zeros(n)
@@ -152,12 +139,13 @@ class BatchEstimatorPipeline:
         self.radius = kp.radius
         self._kp = kp
         self._steady = SteadyStateKF(kp)
-        self._full = _FullFilter(kp, self.n)
         self.tracker = BatchPatchTracker(self.n, config.sample_rate_hz,
                                          patch_angle=config.patch_angle,
                                          full_scale=config.full_scale, config=config.patch)
-        # the scalar pipeline's a_x inconsistency threshold and screening constants
+        # the one-wheel pipeline's constants: the a_x threshold, the kernels' vectors, the
+        # full filter's model
         one = EstimatorPipeline(config, None)
+        self._full = _FullFilter(one, self.n)
         self.bias_threshold = one.bias_threshold
         self._c = one._c
         n = self.n

@@ -2,7 +2,8 @@
 (:func:`estimate_revolutions`, the compiled kernel of :mod:`estimators.patch_kernel` row
 by row) and the revolution tracking of N wheels (:class:`BatchPatchTracker`: the compiled
 tracker of :mod:`estimators.tracker_kernel`, each wheel's samples buffered in a shared
-pool until its encoder has turned through its own next window). :mod:`estimators.batch` builds the batched pipeline on them and gives these
+pool until its encoder has turned through its own next window). :mod:`estimators.batch`
+builds the batched pipeline on them and gives these
 names too. Like the rest of ``estimators/`` this never imports ``tire_env``.
 """
 
@@ -21,6 +22,7 @@ from estimators.contact_patch import (
     PatchConfig,
     _check_angle,
     _check_rate,
+    _check_revolution_time,
     _config_vector,
 )
 
@@ -207,11 +209,7 @@ class BatchPatchTracker:
         self.patch_angle = _check_angle(patch_angle)
         self.full_scale = None if full_scale is None else float(full_scale)
         self.config = config or _DEFAULT
-        if not (isinstance(max_revolution_time, int | float) and math.isfinite(max_revolution_time)
-                and max_revolution_time > 0.0):
-            raise ValueError(f"max_revolution_time={max_revolution_time!r} must be a positive "
-                             f"number of seconds")
-        self.max_revolution_time = float(max_revolution_time)
+        self.max_revolution_time = _check_revolution_time(max_revolution_time)
         self._state = _tracker.TrackerState(
             self.n, self.sample_rate_hz, self.max_revolution_time,
             math.nan if self.full_scale is None else self.full_scale,

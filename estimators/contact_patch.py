@@ -572,6 +572,15 @@ def axis_tilt(circumferential: Any, radial: Any, encoder_angle: Any,
     return float(coef[3])
 
 
+def _check_revolution_time(max_revolution_time: Any) -> float:
+    """A tracker's buffer length [s], checked."""
+    if not (isinstance(max_revolution_time, int | float) and math.isfinite(max_revolution_time)
+            and max_revolution_time > 0.0):
+        raise ValueError(f"max_revolution_time={max_revolution_time!r} must be a positive "
+                         f"number of seconds")
+    return float(max_revolution_time)
+
+
 def _check_angle(patch_angle: Any) -> float:
     if isinstance(patch_angle, bool) or not isinstance(patch_angle, int | float | np.number):
         raise TypeError(f"patch_angle must be a number, got {type(patch_angle).__name__}")
@@ -606,12 +615,7 @@ class ContactPatchTracker:
         self.sample_rate_hz = _check_rate(sample_rate_hz)
         self.full_scale = None if full_scale is None else float(full_scale)
         self.config = config or _DEFAULT
-        if not (isinstance(max_revolution_time, int | float) and math.isfinite(max_revolution_time)
-                and max_revolution_time > 0.0):
-            raise ValueError(f"max_revolution_time={max_revolution_time!r} must be a positive "
-                             f"number of seconds")
-        self.max_revolution_time = float(max_revolution_time)
-        self._capacity = int(math.ceil(max_revolution_time * self.sample_rate_hz)) + 1
+        self.max_revolution_time = _check_revolution_time(max_revolution_time)
         self._given_angle = None if patch_angle is None else _check_angle(patch_angle)
         self._state = _tracker.TrackerState(
             1, self.sample_rate_hz, self.max_revolution_time,
@@ -688,8 +692,9 @@ class ContactPatchTracker:
             except ValueError:
                 self._locating = [buf[:, int(np.flatnonzero(phis >= phis[fin][-1] - TWO_PI)[0]):]]
         held = self._locating[0]
-        if held.shape[1] > self._capacity:
-            self._locating = [held[:, held.shape[1] - self._capacity // 2:]]
+        capacity = self._state.capacity
+        if held.shape[1] > capacity:
+            self._locating = [held[:, held.shape[1] - capacity // 2:]]
 
     @property
     def pending(self) -> int:

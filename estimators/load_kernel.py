@@ -47,6 +47,14 @@ def use_revolutions(env: np.ndarray, code: np.ndarray, noise: np.ndarray,
     ``code`` is each revolution's reason code (0: valid) and ``lost`` the codes of a
     revolution lost to missing or clipped samples; ``stats`` the tracker's speed
     statistics of its window (sum, count, min, max, first, last).
+
+    The speed change (max − min)/mean says how transient a revolution was: eq. (1) with
+    the revolution's mean speed assumes a wheel turning steadily (the paper's trailer
+    runs at constant speed); with the speed of the patch crossing (``patch_speed``) a
+    braked revolution measures its patch too. An accelerating one beyond the steady limit
+    stays unused: the first turn of the robot's spin-up from rest (its speed loop's α
+    decaying within the turn, which the first-harmonic baseline does not follow) read
+    +24 %.
     """
     for m in range(env.shape[0]):
         i = env[m]

@@ -84,7 +84,6 @@ from estimators import tracker_kernel as _tracker
 from estimators.contact_patch import (
     MISSING,
     NON_FINITE,
-    REASONS,
     SATURATED,
     ContactPatchTracker,
     PatchConfig,
@@ -111,11 +110,10 @@ ROLLING_SPEED = _screen.ROLLING_SPEED
 (the wheel model's ``tire_env.physics.wheel.ROLLING_SPEED``)."""
 STANDSTILL_SPEED = _step.STANDSTILL_SPEED
 """Below this estimated speed [m/s], a wheel that did not turn in a step is at rest."""
-_LOST = (REASONS[MISSING], REASONS[NON_FINITE], REASONS[SATURATED])
 _LOST_CODES = np.array([MISSING, NON_FINITE, SATURATED], dtype=np.int64)
+"""Reason codes of a revolution lost to missing or clipped samples (the load is stale)."""
 _F_LENGTH, _F_SPEED, _F_NOISE = (_tracker.FLOAT_FIELDS.index(f)
                                  for f in ("length", "speed", "noise_rms"))
-_KF_FAULTS = ("accel_missing", "accel_inconsistent", "torque_missing")
 REJOIN = _step.REJOIN
 """Clean samples after a fault before the steady-state filter takes over again."""
 
@@ -438,7 +436,6 @@ class EstimatorPipeline:
         self._speed_change = np.zeros(1)
         self._revs = np.zeros(1, dtype=np.int64)
         self._last_rev = np.zeros((1, 3))
-        self._omega_prev = float(self.x[1])
         # fault screening state: one row of the screening kernels' arrays
         w0 = float(self.x[1])
         self._w_hist = np.array([[w0, w0]])  # the last two encoder speeds delivered

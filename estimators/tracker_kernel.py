@@ -374,12 +374,6 @@ class TrackerState:
                                    self.full_scale, self.cfg, self.scratch)
         return Pushed(ints[:, 0], ints[:, 1], floats, ints[:, 2:], stats)
 
-    def samples(self, row: int) -> np.ndarray:
-        """The buffered samples of one row (4, n): time, circumferential, angle, speed."""
-        n = int(self.length[row])
-        pos = int(self.start[row]) + np.arange(n)
-        return self.data[:, self.table[row, pos // CHUNK], pos % CHUNK]
-
     @property
     def nbytes(self) -> int:
         return int(self.data.nbytes + self.table.nbytes)

@@ -15,11 +15,10 @@ from typing import Any
 import numpy as np
 from tracker_reference import ReferenceTracker as ContactPatchTracker
 
+from estimators.contact_patch import MISSING, NON_FINITE, REASONS, SATURATED
 from estimators.kalman import NumpyKF, SteadyStateKF, initial_state
 from estimators.load_net import LoadNetwork
 from estimators.pipeline import (
-    _KF_FAULTS,
-    _LOST,
     REJOIN,
     ROLLING_SPEED,
     SPEED_EPS,
@@ -31,6 +30,8 @@ from estimators.pipeline import (
 from estimators.screen_kernel import BLOCK, GROSS, SAT_MIN, SAT_REPEATS
 
 _add_reduce = np.add.reduce
+_LOST = (REASONS[MISSING], REASONS[NON_FINITE], REASONS[SATURATED])
+_KF_FAULTS = ("accel_missing", "accel_inconsistent", "torque_missing")
 
 
 def trimmed_means(buf: np.ndarray, count: np.ndarray) -> np.ndarray:
