@@ -27,9 +27,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from estimators import load_kernel as _load
-from estimators import screen_kernel as _screen
-from estimators import step_kernel as _step
+from estimators import update_kernel as _update
 from estimators.batch_patch import (
     BatchPatchTracker,
     RevolutionBatch,
@@ -46,7 +44,7 @@ from estimators.pipeline import (
     EstimatorPipeline,
     PipelineConfig,
 )
-from estimators.screen_kernel import FAULTS, STALE
+from estimators.screen_kernel import FAULTS
 
 __all__ = [
     "BatchEstimatorPipeline",
@@ -59,7 +57,7 @@ __all__ = [
 
 
 _FAULTS = FAULTS
-_F_STALE = STALE
+_NO_NIS = (np.zeros((0, 1, 1)), np.zeros((0, 1)))  # (no NIS: no innovation rows)
 _TIRE_FAULTS = [i for i, f in enumerate(_FAULTS) if f.startswith("tire_accel")]
 
 
@@ -179,6 +177,8 @@ class BatchEstimatorPipeline:
         self._tire_noisy = np.zeros(n, dtype=bool)
         self._det = np.zeros((n, len(_FAULTS)), dtype=bool)
         z, f = np.zeros(n), np.zeros(n, dtype=bool)
+        self._net = _update.network_arrays(load_net)
+        self._windows: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self._est = {"wheel_accel": z.copy(), "torque": z.copy(), "nis": z.copy(),
                      "valid_kf": np.ones(n, dtype=bool), "valid_torque": np.ones(n, dtype=bool),
                      "valid_wheel": np.ones(n, dtype=bool), "standstill": f.copy()}
@@ -253,7 +253,7 @@ class BatchEstimatorPipeline:
                torque: np.ndarray) -> None:
         """Feed one control step's samples (R, k) of ``rows`` (equal k); see
         :meth:`estimates` for the result."""
-        idx = np.asarray(rows, dtype=np.int64).reshape(-1)
+        idx = np.ascontiguousarray(np.asarray(rows, dtype=np.int64).reshape(-1))
         t = np.ascontiguousarray(t, dtype=float)
         if t.ndim != 2 or t.shape[0] != idx.size or t.shape[1] == 0:
             raise ValueError(f"samples must have shape ({idx.size}, k) with k >= 1, got "
@@ -266,73 +266,40 @@ class BatchEstimatorPipeline:
                 raise ValueError(f"samples.{name} must have shape {t.shape} like t, got "
                                  f"{np.shape(a)}")
         accel_raw, torque_raw = arrs["accel"], arrs["torque"]
-        # the kernels work on copies of the samples (they set the distrusted ones NaN)
+        # the kernel works on copies of the samples (it sets the distrusted ones NaN)
         circ, phi, enc_w, accel, torque = (arrs[name].copy() for name in (
             "circumferential", "encoder_angle", "encoder_omega", "accel", "torque"))
         r_n, k = t.shape
-        omega0 = self.x[idx, 1].copy()
         det = np.zeros((r_n, len(_FAULTS)), dtype=bool)
-        detect = self.config.detect_faults
-        sums = np.zeros((r_n, 2))
-        finite_in = np.zeros(r_n, dtype=bool)
-        if detect:
-            _screen.screen(idx, t, circ, phi, enc_w, accel, torque, self.x, self.load,
-                           self._w_hist, self._phi_prev, self._sat, self._tire_noisy,
-                           self._accel_bad, self._c, det, finite_in, sums)
-        else:
-            finite_in[:] = (np.isfinite(accel).all(axis=1) & np.isfinite(enc_w).all(axis=1)
-                            & np.isfinite(torque).all(axis=1))
-        still, steady = np.zeros(r_n, dtype=bool), np.zeros(r_n, dtype=bool)
-        m_rr, acc, tq, om = (np.empty((r_n, k)) for _ in range(4))
-        ok_kf, nis = np.ones(r_n, dtype=bool), np.zeros(r_n)
+        out_f, out_b = np.zeros((r_n, 3)), np.zeros((r_n, 5), dtype=bool)
+        ws = self._windows.get(k)
+        if ws is None or ws[2].shape[0] < r_n:  # the window product, "no GNSS" of k samples
+            ws = self._windows[k] = (*self._steady.window_matrix(k),
+                                     np.full((self.n, k), np.nan))
+        W, g, no_gnss = ws
         f = self._full
-        _step.prepare(idx, t, enc_w, accel, torque, accel_raw, torque_raw,
-                      np.full((r_n, k), np.nan), finite_in, det, sums, self.x, self.load,
-                      self._last_torque, self._offset, self._block, self._resid,
-                      self._resid_n, self._accel_bad, self._in_full, self._clean, f.P, f.P0,
-                      f.last_torque, f.last_accel, f.v_hist, f.v_pos, *f.model, self._c,
-                      self._pc, still, steady, m_rr, acc, tq, om, ok_kf, nis)
-        st = np.flatnonzero(steady)
-        if st.size:  # the steady-state gain: the window in one product
-            g = idx[st]
-            res = self._steady.run_window(self.x[g], tq[st], acc[st], om[st],
-                                          prev_torque=self._last_torque[g])
-            good = np.isfinite(res.x).all(axis=1)
-            self.x[g] = np.where(good[:, None], res.x, self.x[g])
-            self._last_torque[g] = res.last_torque
-            ok_kf[st] = res.valid.all(axis=1) & good
-        self._update_load(idx, t, circ, phi, enc_w)
+        ts = self.tracker._state
+        ts._reserve(idx, k)
+        _update.update(
+            idx, t, circ, phi, enc_w, accel, torque, accel_raw, torque_raw,
+            no_gnss[:r_n], det, out_f, out_b, self.x, self.load,
+            self._w_hist, self._phi_prev, self._sat, self._tire_noisy, self._accel_bad,
+            self._c, self._pc, self._last_torque, self._offset, self._block, self._resid,
+            self._resid_n, self._in_full, self._clean, f.P, f.P0, f.last_torque,
+            f.last_accel, f.v_hist, f.v_pos, *f.model, W, g, _NO_NIS[0], _NO_NIS[1],
+            self._kp.dt, self.radius, True, ts.data, ts.free, ts.n_free, ts.table,
+            ts.n_chunks, ts.start, ts.length, ts.rev, ts.hi, ts.has_rev,
+            self.tracker.patch_angle, ts.capacity, ts.max_revolution_time,
+            ts.sample_rate_hz, ts.full_scale, ts.cfg, ts.scratch, _LOST_CODES, self._lc,
+            self._load_stale, self.revolutions, self.contact_length, self.load_speed_change,
+            *self._net, self._a_step, self._a_hist, self._a_n, self._loads, self._loads_n,
+            self.load_valid, self._a_ref, self._last_rev)
         e = self._est
-        out = (np.zeros(r_n), np.zeros(r_n), np.zeros(r_n, dtype=bool),
-               np.zeros(r_n, dtype=bool), np.zeros(r_n, dtype=bool))
-        _step.finish(idx, t, torque, finite_in, still, det, omega0, self.x, self._last_torque,
-                     detect, self._kp.dt, ok_kf, *out)
-        for key, val in zip(("torque", "wheel_accel", "valid_kf", "valid_torque",
-                             "valid_wheel"), out, strict=True):
-            e[key][idx] = val
-        e["nis"][idx] = nis
-        e["standstill"][idx] = still
-        det[:, _F_STALE] = self._load_stale[idx] & (detect | still)
+        e["torque"][idx] = out_f[:, _update.O_TORQUE]
+        e["wheel_accel"][idx] = out_f[:, _update.O_WHEEL_ACCEL]
+        e["nis"][idx] = out_f[:, _update.O_NIS]
+        for key, col in (("standstill", _update.O_STILL), ("valid_kf", _update.O_VALID_KF),
+                         ("valid_torque", _update.O_VALID_TORQUE),
+                         ("valid_wheel", _update.O_VALID_WHEEL)):
+            e[key][idx] = out_b[:, col]
         self._det[idx] = det
-
-    def _update_load(self, idx: np.ndarray, t: np.ndarray, circ: Any, angle: Any,
-                     enc_w: np.ndarray) -> None:
-        """EstimatorPipeline._update_load per wheel: the tracker, then the load kernels."""
-        out = self.tracker.push(idx, t, circ, angle, self.radius * enc_w)
-        if out.env.size == 0:
-            return
-        revs = out.revolutions
-        use = np.zeros(out.env.size, dtype=bool)
-        _load.use_revolutions(out.env, revs.reason_code, revs.noise_rms, revs.length,
-                              out.speed_stats, _LOST_CODES, self._lc, self._load_stale,
-                              self._tire_noisy, self.revolutions, self.contact_length,
-                              self.load_speed_change, use)
-        if self.load_net is None or not use.any():
-            return
-        m = np.flatnonzero(use)
-        load, inside = self.load_net.predict(revs.length[m], revs.speed[m])
-        good = np.isfinite(load) & (load > 0.0) & inside  # EstimatorPipeline: in range
-        _load.apply_loads(out.env[m], np.ascontiguousarray(load), good, revs.t_start[m],
-                          revs.t_end[m], self._a_step, self._a_hist, self._a_n, self._lc,
-                          self._loads, self._loads_n, self.load, self.load_valid,
-                          self._a_ref, self._last_rev)

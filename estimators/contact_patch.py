@@ -359,7 +359,8 @@ def _as_arrays(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
 
 def _as_chunk(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_as_arrays` with the few operations a 10-sample chunk can afford."""
+    """:func:`_as_arrays` with the few operations a 10-sample chunk can afford (the
+    times are checked by :func:`_check_times`)."""
     arrs = (np.asarray(t, dtype=float), np.asarray(circumferential, dtype=float),
             np.asarray(encoder_angle, dtype=float), np.asarray(speed, dtype=float))
     n = arrs[0].shape
@@ -369,12 +370,15 @@ def _as_chunk(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
             if a.ndim != 1 or a.shape != n:
                 raise ValueError(f"{name} must be a 1-D array like t, got shape {a.shape} (t "
                                  f"has {n[0] if len(n) else 0} samples)")
-    tt = arrs[0]
-    if n[0] and not math.isfinite(float(_sum(tt))):
-        raise ValueError("t must be finite (a missing sample is left out, not NaN-timed)")
-    if n[0] > 1 and not float(_min(tt[1:] - tt[:-1])) > 0.0:
-        raise ValueError("t must be strictly increasing")
     return arrs
+
+
+def _check_times(tt: np.ndarray) -> None:
+    """Sample times (1-D) that are not finite or not strictly increasing: a ValueError."""
+    if len(tt) and not math.isfinite(float(_sum(tt))):
+        raise ValueError("t must be finite (a missing sample is left out, not NaN-timed)")
+    if len(tt) > 1 and not float(_min(tt[1:] - tt[:-1])) > 0.0:
+        raise ValueError("t must be strictly increasing")
 
 
 _sum = np.add.reduce
@@ -649,9 +653,17 @@ class ContactPatchTracker:
         """:meth:`push` with the revolutions as the kernel's arrays (with each window's
         speed statistics, :class:`~estimators.tracker_kernel.Pushed`), None when none."""
         tt, x, phi, v = _as_chunk(t, circumferential, encoder_angle, speed)
-        n = len(tt)
-        if n == 0:
+        if len(tt) == 0:
             return None
+        self.accept_times(tt)
+        return self.push_accepted(tt, x, phi, v)
+
+    def accept_times(self, tt: np.ndarray) -> None:
+        """Check that the sample times ``tt`` (1-D float64, not empty) are finite, increase and continue
+        the record at the sample rate (ValueError if not) and take them as its end: what
+        :meth:`push_arrays` checks before it buffers samples (the pipeline checks a step's
+        times so before it runs, then buffers through its own kernel)."""
+        _check_times(tt)
         if tt[0] <= self._last_t:
             raise ValueError(f"t must continue after the last pushed sample (t={self._last_t!r}),"
                              f" got t[0]={tt[0]!r}")
@@ -663,11 +675,16 @@ class ContactPatchTracker:
         self._last_t = float(tt[-1])
         # the spacing against the rate, over what has arrived (cheap: every 64 samples)
         self._unchecked.append(tt.copy())  # (the caller may reuse its arrays)
-        self._n_unchecked += n
+        self._n_unchecked += len(tt)
         if self._n_unchecked >= 64:
             _check_spacing(np.concatenate(self._unchecked), fs)
             self._unchecked.clear()
             self._n_unchecked = 0
+
+    def push_accepted(self, tt: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.ndarray
+                      ) -> _tracker.Pushed | None:
+        """Buffer samples whose times :meth:`accept_times` took (while the patch angle is
+        not known, until it is located) and return the revolutions they complete."""
         if self.patch_angle is None:
             self._locating.append(np.stack((tt, x, phi, v)))
             self._try_locate()

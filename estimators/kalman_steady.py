@@ -259,6 +259,17 @@ class SteadyStateKF:
             self._build(k, keep_all=False)
         return self._final[k]
 
+    def innovation_rows(self, k: int) -> tuple[FloatArray, FloatArray]:
+        """(Y_k, h_k): the whitened innovation of sample j of a window,
+        L⁻¹ y_j = Y_k[j] [x_0; τ_1..k; a_1..k; ω_1..k] + h_k[j], whose squared norm is
+        that sample's NIS (cached per k; one filter's: (k, nz, 4 + 3k), (k, nz))."""
+        if k < 1:
+            raise ValueError(f"window length k={k} must be >= 1")
+        if k not in self._all:
+            self._build(k, keep_all=True)
+        _, _, Ys, gys = self._all[k]
+        return np.ascontiguousarray(Ys), np.ascontiguousarray(gys)
+
     # -- input handling
 
     def _inputs(

@@ -80,7 +80,7 @@ import numpy as np
 from estimators import load_kernel as _load
 from estimators import screen_kernel as _screen
 from estimators import step_kernel as _step
-from estimators import tracker_kernel as _tracker
+from estimators import update_kernel as _update
 from estimators.contact_patch import (
     MISSING,
     NON_FINITE,
@@ -112,8 +112,6 @@ STANDSTILL_SPEED = _step.STANDSTILL_SPEED
 """Below this estimated speed [m/s], a wheel that did not turn in a step is at rest."""
 _LOST_CODES = np.array([MISSING, NON_FINITE, SATURATED], dtype=np.int64)
 """Reason codes of a revolution lost to missing or clipped samples (the load is stale)."""
-_F_LENGTH, _F_SPEED, _F_NOISE = (_tracker.FLOAT_FIELDS.index(f)
-                                 for f in ("length", "speed", "noise_rms"))
 REJOIN = _step.REJOIN
 """Clean samples after a fault before the steady-state filter takes over again."""
 
@@ -315,17 +313,27 @@ class _Work:
     """The arrays one control step of k samples works in (the pipeline keeps one per k it
     has seen: every step's values are written before they are read)."""
 
-    def __init__(self, k: int) -> None:
+    def __init__(self, k: int, steady: SteadyStateKF, track_nis: bool) -> None:
         self.samples = np.empty((8, k))  # t, circ, angle, ω, a_x, τ; a_x, τ as measured
+        self._views()
         self.no_gnss = np.full((1, k), np.nan)
-        self.inputs = tuple(np.empty((1, k)) for _ in range(4))  # M_rr, a_x, τ, ω of the KF
         self.flags = np.zeros((1, len(FAULTS)), dtype=bool)
-        self.finite = np.zeros(1, dtype=bool)
-        self.still, self.steady = np.zeros(1, dtype=bool), np.zeros(1, dtype=bool)
-        self.ok_kf, self.nis = np.ones(1, dtype=bool), np.zeros(1)
-        self.omega0 = np.zeros(1)
-        self.out = (np.zeros(1), np.zeros(1), np.zeros(1, dtype=bool),
-                    np.zeros(1, dtype=bool), np.zeros(1, dtype=bool))
+        self.out_f = np.zeros((1, 3))
+        self.out_b = np.zeros((1, 5), dtype=bool)
+        # the steady-state filter's window product (and its innovations, for the NIS)
+        self.window = steady.window_matrix(k)
+        self.innovations = steady.innovation_rows(k) if track_nis else (
+            np.zeros((0, steady._nz, 4 + 3 * k)), np.zeros((0, steady._nz)))
+
+    def _views(self) -> None:
+        self.rows = tuple(self.samples[c:c + 1] for c in range(8))  # (1, k) views
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {k: v for k, v in self.__dict__.items() if k != "rows"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._views()  # (a pickle copies views: they are made again on the samples)
 
 
 class EstimatorPipeline:
@@ -360,6 +368,7 @@ class EstimatorPipeline:
                                            full_scale=config.full_scale, config=config.patch)
         self._lat_n = max(1, int(round(config.gnss_latency * config.sample_rate_hz)))
         self._constants_of: PipelineConfig | None = None
+        self._net_of: LoadNetwork | None = None
         self._work: dict[int, _Work] = {}
         self._constants()
         self._row = np.zeros(1, dtype=np.int64)
@@ -369,8 +378,12 @@ class EstimatorPipeline:
         """The kernels' constant vectors from ``self.config`` (built again when the config
         is replaced)."""
         config = self.config
+        if self._net_of is not self.load_net or self._constants_of is None:
+            self._net = _update.network_arrays(self.load_net)
+            self._net_of = self.load_net
         if self._constants_of is config:
             return
+        self._work.clear()  # (their windows follow config.track_nis)
         kp = config.kalman
         # a_x residual of a block of >= BLOCK samples: its noise, hence the threshold
         fs = config.sample_rate_hz
@@ -492,23 +505,16 @@ class EstimatorPipeline:
         self._constants()
         w = self._work.get(k)
         if w is None:
-            w = self._work[k] = _Work(k)
-        w.omega0[0] = float(self.x[1])
-        buf = w.samples  # copies: the kernels set the distrusted samples NaN in place
+            w = self._work[k] = _Work(k, self._steady, self.config.track_nis)
+        buf = w.samples  # copies: the kernel sets the distrusted samples NaN in place
         for c, a in enumerate((s.t, s.circumferential, s.encoder_angle, s.encoder_omega,
                                s.accel, s.torque, s.accel, s.torque)):
             buf[c] = a
-        t2, circ2, phi2, w2, a2, tq2, a_raw, tq_raw = (buf[c:c + 1] for c in range(8))
-        flags, finite = w.flags, w.finite
+        t2, circ2, phi2, w2, a2, tq2, a_raw, tq_raw = w.rows
+        tracker = self.tracker
+        tracker.accept_times(buf[0])  # (checked before any state changes)
+        flags = w.flags
         flags[:] = False
-        if self.config.detect_faults:  # (the screening kernel, on the copies)
-            _screen.screen(self._row, t2, circ2, phi2, w2, a2, tq2, self.x.reshape(1, 4),
-                           self._load, self._w_hist, self._phi_prev, self._sat,
-                           self._tire_noisy, self._accel_bad, self._c, flags, finite,
-                           self._sums)
-        else:
-            finite[0] = bool(np.isfinite(a2).all() and np.isfinite(w2).all()
-                             and np.isfinite(tq2).all())
         gnss_here = s.gnss is not None and bool(np.isfinite(s.gnss).any())
         valid_gnss = True
         if s.gnss is not None and self.config.detect_faults:
@@ -519,45 +525,43 @@ class EstimatorPipeline:
                 self._start_full(initial_covariance(self._full_params, float(self.x[0])))
         else:
             gnss = w.no_gnss
-        still, steady, ok_kf, nis = w.still, w.steady, w.ok_kf, w.nis
-        m_rr, acc, tau, omega = w.inputs
-        _step.prepare(self._row, t2, w2, a2, tq2, a_raw, tq_raw, gnss, finite, flags,
-                      self._sums, self.x.reshape(1, 4), self._load, self._tq_last,
-                      self._offset, self._block, self._resid, self._resid_n, self._accel_bad,
-                      self._full_on, self._clean, self._P, self._P_rejoin, self._kf_torque,
-                      self._kf_accel, self._v_hist, self._v_pos, *self._kf_model, self._c,
-                      self._pc[s.gnss is not None], still, steady, m_rr, acc, tau, omega,
-                      ok_kf, nis)
-        if steady[0]:
-            res = self._steady.run_window(self.x, tau[0], acc[0], omega[0],
-                                          prev_torque=float(self._tq_last[0]),
-                                          return_nis=self.config.track_nis)
-            ok_kf[0] = bool(res.valid.all())
-            self._tq_last[0] = float(res.last_torque)
-            if res.nis is not None:
-                nis[0] = float(np.mean(res.nis))
-            if all(map(math.isfinite, res.x.tolist())):
-                self.x = np.array(res.x, dtype=np.float64)
-            else:  # pragma: no cover - the filter never returns NaN; hold if it did
-                ok_kf[0] = False
-        self._update_load(t2[0], circ2[0], phi2[0], w2[0], a2[0])
-        out = w.out
-        _step.finish(self._row, t2, tq2, finite, still, flags, w.omega0, self.x.reshape(1, 4),
-                     self._tq_last, self.config.detect_faults, self.config.kalman.dt, ok_kf,
-                     *out)
-        torque, wheel_accel, valid_kf, valid_torque, valid_wheel = out
-        if self._load_stale[0] and (self.config.detect_faults or still[0]):
-            flags[0, _screen.STALE] = True
+        track = tracker.patch_angle is not None
+        ts = tracker._state
+        if track:
+            ts._reserve(self._row, k)
+        x = self.x.reshape(1, 4)
+        W, g = w.window
+        Ys, gys = w.innovations
+        _update.update(
+            self._row, t2, circ2, phi2, w2, a2, tq2, a_raw, tq_raw, gnss, flags, w.out_f,
+            w.out_b, x, self._load, self._w_hist, self._phi_prev, self._sat,
+            self._tire_noisy, self._accel_bad, self._c, self._pc[s.gnss is not None],
+            self._tq_last, self._offset, self._block, self._resid, self._resid_n,
+            self._full_on, self._clean, self._P, self._P_rejoin, self._kf_torque,
+            self._kf_accel, self._v_hist, self._v_pos, *self._kf_model, W, g, Ys, gys,
+            self.config.kalman.dt, self.radius, track, ts.data, ts.free, ts.n_free,
+            ts.table, ts.n_chunks, ts.start, ts.length, ts.rev, ts.hi, ts.has_rev,
+            track and tracker.patch_angle or 0.0, ts.capacity, ts.max_revolution_time,
+            ts.sample_rate_hz, ts.full_scale, ts.cfg, ts.scratch, _LOST_CODES, self._lc,
+            self._load_stale, self._revs, self._contact, self._speed_change, *self._net,
+            self._a_step, self._a_hist, self._a_n, self._loads, self._loads_n,
+            self._load_valid, self._a_ref, self._last_rev)
+        still = bool(w.out_b[0, _update.O_STILL])
+        if not track:  # the patch angle is being located: the tracker's own face
+            self._locate_and_load(t2[0], circ2[0], phi2[0], w2[0])
+            flags[0, _screen.STALE] = bool(self._load_stale[0]) and (
+                self.config.detect_faults or still)
         det = tuple(FAULTS[j] for j in np.flatnonzero(flags[0]).tolist()) if flags.any() \
             else ()
-        self.last = self._estimates(valid_kf=bool(valid_kf[0]),
-                                    valid_torque=bool(valid_torque[0]),
-                                    wheel_accel=float(wheel_accel[0]), torque=float(torque[0]),
-                                    nis=float(nis[0]) if not still[0] else 0.0,
-                                    det=det, valid_wheel=bool(valid_wheel[0]),
+        f, b = w.out_f[0].tolist(), w.out_b[0].tolist()
+        self.last = self._estimates(valid_kf=b[_update.O_VALID_KF],
+                                    valid_torque=b[_update.O_VALID_TORQUE],
+                                    wheel_accel=f[_update.O_WHEEL_ACCEL],
+                                    torque=f[_update.O_TORQUE], nis=f[_update.O_NIS],
+                                    det=det, valid_wheel=b[_update.O_VALID_WHEEL],
                                     valid_gnss=valid_gnss)
         self.last["gnss_fix"] = gnss_here
-        self.last["standstill"] = bool(still[0])
+        self.last["standstill"] = still
         return self.last
 
     def _gnss_ok(self, s: StepSamples, fix: bool, flags: np.ndarray) -> bool:
@@ -579,42 +583,22 @@ class EstimatorPipeline:
         self._kf_torque[0] = self._tq_last[0]
         self._kf_accel[0] = 0.0
 
-    def _update_load(self, t: np.ndarray, circumferential: np.ndarray,
-                     encoder_angle: np.ndarray, encoder_omega: np.ndarray,
-                     accel: np.ndarray) -> None:
-        """The revolutions the step's (screened) samples complete (the tracker), which of
-        them count and the load from those the network takes (:mod:`estimators.load_kernel`)."""
-        if self.config.load_transfer_gain:
-            ok = np.isfinite(accel)
-            if ok.any():
-                self._a_step[0] = float(accel[ok].mean())
-                hist = self._a_hist
-                hist[0, self._a_n[0] % hist.shape[1]] = (float(t[-1]), self._a_step[0])
-                self._a_n[0] += 1
-        speed = self.radius * encoder_omega
-        out = self.tracker.push_arrays(t, circumferential, encoder_angle, speed)
+    def _locate_and_load(self, t: np.ndarray, circumferential: np.ndarray,
+                         encoder_angle: np.ndarray, encoder_omega: np.ndarray) -> None:
+        """While the patch angle is not known (the kernel tracks no revolution): the
+        step's screened samples to the tracker, which locates the angle and then tracks
+        what it held; the revolutions that gives into the load (the kernel's
+        :func:`~estimators.update_kernel.loads`)."""
+        out = self.tracker.push_accepted(t, circumferential, encoder_angle,
+                                         self.radius * encoder_omega)
         if out is None:
             return
-        use = np.zeros(out.env.size, dtype=bool)
-        f = out.floats
-        _load.use_revolutions(out.env, out.ints[:, 2], f[:, _F_NOISE], f[:, _F_LENGTH],
-                              out.stats, _LOST_CODES, self._lc, self._load_stale,
-                              self._tire_noisy, self._revs, self._contact, self._speed_change,
-                              use)
-        if self.load_net is None or not use.any():
-            return
-        m = np.flatnonzero(use)
-        loads, good = np.zeros(m.size), np.zeros(m.size, dtype=bool)
-        for q, j in enumerate(m.tolist()):
-            load, in_range = self.load_net.predict_one(float(f[j, _F_LENGTH]),
-                                                       float(f[j, _F_SPEED]))
-            # outside the network's trained range (e.g. the first turn of a spin-up from
-            # rest, below the campaign's slowest test) the map is an extrapolation: unused
-            loads[q] = load
-            good[q] = math.isfinite(load) and load > 0.0 and in_range
-        _load.apply_loads(out.env[m], loads, good, f[m, 0], f[m, 1], self._a_step,
-                          self._a_hist, self._a_n, self._lc, self._loads, self._loads_n,
-                          self._load, self._load_valid, self._a_ref, self._last_rev)
+        ints = np.ascontiguousarray(np.column_stack((out.env, out.round, out.ints)))
+        _update.loads(ints, out.floats, out.stats, _LOST_CODES, self._lc, self._load_stale,
+                      self._tire_noisy, self._revs, self._contact, self._speed_change,
+                      *self._net, self._a_step, self._a_hist, self._a_n, self._loads,
+                      self._loads_n, self._load, self._load_valid, self._a_ref,
+                      self._last_rev)
 
     # the load's state as the pipeline's attributes
     @property

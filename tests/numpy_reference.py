@@ -253,3 +253,22 @@ def liner(angle: Any, omega: Any, alpha: Any, half_length: Any, liner_radius: fl
     circ_n = om2 * ds + alpha * s + (fz * sbn - fx * cbn)
     rad_n = om2 * (s * ((1.0 - w) + theta * dw)) + (fx * sbn + fz * cbn)
     return np.where(near, rad_n, rad), np.where(near, circ_n, circ)
+
+
+def read_acceleration(a: Any, normals: Any, std: float, params: Any) -> Any:
+    """The chassis accelerometer's reading of ``a`` (true a_x plus bias): noise, clip,
+    quantisation (np.rint) — the numpy form tire_env.core.readings replaced."""
+    if std > 0:
+        a = a + (0.0 + std * normals)
+    a = np.minimum(np.maximum(a, -params.range), params.range)
+    return np.rint(a / params.resolution) * params.resolution if params.resolution > 0 else a
+
+
+def read_torque(torque: Any, normals: Any, std: float, params: Any) -> Any:
+    """The torque sensor's reading: gain error, noise, clip, quantisation."""
+    tau = torque * (1.0 + params.relative_error)
+    if std > 0:
+        tau = tau + (0.0 + std * normals)
+    tau = np.minimum(np.maximum(tau, -params.range), params.range)
+    return np.rint(tau / params.resolution) * params.resolution if params.resolution > 0 \
+        else tau

@@ -604,3 +604,26 @@ class ReferencePipeline(FaultScreening):
                 # the static load (load + gain·a_ref) and brought back to this a_ref
                 self._loads.append(load + gain * self._a_ref)
                 self.load = _trimmed_mean(self._loads) - gain * self._a_ref
+
+
+# typical magnitudes of the estimates (a value near 0 is compared on this scale)
+SCALES = {"speed": 40.0, "wheel_speed": 100.0, "slip": 1.0, "normal_load": 4000.0,
+          "friction_force": 4000.0, "mu": 1.0, "contact_length": 0.2, "wheel_accel": 1000.0,
+          "torque": 3000.0, "nis": 1.0, "load_speed_change": 0.1}
+
+
+def assert_estimates_close(got: dict[str, Any], want: dict[str, Any], where: object,
+                           rel: float = 1e-9) -> None:
+    """Two pipelines' estimates (dicts) agree: flags, faults and counts exactly, floats to
+    ``rel`` of their value (of their typical magnitude near 0). The compiled pipeline sums
+    the steady-state window product and the load network in plain order where this
+    reference takes numpy's BLAS, so they differ in the last bits."""
+    assert got.keys() == want.keys(), where
+    for key, ref in want.items():
+        val = got[key]
+        if isinstance(ref, bool | str | tuple | int):
+            assert val == ref, f"{where} {key}: {val!r} != {ref!r}"
+            continue
+        scale = SCALES.get(key, 1.0)
+        assert abs(float(val) - float(ref)) <= rel * max(abs(float(ref)), 1e-3 * scale), (
+            f"{where} {key}: {val!r} vs {ref!r}")

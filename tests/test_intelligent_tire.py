@@ -353,6 +353,32 @@ def test_encoder_kernel_equals_its_numpy_reference(cpr, window, timer):
         t0, ang0, om0 = t[-1], ang[:, -1], om[:, -1]
 
 
+@pytest.mark.parametrize("eccentricity", [0.0, 0.003])
+def test_one_wheel_encoder_reads_equal_the_batch_reads(eccentricity):
+    """An encoder read one wheel at a time (1-D: the compiled read_row, after the first
+    read) gives the counts, angles and speeds of the same encoder read as a batch of one
+    (2-D: numpy's eccentricity and floor, then the M/T kernel), bit for bit, over 80
+    reads with a lock, a reversal and an off-centre code wheel."""
+    rng = np.random.default_rng(4)
+    one, two = (Encoder(2048, sample_rate_hz=1000.0, omega_window=3e-3) for _ in range(2))
+    for e in (one, two):
+        e.set_eccentricity(eccentricity, 0.7)
+    t0, a0, w0 = 0.0, 0.4, 30.0
+    for step in range(80):
+        t = t0 + np.arange(1, 11) * 1e-3
+        om = w0 + np.cumsum(rng.normal(0.0, 3.0, 10))
+        if 30 <= step < 36:
+            om[:] = 0.0  # locked
+        if step >= 60:
+            om = -np.abs(om)  # reversing
+        ang = a0 + np.cumsum(om) * 1e-3
+        r1 = one.read(t, ang, true_omega=om)
+        r2 = two.read(t, ang[None, :], true_omega=om[None, :])
+        for x, y in zip(r1, r2, strict=True):
+            assert x.dtype == y.dtype and np.array_equal(x, y[0]), step
+        t0, a0, w0 = t[-1], ang[-1], om[-1]
+
+
 @pytest.mark.parametrize("vehicle", ["passenger_car", "trailer", "robot"])
 def test_contour_kernel_equals_its_numpy_reference(vehicle):
     """The liner's specific force (tire_env/core/liner.py, compiled) against the

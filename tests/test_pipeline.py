@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
-from estimators.kalman import KalmanParams
+from estimators.kalman import KalmanParams, SteadyStateKF
 from estimators.pipeline import EstimatorPipeline, PipelineConfig, StepSamples, standstill_offset
 from tire_env import robot_experiment
 
@@ -226,7 +227,7 @@ def test_screening_kernels_keep_the_reference_state_under_random_faults(
     verdict) after every step of a random stream of encoder dropouts, stuck stretches,
     glitches, a clipped in-tire sensor, a_x bias steps and dropouts and torque
     dropouts, with rolling resistance."""
-    from pipeline_reference import ReferencePipeline
+    from pipeline_reference import ReferencePipeline, assert_estimates_close
 
     kp = KalmanParams(mass=375.0, radius=0.3, inertia=1.2, dt=1e-3, accel_input=accel_input)
     cfg = PipelineConfig(kalman=kp, nominal_load=3700.0, rolling_resistance=0.012,
@@ -278,20 +279,125 @@ def test_screening_kernels_keep_the_reference_state_under_random_faults(
                 fix[4] = 0.3 * omega + 0.05 + rng.normal(0.0, 0.1)
         s = StepSamples(ts, circ, enc, w, acc, tau, fix)
         got, want = new.update(s), ref.update(s)
-        assert got == want, step
+        assert_estimates_close(got, want, step)
         seen.update(want["faults"])
         same = np.testing.assert_array_equal  # (NaN equals NaN)
+        close = functools.partial(np.testing.assert_allclose, rtol=1e-9, atol=1e-12)
         same(new._w_hist[0], ref._w_hist)
         same(new._sat[0], np.array(ref._sat, dtype=float))
         assert bool(new._accel_bad[0]) == ref._accel_bad
-        same(new._block[0], np.array(ref._block, dtype=float))
+        close(new._block[0], np.array(ref._block, dtype=float))
         width = cfg.bias_window
         ring = new._resid[0]
         m = int(new._resid_n[0])
-        same([ring[(m - len(ref._resid) + j) % width] for j in range(len(ref._resid))],
-             list(ref._resid))
+        close([ring[(m - len(ref._resid) + j) % width] for j in range(len(ref._resid))],
+              list(ref._resid))
     expected = {"encoder_missing", "encoder_stuck", "encoder_glitch", "accel_missing",
                 "torque_missing", "tire_accel_missing", "tire_accel_saturated"}
     if not accel_input:
         expected.add("accel_inconsistent")
     assert expected <= seen, seen
+
+
+def test_the_kernels_load_network_equals_the_numpy_network() -> None:
+    """estimators.update_kernel.network_load (the pipeline's, compiled) against
+    LoadNetwork.predict on a shipped network: the load to round-off (plain sums against
+    numpy's), the in-range flag exactly, inside and outside the trained range."""
+    from estimators.load_net import load_shipped
+    from estimators.update_kernel import network_arrays, network_load
+
+    net = load_shipped("passenger_car", 1000.0)
+    weights, consts = network_arrays(net)
+    rng = np.random.default_rng(8)
+    lo, hi = net.input_low, net.input_high
+    span = hi - lo
+    length = rng.uniform(lo[0] - 0.2 * span[0], hi[0] + 0.2 * span[0], 500)
+    speed = rng.uniform(lo[1] - 0.2 * span[1], hi[1] + 0.2 * span[1], 500)
+    want, inside = net.predict(length, speed)
+    assert 50 < int(inside.sum()) < 450  # both sides of the range edge are covered
+    for j in range(500):
+        got, ok = network_load(float(length[j]), float(speed[j]), weights, consts)
+        assert ok == bool(inside[j])
+        assert got == pytest.approx(float(want[j]), rel=1e-12)
+
+
+def test_a_three_input_load_network_is_refused_by_both_pipelines() -> None:
+    from estimators.batch import BatchEstimatorPipeline
+    from estimators.load_net import LoadNetwork
+
+    h = 3
+    net = LoadNetwork(np.ones((h, 3)), np.zeros(h), np.ones(h), 0.0, np.zeros(3), np.ones(3),
+                      4000.0, 100.0, np.zeros(3), np.ones(3))
+    cfg = _config()
+    with pytest.raises(ValueError, match="load_net takes 3 inputs"):
+        EstimatorPipeline(cfg, net)
+    with pytest.raises(ValueError, match="load_net takes 3 inputs"):
+        BatchEstimatorPipeline(2, PipelineConfig(kalman=cfg.kalman, nominal_load=3700.0,
+                                                 patch_angle=0.0), net)
+
+
+@pytest.mark.parametrize("accel_input", [False, True])
+def test_the_kernels_steady_window_equals_the_numpy_window(accel_input: bool) -> None:
+    """estimators.update_kernel.steady_window (the window product summed in order, and
+    its NIS) against SteadyStateKF.run_window (numpy's product) on random windows of 1 to
+    12 samples, to round-off."""
+    from estimators.update_kernel import steady_window
+
+    kp = KalmanParams(mass=375.0, radius=0.3, inertia=1.2, dt=1e-3, accel_input=accel_input)
+    kf = SteadyStateKF(kp)
+    rng = np.random.default_rng(9)
+    for k in range(1, 13):
+        x0 = np.array([20.0, 66.0, -900.0, 30.0]) + rng.normal(0.0, 1.0, 4)
+        tq = rng.normal(-300.0, 20.0, (1, k))
+        acc = rng.normal(-2.5, 0.1, (1, k))
+        om = 66.0 + rng.normal(0.0, 0.5, (1, k))
+        want = kf.run_window(x0, tq[0], acc[0], om[0], return_nis=True)
+        x = x0.reshape(1, 4).copy()
+        last = np.zeros(1)
+        ok, nis = steady_window(0, 0, x, tq, acc, om, *kf.window_matrix(k),
+                                *kf.innovation_rows(k), last)
+        assert ok and last[0] == tq[0, -1]
+        np.testing.assert_allclose(x[0], want.x, rtol=1e-12, atol=1e-9)
+        assert nis == pytest.approx(float(np.mean(want.nis)), rel=1e-9)
+
+
+def test_the_multibody_pipeline_with_load_transfer_equals_the_reference() -> None:
+    """The one-wheel pipeline of the multibody half car (load transfer from the chassis
+    a_x, the accelerometer's standstill offset, GNSS off) against the plain reference
+    pipeline (tests/pipeline_reference.py), fed the samples the env's pipeline was fed,
+    estimate for estimate over a roll and a braking stop."""
+    from pipeline_reference import ReferencePipeline, assert_estimates_close
+
+    from estimators import pipeline as pl
+
+    env = gym.make("tire_env/ABS-v0", world="multibody", initial_speed=(20.0, 20.0))
+    fed: list[StepSamples] = []
+    orig = pl.EstimatorPipeline.update
+
+    def spy(self, s):
+        fed.append(StepSamples(*(None if a is None else np.array(a) for a in s)))
+        return orig(self, s)
+
+    pl.EstimatorPipeline.update = spy
+    try:
+        env.reset(seed=4)
+        p = env.unwrapped.sensing.pipeline
+        assert p.config.load_transfer_gain > 0.0
+        start = (float(p.x[1]), float(p.x[2]) * p.radius, p.accel_offset)
+        rng = np.random.default_rng(0)
+        for step in range(200):  # rolling (revolutions for the load), then braking
+            a = -1.0 if step < 80 else rng.uniform(-0.6, 0.4)
+            out = env.step(np.array([a], dtype=np.float32))
+            if out[2] or out[3]:
+                break
+    finally:
+        pl.EstimatorPipeline.update = orig
+    new, ref = EstimatorPipeline(p.config, p.load_net), ReferencePipeline(p.config, p.load_net)
+    new.reset(start[0], start[1], accel_offset=start[2])
+    ref.reset(start[0], start[1], accel_offset=start[2])
+    loads = set()
+    for step, s in enumerate(fed):
+        got, want = new.update(s), ref.update(s)
+        assert_estimates_close(got, want, step)
+        loads.add(round(want["normal_load"], 3))
+    assert want["revolutions"] > 5 and len(loads) > 50  # the load moved with the transfer

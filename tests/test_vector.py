@@ -600,10 +600,11 @@ def _record_pipeline_inputs(kw_list: list[dict], steps: int) -> list[dict]:
 
 
 def test_pipelines_equal_the_reference_pipeline_under_sensor_faults() -> None:
-    """The batched and the one-wheel pipeline (their screening the compiled kernels)
-    against the plain reference pipeline (tests/pipeline_reference.py), estimate for
-    estimate, through every kind of sensor fault the screening names."""
-    from pipeline_reference import ReferencePipeline
+    """The one-wheel pipeline (the compiled kernel) against the plain reference pipeline
+    (tests/pipeline_reference.py), estimate for estimate, through every kind of sensor
+    fault the screening names; the batched pipeline, the same kernel over N rows, gives
+    the one-wheel pipeline's very numbers."""
+    from pipeline_reference import ReferencePipeline, assert_estimates_close
 
     from estimators.batch import BatchEstimatorPipeline
     from estimators.pipeline import EstimatorPipeline, StepSamples
@@ -653,10 +654,11 @@ def test_pipelines_equal_the_reference_pipeline_under_sensor_faults() -> None:
         est = batch.estimates()
         for i in live:
             ref = refs[i].update(StepSamples(*runs[i]["steps"][t]))
-            assert ones[i].update(StepSamples(*runs[i]["steps"][t])) == ref, (t, i)
+            one = ones[i].update(StepSamples(*runs[i]["steps"][t]))
+            assert_estimates_close(one, ref, (t, i))
             seen.update(ref["faults"])
-            for key, val in ref.items():
-                _close(getattr(est, key)[i], val, key, f"step {t} env {i}")
+            for key, val in one.items():  # one kernel: the batch is the one-wheel pipeline
+                assert getattr(est, key)[i] == val, (t, i, key)
     # the screening paths were exercised
     assert {"encoder_missing", "encoder_stuck", "encoder_glitch", "accel_inconsistent",
             "torque_missing", "accel_missing", "tire_accel_missing", "tire_accel_saturated",

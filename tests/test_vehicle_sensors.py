@@ -108,3 +108,36 @@ def test_noise_blocks_give_the_generators_numbers_however_cut_and_pickled():
         z = np.rint(np.clip(ax + acc.bias + ref.normal(0.0, acc.noise_std, 10), -params.range,
                             params.range) / params.resolution) * params.resolution
         assert np.array_equal(acc.measure(ax), z)
+
+
+@pytest.mark.parametrize("resolution", [0.0, 0.001, 0.5])
+def test_the_reading_kernels_equal_the_numpy_reference_bit_for_bit(resolution: float) -> None:
+    """tire_env.core.readings (one wheel's samples or N rows) against the numpy form it
+    replaced (tests/numpy_reference.py): bias and injected bias, noise, saturation (a NaN
+    passes), quantisation with its ties to even, a sensor without noise."""
+    import numpy_reference as ref
+
+    from tire_env.sensors.vehicle import read_acceleration, read_torque
+
+    rng = np.random.default_rng(11)
+    a = rng.normal(0.0, 60.0, (7, 13))
+    a[0, :4] = [0.25, -0.75, 1.25, np.nan]  # ties of the 0.5 grid, a NaN
+    a[1, 0] = -0.0
+    bias, extra = rng.normal(0.0, 0.3, 7), rng.normal(0.0, 0.1, 7)
+    z = rng.standard_normal((7, 13))
+    acc_p = ChassisAccelerometerParams(noise_std=0.05, range=100.0, resolution=resolution)
+    tq_p = TorqueSensorParams(relative_error=0.02, range=120.0, resolution=resolution)
+    for std in (0.0, 0.05):
+        want = ref.read_acceleration(a + bias[:, None] + extra[:, None], z, std, acc_p)
+        np.testing.assert_array_equal(read_acceleration(a, bias, extra, z if std else None,
+                                                        std, acc_p), want)
+        np.testing.assert_array_equal(read_torque(a, z if std else None, std, tq_p),
+                                      ref.read_torque(a, z, std, tq_p))
+    # the sensors' faces: one wheel's samples in one row, any shape back
+    acc = ChassisAccelerometer(acc_p, rng=np.random.default_rng(3))
+    acc.reset()
+    acc.extra_bias = 0.4
+    got = acc.measure(a[2:4])
+    zz = np.random.default_rng(3).standard_normal(26).reshape(2, 13)
+    np.testing.assert_array_equal(got, ref.read_acceleration(a[2:4] + acc.bias + 0.4, zz,
+                                                             0.05, acc_p))

@@ -23,6 +23,7 @@ from estimators.contact_patch import (
     _check_angle,
     _check_rate,
     _check_spacing,
+    _check_times,
     _invalid,
     estimate_revolution,
     locate_patch,
@@ -93,6 +94,7 @@ class ReferenceTracker:
              ) -> list[RevolutionEstimate]:
         """Add samples; return the revolutions completed by them (possibly none)."""
         tt, x, phi, v = _as_chunk(t, circumferential, encoder_angle, speed)
+        _check_times(tt)
         n = len(tt)
         if n == 0:
             return []

@@ -12,6 +12,8 @@ runs it over N wheels. The numpy form it replaced is the tests' reference
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from tire_env.core._jit import njit
@@ -62,3 +64,27 @@ def mt_speed_rows(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: np.ndar
     for r in range(ang.shape[0]):
         mt_speed_row(t[r], ang[r], c[r], last_t[r], last_a[r], hist_c[r], hist_e[r], res,
                      timer, omega[r])
+
+
+@njit
+def read_row(t: np.ndarray, true_angle: np.ndarray, eccentricity: float, phase: float,
+             res: float, timer: float, last_t: float, last_a: float, hist_c: np.ndarray,
+             hist_e: np.ndarray, read_angle: np.ndarray, counts: np.ndarray,
+             angle: np.ndarray, omega: np.ndarray) -> None:
+    """One wheel's encoder reading of its true angles (n,) at times ``t`` (n,): the angle
+    the code wheel shows (φ + A·sin(φ + φ₀) off-centre, else φ; into ``read_angle``), its
+    count (``counts``, int64) and quantised angle (``angle``), and the M/T speed
+    (:func:`mt_speed_row`, the histories advanced in place; ``last_t``/``last_a`` the
+    previous sample's time and read angle)."""
+    n = t.shape[0]
+    c = np.empty(n)
+    inv = 1.0 / res
+    for i in range(n):
+        a = true_angle[i]
+        if eccentricity != 0.0:
+            a = a + eccentricity * math.sin(a + phase)
+        read_angle[i] = a
+        c[i] = math.floor(a * inv)
+        counts[i] = np.int64(c[i])
+        angle[i] = c[i] * res
+    mt_speed_row(t, read_angle, c, last_t, last_a, hist_c, hist_e, res, timer, omega)

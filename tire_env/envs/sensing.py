@@ -254,7 +254,7 @@ class Sensing:
         if not self.estimate:
             return dict(OFF_ESTIMATE)
         st = np.array(self._states, dtype=float)
-        self._last = tuple(st[-1])
+        self._last = tuple(st[-1].tolist())
         if world is not None and self.tire.constants is not None \
                 and self.realism.vibration_density:
             surface = world.surface

@@ -224,10 +224,11 @@ class _VectorSensors:
         """ChassisAccelerometer.measure per env."""
         std = self._accel_params.noise_std * self._noise_scale
         z = self._accel_noise.take(rows, k) if std > 0 else None
-        return read_acceleration(ax + self._bias[rows, None] + 0.0, z, std, self._accel_params)
+        return read_acceleration(np.ascontiguousarray(ax), self._bias[rows],
+                                 np.zeros(rows.size), z, std, self._accel_params)
 
     def _torque(self, rows: np.ndarray, tau: np.ndarray, k: int) -> np.ndarray:
         """TorqueSensor.measure per env."""
         std = self._torque_params.noise_std * self._noise_scale
         z = self._torque_noise.take(rows, k) if std > 0 else None
-        return read_torque(tau, z, std, self._torque_params)
+        return read_torque(np.ascontiguousarray(tau), z, std, self._torque_params)

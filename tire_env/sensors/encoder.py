@@ -92,6 +92,9 @@ class Encoder:
         the angles), so the speed estimate is valid from the first sample.
         """
         t = np.asarray(t, dtype=float)
+        if self._hist_c is not None and t.ndim == 1 and type(true_angle) is np.ndarray \
+                and true_angle.shape == t.shape and true_angle.dtype == np.float64 and t.size:
+            return self._read_row(t, true_angle)  # one wheel, after its first read
         ang = self._imperfect(np.asarray(true_angle, dtype=float))
         n = t.shape[-1]
         res = self.resolution
@@ -119,6 +122,25 @@ class Encoder:
         self._hist_c, self._hist_e = hist_c, hist_e
         self._last_a, self._last_t = ang[..., -1:], t[..., -1:]
         return EncoderReading(c.astype(np.int64), c * res, omega)
+
+
+    def _read_row(self, t: np.ndarray, true_angle: np.ndarray) -> EncoderReading:
+        """:meth:`read` of one wheel's samples (n,) after its first read: the compiled
+        :func:`tire_env.core.encoder.read_row` on this encoder's own history."""
+        n = t.shape[0]
+        read_angle, angle, omega = np.empty(n), np.empty(n), np.empty(n)
+        counts = np.empty(n, dtype=np.int64)
+        hist_c, hist_e = self._hist_c, self._hist_e
+        if hist_c.ndim != 1 or not hist_c.flags.writeable:  # (a fresh history: its own)
+            hist_c, hist_e = hist_c.reshape(-1).copy(), hist_e.reshape(-1).copy()
+        _kernel.read_row(np.ascontiguousarray(t), np.ascontiguousarray(true_angle),
+                         self.eccentricity, self.eccentricity_phase, self.resolution,
+                         self.timer_resolution, float(self._last_t[-1]),
+                         float(self._last_a[-1]), hist_c, hist_e, read_angle, counts, angle,
+                         omega)
+        self._hist_c, self._hist_e = hist_c, hist_e
+        self._last_a, self._last_t = read_angle[-1:], t[-1:]
+        return EncoderReading(counts, angle, omega)
 
 
 def back_fill(t0: np.ndarray, a0: np.ndarray, om0: np.ndarray, window: int, rate: float,

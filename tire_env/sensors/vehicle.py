@@ -18,37 +18,37 @@ from dataclasses import dataclass
 import numpy as np
 
 from tire_env._validation import bounded, check_real, validate_fields
+from tire_env.core import readings as _readings
 from tire_env.params import GRAVITY
 from tire_env.sensors.noise import NormalBlocks
 
-
-def _quantise(x: np.ndarray, step: float) -> np.ndarray:
-    return np.rint(x / step) * step if step > 0.0 else x  # np.round with decimals=0
+_NO_NORMALS = np.zeros((0, 0))  # (a sensor without noise reads none)
 
 
-def _clip(x: np.ndarray, low: float, high: float) -> np.ndarray:
-    """np.clip with scalar bounds, without its dispatch overhead (the same values)."""
-    return np.minimum(np.maximum(x, low), high)
-
-
-def read_acceleration(a: np.ndarray, normals: np.ndarray | None, std: float,
+def read_acceleration(a: np.ndarray, bias: np.ndarray, extra: np.ndarray,
+                      normals: np.ndarray | None, std: float,
                       params: ChassisAccelerometerParams) -> np.ndarray:
-    """The chassis accelerometer's reading of ``a`` (the true a_x plus its bias; any shape):
-    white noise σ = ``std`` from the standard ``normals`` (like ``a``), saturation,
-    quantisation. The single sensor and the vector env's wheels read through this."""
-    if std > 0:
-        a = a + (0.0 + std * normals)  # rng.normal(0, σ) is 0 + σ·z
-    return _quantise(_clip(a, -params.range, params.range), params.resolution)
+    """The chassis accelerometer's readings (R, k) of the true a_x ``a`` (R, k) with each
+    row's drawn ``bias`` (R,) and injected ``extra`` bias (R,): white noise σ = ``std``
+    from the standard ``normals`` (R, k), saturation, quantisation (the compiled kernel
+    :func:`tire_env.core.readings.acceleration_rows`). The single sensor and the vector
+    env's wheels read through this."""
+    out = np.empty(a.shape)
+    _readings.acceleration_rows(a, bias, extra, _NO_NORMALS if normals is None else normals,
+                                std, params.range, params.resolution, out)
+    return out
 
 
 def read_torque(torque: np.ndarray, normals: np.ndarray | None, std: float,
                 params: TorqueSensorParams) -> np.ndarray:
-    """The torque sensor's reading of the true wheel torque (any shape): gain error, white
-    noise σ = ``std`` from the standard ``normals``, saturation, quantisation."""
-    tau = torque * (1.0 + params.relative_error)
-    if std > 0:
-        tau = tau + (0.0 + std * normals)
-    return _quantise(_clip(tau, -params.range, params.range), params.resolution)
+    """The torque sensor's readings (R, k) of the true wheel torque (R, k): gain error,
+    white noise σ = ``std`` from the standard ``normals`` (R, k), saturation,
+    quantisation (:func:`tire_env.core.readings.torque_rows`)."""
+    out = np.empty(torque.shape)
+    _readings.torque_rows(torque, params.relative_error,
+                          _NO_NORMALS if normals is None else normals, std, params.range,
+                          params.resolution, out)
+    return out
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,7 @@ class ChassisAccelerometer:
         self._normals = NormalBlocks(rng)  # every draw (bias, noise) in order, in blocks
         self.bias = 0.0
         self.extra_bias = 0.0  # a bias step injected by a fault
+        self._biases = np.zeros((2, 1))  # the two as the kernel's rows (set per read)
 
     @property
     def noise_std(self) -> float:
@@ -92,8 +93,11 @@ class ChassisAccelerometer:
         """Samples of the true a_x → measured a_x (noise, bias, saturation, quantisation)."""
         ax = np.asarray(ax, dtype=float)
         std = self.noise_std
-        z = self._normals.take(ax.size).reshape(ax.shape) if std > 0 else None
-        return read_acceleration(ax + self.bias + self.extra_bias, z, std, self.params)
+        z = self._normals.take(ax.size).reshape(1, -1) if std > 0 else None
+        biases = self._biases
+        biases[0, 0], biases[1, 0] = self.bias, self.extra_bias
+        return read_acceleration(np.ascontiguousarray(ax).reshape(1, -1), biases[0],
+                                 biases[1], z, std, self.params).reshape(ax.shape)
 
 
 def level_acceleration(specific_force: np.ndarray, pitch: np.ndarray,
@@ -163,8 +167,9 @@ class TorqueSensor:
         """Samples of the true wheel torque → measured torque."""
         tau = np.asarray(torque, dtype=float)
         std = self.noise_std
-        z = self._normals.take(tau.size).reshape(tau.shape) if std > 0 else None
-        return read_torque(tau, z, std, self.params)
+        z = self._normals.take(tau.size).reshape(1, -1) if std > 0 else None
+        return read_torque(np.ascontiguousarray(tau).reshape(1, -1), z, std,
+                           self.params).reshape(tau.shape)
 
 
 @dataclass(frozen=True)
