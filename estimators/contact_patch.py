@@ -375,13 +375,13 @@ def _as_chunk(t: Any, circumferential: Any, encoder_angle: Any, speed: Any
 
 def _check_times(tt: np.ndarray) -> None:
     """Sample times (1-D) that are not finite or not strictly increasing: a ValueError."""
-    if len(tt) and not math.isfinite(float(_sum(tt))):
+    total, dmin, _ = _tracker.spacing(tt)
+    if len(tt) and not math.isfinite(total):
         raise ValueError("t must be finite (a missing sample is left out, not NaN-timed)")
-    if len(tt) > 1 and not float(_min(tt[1:] - tt[:-1])) > 0.0:
+    if len(tt) > 1 and not dmin > 0.0:
         raise ValueError("t must be strictly increasing")
 
 
-_sum = np.add.reduce
 _min = np.minimum.reduce
 _max = np.maximum.reduce
 

@@ -379,6 +379,22 @@ class TrackerState:
         return int(self.data.nbytes + self.table.nbytes)
 
 
+@njit
+def spacing(t: np.ndarray) -> tuple[float, float, float]:
+    """(Σ t — finite when every time is, bar an overflow —, the smallest and the largest
+    spacing t[j+1] − t[j]; ±inf for fewer than two times): a chunk's time checks in one
+    pass."""
+    total = 0.0
+    lo, hi = math.inf, -math.inf
+    for j in range(t.shape[0]):
+        total += t[j]
+        if j:
+            d = t[j] - t[j - 1]
+            lo = min(lo, d)
+            hi = max(hi, d)
+    return total, lo, hi
+
+
 def as_samples(*arrays: Any) -> tuple[np.ndarray, ...]:
     """float64 C-contiguous copies (or the arrays themselves) for the kernel."""
     return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in arrays)

@@ -276,6 +276,17 @@ def test_bad_states_name_the_input():
         sensor.step(t, ang[:-1], w, a)
     with pytest.raises(ValueError, match="t must"):
         sensor.step(t[::-1], ang, w, a)
+    for value in (np.nan, np.inf):  # a time that is not finite, however it enters
+        bad_t = t.copy()
+        bad_t[4] = value
+        with pytest.raises(ValueError, match="t must be finite"):
+            sensor.step(bad_t, ang, w, a)
+    bad = a.copy()
+    bad[2] = np.nan
+    with pytest.raises(ValueError, match="^half_length must be finite"):
+        sensor.step(t, ang, w, bad)
+    with pytest.raises(ValueError, match="angle, omega must be finite"):
+        sensor.step(t, np.full_like(ang, np.inf), np.full_like(w, np.nan), a)
     with pytest.raises(TypeError, match="rng"):
         IntelligentTire(TRAILER, rng="seed")
 

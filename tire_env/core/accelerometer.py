@@ -288,3 +288,33 @@ def pattern(h_phi: np.ndarray, h_w: np.ndarray, lin: np.ndarray, dif: np.ndarray
     lag = np.ascontiguousarray(mat_t.T)
     reach = np.where(lag != 0.0, np.arange(n_int)[None, :] + 1, 0).max(axis=1, initial=0)
     return Pattern(j, np.ascontiguousarray(weights), lag, reach.astype(np.int64))
+
+
+@njit
+def input_stats(t: np.ndarray, phi: np.ndarray, w: np.ndarray, hl: np.ndarray
+                ) -> tuple[float, float, float, float, float]:
+    """The sensor's input checks in one pass over the state times ``t`` and the flat
+    angle, speed and half-length arrays: (Σ φ + Σ ω + Σ a — finite when every value is,
+    bar an overflow —, Σ t, the smallest and the largest step t[j+1] − t[j] (NaN when
+    one is), the smallest half-length)."""
+    states = 0.0
+    for j in range(phi.shape[0]):
+        states += phi[j]
+    for j in range(w.shape[0]):
+        states += w[j]
+    low = math.inf
+    for j in range(hl.shape[0]):
+        states += hl[j]
+        low = min(low, hl[j])
+    total = 0.0
+    lo, hi = math.inf, -math.inf
+    for j in range(t.shape[0]):
+        total += t[j]
+        if j:
+            d = t[j] - t[j - 1]
+            if math.isnan(d):
+                lo = hi = math.nan
+            elif not math.isnan(lo):
+                lo = min(lo, d)
+                hi = max(hi, d)
+    return states, total, lo, hi, low

@@ -118,12 +118,6 @@ _NONE = np.empty(0)  # no normals for the accelerometer kernel
 _ROW0 = np.zeros(1, dtype=np.int64)  # the one wheel of the accelerometer kernel
 
 
-_sum = np.add.reduce
-_min = np.minimum.reduce
-_max = np.maximum.reduce
-_minimum = np.minimum
-_maximum = np.maximum
-_rint = np.rint  # what np.round does for decimals=0
 _new = tuple.__new__
 
 
@@ -375,16 +369,15 @@ class IntelligentTire:
         if phi.shape[-1:] != ts.shape or w.shape != phi.shape or hl.shape[-1:] != ts.shape:
             raise ValueError(f"angle, omega and half_length must have shape (..., {k1}) like t, "
                              f"got {phi.shape}, {w.shape}, {hl.shape}")
-        if not math.isfinite(float(_sum(phi, axis=None)) + float(_sum(w, axis=None))
-                             + float(_sum(hl, axis=None))):
+        states, total, dmin, dmax, hl_min = _kernel.input_stats(
+            ts, phi.reshape(-1), w.reshape(-1), hl.reshape(-1))
+        if not math.isfinite(states):
             bad = [n for n, v in (("angle", phi), ("omega", w), ("half_length", hl))
                    if not np.all(np.isfinite(v))]
             raise ValueError(f"{', '.join(bad)} must be finite")
-        d = ts[1:] - ts[:-1]
-        dmin, dmax = float(_min(d)), float(_max(d))
-        if not (dmin > 0.0 and math.isfinite(dmax)):
+        if not (math.isfinite(total) and dmin > 0.0 and math.isfinite(dmax)):
             raise ValueError("t must be finite and strictly increasing")
-        if float(_min(hl, axis=None)) < 0.0:
+        if hl_min < 0.0:
             raise ValueError("half_length must be >= 0")
         batch = phi.shape[:-1]
         m = self._m
