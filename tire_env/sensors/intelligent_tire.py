@@ -197,6 +197,7 @@ class IntelligentTire:
         self._consts: tuple[float, Any, Any] = (math.nan, 0.0, 0.0)  # grade, g sin, g cos
         self._kc: np.ndarray | None = None  # the accelerometer kernel's constants (_step_kernel)
         self._kc_key: tuple[float, float] | None = None
+        self._kst_tilt: Any = None  # the error sources whose tilt the kernel state holds
         self._krec: np.ndarray | None = None
         lsb = self.spec.lsb
         fsc = self.spec.full_scale
@@ -612,9 +613,9 @@ class IntelligentTire:
                         last_row, decay_n, first_out, self._m, st, c, tn.reshape(1, -1),
                         np.zeros(1, np.int64), rs.reshape(1, -1), np.zeros(1, np.int64),
                         out[0], out[1], out[2], out[3])
-        self._y = np.array([0.0, st[_kernel.W_FILTER, 0], 0.0])
+        self._y = _axes_state(self._y, st[_kernel.W_FILTER, 0])
         if self._sigma_int > 0.0 and n_out:
-            self._e = np.array([0.0, st[_kernel.W_NOISE, 0], 0.0])
+            self._e = _axes_state(self._e, st[_kernel.W_NOISE, 0])
         if self._rc is not None and real.vibration_density and n_out:
             self._vib_e = float(st[_kernel.W_VIB, 0])
         y, true_angle, true_omega, length = out[:, 0]
@@ -645,9 +646,11 @@ class IntelligentTire:
                                              float(spec.gravity * np.sin(grade)))
             self._kc_key = key
             self._kst = _kernel.wheel_state(1)
-        if self._rc is not None:
+            self._kst_tilt = None
+        if self._rc is not None and self._kst_tilt is not self._rc:  # (drawn at reset)
             self._kst[_kernel.W_TCOS, 0] = math.cos(self._rc.tilt)
             self._kst[_kernel.W_TSIN, 0] = math.sin(self._rc.tilt)
+            self._kst_tilt = self._rc
         return self._kc
 
     def _pattern(self, ts: np.ndarray, first: int, last: int, dmin: float) -> tuple:
@@ -733,6 +736,16 @@ class IntelligentTire:
         full, _zf = lfilter([1.0 - a], [1.0, -a], x, axis=-1, zi=(a * self._y)[..., None])
         self._y = full[..., -1].copy()
         return full[..., idx]
+
+
+def _axes_state(held: np.ndarray | None, circumferential: float) -> np.ndarray:
+    """The three axes' filter (or noise) state with only the circumferential one run:
+    (0, value, 0), written into the array held when it is one (its own: every path
+    assigns a fresh array), else a new one."""
+    if held is not None and held.shape == (3,):
+        held[0], held[1], held[2] = 0.0, circumferential, 0.0
+        return held
+    return np.array([0.0, circumferential, 0.0])
 
 
 def _load_at(normal_load: Any, ts: np.ndarray, lin: np.ndarray, sel: slice) -> Any:

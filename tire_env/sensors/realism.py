@@ -230,7 +230,9 @@ def patch_of(tire: Any) -> Patch:
 def pressure_ratio(realism: SensorRealism, c: Constants, patch: Patch, t: Any) -> Any:
     """p(t)/p_nominal: the set pressure and the gas temperature (ideal gas, constant volume)
     at time ``t`` since the start [s]."""
-    temp = c.temperature + realism.warmup_rate * np.maximum(t, 0.0)
+    # (a float time in float arithmetic: the same numbers without numpy's scalar overhead)
+    since = max(t, 0.0) if type(t) is float else np.maximum(t, 0.0)
+    temp = c.temperature + realism.warmup_rate * since
     p_set = patch.pressure * c.pressure_factor
     p_abs = (p_set + P_ATM) * (1.0 + temp / T_REF)
     return (p_abs - P_ATM) / patch.pressure
