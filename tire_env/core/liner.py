@@ -26,13 +26,34 @@ THETA_MAX = 1.2
 
 _SIN_THETA_MAX = math.sin(THETA_MAX)
 _TWO_PI = 2.0 * math.pi
+_HALF_PI = 0.5 * math.pi
+_FAR = 1.5 * (1.0 + 1e-9)  # (θ + ε <= 1.5·θ, with room for the rounding)
+
+
+@njit(inline=True)
+def _sine(half_length: float, tire_radius: float) -> float:
+    """sin θ = a/R of the patch's half-angle, clipped to [0, sin THETA_MAX]."""
+    return min(max(half_length / tire_radius, 0.0), _SIN_THETA_MAX)
+
+
+@njit(inline=True)
+def _angle(sine: float) -> float:
+    return max(math.asin(sine), THETA_MIN)
 
 
 @njit(inline=True)
 def half_angle(half_length: float, tire_radius: float) -> float:
     """Half-angle θ = asin(a/R) that the contact patch subtends at the wheel centre [rad]."""
-    ratio = min(max(half_length / tire_radius, 0.0), _SIN_THETA_MAX)
-    return max(math.asin(ratio), THETA_MIN)
+    return _angle(_sine(half_length, tire_radius))
+
+
+@njit(inline=True)
+def _on_circle(ang: float, om: float, al: float, fx: float, fz: float, liner_radius: float,
+               radial: bool) -> tuple[float, float]:
+    """:func:`liner_point` away from the patch: ω²R_l and α·R_l plus gravity and hub."""
+    cb, sb = math.cos(ang), math.sin(ang)
+    rad = om * om * liner_radius + (fx * sb + fz * cb) if radial else 0.0
+    return rad, al * liner_radius + (fz * sb - fx * cb)
 
 
 @njit(inline=True)
@@ -42,14 +63,17 @@ def liner_point(ang: float, om: float, al: float, half_length: float, fx: float,
     """(radial, circumferential) specific force of one sample [m/s^2] (arguments as
     :func:`liner_samples`'; ``eps_max`` is the edge zone's largest half-angle). The radial
     is 0.0 where ``radial`` is False."""
-    theta = half_angle(half_length, tire_radius)
-    eps = min(eps_max, 0.5 * theta)
     psi = (ang + math.pi) % _TWO_PI - math.pi
     x = abs(psi)
+    # on the circle beyond θ + ε <= 1.5·θ <= 1.5·max(r·π/2, θ_min), r = a/R (asin r <= r·π/2
+    # on [0, 1]): most samples are, and need no asin to tell
+    sine = _sine(half_length, tire_radius)
+    if x >= _FAR * max(sine * _HALF_PI, THETA_MIN):
+        return _on_circle(ang, om, al, fx, fz, liner_radius, radial)
+    theta = _angle(sine)  # (half_angle)
+    eps = min(eps_max, 0.5 * theta)
     if x >= theta + eps:  # on the circle
-        cb, sb = math.cos(ang), math.sin(ang)
-        rad = om * om * liner_radius + (fx * sb + fz * cb) if radial else 0.0
-        return rad, al * liner_radius + (fz * sb - fx * cb)
+        return _on_circle(ang, om, al, fx, fz, liner_radius, radial)
     sg = 1.0 if psi > 0.0 else (-1.0 if psi < 0.0 else 0.0)
     d_s = liner_radius * (math.sin(theta) / theta - 1.0)
     # u: 0 on the circle side of an edge zone, 1 on the chord side
