@@ -106,14 +106,16 @@ class _FullFilter:
 class BatchEstimatorPipeline:
     """N :class:`~estimators.pipeline.EstimatorPipeline` s (without GNSS) at once.
 
-    Per wheel the same steps as the scalar pipeline: the sensor-fault screening, the
-    steady-state Kalman filter advancing each control step's window in one batched
-    product (the full filter, sample by sample, for the wheels whose samples are missing
-    or distrusted, until they have been clean for ``REJOIN`` samples), the contact patch
-    per revolution (:class:`BatchPatchTracker`), the load network on every valid steady
-    revolution (batched inference), the zero-velocity update at standstill and the a_x
-    consistency monitor. Wheels are updated in groups of equal window length (a wheel's
-    first control step can hold one sample more than the others).
+    Per wheel the scalar pipeline's step, the same compiled kernel
+    (:func:`estimators.update_kernel.update`) over N rows: the sensor-fault screening, the
+    steady-state Kalman filter advancing each control step's window in one product (the
+    full filter, sample by sample, for the wheels whose samples are missing or
+    distrusted, until they have been clean for ``REJOIN`` samples), the contact patch per
+    revolution (:class:`BatchPatchTracker`'s state), the load network on every valid
+    steady revolution, the zero-velocity update at standstill and the a_x consistency
+    monitor; wheel i's estimates are those of an :class:`EstimatorPipeline` fed wheel
+    i's samples, bit for bit. Wheels are updated in groups of equal window length (a
+    wheel's first control step can hold one sample more than the others).
 
     Args:
         n: number of wheels.

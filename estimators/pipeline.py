@@ -338,8 +338,8 @@ class _Work:
 
 class EstimatorPipeline:
     """Kalman filter + contact patch + load network, fed one control step at a time
-    (the fault screening is the compiled kernels of :mod:`estimators.screen_kernel`, run
-    for this one wheel).
+    (a step is the compiled kernel :func:`estimators.update_kernel.update`, run for this
+    one wheel: the batched pipeline runs it for N).
 
     Args:
         config: the wheel's and the sensors' constants.

@@ -127,8 +127,9 @@ def _pairwise(a: np.ndarray, lo: int, n: int) -> float:
 
 
 @njit
-def _finite_mean_times_n(a: np.ndarray, buf: np.ndarray) -> tuple[float, int]:
-    """(np.mean of the finite values of ``a`` · len(a), their count)."""
+def finite_mean(a: np.ndarray, buf: np.ndarray) -> tuple[float, int]:
+    """(np.mean of the finite values of ``a`` — NaN when none —, their count); ``buf`` is
+    scratch as long as ``a``."""
     m = 0
     for j in range(a.shape[0]):
         if math.isfinite(a[j]):
@@ -136,7 +137,14 @@ def _finite_mean_times_n(a: np.ndarray, buf: np.ndarray) -> tuple[float, int]:
             m += 1
     if m == 0:
         return math.nan, 0
-    return np_sum(buf[:m]) / m * a.shape[0], m
+    return np_sum(buf[:m]) / m, m
+
+
+@njit
+def _finite_mean_times_n(a: np.ndarray, buf: np.ndarray) -> tuple[float, int]:
+    """(np.mean of the finite values of ``a`` · len(a), their count)."""
+    mean, m = finite_mean(a, buf)
+    return mean * a.shape[0], m
 
 
 @njit(inline=True)

@@ -5,12 +5,13 @@ A control step of the pipeline is: the screening (:mod:`estimators.screen_kernel
 :func:`prepare` — the zero-velocity update of a wheel at rest, the rolling-resistance
 moment, the a_x monitor, the filter's inputs and the choice of its path (the full filter,
 run here by :func:`~estimators.kf_kernel.kf_window`, or the steady-state gain, whose
-window product the caller takes with numpy) — then :func:`finish` (the step's mean
-torque, the wheel's acceleration, the validity flags), and the revolutions and the load
-(:mod:`estimators.tracker_kernel`, :mod:`estimators.load_kernel`). Plain scalar per-wheel
-code compiled by numba (:mod:`estimators._jit`):
-:class:`~estimators.pipeline.EstimatorPipeline` runs it for its one wheel,
-:class:`~estimators.batch.BatchEstimatorPipeline` for N. The plain Python pipeline it
+window product :func:`estimators.update_kernel.steady_window` takes) — then
+:func:`finish` (the step's mean torque, the wheel's acceleration, the validity flags),
+and the revolutions and the load (:mod:`estimators.tracker_kernel`,
+:mod:`estimators.load_kernel`). Plain scalar per-wheel code compiled by numba
+(:mod:`estimators._jit`); :func:`estimators.update_kernel.update` runs the whole
+sequence, for one wheel (:class:`~estimators.pipeline.EstimatorPipeline`) or N
+(:class:`~estimators.batch.BatchEstimatorPipeline`). The plain Python pipeline it
 replaced is the tests' reference (``tests/pipeline_reference.py``).
 """
 
@@ -174,12 +175,8 @@ def finish(rows: np.ndarray, t: np.ndarray, torque: np.ndarray, finite_in: np.nd
     buf = np.empty(k)
     for r in range(r_n):
         i = rows[r]
-        m = 0
-        for j in range(k):
-            if math.isfinite(torque[r, j]):
-                buf[m] = torque[r, j]
-                m += 1
-        torque_out[r] = _screen.np_sum(buf[:m]) / m if m else last_torque[i]
+        mean, m = _screen.finite_mean(torque[r], buf)
+        torque_out[r] = mean if m else last_torque[i]
         enc = det[r, _screen.ENC_MISSING] or det[r, _screen.STUCK] or det[r, _screen.GLITCH]
         valid_wheel[r] = not enc
         if still[r]:

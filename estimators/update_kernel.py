@@ -257,13 +257,9 @@ def update(rows: np.ndarray, t: np.ndarray, circ: np.ndarray, phi: np.ndarray,
         buf = np.empty(k)
         for r in range(r_n):
             i = rows[r]
-            n_ok = 0
-            for j in range(k):
-                if math.isfinite(accel[r, j]):
-                    buf[n_ok] = accel[r, j]
-                    n_ok += 1
+            mean, n_ok = _screen.finite_mean(accel[r], buf)
             if n_ok:
-                a_step[i] = _screen.np_sum(buf[:n_ok]) / n_ok
+                a_step[i] = mean
                 slot = a_n[i] % a_hist.shape[1]
                 a_hist[i, slot, 0] = t[r, k - 1]
                 a_hist[i, slot, 1] = a_step[i]
