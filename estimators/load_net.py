@@ -205,6 +205,22 @@ class LoadNetwork:
             arrs.append(a)
         return np.stack(np.broadcast_arrays(*arrs), axis=-1)
 
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """This two-input network as the compiled estimator step's arrays
+        (:func:`estimators.update_kernel.network_load`): ``weights`` (H, 4) — the input
+        weights of length and speed with the normalisation folded in, the hidden biases,
+        the output weights — and ``consts`` (7,) — the input range the queries are clipped
+        to (length low, speed low, length high, speed high), the output bias, the output
+        scale and mean."""
+        if self.n_inputs != 2:
+            raise ValueError(f"load_net takes {self.n_inputs} inputs (length, speed, "
+                             "pressure); the pipeline feeds it (length, speed) only")
+        weights = np.ascontiguousarray(np.column_stack(
+            (self._w1x[:, 0], self._w1x[:, 1], self._b1x, self.w2)))
+        consts = np.array([self._lo[0], self._lo[1], self._hi[0], self._hi[1], self.b2,
+                           self.y_scale, self.y_mean])
+        return weights, consts
+
     def predict(self, length: Any, speed: Any, pressure: Any = None
                 ) -> tuple[np.ndarray, np.ndarray]:
         """Normal load [N] and whether each query is inside the trained input range.

@@ -44,24 +44,12 @@ _I_ENV, _I_CODE = 0, 4  # the tracker's int fields: env, round, revolution, samp
 
 
 def network_arrays(net: Any) -> tuple[np.ndarray, np.ndarray]:
-    """The load network (an :class:`~estimators.load_net.LoadNetwork` of two inputs, or
-    None) as the kernel's arrays: ``weights`` (H, 4) — the input weights of length and
-    speed (normalisation folded in), the hidden biases, the output weights — and
-    ``consts`` (7,) — the clipped input range, the output bias, the output scale and
-    mean. None gives empty weights."""
+    """The load network (a two-input :class:`~estimators.load_net.LoadNetwork`, or None)
+    as the kernel's arrays (:meth:`~estimators.load_net.LoadNetwork.kernel_arrays`); None
+    gives empty weights (no load from the revolutions)."""
     if net is None:
         return np.zeros((0, 4)), np.zeros(7)
-    if net.n_inputs != 2:
-        raise ValueError(f"load_net takes {net.n_inputs} inputs (length, speed, "
-                         "pressure); the pipeline feeds it (length, speed) only")
-    w1x = np.asarray(net._w1x, dtype=float)
-    weights = np.ascontiguousarray(np.column_stack((
-        w1x[:, 0], w1x[:, 1], np.asarray(net._b1x, dtype=float),
-        np.asarray(net.w2, dtype=float).reshape(-1))))
-    lo, hi = net._lo, net._hi
-    consts = np.array([lo[0], lo[1], hi[0], hi[1], float(net.b2),
-                       float(net.y_scale), float(net.y_mean)])
-    return weights, consts
+    return net.kernel_arrays()
 
 
 @njit
