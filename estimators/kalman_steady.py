@@ -261,8 +261,9 @@ class SteadyStateKF:
 
     def innovation_rows(self, k: int) -> tuple[FloatArray, FloatArray]:
         """(Y_k, h_k): the whitened innovation of sample j of a window,
-        L⁻¹ y_j = Y_k[j] [x_0; τ_1..k; a_1..k; ω_1..k] + h_k[j], whose squared norm is
-        that sample's NIS (cached per k; one filter's: (k, nz, 4 + 3k), (k, nz))."""
+        L⁻¹ y_j = Y_k,j · X + h_k,j with X = (x_0, τ_1..k, a_1..k, ω_1..k) as in
+        :meth:`window_matrix`, whose squared norm is that sample's NIS (cached per k; one
+        filter's: (k, nz, 4 + 3k), (k, nz))."""
         if k < 1:
             raise ValueError(f"window length k={k} must be >= 1")
         if k not in self._all:
