@@ -275,7 +275,7 @@ class BatchEstimatorPipeline:
         det = np.zeros((r_n, len(_FAULTS)), dtype=bool)
         out_f, out_b = np.zeros((r_n, 3)), np.zeros((r_n, 5), dtype=bool)
         ws = self._windows.get(k)
-        if ws is None or ws[2].shape[0] < r_n:  # the window product, "no GNSS" of k samples
+        if ws is None:  # the window product and "no GNSS" (all the wheels) of k samples
             ws = self._windows[k] = (*self._steady.window_matrix(k),
                                      np.full((self.n, k), np.nan))
         W, g, no_gnss = ws

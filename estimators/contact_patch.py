@@ -659,8 +659,9 @@ class ContactPatchTracker:
         return self.push_accepted(tt, x, phi, v)
 
     def accept_times(self, tt: np.ndarray) -> None:
-        """Check that the sample times ``tt`` (1-D float64, not empty) are finite, increase and continue
-        the record at the sample rate (ValueError if not) and take them as its end: what
+        """Check that the sample times ``tt`` (1-D float64, not empty) are finite,
+        increase and continue the record at the sample rate (ValueError if not) and take
+        them as its end: what
         :meth:`push_arrays` checks before it buffers samples (the pipeline checks a step's
         times so before it runs, then buffers through its own kernel)."""
         _check_times(tt)

@@ -368,7 +368,8 @@ class EstimatorPipeline:
                                            full_scale=config.full_scale, config=config.patch)
         self._lat_n = max(1, int(round(config.gnss_latency * config.sample_rate_hz)))
         self._constants_of: PipelineConfig | None = None
-        self._net_of: LoadNetwork | None = None
+        self._net_of = load_net
+        self._net = _update.network_arrays(load_net)
         self._work: dict[int, _Work] = {}
         self._constants()
         self._row = np.zeros(1, dtype=np.int64)
@@ -378,7 +379,7 @@ class EstimatorPipeline:
         """The kernels' constant vectors from ``self.config`` (built again when the config
         is replaced)."""
         config = self.config
-        if self._net_of is not self.load_net or self._constants_of is None:
+        if self._net_of is not self.load_net:  # (the network replaced)
             self._net = _update.network_arrays(self.load_net)
             self._net_of = self.load_net
         if self._constants_of is config:
@@ -460,7 +461,6 @@ class EstimatorPipeline:
         self._load_stale = np.zeros(1, dtype=bool)
         self._last_fix = math.nan
         self._clean = np.zeros(1, dtype=np.int64)
-        self._sums = np.zeros((1, 2))
         self._sat = np.array([[0.0, 0.0, -math.inf]])  # record peak, times met, when last
         self._tire_noisy = np.zeros(1, dtype=bool)  # learned from the first valid revolution
         self.last = self._estimates(valid_kf=True, valid_torque=True, wheel_accel=0.0,
@@ -541,19 +541,19 @@ class EstimatorPipeline:
             self._kf_accel, self._v_hist, self._v_pos, *self._kf_model, W, g, Ys, gys,
             self.config.kalman.dt, self.radius, track, ts.data, ts.free, ts.n_free,
             ts.table, ts.n_chunks, ts.start, ts.length, ts.rev, ts.hi, ts.has_rev,
-            track and tracker.patch_angle or 0.0, ts.capacity, ts.max_revolution_time,
+            tracker.patch_angle if track else 0.0, ts.capacity, ts.max_revolution_time,
             ts.sample_rate_hz, ts.full_scale, ts.cfg, ts.scratch, _LOST_CODES, self._lc,
             self._load_stale, self._revs, self._contact, self._speed_change, *self._net,
             self._a_step, self._a_hist, self._a_n, self._loads, self._loads_n,
             self._load_valid, self._a_ref, self._last_rev)
-        still = bool(w.out_b[0, _update.O_STILL])
+        f, b = w.out_f[0].tolist(), w.out_b[0].tolist()
+        still = b[_update.O_STILL]
         if not track:  # the patch angle is being located: the tracker's own face
             self._locate_and_load(t2[0], circ2[0], phi2[0], w2[0])
             flags[0, _screen.STALE] = bool(self._load_stale[0]) and (
                 self.config.detect_faults or still)
         det = tuple(FAULTS[j] for j in np.flatnonzero(flags[0]).tolist()) if flags.any() \
             else ()
-        f, b = w.out_f[0].tolist(), w.out_b[0].tolist()
         self.last = self._estimates(valid_kf=b[_update.O_VALID_KF],
                                     valid_torque=b[_update.O_VALID_TORQUE],
                                     wheel_accel=f[_update.O_WHEEL_ACCEL],
