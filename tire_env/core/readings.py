@@ -16,7 +16,8 @@ from tire_env.core._jit import njit
 
 
 @njit(inline=True)
-def _saturate_quantise(v: float, full_range: float, resolution: float) -> float:
+def saturate_quantise(v: float, full_range: float, resolution: float) -> float:
+    """``v`` saturated at ± ``full_range`` and quantised to ``resolution`` (0: none)."""
     if v < -full_range:  # (a NaN passes through, as np.minimum / np.maximum give it)
         v = -full_range
     elif v > full_range:
@@ -39,7 +40,7 @@ def acceleration_rows(a: np.ndarray, bias: np.ndarray, extra: np.ndarray, z: np.
             v = a[r, j] + bias[r] + extra[r]
             if std > 0.0:
                 v = v + (0.0 + std * z[r, j])
-            out[r, j] = _saturate_quantise(v, full_range, resolution)
+            out[r, j] = saturate_quantise(v, full_range, resolution)
 
 
 @njit
@@ -54,4 +55,4 @@ def torque_rows(tau: np.ndarray, relative_error: float, z: np.ndarray, std: floa
             v = tau[r, j] * gain
             if std > 0.0:
                 v = v + (0.0 + std * z[r, j])
-            out[r, j] = _saturate_quantise(v, full_range, resolution)
+            out[r, j] = saturate_quantise(v, full_range, resolution)

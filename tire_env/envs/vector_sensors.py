@@ -1,9 +1,8 @@
 """The sensors of the native vector env (:class:`_VectorSensors`, a part of
 :class:`~tire_env.envs.vector.WheelVectorEnv`): every wheel's in-tire accelerometer,
 encoder, chassis accelerometer and torque sensor on (N, samples) arrays, through the
-single sensor's own functions (the contour kernel, the AR(1) noises, the ADC, the M/T
-speed, the chassis and torque readings) and each wheel's own generators, into the
-batched estimators."""
+sensors' one compiled step (:func:`tire_env.core.sensing.sense_rows`) and each wheel's
+own generators, into the batched estimators."""
 
 from __future__ import annotations
 
@@ -13,12 +12,12 @@ import numpy as np
 
 from estimators.batch import BatchEstimatorPipeline
 from tire_env.core import accelerometer as ka
+from tire_env.core import sensing as _sensing
 from tire_env.envs._vector_parts import (
     _Group,
     _Schedule,
     _Stream,
 )
-from tire_env.sensors.encoder import back_fill, mt_speed
 from tire_env.sensors.realism import (
     Constants,
     draw_constants,
@@ -27,7 +26,6 @@ from tire_env.sensors.realism import (
     texture_of,
     tire_vibration_factor,
 )
-from tire_env.sensors.vehicle import read_acceleration, read_torque
 
 _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all envs together
@@ -89,8 +87,7 @@ class _VectorSensors:
         self._filt_y = np.zeros(n)
         self._hist_c = np.zeros((n, self._enc_w))
         self._hist_e = np.zeros((n, self._enc_w))
-        self._last_a = np.zeros((n, 1))
-        self._last_t = np.zeros((n, 1))
+        self._enc_last = np.zeros((n, 2))  # read angle and time of the last sample
         k1 = self.substeps + 1
         self._rec_arr = np.zeros((5, n, k1))  # what the kernel records, as below
 
@@ -175,60 +172,34 @@ class _VectorSensors:
                     ) -> tuple[np.ndarray, ...]:
         """The sensor readings of the step of some wheels of one group (times, the
         circumferential ADC counts, the encoder's angle and speed, chassis acceleration,
-        hub torque), for the estimators: the accelerometer is the compiled kernel
-        :func:`tire_env.core.accelerometer.samples`."""
+        hub torque), for the estimators: the compiled kernel
+        :func:`tire_env.core.sensing.sense_rows` on the normals drawn ahead."""
         n_out = g.n_out
-        real = not self._real.ideal
-        tn, rs = self._tire_noise, self._real_stream
+        real = self._real
         if self._sigma_int > 0.0 and n_out:
-            tn.reserve(rows, n_out)
-        if real:
-            rs.reserve(rows, (g.n_int if self._real.jitter_std else 0)
-                       + (n_out if self._real.vibration_density else 0))
-        y = np.empty((rows.size, n_out))
-        ang, om, length = np.empty_like(y), np.empty_like(y), np.empty_like(y)
-        p = g.pattern
-        ka.samples(rows, self._rec_arr, p.step, p.weights, p.lag, p.reach, g.decay_out,
-                   g.last_row, g.a_n, g.first_out, self._sched.m,
-                   self._sst, self._sc, tn.buf, tn.ptr, rs.buf, rs.ptr, y, ang, om, length)
+            self._tire_noise.reserve(rows, n_out)
+        if not real.ideal:
+            self._real_stream.reserve(rows, (g.n_int if real.jitter_std else 0)
+                                      + (n_out if real.vibration_density else 0))
+        ap, tp = self._accel_params, self._torque_params
+        a_std = ap.noise_std * self._noise_scale
+        t_std = tp.noise_std * self._noise_scale
+        if a_std > 0.0:
+            self._accel_noise.reserve(rows, n_out)
+        if t_std > 0.0:
+            self._torque_noise.reserve(rows, n_out)
         n_prev = n_prev[rows]
         t_out = self._sched.out_j[n_prev, :n_out] / self._sched.rate_int
-        enc_ang, enc_om = self._encoder(rows, t_out, ang, om, n_prev == 0)
-        rec = self._rec
-        zoh = g.zoh
-        accel = self._chassis(rows, rec["ax"][rows][:, zoh], n_out)
-        tau = self._torque(rows, rec["torque"][rows][:, zoh], n_out)
-        return t_out, y, enc_ang, enc_om, accel, tau
-
-    def _encoder(self, rows: np.ndarray, t: np.ndarray, ang: np.ndarray, om: np.ndarray,
-                 first: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Encoder.read per env (own sample times, own history; back-filled at reset)."""
-        res = self._res
-        if not self._real.ideal and self._real.eccentricity:  # Encoder._imperfect
-            ang = ang + self._real.eccentricity * np.sin(ang + self._real_c[3, rows][:, None])
-        c = np.floor(ang * (1.0 / res))
-        w = self._enc_w
-        hc, he = self._hist_c[rows], self._hist_e[rows]
-        la, lt = self._last_a[rows], self._last_t[rows]
-        if first.any():
-            pc, pe, pa, pt = back_fill(t[:, :1], ang[:, :1], om[:, :1], w, self._enc_rate, res)
-            f = first[:, None]
-            hc, he = np.where(f, pc, hc), np.where(f, pe, he)
-            la, lt = np.where(f, pa, la), np.where(f, pt, lt)
-        omega, hc, he = mt_speed(t, ang, c, lt, la, hc, he, res, self._enc_timer)
-        self._hist_c[rows], self._hist_e[rows] = hc, he
-        self._last_a[rows], self._last_t[rows] = ang[:, -1:], t[:, -1:]
-        return c * res, omega
-
-    def _chassis(self, rows: np.ndarray, ax: np.ndarray, k: int) -> np.ndarray:
-        """ChassisAccelerometer.measure per env."""
-        std = self._accel_params.noise_std * self._noise_scale
-        z = self._accel_noise.take(rows, k) if std > 0 else None
-        return read_acceleration(np.ascontiguousarray(ax), self._bias[rows],
-                                 np.zeros(rows.size), z, std, self._accel_params)
-
-    def _torque(self, rows: np.ndarray, tau: np.ndarray, k: int) -> np.ndarray:
-        """TorqueSensor.measure per env."""
-        std = self._torque_params.noise_std * self._noise_scale
-        z = self._torque_noise.take(rows, k) if std > 0 else None
-        return read_torque(np.ascontiguousarray(tau), z, std, self._torque_params)
+        out = np.empty((8, rows.size, n_out))
+        p = g.pattern
+        tn, rs, an, tq = (self._tire_noise, self._real_stream, self._accel_noise,
+                          self._torque_noise)
+        _sensing.sense_rows(
+            rows, self._rec_arr, p.step, p.weights, p.lag, p.reach, g.decay_out,
+            g.last_row, g.a_n, g.first_out, self._sched.m, self._sst, self._sc, tn.buf,
+            tn.ptr, rs.buf, rs.ptr, t_out, g.zoh, n_prev == 0,
+            0.0 if real.ideal else real.eccentricity, self._real_c[3], self._res,
+            self._enc_timer, self._enc_rate, self._hist_c, self._hist_e, self._enc_last,
+            self._bias, an.buf, an.ptr, a_std, ap.range, ap.resolution, tq.buf, tq.ptr,
+            tp.relative_error, t_std, tp.range, tp.resolution, *out)
+        return t_out, out[0], out[4], out[5], out[6], out[7]
