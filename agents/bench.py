@@ -199,21 +199,22 @@ def _sensor_cost(min_time: float) -> dict[str, float]:
     env.reset(seed=0)
     for _ in range(5):
         env.step(np.full((n, 1), 0.3, dtype=np.float32))
-    g = env._sched.groups[-1]
+    sensors = env.sensors
+    g = sensors.sched.groups[-1]
     p = g.pattern
     rows = np.arange(n)
     out = [np.empty((n, g.n_out)) for _ in range(4)]
-    tn, rs = env._tire_noise, env._real_stream
+    tn, rs = sensors.tire_noise, sensors.real_stream
 
     def sense() -> None:  # from the same state each time (copies of what it advances)
-        ka.samples(rows, env._rec_arr, p.step, p.weights, p.lag, p.reach, g.decay_out,
-                   g.last_row, g.a_n, g.first_out, env._sched.m, env._sst.copy(), env._sc,
+        ka.samples(rows, sensors.rec, p.step, p.weights, p.lag, p.reach, g.decay_out,
+                   g.last_row, g.a_n, g.first_out, sensors.sched.m, sensors.sst.copy(), sensors.sc,
                    tn.buf, np.zeros(n, np.int64), rs.buf, np.zeros(n, np.int64), *out)
 
     sense()
     k, dt = _timed_loop(sense, 5, min_time)
     kernel_us = dt / k / n * 1e6
-    real = env._real
+    real = sensors.real
     normals = 3 * g.n_out + (0 if real.ideal else (g.n_int if real.jitter_std else 0)
                              + (g.n_out if real.vibration_density else 0))
     gen = np.random.default_rng(0)

@@ -350,19 +350,20 @@ def test_threads_work_in_a_forked_child(monkeypatch) -> None:
 def test_noise_drawn_ahead_stays_within_its_budget() -> None:
     """Every noise stream of the batch (the paper sensor's error sources included, which
     draw the most per step) shares the budget, and memory_bytes counts them all."""
-    from tire_env.envs import vector_sensors
+    from tire_env.envs import sensor_rows
 
     env = make_vec("tire_env/ABS-v0", 2048)
-    assert not env._real.ideal
-    streams = [env._tire_noise, env._accel_noise, env._torque_noise, env._real_stream]
+    assert not env.sensors.real.ideal
+    streams = [env.sensors.tire_noise, env.sensors.accel_noise, env.sensors.torque_noise,
+               env.sensors.real_stream]
     noise = sum(s.nbytes for s in streams)
-    assert noise <= vector_sensors._NOISE_BYTES
+    assert noise <= sensor_rows._NOISE_BYTES
     # the share: steps ∝ 1/√(draws per step), so the stream that draws most per step holds
     # the most numbers but the fewest steps
-    n_int, n_out = env._sched.max_samples()
+    n_int, n_out = env.sensors.sched.max_samples()
     steps = [s.buf.shape[1] / c for s, c in zip(
         streams, [n_out] * 3 + [n_int + n_out], strict=True)]
-    assert all(env._real_stream.nbytes > s.nbytes for s in streams[:3])
+    assert all(env.sensors.real_stream.nbytes > s.nbytes for s in streams[:3])
     assert steps[3] < steps[0] == steps[1] == steps[2]
     assert steps[0] / steps[3] == pytest.approx(((n_int + n_out) / n_out) ** 0.5, rel=0.15)
     assert env.memory_bytes() == noise + env.pipeline.tracker.nbytes

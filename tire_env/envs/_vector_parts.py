@@ -252,6 +252,7 @@ class _Schedule:
             table[i, :len(o)] = o
         self.group_of = np.asarray(gids, dtype=np.int64)
         self.out_j = table
+        self.t_out = table / self.rate_int  # the output samples' times [s]
 
     def lookup(self, n: np.ndarray) -> np.ndarray:
         """Group index of each step index."""
@@ -294,6 +295,11 @@ class _Stream:
     def reserve(self, rows: np.ndarray, count: int) -> None:
         """Make the next ``count`` values of each row's generator ready in ``buf`` from
         ``ptr`` on (a kernel reads them there and advances ``ptr``)."""
+        if rows.size == 1:  # one wheel: Python numbers, without numpy's overhead
+            i = int(rows[0])
+            if int(self.ptr[i]) + count > int(self.fill[i]):
+                self._refill(rows, count)
+            return
         short = rows[self.ptr[rows] + count > self.fill[rows]]
         if short.size:
             self._refill(short, count)

@@ -32,6 +32,7 @@ from estimators.pipeline import (
 )
 from tire_env.envs.faults import FaultInjector, FaultSpec
 from tire_env.params import GRAVITY, VehicleParams
+from tire_env.sensors.accelerometer import TireSamples
 from tire_env.sensors.encoder import Encoder
 from tire_env.sensors.intelligent_tire import IntelligentTire, default_accelerometer
 from tire_env.sensors.realism import get_realism, texture_of
@@ -53,6 +54,8 @@ OMEGA_NOISE_STD = 0.004
 M/T speed over one sample is the mean over it, i.e. ω half a sample late — modelled in
 the filter (``omega_lag``); what remains is the edge-timer jitter and the curvature of
 ω within a sample."""
+
+_ROW0 = np.zeros(1, dtype=np.int64)  # the one wheel's row of the sensor rows
 
 STANDSTILL_HOLD = 0.5
 """Seconds of chassis-accelerometer samples the filter averages for its offset before an
@@ -114,7 +117,8 @@ class Sensing:
         self.all_axes = bool(all_axes)
         self.realism = get_realism(realism)
         self._texture_surface: Any = None  # the surface whose texture the sensor has
-        self.last_samples: Any = None  # the in-tire samples of the last control step
+        self._samples: Any = None  # the in-tire samples of the last control step
+        self._pending: Any = None  # ... as the sensor rows' readings, until asked for
         self._states: list[tuple[float, ...]] = []
         self.injector: FaultInjector | None = None
         if not estimate:
@@ -166,6 +170,17 @@ class Sensing:
                                "load_transfer_gain": vehicle.load_transfer_gain}
                               if self.multibody else {})),
             self.load_net)
+        # the quasi-static world's wheel on the circumferential axis (what the envs run):
+        # the sensors as one row of the arrays the vector env senses its N wheels on; the
+        # half car (its chassis accelerometer reads the tilted body) and the three-axis
+        # samples keep the sensor objects (:mod:`tire_env.sensors`), same numbers
+        self._rows: Any = None
+        if not self.multibody and not self.all_axes:
+            from tire_env.envs.sensor_rows import SensorRows
+
+            self._substeps = round(self.k / (self.rate * self.dt))
+            self._rows = SensorRows(1, self, self._substeps)
+            self._step_index = np.zeros(1, dtype=np.int64)
         if faults:
             self.injector = FaultInjector(faults, sample_rate_hz=sensor_rate_hz,
                                           encoder_resolution=2.0 * math.pi / ENCODER_COUNTS,
@@ -180,15 +195,22 @@ class Sensing:
         gens = [np.random.default_rng(int(s)) for s in seeds]
         if self.injector is not None:  # drawn after the sensors': same noise as without
             self.injector.reset(np.random.default_rng(int(rng.integers(0, 2**63 - 1))))
-        enc = Encoder(ENCODER_COUNTS, sample_rate_hz=self.rate, omega_window=1.0 / self.rate)
-        self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc, rng=gens[0],
-                                    noise_draw="output",
-                                    axes="all" if self.all_axes else "circumferential",
-                                    realism=self.realism)
         self._texture_surface = None
-        self.chassis = ChassisAccelerometer(self.accel_params, rng=gens[1], scale=self.noise)
-        self.chassis.reset()
-        self.torque = TorqueSensor(self.torque_params, rng=gens[2], scale=self.noise)
+        if self._rows is not None:
+            self._rows.reset(_ROW0, [gens[:3]])
+            self._step_index[0] = 0
+            self.tire = self.chassis = self.torque = None
+        else:
+            enc = Encoder(ENCODER_COUNTS, sample_rate_hz=self.rate,
+                          omega_window=1.0 / self.rate)
+            self.tire = IntelligentTire(self.vehicle, self.tire_spec, encoder=enc,
+                                        rng=gens[0], noise_draw="output",
+                                        axes="all" if self.all_axes else "circumferential",
+                                        realism=self.realism)
+            self.chassis = ChassisAccelerometer(self.accel_params, rng=gens[1],
+                                                scale=self.noise)
+            self.chassis.reset()
+            self.torque = TorqueSensor(self.torque_params, rng=gens[2], scale=self.noise)
         self.gnss = GnssSpeed(GnssParams(), rng=gens[3], scale=self.noise) \
             if self.use_gnss else None
         s, o = world.state, world.outputs
@@ -255,6 +277,8 @@ class Sensing:
             return dict(OFF_ESTIMATE)
         st = np.array(self._states, dtype=float)
         self._last = tuple(st[-1].tolist())
+        if self._rows is not None:
+            return self._end_rows(st, world)
         if world is not None and self.tire.constants is not None \
                 and self.realism.vibration_density:
             surface = world.surface
@@ -285,9 +309,58 @@ class Sensing:
         if self.injector is not None:
             step = self.injector.apply(step)
         est = self.pipeline.update(step)
-        self.last_samples = samples
-        return {k: (float(v) if isinstance(v, float) and math.isfinite(v) else v)
-                for k, v in est.items()}
+        self._samples = samples
+        return dict(est)
+
+    def _end_rows(self, st: np.ndarray, world: Any) -> dict[str, Any]:
+        """:meth:`end_step` on the sensor rows (one wheel): the compiled sensor step
+        :func:`tire_env.core.sensing.sense_rows`, then the estimators."""
+        rows = self._rows
+        if st.shape[0] != self._substeps + 1:
+            raise RuntimeError(f"a control step of {st.shape[0] - 1} physics steps; the "
+                               f"sensors were made for {self._substeps}")
+        n = self._step_index
+        sched = rows.sched
+        if int(n[0]) >= len(sched.group_of):
+            sched.lookup(n)
+        g = sched.groups[int(sched.group_of[n[0]])]
+        texture = None
+        if not rows.real.ideal and rows.real.vibration_density:
+            if world is not None and world.surface is not self._texture_surface:
+                self._texture_surface = world.surface
+                self._texture = texture_of(world.surface)
+            texture = self._texture
+        rows.begin(n, texture)
+        rows.rec[:, 0, :] = st.T[1:6]
+        t_out, y, true_angle, true_omega, length, enc_angle, enc_omega, accel, tau = \
+            rows.sense(_ROW0, g, n)[:, 0]
+        n[0] += 1
+        gnss = None
+        if self.gnss:
+            gnss = self.gnss.measure(t_out, np.interp(t_out, st[:, 0], st[:, 6]))
+        step = StepSamples(t=t_out, circumferential=y, encoder_angle=enc_angle,
+                           encoder_omega=enc_omega, accel=accel, torque=tau, gnss=gnss)
+        if self.injector is not None:
+            step = self.injector.apply(step)
+        est = self.pipeline.update(step)
+        self._pending = (t_out, y, enc_angle, enc_omega, length, true_angle, true_omega,
+                         st[:, 7], g)
+        return dict(est)
+
+    @property
+    def last_samples(self) -> Any:
+        """The in-tire samples of the last control step (a
+        :class:`~tire_env.sensors.TireSamples`; None before the first)."""
+        if self._pending is not None:
+            t_out, y, enc_angle, enc_omega, length, true_angle, true_omega, fz, g = \
+                self._pending
+            self._pending = None
+            self._samples = TireSamples(
+                t=t_out, radial=None, circumferential=y, lateral=None,
+                encoder_angle=enc_angle, encoder_omega=enc_omega, true_contact_length=length,
+                true_angle=true_angle, true_omega=true_omega,
+                true_normal_load=(fz @ g.lin)[g.first_out::self._rows.sched.m])
+        return self._samples
 
     def active_faults(self, t: float) -> tuple[str, ...]:
         """Kinds of the faults injected at time ``t`` (the truth; () without faults)."""

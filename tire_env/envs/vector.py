@@ -64,7 +64,7 @@ vector ``info`` (dict of arrays) and must return N rewards — a function writte
 numpy operations serves both envs.
 
 Memory: besides the per-env generators and state, the noise drawn ahead (at most
-``vector_sensors._NOISE_BYTES``, all streams together), the sensing stages' temporaries
+``sensor_rows._NOISE_BYTES``, all streams together), the sensing stages' temporaries
 (a large batch is sensed in slices of ``vector_sensors._SENSE_ROWS`` wheels) and the sample
 buffers of the revolution tracking, which hold each wheel's samples since its last
 revolution window (up to 10 s of samples for a wheel that does not turn: as the single
@@ -737,7 +737,7 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
         """Bytes held by the batch's big buffers (noise drawn ahead, sample pool)."""
         total = 0
         if self.estimate:
-            total += sum(s.nbytes for s in self._streams)
+            total += sum(s.nbytes for s in self.sensors.streams)
             total += self.pipeline.tracker.nbytes
         return total
 
