@@ -422,7 +422,8 @@ def test_the_standstill_offset_is_noise_alone_on_a_flat_road_at_rest_and_rolling
                    observation="estimated")
     for options in (None, {"initial_speed": 5.0}):  # at rest, and cruising at 18 km/h
         env.reset(seed=3, options=options)
-        sigma = env.unwrapped.sensing.chassis.noise_std
+        sens = env.unwrapped.sensing
+        sigma = sens.accel_params.noise_std * sens.noise
         n = round(STANDSTILL_HOLD * env.unwrapped.sensing.rate)
         offset = env.unwrapped.sensing.pipeline.accel_offset
         assert 0.0 < abs(offset) < 5 * sigma / math.sqrt(n), (options, offset)

@@ -90,7 +90,8 @@ def encoder_row(t: np.ndarray, true_angle: np.ndarray, true_omega0: float, first
 
 
 @njit
-def sense_rows(rows: np.ndarray, rec: np.ndarray, step: np.ndarray, weights: np.ndarray,
+def sense_rows(rows: np.ndarray, rec: np.ndarray, chassis_in: np.ndarray, step: np.ndarray,
+               weights: np.ndarray,
                lag: np.ndarray, reach: np.ndarray, decay_out: np.ndarray,
                last_row: np.ndarray, a_n: float, first_out: int, m: int, st: np.ndarray,
                c: np.ndarray, tn: np.ndarray, tn_ptr: np.ndarray, rs: np.ndarray,
@@ -106,7 +107,9 @@ def sense_rows(rows: np.ndarray, rec: np.ndarray, step: np.ndarray, weights: np.
     """The sensor readings of one control step of the wheels ``rows`` (R,) of a batch.
 
     ``rec`` (5, N, k+1) holds each wheel's recorded angle, ω, contact half-length, hub
-    acceleration and wheel torque at the step's physics states; the pattern, filter and
+    acceleration and wheel torque at the step's physics states, ``chassis_in`` (N, k+1)
+    what the chassis accelerometer senses there (the hub's a_x on the single-wheel
+    world, the tilted body's specific force on the half car); the pattern, filter and
     state arguments up to ``rs_ptr`` are :func:`tire_env.core.accelerometer.samples`'s.
     ``t_out`` (R, n) are the output sample times, ``zoh`` (n,) the physics state each
     one reads (zero-order hold), ``first`` (R,) whether it is the episode's first step
@@ -134,7 +137,7 @@ def sense_rows(rows: np.ndarray, rec: np.ndarray, step: np.ndarray, weights: np.
         pa, pt = an_ptr[i], tq_ptr[i]
         gain = 1.0 + torque_error
         for j in range(n):
-            v = rec[3, i, zoh[j]] + bias[i] + 0.0  # (+ the injected bias: none here)
+            v = chassis_in[i, zoh[j]] + bias[i] + 0.0  # (+ the injected bias: none here)
             if accel_std > 0.0:
                 v = v + (0.0 + accel_std * an[i, pa + j])
             accel[r, j] = saturate_quantise(v, accel_range, accel_res)

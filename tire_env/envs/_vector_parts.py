@@ -5,6 +5,7 @@ schedule by step index (:class:`_Schedule`), the per-env noise drawn ahead in bl
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -215,35 +216,20 @@ class _Schedule:
         for n in range(n0, n_to):
             ts = self._times(n)
             j = tire.clock.take(float(ts[0]), float(ts[-1]))
-            n_int = len(j)
-            if n_int == 0 or n_int > _SMALL_N:
-                raise ValueError(
-                    f"the vector env needs 1 to {_SMALL_N} internal accelerometer samples per "
-                    f"control step, got {n_int}: lower sensor_rate_hz or raise control_rate_hz")
-            d = ts[1:] - ts[:-1]
-            (h_phi, h_w), lin, dif = tire._interp(ts, j, float(d.min()), float(d.max()))
-            first_out = int(-j[0] % self.m)
+            first_out = int(-j[0] % self.m) if len(j) else 0
             out_j = j[first_out::self.m]
-            n_out = len(out_j)
-            if n == 0:
+            if n == 0 and len(j):
                 self._j0 = int(j[0])
-            if self.first_lag is None and n_out:
+            if self.first_lag is None and len(out_j):
                 self.first_lag = int(out_j[0]) - self._j0
-            tire._filter(np.zeros((3, n_int)), first_out, n_out)
-            mats = tire._mats.get((n_int, first_out))
-            if mats is None:  # pragma: no cover - the single env's cache holds 64 keys
-                raise RuntimeError("sensor filter cache overflow")
-            t_out = tire.clock.times(out_j)
-            zoh = np.clip(np.ceil((t_out - ts[0]) / self.dt - 1e-9).astype(int), 1, self.k)
-            key = (n_int, first_out, n_out, id(h_phi), id(mats[0]), zoh.tobytes())
+            group = self._group(ts, j, self.k)
+            key = (group.n_int, first_out, group.n_out, id(group.h_phi), id(group.mat_t),
+                   group.zoh.tobytes())
             gid = self._keys.get(key)
             if gid is None:
                 gid = len(self.groups)
                 self._keys[key] = gid
-                self.groups.append(_Group(n_int, first_out, n_out, h_phi, h_w, lin, dif,
-                                          mats[0], mats[1], mats[2], zoh,
-                                          pattern(h_phi, h_w, lin, dif, mats[0]),
-                                          tire._a ** n_int))
+                self.groups.append(group)
             gids.append(gid)
             outs.append(out_j)
         width = max(len(o) for o in outs)
@@ -253,6 +239,46 @@ class _Schedule:
         self.group_of = np.asarray(gids, dtype=np.int64)
         self.out_j = table
         self.t_out = table / self.rate_int  # the output samples' times [s]
+
+    def _group(self, ts: np.ndarray, j: np.ndarray, k: int) -> _Group:
+        """The :class:`_Group` of a step of ``k`` physics steps at state times ``ts`` whose
+        internal samples are ``j``."""
+        tire = self._tire
+        n_int = len(j)
+        if n_int == 0 or n_int > _SMALL_N:
+            raise ValueError(
+                f"the sensor rows need 1 to {_SMALL_N} internal accelerometer samples per "
+                f"control step, got {n_int}: lower sensor_rate_hz or raise control_rate_hz")
+        d = ts[1:] - ts[:-1]
+        (h_phi, h_w), lin, dif = tire._interp(ts, j, float(d.min()), float(d.max()))
+        first_out = int(-j[0] % self.m)
+        out_j = j[first_out::self.m]
+        n_out = len(out_j)
+        tire._filter(np.zeros((3, n_int)), first_out, n_out)
+        mats = tire._mats.get((n_int, first_out))
+        if mats is None:  # pragma: no cover - the single env's cache holds 64 keys
+            raise RuntimeError("sensor filter cache overflow")
+        t_out = tire.clock.times(out_j)
+        zoh = np.clip(np.ceil((t_out - ts[0]) / self.dt - 1e-9).astype(int), 1, k)
+        return _Group(n_int, first_out, n_out, h_phi, h_w, lin, dif, mats[0], mats[1],
+                      mats[2], zoh, pattern(h_phi, h_w, lin, dif, mats[0]), tire._a ** n_int)
+
+    def partial(self, n: int, k: int) -> tuple[_Group, np.ndarray]:
+        """The group and output times of step ``n`` cut short after ``k`` of its physics
+        steps (an episode that ends within a step: the multibody ABS stop), as the sensor
+        objects sample it: the samples up to the k-th state's time."""
+        ts = self._times(n)[:k + 1]
+        clock = self._tire.clock
+        saved = clock._next
+        # where the clock stands after step n − 1 (its last sample is at or before ts[0])
+        clock._next = None if n == 0 else \
+            math.floor((float(ts[0]) - clock.offset) * clock.rate_hz + 1e-7) + 1
+        try:
+            j = clock.take(float(ts[0]), float(ts[-1]))
+            group = self._group(ts, j, k)
+        finally:
+            clock._next = saved
+        return group, clock.times(j[group.first_out::self.m])
 
     def lookup(self, n: np.ndarray) -> np.ndarray:
         """Group index of each step index."""

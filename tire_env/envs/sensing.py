@@ -170,17 +170,22 @@ class Sensing:
                                "load_transfer_gain": vehicle.load_transfer_gain}
                               if self.multibody else {})),
             self.load_net)
-        # the quasi-static world's wheel on the circumferential axis (what the envs run):
         # the sensors as one row of the arrays the vector env senses its N wheels on; the
-        # half car (its chassis accelerometer reads the tilted body) and the three-axis
-        # samples keep the sensor objects (:mod:`tire_env.sensors`), same numbers
+        # three-axis samples, and control steps too long for the rows' patterns (over
+        # MAX_ROW_SAMPLES internal samples), keep the sensor objects
+        # (:mod:`tire_env.sensors`), with the same circumferential numbers
         self._rows: Any = None
-        if not self.multibody and not self.all_axes:
-            from tire_env.envs.sensor_rows import SensorRows
+        if not self.all_axes:
+            from tire_env.envs.sensor_rows import MAX_ROW_SAMPLES, SensorRows
 
             self._substeps = round(self.k / (self.rate * self.dt))
-            self._rows = SensorRows(1, self, self._substeps)
-            self._step_index = np.zeros(1, dtype=np.int64)
+            try:
+                rows = SensorRows(1, self, self._substeps)
+            except ValueError:  # (more internal samples a step than the rows take)
+                rows = None
+            if rows is not None and rows.sched.max_samples()[0] < MAX_ROW_SAMPLES:
+                self._rows = rows
+                self._step_index = np.zeros(1, dtype=np.int64)
         if faults:
             self.injector = FaultInjector(faults, sample_rate_hz=sensor_rate_hz,
                                           encoder_resolution=2.0 * math.pi / ENCODER_COUNTS,
@@ -196,6 +201,7 @@ class Sensing:
         if self.injector is not None:  # drawn after the sensors': same noise as without
             self.injector.reset(np.random.default_rng(int(rng.integers(0, 2**63 - 1))))
         self._texture_surface = None
+        self._texture = 1.0  # (the sensor object's until the surface is known)
         if self._rows is not None:
             self._rows.reset(_ROW0, [gens[:3]])
             self._step_index[0] = 0
@@ -243,7 +249,7 @@ class Sensing:
         f0, pitch0 = world.chassis_accelerometer()
         n = max(1, round(STANDSTILL_HOLD * self.rate))
         hold = ChassisAccelerometer(self.accel_params, rng=rng.spawn(1)[0], scale=self.noise)
-        hold.bias = self.chassis.bias
+        hold.bias = float(self._rows.bias[0]) if self._rows is not None else self.chassis.bias
         return standstill_offset(level_acceleration(hold.measure(np.full(n, f0)),
                                                     np.full(n, pitch0)))
 
@@ -316,14 +322,15 @@ class Sensing:
         """:meth:`end_step` on the sensor rows (one wheel): the compiled sensor step
         :func:`tire_env.core.sensing.sense_rows`, then the estimators."""
         rows = self._rows
-        if st.shape[0] != self._substeps + 1:
-            raise RuntimeError(f"a control step of {st.shape[0] - 1} physics steps; the "
-                               f"sensors were made for {self._substeps}")
         n = self._step_index
         sched = rows.sched
-        if int(n[0]) >= len(sched.group_of):
-            sched.lookup(n)
-        g = sched.groups[int(sched.group_of[n[0]])]
+        t_out = None
+        if st.shape[0] != self._substeps + 1:  # an episode's end within the step
+            g, t_out = sched.partial(int(n[0]), st.shape[0] - 1)
+        else:
+            if int(n[0]) >= len(sched.group_of):
+                sched.lookup(n)
+            g = sched.groups[int(sched.group_of[n[0]])]
         texture = None
         if not rows.real.ideal and rows.real.vibration_density:
             if world is not None and world.surface is not self._texture_surface:
@@ -331,9 +338,17 @@ class Sensing:
                 self._texture = texture_of(world.surface)
             texture = self._texture
         rows.begin(n, texture)
-        rows.rec[:, 0, :] = st.T[1:6]
+        rows.rec[:, 0, :st.shape[0]] = st.T[1:6]
+        # the half car's accelerometer is on the chassis: it reads the specific force
+        # along its tilted axis, levelled with the ride-height pitch (level_acceleration)
+        body = None
+        if self.multibody:
+            body = np.zeros((1, self._substeps + 1))
+            body[0, :st.shape[0]] = st[:, 8]
         t_out, y, true_angle, true_omega, length, enc_angle, enc_omega, accel, tau = \
-            rows.sense(_ROW0, g, n)[:, 0]
+            rows.sense(_ROW0, g, n, body, t_out)[:, 0]
+        if self.multibody:
+            accel = level_acceleration(accel, st[g.zoh, 9])
         n[0] += 1
         gnss = None
         if self.gnss:

@@ -26,6 +26,7 @@ import numpy as np
 from tire_env.core import accelerometer as ka
 from tire_env.core import sensing as _sensing
 from tire_env.envs._vector_parts import _Group, _Schedule, _Stream
+from tire_env.sensors.intelligent_tire import _SMALL_N
 from tire_env.sensors.realism import (
     Constants,
     draw_constants,
@@ -34,6 +35,9 @@ from tire_env.sensors.realism import (
     tire_vibration_factor,
 )
 
+MAX_ROW_SAMPLES = _SMALL_N
+"""Most internal accelerometer samples a control step of the rows may hold (the sample
+pattern's matrices; the single env keeps the sensor objects beyond)."""
 _NOISE_BLOCK = 64  # control steps of noise drawn ahead per refill (at most)
 _NOISE_BYTES = 32 * 2**20  # budget of the noise drawn ahead, all wheels together
 
@@ -164,9 +168,14 @@ class SensorRows:
         self.accel_noise.ensure(g.n_out)
         self.torque_noise.ensure(g.n_out)
 
-    def sense(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray) -> np.ndarray:
+    def sense(self, rows: np.ndarray, g: _Group, n_prev: np.ndarray,
+              chassis_in: np.ndarray | None = None, t_out: np.ndarray | None = None
+              ) -> np.ndarray:
         """The sensor readings of the step of the wheels ``rows`` (R,), all of group ``g``
-        (``n_prev`` (R,) their step indices): (9, R, n) — the output times, the in-tire
+        (``n_prev`` (R,) their step indices; ``chassis_in`` (N, k+1) what the chassis
+        accelerometer senses at the physics states, by default the hub's a_x of
+        :attr:`rec`; ``t_out`` the output times where they are not the schedule's, a
+        step cut short): (9, R, n) — the output times, the in-tire
         accelerometer's circumferential ADC reading, the true angle, speed and contact
         length at the samples, the encoder's angle and speed, the chassis acceleration
         and the torque readings (:func:`tire_env.core.sensing.sense_rows`)."""
@@ -182,7 +191,9 @@ class SensorRows:
         if self._torque_std > 0.0:
             self.torque_noise.reserve(rows, n_out)
         out = np.empty((9, rows.size, n_out))
-        if rows.size == 1:
+        if t_out is not None:
+            out[0] = t_out
+        elif rows.size == 1:
             out[0, 0] = self.sched.t_out[int(n_prev[0]), :n_out]
         else:
             out[0] = self.sched.t_out[n_prev, :n_out]
@@ -190,9 +201,9 @@ class SensorRows:
         ap, tp = self.accel_params, self.torque_params
         tn, rs, an, tq = self.tire_noise, self.real_stream, self.accel_noise, self.torque_noise
         _sensing.sense_rows(
-            rows, self.rec, p.step, p.weights, p.lag, p.reach, g.decay_out, g.last_row,
-            g.a_n, g.first_out, self.sched.m, self.sst, self.sc, tn.buf, tn.ptr, rs.buf,
-            rs.ptr, out[0], g.zoh, n_prev == 0, 0.0 if real.ideal else real.eccentricity,
+            rows, self.rec, self.rec[3] if chassis_in is None else chassis_in, p.step,
+            p.weights, p.lag, p.reach, g.decay_out, g.last_row, g.a_n, g.first_out,
+            self.sched.m, self.sst, self.sc, tn.buf, tn.ptr, rs.buf, rs.ptr, out[0], g.zoh, n_prev == 0, 0.0 if real.ideal else real.eccentricity,
             self.real_c[3], self._res, self._enc_timer, self._enc_rate, self._hist_c,
             self._hist_e, self._enc_last, self.bias, an.buf, an.ptr, self._accel_std,
             ap.range, ap.resolution, tq.buf, tq.ptr, tp.relative_error, self._torque_std,
