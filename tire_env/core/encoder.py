@@ -67,24 +67,34 @@ def mt_speed_rows(t: np.ndarray, ang: np.ndarray, c: np.ndarray, last_t: np.ndar
 
 
 @njit
-def read_row(t: np.ndarray, true_angle: np.ndarray, eccentricity: float, phase: float,
-             res: float, timer: float, last_t: float, last_a: float, hist_c: np.ndarray,
-             hist_e: np.ndarray, read_angle: np.ndarray, counts: np.ndarray,
-             angle: np.ndarray, omega: np.ndarray) -> None:
-    """One wheel's encoder reading of its true angles (n,) at times ``t`` (n,): the angle
-    the code wheel shows (φ + A·sin(φ + φ₀) off-centre, else φ; into ``read_angle``), its
-    count (``counts``, int64) and quantised angle (``angle``), and the M/T speed
-    (:func:`mt_speed_row`, the histories advanced in place; ``last_t``/``last_a`` the
-    previous sample's time and read angle)."""
-    n = t.shape[0]
-    c = np.empty(n)
+def read_angles(true_angle: np.ndarray, eccentricity: float, phase: float, res: float,
+                read_angle: np.ndarray, counts: np.ndarray, angle: np.ndarray) -> None:
+    """The angles (n,) the code wheel shows at true angles ``true_angle`` (φ + A·sin(φ + φ₀)
+    off-centre, else φ; into ``read_angle``), their counts (``counts``, as floats) and
+    quantised angles (``angle``)."""
     inv = 1.0 / res
-    for i in range(n):
+    for i in range(true_angle.shape[0]):
         a = true_angle[i]
         if eccentricity != 0.0:
             a = a + eccentricity * math.sin(a + phase)
         read_angle[i] = a
-        c[i] = math.floor(a * inv)
+        c = math.floor(a * inv)
+        counts[i] = c
+        angle[i] = c * res
+
+
+@njit
+def read_row(t: np.ndarray, true_angle: np.ndarray, eccentricity: float, phase: float,
+             res: float, timer: float, last_t: float, last_a: float, hist_c: np.ndarray,
+             hist_e: np.ndarray, read_angle: np.ndarray, counts: np.ndarray,
+             angle: np.ndarray, omega: np.ndarray) -> None:
+    """One wheel's encoder reading of its true angles (n,) at times ``t`` (n,): the read
+    angle, count (``counts``, int64) and quantised angle of :func:`read_angles`, and the
+    M/T speed (:func:`mt_speed_row`, the histories advanced in place; ``last_t``/``last_a``
+    the previous sample's time and read angle)."""
+    n = t.shape[0]
+    c = np.empty(n)
+    read_angles(true_angle, eccentricity, phase, res, read_angle, c, angle)
+    for i in range(n):
         counts[i] = np.int64(c[i])
-        angle[i] = c[i] * res
     mt_speed_row(t, read_angle, c, last_t, last_a, hist_c, hist_e, res, timer, omega)

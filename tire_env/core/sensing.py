@@ -27,7 +27,7 @@ import numpy as np
 
 from tire_env.core import accelerometer as _accel
 from tire_env.core._jit import njit
-from tire_env.core.encoder import mt_speed_row
+from tire_env.core.encoder import mt_speed_row, read_angles
 from tire_env.core.readings import saturate_quantise
 
 
@@ -61,8 +61,8 @@ def encoder_row(t: np.ndarray, true_angle: np.ndarray, true_omega0: float, first
                 read_angle: np.ndarray, counts: np.ndarray, angle: np.ndarray,
                 omega: np.ndarray) -> None:
     """One wheel's encoder reading of its true angles (n,) at times ``t`` (n,): the angle
-    the code wheel shows (φ + A·sin(φ + φ₀) off-centre; into ``read_angle``), its count
-    (``counts``) and quantised angle (``angle``), and the M/T speed (``omega``).
+    the code wheel shows, its count (as a float) and quantised angle
+    (:func:`tire_env.core.encoder.read_angles`), and the M/T speed (``omega``).
 
     ``hist_c``/``hist_e`` (w,) are the counts and edge times of the last w samples and
     ``last`` (2,) the read angle and time of the sample before these, all advanced in
@@ -72,15 +72,7 @@ def encoder_row(t: np.ndarray, true_angle: np.ndarray, true_omega0: float, first
     n = t.shape[0]
     if n == 0:
         return
-    inv = 1.0 / res
-    for i in range(n):
-        a = true_angle[i]
-        if eccentricity != 0.0:
-            a = a + eccentricity * math.sin(a + phase)
-        read_angle[i] = a
-        c = math.floor(a * inv)
-        counts[i] = c
-        angle[i] = c * res
+    read_angles(true_angle, eccentricity, phase, res, read_angle, counts, angle)
     if first:
         last[0], last[1] = back_fill_row(t[0], read_angle[0], true_omega0, rate, res,
                                          hist_c, hist_e)
