@@ -197,6 +197,7 @@ class _Schedule:
         self._t = _accumulated(dt, 0)
         self.groups: list[_Group] = []
         self._keys: dict[tuple, int] = {}
+        self._built: dict[tuple, _Group] = {}  # every group built, by key (partial steps too)
         self.group_of = np.zeros(0, dtype=np.int64)
         self.out_j = np.zeros((0, 1), dtype=np.int64)
         self.first_lag: int | None = None  # internal samples from the start to output 0
@@ -222,9 +223,7 @@ class _Schedule:
                 self._j0 = int(j[0])
             if self.first_lag is None and len(out_j):
                 self.first_lag = int(out_j[0]) - self._j0
-            group = self._group(ts, j, self.k)
-            key = (group.n_int, first_out, group.n_out, id(group.h_phi), id(group.mat_t),
-                   group.zoh.tobytes())
+            key, group = self._group(ts, j, self.k)
             gid = self._keys.get(key)
             if gid is None:
                 gid = len(self.groups)
@@ -240,9 +239,10 @@ class _Schedule:
         self.out_j = table
         self.t_out = table / self.rate_int  # the output samples' times [s]
 
-    def _group(self, ts: np.ndarray, j: np.ndarray, k: int) -> _Group:
+    def _group(self, ts: np.ndarray, j: np.ndarray, k: int) -> tuple[tuple, _Group]:
         """The :class:`_Group` of a step of ``k`` physics steps at state times ``ts`` whose
-        internal samples are ``j``."""
+        internal samples are ``j``, with its key (steps of one key share the group: it is
+        built once)."""
         tire = self._tire
         n_int = len(j)
         if n_int == 0 or n_int > _SMALL_N:
@@ -254,14 +254,21 @@ class _Schedule:
         first_out = int(-j[0] % self.m)
         out_j = j[first_out::self.m]
         n_out = len(out_j)
-        tire._filter(np.zeros((3, n_int)), first_out, n_out)
         mats = tire._mats.get((n_int, first_out))
+        if mats is None:  # (the template's filter builds and caches them)
+            tire._filter(np.zeros((3, n_int)), first_out, n_out)
+            mats = tire._mats.get((n_int, first_out))
         if mats is None:  # pragma: no cover - the single env's cache holds 64 keys
             raise RuntimeError("sensor filter cache overflow")
         t_out = tire.clock.times(out_j)
         zoh = np.clip(np.ceil((t_out - ts[0]) / self.dt - 1e-9).astype(int), 1, k)
-        return _Group(n_int, first_out, n_out, h_phi, h_w, lin, dif, mats[0], mats[1],
-                      mats[2], zoh, pattern(h_phi, h_w, lin, dif, mats[0]), tire._a ** n_int)
+        key = (n_int, first_out, n_out, id(h_phi), id(mats[0]), zoh.tobytes())
+        group = self._built.get(key)
+        if group is None:  # (the matrices are the template's cached ones: their ids hold)
+            group = self._built[key] = _Group(
+                n_int, first_out, n_out, h_phi, h_w, lin, dif, mats[0], mats[1], mats[2], zoh,
+                pattern(h_phi, h_w, lin, dif, mats[0]), tire._a ** n_int)
+        return key, group
 
     def partial(self, n: int, k: int) -> tuple[_Group, np.ndarray]:
         """The group and output times of step ``n`` cut short after ``k`` of its physics
@@ -275,7 +282,7 @@ class _Schedule:
             math.floor((float(ts[0]) - clock.offset) * clock.rate_hz + 1e-7) + 1
         try:
             j = clock.take(float(ts[0]), float(ts[-1]))
-            group = self._group(ts, j, k)
+            group = self._group(ts, j, k)[1]
         finally:
             clock._next = saved
         return group, clock.times(j[group.first_out::self.m])
