@@ -1,10 +1,13 @@
 """The env's sensors and estimators: physics states of a control step in, estimates out.
 
 Per control step the env records the K physics-step states; :class:`Sensing` turns them
-into the samples the real car would have — the in-tire accelerometer and encoder
-(:class:`~tire_env.sensors.IntelligentTire`), the chassis accelerometer, the torque
-sensor and optionally GNSS — and feeds them to the
-:class:`~estimators.pipeline.EstimatorPipeline`. With ``estimate=False`` (observation
+into the samples the real car would have — the in-tire accelerometer and encoder, the
+chassis accelerometer, the torque sensor and optionally GNSS — and feeds them to the
+:class:`~estimators.pipeline.EstimatorPipeline`. The first four are one row of
+:class:`~tire_env.envs.sensor_rows.SensorRows`, the arrays the vector env senses its N
+wheels on (one compiled call a step); the three-axis samples (``all_axes=True``) take the
+sensor objects of :mod:`tire_env.sensors` (:class:`~tire_env.sensors.IntelligentTire`,
+:class:`~tire_env.sensors.vehicle.ChassisAccelerometer`, ...), with the same numbers. With ``estimate=False`` (observation
 "true") the sensors and estimators are skipped entirely.
 
 All randomness comes from generators spawned from the env's ``np_random`` at reset.
