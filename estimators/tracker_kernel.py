@@ -67,7 +67,7 @@ def _get(data: np.ndarray, table: np.ndarray, start: np.ndarray, i: int, j: int,
          ) -> float:
     """Channel c of buffered sample j of row i."""
     p = start[i] + j
-    return data[c, table[i, p // CHUNK], p % CHUNK]
+    return data[table[i, p // CHUNK], c, p % CHUNK]
 
 
 @njit
@@ -170,10 +170,10 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
                 n_chunks[i] = c + 1
             ch = table[i, c]
             o = p % CHUNK
-            data[0, ch, o] = t[r, j]
-            data[1, ch, o] = x[r, j]
-            data[2, ch, o] = phi[r, j]
-            data[3, ch, o] = v[r, j]
+            data[ch, 0, o] = t[r, j]
+            data[ch, 1, o] = x[r, j]
+            data[ch, 2, o] = phi[r, j]
+            data[ch, 3, o] = v[r, j]
         length[i] += k
         # the last finite angle: the chunk's last sample's, else the buffer's
         last = phi[r, k - 1]
@@ -268,10 +268,10 @@ def push(rows: np.ndarray, t: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.
                         p = start[i] + a_i + j
                         ch = table[i, p // CHUNK]
                         o = p % CHUNK
-                        scratch[0, j] = data[0, ch, o]
-                        scratch[1, j] = data[1, ch, o]
-                        scratch[2, j] = data[2, ch, o] - offset
-                        scratch[3, j] = data[3, ch, o]
+                        scratch[0, j] = data[ch, 0, o]
+                        scratch[1, j] = data[ch, 1, o]
+                        scratch[2, j] = data[ch, 2, o] - offset
+                        scratch[3, j] = data[ch, 3, o]
                     int_o[m, 4] = _kernel.revolution(
                         scratch[0, :w], scratch[1, :w], scratch[2, :w], scratch[3, :w],
                         sample_rate_hz, full_scale, cfg, out)
@@ -310,7 +310,7 @@ class TrackerState:
         self.cfg = cfg
         cap = max(n * chunks_per_row, 64)
         # np.zeros pages are mapped on first touch: the reserve costs nothing until used
-        self.data = np.zeros((CHANNELS, cap, CHUNK))
+        self.data = np.zeros((cap, CHANNELS, CHUNK))  # chunk by chunk
         self.free = np.arange(cap - 1, -1, -1, dtype=np.int64)  # taken from the end
         self.n_free = np.array([cap], dtype=np.int64)
         self.table = np.full((n, 8), -1, dtype=np.int64)
@@ -343,11 +343,14 @@ class TrackerState:
         chunks = -(-end // CHUNK)
         need = int(np.maximum(chunks - self.n_chunks[rows], 0).sum())
         if need > self.n_free[0]:
-            cap = self.data.shape[1]
+            cap = self.data.shape[0]
             new_cap = max(int(cap * 1.5) + 1, cap + need - int(self.n_free[0]))
-            grown = np.zeros((CHANNELS, new_cap, CHUNK))
-            grown[:, :cap] = self.data
-            self.data = grown
+            try:  # in place (the allocator remaps a large block: no copy held beside it)
+                self.data.resize((new_cap, CHANNELS, CHUNK))
+            except ValueError:  # (another reference to it: a copy)
+                grown = np.zeros((new_cap, CHANNELS, CHUNK))
+                grown[:cap] = self.data
+                self.data = grown
             nf = int(self.n_free[0])
             free = np.empty(new_cap, dtype=np.int64)
             free[:new_cap - cap] = np.arange(new_cap - 1, cap - 1, -1)

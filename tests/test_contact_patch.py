@@ -434,3 +434,19 @@ def test_the_compiled_revolution_kernel_equals_its_numpy_reference() -> None:
                                                         abs=1e-12), (f, cfg)
             assert got.noise_rms == pytest.approx(want.noise_rms, rel=1e-8, abs=1e-12)
     assert set(REASONS) - {REASONS[5]} <= reasons, reasons  # all a window can give
+
+
+def test_the_tracker_pool_grows_keeping_its_samples() -> None:
+    """The revolution tracker's sample pool grows in place (no second copy held beside it)
+    and keeps every buffered value; with another reference to it, it is copied instead."""
+    from estimators import tracker_kernel as tk
+
+    ts = tk.TrackerState(3, 1000.0, 10.0, 100.0, np.zeros(1), chunks_per_row=1)
+    ts.data[:] = np.arange(ts.data.size, dtype=float).reshape(ts.data.shape)
+    for k, view in ((40, None), (200, ts.data[:1])):
+        ref, cap = ts.data.copy(), ts.data.shape[0]
+        ts._reserve(np.arange(3), k * tk.CHUNK)
+        assert ts.data.shape[0] > cap and int(ts.n_free[0]) >= 3 * k
+        assert np.array_equal(ts.data[:cap], ref) and not ts.data[cap:].any()
+        if view is not None:  # the copy: the old pool, and the view of it, untouched
+            assert np.array_equal(view, ref[:1])
