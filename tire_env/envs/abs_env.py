@@ -2,19 +2,17 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
 
 from tire_env._validation import check_real
+from tire_env.core import tasks as _tasks
+from tire_env.core.tasks import LOCK_MIN_SPEED, LOCK_SLIP
 from tire_env.envs.base import WheelEnv
 from tire_env.metrics import decel_limit, ideal_stop
 
-LOCK_SLIP = -0.9
-"""A wheel with slip below this is counted as locked."""
-LOCK_MIN_SPEED = 5.0
-"""Lock-up is counted above this speed [m/s] (ECE R13-H: above 15 km/h)."""
+__all__ = ["LOCK_MIN_SPEED", "LOCK_SLIP", "ABSEnv", "stop_time_limit"]
 
 
 STOP_TIME_FACTOR = 4.0
@@ -191,10 +189,7 @@ class ABSEnv(WheelEnv):
         prof = self.road_profile
         self._ideal_applies = prof is None or prof.is_flat
         self._time_limit = stop_time_limit(self.ideal_distance, sc.initial_speed)
-        self._acc = {"lock_time": 0.0, "lock_run": 0.0, "lock_max": 0.0, "slip_sq": 0.0,
-                     "slip_n": 0, "v_sq": 0.0, "mu_sq": 0.0, "load_abs": 0.0, "est_n": 0,
-                     "contact_n": 0,
-                     "win_t0": math.nan, "win_t1": math.nan, "win_amax": 0.0, "win_n": 0}
+        self._acc = _tasks.abs_accumulator(1)  # the episode's sums (core.tasks)
 
     def _task_step(self, prev: dict[str, float]) -> tuple[float, bool]:
         s, o = self.world.state, self.world.outputs
@@ -210,71 +205,26 @@ class ABSEnv(WheelEnv):
         else:
             a_max = decel_limit(road.surface_at(prev["distance"]), self.vehicle, v0, fz,
                                 **self._limits)
-        decel = (v0 - v) / dt
-        locked = float(o.slip) < LOCK_SLIP and v > self.stop_speed
-        reward = (decel / a_max) * dt / self.ideal_time \
-            - (float(s.x) - prev["distance"]) / self.ideal_distance \
-            - self.lock_penalty * locked * dt / self.ideal_time
-        self._accumulate(v0, v, float(o.slip), a_max)
+        # (the peak slip only where the kernel reads it: above 2 m/s)
+        k_pk = self._peak()[1] if v > 2.0 else 0.0
+        est = self._est
+        valid = bool(est.get("valid_speed", False))
+        reward = _tasks.abs_row(
+            self._acc[0], v0, v, prev["distance"], float(s.x), float(o.slip), a_max, k_pk,
+            self.time, dt, self.scenario.initial_speed, self.ideal_time,
+            self.ideal_distance, self.lock_penalty, self.stop_speed, valid,
+            float(est["speed"]) if valid else 0.0, float(est["mu"]) if valid else 0.0,
+            float(est["normal_load"]) if valid else 0.0, float(o.mu), float(o.fz))
         return reward, v <= self.stop_speed
 
-    def _accumulate(self, v0: float, v: float, slip: float, a_max: float) -> None:
-        acc, dt = self._acc, self.control_dt
-        locked = slip < LOCK_SLIP and v > LOCK_MIN_SPEED
-        acc["lock_time"] += dt * locked
-        acc["lock_run"] = acc["lock_run"] + dt if locked else 0.0
-        acc["lock_max"] = max(acc["lock_max"], acc["lock_run"])
-        if v > 2.0:
-            _, k_pk = self._peak()
-            acc["slip_sq"] += (slip - k_pk) ** 2
-            acc["slip_n"] += 1
-        vi = self.scenario.initial_speed
-        if v0 <= 0.8 * vi and math.isnan(acc["win_t0"]):
-            acc["win_t0"], acc["win_v0"] = self.time - self.control_dt, v0
-        if not math.isnan(acc["win_t0"]) and math.isnan(acc["win_t1"]):
-            acc["win_amax"] += a_max
-            acc["win_n"] += 1
-            if v <= 0.2 * vi:
-                acc["win_t1"], acc["win_v1"] = self.time, v
-        est = self._est
-        if est.get("valid_speed", False):
-            s, o = self.world.state, self.world.outputs  # what _truth() reports
-            acc["v_sq"] += (est["speed"] - float(s.v)) ** 2
-            acc["est_n"] += 1
-            if float(o.fz) > 0.0:  # airborne (Fz = 0): the true μ and load ratio are undefined
-                acc["mu_sq"] += (est["mu"] - float(o.mu)) ** 2
-                acc["load_abs"] += abs(est["normal_load"] / float(o.fz) - 1.0)
-                acc["contact_n"] += 1
-
     def _episode_metrics(self) -> dict[str, float]:
-        acc = self._acc
-        d = float(self.world.state.x)
-        eps = math.nan
-        if not math.isnan(acc["win_t1"]) and acc["win_n"] > 0:
-            mean_decel = (acc["win_v0"] - acc["win_v1"]) / (acc["win_t1"] - acc["win_t0"])
-            eps = mean_decel / (acc["win_amax"] / acc["win_n"])
-        n, nc = max(acc["est_n"], 1), max(acc["contact_n"], 1)
-        eff = self.ideal_distance / d if d > 0 else 0.0
-        if not self._ideal_applies:
-            eff = eps = math.nan  # d* is the smooth road's bound (docs/reliability.md)
-        finished = float(self.world.state.v) <= self.stop_speed
-        t_stop = self.time
-        if not finished:  # cut by a time limit: no stopping distance, time or efficiency
-            d = eff = t_stop = math.nan
-        out = {
-            "stopping_distance": d, "ideal_distance": self.ideal_distance,
-            "efficiency": eff,
-            "stopping_time": t_stop, "ideal_time": self.ideal_time,
-            "adhesion_utilization": eps, "lock_time": acc["lock_time"],
-            "max_lock_duration": acc["lock_max"],
-            "slip_rmse": math.sqrt(acc["slip_sq"] / max(acc["slip_n"], 1)),
-            "speed_rmse": math.sqrt(acc["v_sq"] / n) if acc["est_n"] else math.nan,
-            "mu_rmse": math.sqrt(acc["mu_sq"] / nc) if acc["contact_n"] else math.nan,
-            "load_error_pct": 100 * acc["load_abs"] / nc if acc["contact_n"] else math.nan,
-            "initial_speed": self.scenario.initial_speed,
-            "finished": 1.0 if finished else 0.0,
-        }
-        return {k: (float(v) if np.isfinite(v) else -1.0) for k, v in out.items()}
+        s = self.world.state
+        m = _tasks.abs_metrics(
+            self._acc, np.array([float(s.x)]), np.array([float(s.v) <= self.stop_speed]),
+            np.array([self.time]), np.array([self.ideal_distance]),
+            np.array([self.ideal_time]), np.array([self.scenario.initial_speed]),
+            self._ideal_applies)
+        return {k: (float(v[0]) if np.isfinite(v[0]) else -1.0) for k, v in m.items()}
 
     def metrics_doc(self) -> dict[str, Any]:
         """Units of :attr:`info["episode_metrics"]` (−1 marks a figure that could not be

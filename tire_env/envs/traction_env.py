@@ -2,32 +2,19 @@
 
 from __future__ import annotations
 
-import math
-from typing import Any
-
 import numpy as np
 
 from tire_env._validation import check_real
+from tire_env.core import tasks as _tasks
+from tire_env.core.tasks import BEYOND_PEAK_MIN, BEYOND_PEAK_SHARE, SPIN_SLIP
 from tire_env.envs.base import WheelEnv
 from tire_env.metrics import LaunchBody, ideal_launch, launch_limit, peak_at
 
 LAUNCH_TIME_LIMIT = 60.0
 """A launch not at the target speed after this long is truncated [s] (what the 6000
 registered steps were at the default 100 Hz; now at any control rate)."""
-SPIN_SLIP = 0.5
-"""A driven wheel with slip above this is counted as spinning (the reward's penalty)."""
-BEYOND_PEAK_SHARE = 0.5
-BEYOND_PEAK_MIN = 0.05
-"""A driven wheel is counted as beyond the peak (the spin metrics) when its slip exceeds
-the peak slip κ*(v) of the surface under it by more than max(BEYOND_PEAK_SHARE·κ*,
-BEYOND_PEAK_MIN): past the band in which a slip controller's dither and its estimates'
-noise move it around the peak (on ice κ* is 0.013 and μ is flat to full spin, so a
-share of κ* alone would count noise)."""
-
-
-def beyond_peak_slip(slip_peak: Any) -> Any:
-    """The slip above which a driven wheel is beyond the peak (floats or arrays)."""
-    return slip_peak + np.maximum(BEYOND_PEAK_SHARE * slip_peak, BEYOND_PEAK_MIN)
+__all__ = ["BEYOND_PEAK_MIN", "BEYOND_PEAK_SHARE", "LAUNCH_TIME_LIMIT", "SPIN_SLIP",
+           "TractionEnv", "check_launch_speed"]
 
 
 def check_launch_speed(initial_speed: float, target_speed: float) -> None:
@@ -77,7 +64,7 @@ class TractionEnv(WheelEnv):
     ``info["episode_metrics"]`` holds the launch time, the ideal time T* and distance,
     efficiency T*/T, the spin time (κ > 0.5), the slip RMSE to the peak slip and what
     spinning costs: the time and distance beyond the peak slip
-    (κ > κ*(v) + max(κ*/2, 0.05), :func:`beyond_peak_slip`), the
+    (κ > κ*(v) + max(κ*/2, 0.05), :func:`tire_env.core.tasks.beyond_peak`), the
     longest run beyond it, and the energy dissipated in the contact ∫|Fx·(R_e·ω − v)| dt
     (sampled at the control rate; on a real car lost lateral grip and tread wear).
     Truncated by the env itself after :data:`LAUNCH_TIME_LIMIT` (60 s), with
@@ -124,9 +111,7 @@ class TractionEnv(WheelEnv):
         self.ideal_time = max(t_star, self.control_dt)
         self.ideal_distance = d_star
         self._time_limit = LAUNCH_TIME_LIMIT
-        self._acc = {"spin_time": 0.0, "slip_sq": 0.0, "slip_n": 0, "beyond_time": 0.0,
-                     "beyond_distance": 0.0, "beyond_run": 0.0, "beyond_max": 0.0,
-                     "contact_energy": 0.0}
+        self._acc = np.zeros((1, _tasks.TRACTION_FIELDS))  # the episode's sums (core.tasks)
 
     def _task_step(self, prev: dict[str, float]) -> tuple[float, bool]:
         s, o = self.world.state, self.world.outputs
@@ -136,35 +121,18 @@ class TractionEnv(WheelEnv):
         surf = self.world.road.surface_at(prev["distance"])
         _, k_pk = peak_at(surf, self.vehicle, v0, fz, braking=False)
         a_max = launch_limit(surf, self.vehicle, v0, fz, self._launch_body, self._launch_mass)
-        slip = float(o.slip)
-        spinning = slip > SPIN_SLIP
-        reward = ((v - v0) / dt / a_max - 1.0 - self.spin_penalty * spinning) \
-            * dt / self.ideal_time
-        acc = self._acc
-        acc["spin_time"] += dt * spinning
-        acc["slip_sq"] += (slip - k_pk) ** 2
-        acc["slip_n"] += 1
-        beyond = slip > float(beyond_peak_slip(k_pk))
-        acc["beyond_time"] += dt * beyond
-        acc["beyond_distance"] += (float(s.x) - prev["distance"]) * beyond
-        acc["beyond_run"] = acc["beyond_run"] + dt if beyond else 0.0
-        acc["beyond_max"] = max(acc["beyond_max"], acc["beyond_run"])
-        acc["contact_energy"] += abs(float(o.fx) * (float(o.rolling_radius) * float(s.omega)
-                                                    - v)) * dt
+        reward = _tasks.traction_row(
+            self._acc[0], v0, v, prev["distance"], float(s.x), float(o.slip), a_max, k_pk,
+            dt, self.ideal_time, self.spin_penalty, float(o.fx),
+            float(o.rolling_radius) * float(s.omega))
         return reward, v >= self.target_speed
 
     def _episode_metrics(self) -> dict[str, float]:
-        acc = self._acc
+        spin = {k: float(v[0]) for k, v in _tasks.traction_metrics(self._acc).items()}
         return {"launch_time": self.time, "ideal_time": self.ideal_time,
                 "ideal_distance": self.ideal_distance,
                 "efficiency": self.ideal_time / self.time if self.time > 0 else 0.0,
-                "spin_time": acc["spin_time"],
-                "slip_rmse": math.sqrt(acc["slip_sq"] / max(acc["slip_n"], 1)),
-                "beyond_peak_time": acc["beyond_time"],
-                "beyond_peak_distance": acc["beyond_distance"],
-                "max_beyond_peak_duration": acc["beyond_max"],
-                "contact_energy": acc["contact_energy"],
-                "distance": float(self.world.state.x),
+                **spin, "distance": float(self.world.state.x),
                 "initial_speed": self.scenario.initial_speed}
 
     def metrics_doc(self) -> dict[str, str]:
