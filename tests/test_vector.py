@@ -106,6 +106,16 @@ def test_batch_of_8_equals_8_single_envs(observation: str) -> None:
     assert ended >= 4  # autoresets were exercised
 
 
+def test_a_batch_of_one_equals_the_single_env() -> None:
+    # one wheel: the sensor rows take their float path, given the road texture as an
+    # array (1,) by the vector env (it raised there)
+    run_side_by_side("tire_env/ABS-v0", 1, 120, _braking, [5], observation="estimated",
+                     initial_speed=(6.0, 14.0))
+    run_side_by_side("tire_env/Traction-v0", 1, 80,
+                     lambda rng, n: rng.uniform(-1.0, 1.0, size=(n, 1)).astype(np.float32),
+                     [6], observation="estimated", target_speed=3.0)
+
+
 def test_equivalence_with_randomisation_and_a_mu_jump_road() -> None:
     run_side_by_side("tire_env/ABS-v0", 6, 150, _braking, [3, 1, 4, 1, 5, 9],
                      observation="both", randomize=True, initial_speed=(5.0, 20.0))

@@ -146,7 +146,9 @@ class SensorRows:
                 st[ka.W_FACTOR, 0], st[ka.W_BEND, 0] = sensed_scale(
                     real, self._one, self._real_patch, float(self.sched._t[n * self.sched.k]))
                 if real.vibration_density:
-                    st[ka.W_TEXTURE, 0] = texture * self._texture_factor
+                    # (a float from the single env, an array (1,) from a vector env of one)
+                    tex = texture[0] if isinstance(texture, np.ndarray) else texture
+                    st[ka.W_TEXTURE, 0] = tex * self._texture_factor
         else:
             st[ka.W_FIRST] = n_prev == 0
             if not real.ideal:
