@@ -674,3 +674,36 @@ def test_pipelines_equal_the_reference_pipeline_under_sensor_faults() -> None:
     assert {"encoder_missing", "encoder_stuck", "encoder_glitch", "accel_inconsistent",
             "torque_missing", "accel_missing", "tire_accel_missing", "tire_accel_saturated",
             "load_stale"} <= seen, seen
+
+
+@pytest.mark.parametrize("braking", [True, False])
+def test_the_peak_lookup_equals_the_single_envs(braking: bool) -> None:
+    """The vector env's peak μ and slip under each wheel (one compiled lookup for N) are
+    metrics.peak_at's for the same surface, load and speed, to the bit: speeds on the
+    grid's points, between them, below 0 and beyond its end; μ-jump roads."""
+    from tire_env.envs._vector_parts import _Roads
+    from tire_env.metrics import SPEED_GRID, peak_at
+    from tire_env.params import get_vehicle
+    from tire_env.surfaces import SURFACES
+
+    car = get_vehicle("passenger_car")
+    names = sorted(SURFACES)
+    n = 240
+    roads = _Roads(n, car.tire, braking)
+    rng = np.random.default_rng(3)
+    loads = 3000.0 + 10.0 * np.arange(n)
+    built = []
+    for i in range(n):
+        a, b = names[i % len(names)], names[(i // len(names) + 1) % len(names)]
+        road = Road.mu_jump(a, b, 5.0) if i % 2 else Road.uniform(a)
+        roads.set(i, road, float(loads[i]))
+        built.append(road)
+    x = rng.uniform(0.0, 10.0, n)
+    v = np.concatenate([rng.uniform(0.0, SPEED_GRID[-1], n - 80),
+                        SPEED_GRID[rng.integers(0, len(SPEED_GRID), 40)],
+                        rng.uniform(-2.0, 0.0, 20), SPEED_GRID[-1] + rng.uniform(0, 50, 20)])
+    mu_pk, k_pk = roads.peak(roads.segment(x), v)
+    for i in range(n):
+        want = peak_at(built[i].surface_at(float(x[i])), car, float(v[i]), float(loads[i]),
+                       braking=braking)
+        assert (float(mu_pk[i]), float(k_pk[i])) == want, i

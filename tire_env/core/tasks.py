@@ -212,6 +212,33 @@ def traction_rows(acc: np.ndarray, v0: np.ndarray, v: np.ndarray, x0: np.ndarray
                                  wheel_speed[i])
 
 
+@njit
+def peak_rows(table_row: np.ndarray, seg: np.ndarray, speed: np.ndarray, grid: np.ndarray,
+              mu_tab: np.ndarray, k_tab: np.ndarray, mu_out: np.ndarray,
+              k_out: np.ndarray) -> None:
+    """The peak |μ| and its slip at each wheel's speed (N,), interpolated in the speed
+    grid ``grid`` from the rows ``table_row[i, seg[i]]`` of the peak tables (the
+    surface's under wheel i): :func:`tire_env.metrics.peak_at`'s np.interp, the grid's
+    last value held beyond it."""
+    m = grid.shape[0]
+    g_last = grid[m - 1]
+    for i in range(speed.shape[0]):
+        r = table_row[i, seg[i]]
+        v = speed[i]
+        v = 0.0 if v < 0.0 else v
+        v = g_last if v > g_last else v
+        j = min(np.searchsorted(grid, v, side="right") - 1, m - 2)
+        x0, x1 = grid[j], grid[j + 1]
+        for tab, out in ((mu_tab, mu_out), (k_tab, k_out)):
+            y0, y1 = tab[r, j], tab[r, j + 1]
+            val = (y1 - y0) / (x1 - x0) * (v - x0) + y0
+            if v == x0:
+                val = y0
+            if v >= g_last:
+                val = tab[r, m - 1]
+            out[i] = val
+
+
 def traction_metrics(acc: np.ndarray) -> dict[str, np.ndarray]:
     """The spin and slip figures of traction accumulator rows ``acc`` (N, TRACTION_FIELDS)
     as (N,) arrays (the envs add the times, distances and speeds)."""

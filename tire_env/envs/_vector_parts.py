@@ -13,6 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from tire_env.core import tasks as _tasks
 from tire_env.core.accelerometer import Pattern, pattern
 from tire_env.envs.sensing import ENCODER_COUNTS
 from tire_env.metrics import SPEED_GRID, _peak_table
@@ -22,6 +23,7 @@ from tire_env.sensors.intelligent_tire import (
     _SMALL_N,
     IntelligentTire,
 )
+from tire_env.sensors.realism import texture_of
 from tire_env.surfaces import Road
 
 _FRICTION = _FrictionArrays._fields
@@ -386,6 +388,7 @@ class _Roads:
         self.surface_id = np.zeros((n, 1), dtype=np.int64)
         self.names: list[str] = []
         self._name_ids: dict[str, int] = {}
+        self._textures: list[float] = []  # realism.texture_of of each name
         self._rows: dict[tuple, int] = {}
         self._refs: list[int] = []
         self._keys: list[tuple | None] = []
@@ -435,6 +438,7 @@ class _Roads:
         if i is None:
             i = self._name_ids[name] = len(self.names)
             self.names.append(name)
+            self._textures.append(texture_of(name))
         return i
 
     def set(self, i: int, road: Road, fz: float) -> None:
@@ -469,20 +473,15 @@ class _Roads:
     def peak(self, seg: np.ndarray, speed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(|μ| at the peak, slip at the peak) at each env's speed, as
         :func:`tire_env.metrics.peak_at` (np.interp on the same table)."""
-        rows = self.table_row[np.arange(self.n), seg]
-        v = np.minimum(np.maximum(speed, 0.0), SPEED_GRID[-1])
-        grid = SPEED_GRID
-        j = np.minimum(np.searchsorted(grid, v, side="right") - 1, len(grid) - 2)
-        x0, x1 = grid[j], grid[j + 1]
-        out = []
-        for tab in (self.mu_tab, self.k_tab):
-            y0, y1 = tab[rows, j], tab[rows, j + 1]
-            slope = (y1 - y0) / (x1 - x0)
-            val = slope * (v - x0) + y0
-            val = np.where(v == x0, y0, val)
-            val = np.where(v >= grid[-1], tab[rows, -1], val)
-            out.append(val)
-        return out[0], out[1]
+        mu_pk, k_pk = np.empty(self.n), np.empty(self.n)
+        _tasks.peak_rows(self.table_row, np.ascontiguousarray(seg, dtype=np.int64),
+                         np.ascontiguousarray(speed, dtype=np.float64), SPEED_GRID,
+                         self.mu_tab, self.k_tab, mu_pk, k_pk)
+        return mu_pk, k_pk
+
+    def textures(self, seg: np.ndarray) -> np.ndarray:
+        """The texture factor (realism.texture_of) of the surface under each wheel."""
+        return np.array(self._textures)[self.surface_id[np.arange(self.n), seg]]
 
     def surface_names(self, seg: np.ndarray) -> np.ndarray:
         names = np.array(self.names, dtype=object)

@@ -644,12 +644,14 @@ class WheelVectorEnv(_VectorSensors, VectorEnv):
     def _info(self, idx: np.ndarray | None) -> dict[str, Any]:
         """The vector info (Gymnasium convention); masks True for ``idx`` (None: all)."""
         n = self.num_envs
+        # each key its own mask (Gymnasium's vector infos; wrappers write into them),
+        # copies of one (ndarray.copy: a fraction of np.ones' cost at small N)
         if idx is None:
-            mask_of = lambda: np.ones(n, dtype=bool)  # noqa: E731
+            base = np.ones(n, dtype=bool)
         else:
             base = np.zeros(n, dtype=bool)
             base[idx] = True
-            mask_of = base.copy
+        mask_of = base.copy
         mu_pk, k_pk, seg = self._peak_now()
         true = {k: np.array(v, dtype=float) for k, v in self._truth().items()}
         true.update(mu_peak=mu_pk, slip_peak=k_pk, surface=self._roads.surface_names(seg))

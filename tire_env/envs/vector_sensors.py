@@ -10,7 +10,6 @@ import numpy as np
 
 from estimators.batch import BatchEstimatorPipeline
 from tire_env.envs.sensor_rows import SensorRows
-from tire_env.sensors.realism import texture_of
 
 _SENSE_ROWS = 1024
 """Wheels sensed together (:meth:`_VectorSensors._sense`): a large batch in slices of this
@@ -58,14 +57,15 @@ class _VectorSensors:
         sensors = self.sensors
         n_prev = self.n_step - 1
         gids = sensors.sched.lookup(n_prev)
-        uniq = np.unique(gids)
-        groups = [(sensors.sched.groups[g], np.flatnonzero(gids == g) if uniq.size > 1
-                   else np.arange(self.num_envs)) for g in uniq.tolist()]
+        g0 = int(gids[0])
+        if (gids == g0).all():  # (mostly: every wheel on one pattern)
+            groups = [(sensors.sched.groups[g0], np.arange(self.num_envs))]
+        else:
+            groups = [(sensors.sched.groups[g], np.flatnonzero(gids == g))
+                      for g in np.unique(gids).tolist()]
         texture = None
         if not sensors.real.ideal and sensors.real.vibration_density:
-            names = self._roads.surface_names(self._roads.segment(self.state.x))
-            uniq, inv = np.unique(names, return_inverse=True)  # a few surfaces, N wheels
-            texture = np.array([texture_of(nm) for nm in uniq.tolist()])[inv]
+            texture = self._roads.textures(self._roads.segment(self.state.x))
         sensors.begin(n_prev, texture)
         for g, rows_all in groups:
             # slices of _SENSE_ROWS, smaller where that gives each thread one (but at
