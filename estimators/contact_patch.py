@@ -634,9 +634,9 @@ class ContactPatchTracker:
         self.patch_angle: float | None = self._given_angle if located is None else located
         self._state.reset(self._row)
         self._locating: list[np.ndarray] = []  # (4, k) chunks while the angle is unknown
-        self._last_t = -math.inf
-        self._unchecked: list[np.ndarray] = []  # times not yet checked against the rate
-        self._n_unchecked = 0
+        # the last time taken, and how many of _times are not yet checked against the rate
+        self._clock = np.array([-math.inf, 0.0])
+        self._times = np.zeros(2 * _tracker.SPACING_CHECK)
 
     def push(self, t: Any, circumferential: Any, encoder_angle: Any, speed: Any
              ) -> list[RevolutionEstimate]:
@@ -664,23 +664,28 @@ class ContactPatchTracker:
         them as its end: what
         :meth:`push_arrays` checks before it buffers samples (the pipeline checks a step's
         times so before it runs, then buffers through its own kernel)."""
-        _check_times(tt)
-        if tt[0] <= self._last_t:
-            raise ValueError(f"t must continue after the last pushed sample (t={self._last_t!r}),"
-                             f" got t[0]={tt[0]!r}")
+        # one compiled pass (tracker_kernel.accept_times); the spacing against the rate
+        # over what has arrived, every SPACING_CHECK samples
+        held = int(self._clock[1])
+        if held + len(tt) > len(self._times):
+            grown = np.zeros(2 * (held + len(tt)))
+            grown[:held] = self._times[:held]
+            self._times = grown
         fs = self.sample_rate_hz
-        first_gap = tt[0] - self._last_t
-        if first_gap < 0.98 / fs:
+        code, value = _tracker.accept_times(tt, self._clock, self._times, fs)
+        if code == 0:
+            return
+        if code in (1, 2):
+            _check_times(tt)  # (its message)
+        if code == 3:
+            raise ValueError(f"t must continue after the last pushed sample (t={value!r}),"
+                             f" got t[0]={tt[0]!r}")
+        if code in (4, 5):
             raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
-                             f"{first_gap * 1e3:.4g} ms apart ({1.0 / first_gap:.6g} Hz)")
-        self._last_t = float(tt[-1])
-        # the spacing against the rate, over what has arrived (cheap: every 64 samples)
-        self._unchecked.append(tt.copy())  # (the caller may reuse its arrays)
-        self._n_unchecked += len(tt)
-        if self._n_unchecked >= 64:
-            _check_spacing(np.concatenate(self._unchecked), fs)
-            self._unchecked.clear()
-            self._n_unchecked = 0
+                             f"{value * 1e3:.4g} ms apart ({1.0 / value:.6g} Hz)")
+        # code 6: a spacing more than 2 % off; their median decides
+        _check_spacing(self._times[:int(self._clock[1])], fs)
+        self._clock[1] = 0.0
 
     def push_accepted(self, tt: np.ndarray, x: np.ndarray, phi: np.ndarray, v: np.ndarray
                       ) -> _tracker.Pushed | None:

@@ -470,7 +470,7 @@ class EstimatorPipeline:
     def _estimates(self, *, valid_kf: bool, valid_torque: bool, wheel_accel: float,
                    torque: float, nis: float, det: tuple[str, ...] = (),
                    valid_wheel: bool = True, valid_gnss: bool = True) -> dict[str, Any]:
-        v, w, fx = (float(self.x[0]), float(self.x[1]), float(self.x[2]))
+        v, w, fx, _ = self.x.tolist()
         v_pos = max(v, 0.0)
         slip = (self.radius * w - v_pos) / max(v_pos, SPEED_EPS)
         load = self.load
@@ -552,8 +552,8 @@ class EstimatorPipeline:
             self._locate_and_load(t2[0], circ2[0], phi2[0], w2[0])
             flags[0, _screen.STALE] = bool(self._load_stale[0]) and (
                 self.config.detect_faults or still)
-        det = tuple(FAULTS[j] for j in np.flatnonzero(flags[0]).tolist()) if flags.any() \
-            else ()
+        on = flags[0].tolist()
+        det = tuple(FAULTS[j] for j, hit in enumerate(on) if hit) if True in on else ()
         self.last = self._estimates(valid_kf=b[_update.O_VALID_KF],
                                     valid_torque=b[_update.O_VALID_TORQUE],
                                     wheel_accel=f[_update.O_WHEEL_ACCEL],

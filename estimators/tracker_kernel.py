@@ -398,6 +398,50 @@ def spacing(t: np.ndarray) -> tuple[float, float, float]:
     return total, lo, hi
 
 
+SPACING_CHECK = 64
+"""Times gathered before their spacing is checked against the sample rate."""
+
+
+@njit
+def accept_times(tt: np.ndarray, clock: np.ndarray, times: np.ndarray, fs: float
+                 ) -> tuple[int, float]:
+    """Check a chunk's sample times ``tt`` (1-D, not empty) and take them as the record's
+    end. ``clock`` (2,) holds the last time taken and how many of the times in ``times``
+    are not yet checked against the rate ``fs`` (room for ``tt`` after them); every
+    SPACING_CHECK times or more their smallest and largest spacing are. Returns (0, 0.0),
+    or the first failure (code, value): 1 a time not finite, 2 not increasing, 3 not after
+    the last taken (value: that time), 4 the first spacing too short (value: it), after
+    which the times are taken: 5 the smallest spacing too short (value: it), 6 a spacing
+    more than 2 % off the rate (the caller decides on their median)."""
+    n = tt.shape[0]
+    total, lo, _ = spacing(tt)
+    if not math.isfinite(total):
+        return 1, 0.0
+    if n > 1 and not lo > 0.0:
+        return 2, 0.0
+    last = clock[0]
+    if tt[0] <= last:
+        return 3, last
+    gap = tt[0] - last
+    if gap < 0.98 / fs:
+        return 4, gap
+    clock[0] = tt[n - 1]
+    u = int(clock[1])
+    for j in range(n):
+        times[u + j] = tt[j]
+    u += n
+    clock[1] = u
+    if u >= SPACING_CHECK:
+        _, dmin, dmax = spacing(times[:u])
+        if dmin < 0.98 / fs:
+            return 5, dmin
+        # the median lies in [min, max]: when both pass, so does it (and no sort is needed)
+        if not (abs(dmin * fs - 1.0) <= 0.02 and abs(dmax * fs - 1.0) <= 0.02):
+            return 6, 0.0
+        clock[1] = 0
+    return 0, 0.0
+
+
 def as_samples(*arrays: Any) -> tuple[np.ndarray, ...]:
     """float64 C-contiguous copies (or the arrays themselves) for the kernel."""
     return tuple(np.ascontiguousarray(a, dtype=np.float64) for a in arrays)

@@ -450,3 +450,80 @@ def test_the_tracker_pool_grows_keeping_its_samples() -> None:
         assert np.array_equal(ts.data[:cap], ref) and not ts.data[cap:].any()
         if view is not None:  # the copy: the old pool, and the view of it, untouched
             assert np.array_equal(view, ref[:1])
+
+
+class _ReferenceClock:
+    """The tracker's time checks as plain Python (what the compiled
+    tracker_kernel.accept_times replaced): the chunks' times kept in a list, checked
+    against the rate every 64 samples."""
+
+    def __init__(self, fs: float) -> None:
+        self.fs, self.last, self.unchecked = fs, -math.inf, []
+
+    def accept(self, tt: np.ndarray) -> None:
+        from estimators.contact_patch import _check_spacing, _check_times
+
+        _check_times(tt)
+        if tt[0] <= self.last:
+            raise ValueError(f"t must continue after the last pushed sample (t={self.last!r}),"
+                             f" got t[0]={tt[0]!r}")
+        fs = self.fs
+        first_gap = tt[0] - self.last
+        if first_gap < 0.98 / fs:
+            raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
+                             f"{first_gap * 1e3:.4g} ms apart ({1.0 / first_gap:.6g} Hz)")
+        self.last = float(tt[-1])
+        self.unchecked.append(tt.copy())
+        if sum(len(u) for u in self.unchecked) >= 64:
+            _check_spacing(np.concatenate(self.unchecked), fs)
+            self.unchecked.clear()
+
+
+def _message(fn, *args) -> str | None:
+    try:
+        fn(*args)
+    except ValueError as e:
+        return str(e)
+    return None
+
+
+@pytest.mark.parametrize("case", ["clean", "drift", "two_rates", "slow_rate", "short_gap",
+                                  "jitter", "repeat", "nan", "backwards", "big_chunks"])
+def test_the_compiled_time_checks_equal_their_python_reference(case: str) -> None:
+    """Chunk after chunk, continuing after each error: the same error, with the same
+    message, at the same chunk as the plain Python checks."""
+    fs = 1000.0
+    rng = np.random.default_rng(7)
+    t = np.arange(1, 2001) / fs
+    size = 10
+    if case == "drift":  # every 50th spacing 3 % long: the median on the rate
+        d = np.full(2000, 1.0 / fs)
+        d[::50] *= 1.03
+        t = np.cumsum(d)
+    elif case == "two_rates":  # 3 in 5 spacings 5 % long: the smallest on the rate, the
+        # largest and the median not
+        t = np.cumsum(np.tile([1.0, 1.05, 1.05, 1.0, 1.05], 400) / fs)
+    elif case == "slow_rate":
+        t = np.arange(1, 2001) / (0.96 * fs)
+    elif case == "short_gap":
+        t[305:] -= 0.5 / fs
+    elif case == "jitter":
+        t = t + rng.normal(0.0, 0.004 / fs, t.size)
+    elif case == "repeat":
+        t[417:] -= 1.0 / fs
+    elif case == "nan":
+        t[733] = np.nan
+    elif case == "backwards":
+        t[1000:] -= 0.1
+    elif case == "big_chunks":  # from sample 1200 on, 10 % slow: the median says so
+        size = 300
+        t[1200:] = t[1199] + np.arange(1, 801) / (0.9 * fs)
+    tracker = ContactPatchTracker(fs, patch_angle=0.0)
+    ref = _ReferenceClock(fs)
+    seen = []
+    for k in range(0, t.size, size):
+        tt = np.ascontiguousarray(t[k:k + size])
+        got, want = _message(tracker.accept_times, tt), _message(ref.accept, tt)
+        assert got == want, (k, got, want)
+        seen.append(got)
+    assert (case in ("clean", "drift", "jitter")) == all(m is None for m in seen), seen
