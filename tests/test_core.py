@@ -217,11 +217,16 @@ def test_world_on_a_mu_jump_looks_up_the_surface_before_each_step() -> None:
     road = Road.mu_jump("dry_asphalt", "ice", 3.0)
     world = QuasiStaticWorld(p, road)
     world.reset(25.0)
+    into = QuasiStaticWorld(p, road)  # the rows written to an array instead
+    into.reset(25.0)
     model = world.model
     s = WheelState(*(np.array([x]) for x in world.state))
     for _ in range(40):
         rows: list = []
         world.advance(10, 1200.0, 0.0, rows)
+        out = np.empty((10, 8))
+        into.advance(10, 1200.0, 0.0, out=out)
+        assert out.tolist() == [list(r) for r in rows] and into.state == world.state
         for _ in range(10):
             st, _o = ref.step(s, 1200.0, 0.0, model, road.surface_at(float(s.x[0])), 1e-3)
             s = WheelState(**st)

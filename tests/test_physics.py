@@ -354,8 +354,9 @@ def test_deflection_beyond_full_sliding_is_bounded_and_changes_no_force(kappa) -
                                                     ("trailer", True)])
 def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer: bool) -> None:
     """QuasiStaticWorld.advance (n steps in one kernel call) gives the states, outputs,
-    time and sensing rows of as many QuasiStaticWorld.step calls, to the last bit: braking
-    to a lock and to rest, releasing, driving, on several surfaces."""
+    time and sensing rows (appended to a list, or written to an array) of as many
+    QuasiStaticWorld.step calls, to the last bit: braking to a lock and to rest,
+    releasing, driving, on several surfaces."""
     from tire_env.physics.world import QuasiStaticWorld
 
     p = get_vehicle(vehicle)
@@ -363,8 +364,9 @@ def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer:
     for surface in ("dry_asphalt", "wet_asphalt", "snow", "ice"):
         fused = QuasiStaticWorld(p, surface, dt=1e-3, load_transfer=load_transfer)
         stepped = QuasiStaticWorld(p, surface, dt=1e-3, load_transfer=load_transfer)
+        into = QuasiStaticWorld(p, surface, dt=1e-3, load_transfer=load_transfer)  # out=
         speed = 3.0 if vehicle == "robot" else 25.0
-        for w in (fused, stepped):
+        for w in (fused, stepped, into):
             w.reset(speed)
         slip_min = 0.0
         for k in range(400):
@@ -375,6 +377,8 @@ def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer:
             n = 3 * int(rng.integers(1, 13))  # held long enough for the hydraulic brake
             rows: list[tuple[float, ...]] = []
             fused.advance(n, brake, drive, rows)
+            out = np.full((n + 1, 8), np.nan)
+            into.advance(n, brake, drive, out=out[1:])
             expect = []
             for _ in range(n):
                 s, o = stepped.step(brake, drive)
@@ -385,6 +389,8 @@ def test_world_advance_equals_its_steps_bit_for_bit(vehicle: str, load_transfer:
             assert _bits(fused.outputs) == _bits(stepped.outputs)
             assert _bits((fused.time,)) == _bits((stepped.time,))
             assert _bits(rows) == _bits(expect)
+            assert _bits(into.state) == _bits(fused.state)
+            assert _bits([tuple(r) for r in out[1:].tolist()]) == _bits(expect)
         assert stepped.state.v < speed  # it braked
         assert slip_min < -0.3  # the cases include hard braking past the peak slip
 

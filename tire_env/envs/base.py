@@ -294,12 +294,14 @@ class WheelEnv(gym.Env):
         s0 = self.world.state
         prev = {"speed": float(s0.v), "distance": float(s0.x)}  # what _task_step reads
         w0 = float(s0.omega)
-        rows = self.sensing.begin_step()
         stop = self._stop_within_step
         if stop is None and self.world_kind == "quasi_static":
-            # the substeps in one loop, the sensing rows appended as they are made
-            self.world.advance(self.substeps, brake_cmd, drive_cmd, rows)
+            # the substeps in one loop, the sensing rows written as they are made
+            rows = self.sensing.begin_rows(self.substeps)
+            self.world.advance(self.substeps, brake_cmd, drive_cmd,
+                               out=None if rows is None else rows[1:])
         else:
+            self.sensing.begin_step()
             for _ in range(self.substeps):
                 self.world.step(brake_cmd, drive_cmd)
                 self.sensing.record(self.world)

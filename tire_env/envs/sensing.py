@@ -268,6 +268,17 @@ class Sensing:
             return self._states
         return None
 
+    def begin_rows(self, n: int) -> np.ndarray | None:
+        """:meth:`begin_step` for a step of ``n`` physics steps recorded at once: the
+        step's rows as an array (n + 1, 8), the last step's end first (the world's
+        ``advance(out=rows[1:])`` fills the rest); None without estimators."""
+        if self.estimate and not self.multibody:
+            rows = np.empty((n + 1, len(self._last)))
+            rows[0] = self._last
+            self._states = rows
+            return rows
+        return None
+
     def record(self, world: Any) -> None:
         """Store the state after one physics step."""
         if self.estimate:
@@ -284,7 +295,8 @@ class Sensing:
         under the wheel; None keeps the last one)."""
         if not self.estimate:
             return dict(OFF_ESTIMATE)
-        st = np.array(self._states, dtype=float)
+        st = self._states if type(self._states) is np.ndarray else \
+            np.array(self._states, dtype=float)
         self._last = tuple(st[-1].tolist())
         if self._rows is not None:
             return self._end_rows(st, world)

@@ -107,15 +107,19 @@ class QuasiStaticWorld:
         return fast[3], fast[4]
 
     def advance(self, n: int, brake_cmd: float, drive_cmd: float = 0.0,
-                rows: list[Any] | None = None) -> tuple[WheelState, WheelOutputs]:
+                rows: list[Any] | None = None, *, out: np.ndarray | None = None
+                ) -> tuple[WheelState, WheelOutputs]:
         """``n`` physics steps with the commands held (the kernel
         :func:`tire_env.core.wheel.advance`; on a road of several surfaces one step at a
         time, the surface looked up under the wheel before each). With ``rows`` each step
-        appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it."""
+        appends (time, angle, ω, a, a_x, wheel torque, v, Fz) after it; ``out`` (a C
+        float64 array (n, 8)) receives them instead."""
         if n < 1:
             raise ValueError(f"n must be >= 1 steps, got {n!r}")
         v0 = self.state.v
         if type(v0) is not float and np.ndim(v0) != 0:  # a batch of arrays: step by step
+            if out is not None:
+                raise ValueError("out: the rows of a world of arrays go to rows (a list)")
             for _ in range(n):
                 self.step(brake_cmd, drive_cmd)
                 if rows is not None:
@@ -124,7 +128,8 @@ class QuasiStaticWorld:
                                  o.wheel_torque, s.v, o.fz))
             return self.state, self.outputs
         c, fc = self._constants()
-        rec = np.empty((n, len(RECORD_FIELDS))) if rows is not None else _NO_ROWS
+        rec = out if out is not None else (
+            np.empty((n, len(RECORD_FIELDS))) if rows is not None else _NO_ROWS)
         b, d = float(brake_cmd), float(drive_cmd)
         s = tuple(map(float, self.state))
         if fc is not None:
@@ -133,11 +138,11 @@ class QuasiStaticWorld:
             for k in range(n):
                 fck = _friction_vector(self.road.surface_at(s[5]))
                 r = kw.advance_one(*s, b, d, -1.0, 1, self.time, c, fck,
-                                   _NO_ROWS if rows is None else rec[k:k + 1])
+                                   _NO_ROWS if rec is _NO_ROWS else rec[k:k + 1])
                 s, self.time = r[:8], r[15]
         self.state, self.outputs = _state(r[:8]), _outputs(r[8:15])
         self.time = r[15]
-        if rows is not None:
+        if rows is not None and out is None:
             rows.extend(rec.tolist())
         return self.state, self.outputs
 
