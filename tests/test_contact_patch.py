@@ -452,33 +452,6 @@ def test_the_tracker_pool_grows_keeping_its_samples() -> None:
             assert np.array_equal(view, ref[:1])
 
 
-class _ReferenceClock:
-    """The tracker's time checks as plain Python (what the compiled
-    tracker_kernel.accept_times replaced): the chunks' times kept in a list, checked
-    against the rate every 64 samples."""
-
-    def __init__(self, fs: float) -> None:
-        self.fs, self.last, self.unchecked = fs, -math.inf, []
-
-    def accept(self, tt: np.ndarray) -> None:
-        from estimators.contact_patch import _check_spacing, _check_times
-
-        _check_times(tt)
-        if tt[0] <= self.last:
-            raise ValueError(f"t must continue after the last pushed sample (t={self.last!r}),"
-                             f" got t[0]={tt[0]!r}")
-        fs = self.fs
-        first_gap = tt[0] - self.last
-        if first_gap < 0.98 / fs:
-            raise ValueError(f"sample_rate_hz={fs:g} does not match the sample times: samples are "
-                             f"{first_gap * 1e3:.4g} ms apart ({1.0 / first_gap:.6g} Hz)")
-        self.last = float(tt[-1])
-        self.unchecked.append(tt.copy())
-        if sum(len(u) for u in self.unchecked) >= 64:
-            _check_spacing(np.concatenate(self.unchecked), fs)
-            self.unchecked.clear()
-
-
 def _message(fn, *args) -> str | None:
     try:
         fn(*args)
@@ -491,7 +464,10 @@ def _message(fn, *args) -> str | None:
                                   "jitter", "repeat", "nan", "backwards", "big_chunks"])
 def test_the_compiled_time_checks_equal_their_python_reference(case: str) -> None:
     """Chunk after chunk, continuing after each error: the same error, with the same
-    message, at the same chunk as the plain Python checks."""
+    message, at the same chunk as the plain Python checks of the reference tracker (its
+    samples never dropped here: a still wheel, fewer samples than its buffer holds)."""
+    from tracker_reference import ReferenceTracker
+
     fs = 1000.0
     rng = np.random.default_rng(7)
     t = np.arange(1, 2001) / fs
@@ -519,11 +495,13 @@ def test_the_compiled_time_checks_equal_their_python_reference(case: str) -> Non
         size = 300
         t[1200:] = t[1199] + np.arange(1, 801) / (0.9 * fs)
     tracker = ContactPatchTracker(fs, patch_angle=0.0)
-    ref = _ReferenceClock(fs)
+    ref = ReferenceTracker(fs, patch_angle=0.0)
     seen = []
     for k in range(0, t.size, size):
         tt = np.ascontiguousarray(t[k:k + size])
-        got, want = _message(tracker.accept_times, tt), _message(ref.accept, tt)
+        still = np.zeros(tt.size)
+        got = _message(tracker.accept_times, tt)
+        want = _message(ref.push, tt, still, still, still)
         assert got == want, (k, got, want)
         seen.append(got)
     assert (case in ("clean", "drift", "jitter")) == all(m is None for m in seen), seen

@@ -306,7 +306,7 @@ class Sensing:
             if surface is not self._texture_surface:
                 self._texture_surface = surface
                 self.tire.texture = texture_of(surface)
-        t, angle, omega, half, ax, torque, v, fz = st.T[:8]
+        t, angle, omega, half, ax, torque, _, fz = st.T[:8]
         samples = self.tire.step(t, angle, omega, half, hub_accel_x=ax, normal_load=fz)
         # zero-order hold: a sample at time t_j reads the physics step that contains it
         # (the ceil and the clip in float math on the ~10 sample times: the same indices
@@ -322,16 +322,21 @@ class Sensing:
         else:
             accel = self.chassis.measure(ax[idx])
         tau = self.torque.measure(torque[idx])
-        gnss = self.gnss.measure(samples.t, np.interp(samples.t, t, v)) if self.gnss else None
-        step = StepSamples(
-            t=samples.t, circumferential=samples.circumferential,
-            encoder_angle=samples.encoder_angle, encoder_omega=samples.encoder_omega,
-            accel=accel, torque=tau, gnss=gnss)
+        self._samples = samples
+        return self._estimate(st, samples.t, samples.circumferential, samples.encoder_angle,
+                              samples.encoder_omega, accel, tau)
+
+    def _estimate(self, st: np.ndarray, t: np.ndarray, circumferential: np.ndarray,
+                  encoder_angle: np.ndarray, encoder_omega: np.ndarray, accel: np.ndarray,
+                  torque: np.ndarray) -> dict[str, Any]:
+        """The step's readings (at the output times ``t``; ``st`` the physics rows) with
+        the GNSS speed and the injected faults, into the estimators."""
+        gnss = self.gnss.measure(t, np.interp(t, st[:, 0], st[:, 6])) if self.gnss else None
+        step = StepSamples(t=t, circumferential=circumferential, encoder_angle=encoder_angle,
+                           encoder_omega=encoder_omega, accel=accel, torque=torque, gnss=gnss)
         if self.injector is not None:
             step = self.injector.apply(step)
-        est = self.pipeline.update(step)
-        self._samples = samples
-        return dict(est)
+        return dict(self.pipeline.update(step))
 
     def _end_rows(self, st: np.ndarray, world: Any) -> dict[str, Any]:
         """:meth:`end_step` on the sensor rows (one wheel): the compiled sensor step
@@ -365,17 +370,9 @@ class Sensing:
         if self.multibody:
             accel = level_acceleration(accel, st[g.zoh, 9])
         n[0] += 1
-        gnss = None
-        if self.gnss:
-            gnss = self.gnss.measure(t_out, np.interp(t_out, st[:, 0], st[:, 6]))
-        step = StepSamples(t=t_out, circumferential=y, encoder_angle=enc_angle,
-                           encoder_omega=enc_omega, accel=accel, torque=tau, gnss=gnss)
-        if self.injector is not None:
-            step = self.injector.apply(step)
-        est = self.pipeline.update(step)
         self._pending = (t_out, y, enc_angle, enc_omega, length, true_angle, true_omega,
                          st[:, 7], g)
-        return dict(est)
+        return self._estimate(st, t_out, y, enc_angle, enc_omega, accel, tau)
 
     @property
     def last_samples(self) -> Any:

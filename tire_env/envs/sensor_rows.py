@@ -188,15 +188,9 @@ class SensorRows:
                   (g.n_int if real.jitter_std else 0) + (n_out if real.vibration_density else 0)),
                  (self.accel_noise, n_out if self._accel_std > 0.0 else 0),
                  (self.torque_noise, n_out if self._torque_std > 0.0 else 0))
-        if rows.size == 1:  # one wheel: _Stream.reserve's test, inline
-            i = int(rows[0])
-            for stream, count in draws:
-                if count and stream.ptr[i] + count > stream.fill[i]:
-                    stream.reserve(rows, count)
-        else:
-            for stream, count in draws:
-                if count:
-                    stream.reserve(rows, count)
+        for stream, count in draws:
+            if count:
+                stream.reserve(rows, count)
         out = np.empty((9, rows.size, n_out))
         if t_out is not None:
             out[0] = t_out
